@@ -1,0 +1,1 @@
+"""Ground station: the leader-follower potential-field formation (paper sections II-IV)."""

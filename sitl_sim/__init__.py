@@ -1,0 +1,1 @@
+"""A lightweight SITL: N quadrotors (paper section V) as MAVLink 2 autopilots over UDP."""
