@@ -1,0 +1,124 @@
+"""Backstepping loops of eq. (36)-(43) flying the model: settling, tilt limit, saturation."""
+import math
+
+import numpy as np
+import pytest
+
+from sitl_sim.control import BacksteppingGains, Reference
+from sitl_sim.sim import QuadrotorFleet, hover_state
+
+TILT_LIMIT_DEG = 35.0
+
+
+def fly(fleet: QuadrotorFleet, seconds: float, sample_s: float = 0.05):
+    samples = []
+    for _ in range(round(seconds / sample_s)):
+        fleet.advance(sample_s)
+        samples.append((fleet.pos_m.copy(), fleet.tilt_rad.copy()))
+    pos = np.array([s[0] for s in samples])
+    tilt = np.array([s[1] for s in samples])
+    return pos, tilt
+
+
+def test_case_one_step_settles_with_bounded_overshoot_and_tilt():
+    """From rest at (0,0,0) to the paper's Case 1 point (30,20,10)."""
+    fleet = QuadrotorFleet(hover_state(np.zeros((1, 3))))
+    target = np.array([30.0, 20.0, 10.0])
+    fleet.reference = Reference(pos_m=[target])
+    pos, tilt = fly(fleet, 30.0)
+    assert np.linalg.norm(pos[-1, 0] - target) < 0.5
+    outside = np.flatnonzero(np.linalg.norm(pos[:, 0] - target, axis=1) >= 0.5)
+    settling_time_s = (outside[-1] + 1) * 0.05
+    assert settling_time_s < 15.0
+    overshoot = np.max((pos[:, 0] - target) @ (target / np.linalg.norm(target)))
+    assert overshoot < 0.2 * np.linalg.norm(target)
+    assert pos[:, 0, 2].max() < 10.5
+    assert math.degrees(tilt.max()) <= TILT_LIMIT_DEG + 1e-6
+
+
+def test_hover_holds_still():
+    fleet = QuadrotorFleet(hover_state(np.array([[5.0, -3.0, 10.0]])))
+    pos, tilt = fly(fleet, 5.0)
+    np.testing.assert_allclose(pos[-1, 0], [5.0, -3.0, 10.0], atol=1e-9)
+    assert tilt.max() < 1e-9
+
+
+def test_far_setpoint_stays_finite_and_in_limits():
+    fleet = QuadrotorFleet(hover_state(np.array([[0.0, 0.0, 10.0], [0.0, 0.0, 10.0]])))
+    fleet.reference = Reference(pos_m=[[1000.0, 0.0, 10.0], [-700.0, 700.0, 1000.0]])
+    for _ in range(400):
+        fleet.advance(0.05)
+        assert np.all(np.isfinite(fleet.state))
+        assert np.all(fleet.rotor_speeds_radps <= fleet.params.omega_max_radps + 1e-9)
+        assert np.all(fleet.rotor_speeds_radps >= 0.0)
+        assert math.degrees(fleet.tilt_rad.max()) <= TILT_LIMIT_DEG + 1e-6
+
+
+def test_velocity_feed_forward_follows_moving_reference_without_lag():
+    """Extension beyond the paper: (pos, vel, acc) setpoints are tracked without lag."""
+    fleet = QuadrotorFleet(hover_state(np.array([[0.0, 0.0, 10.0]])))
+    velocity = np.array([0.3, -0.2, 0.0])
+    for k in range(1, 1201):
+        t = k * 0.05
+        fleet.reference = Reference(pos_m=[velocity * t + [0, 0, 10]], vel_mps=[velocity])
+        fleet.advance(0.05)
+    assert np.linalg.norm(fleet.pos_m[0] - (velocity * 60.0 + [0, 0, 10])) < 0.01
+
+
+def test_position_only_setpoint_lags_as_the_paper_regulator():
+    """Without feed-forward, eq. (37) lags a ramp by (λ3+λ4)v/(1+λ3λ4) = v."""
+    fleet = QuadrotorFleet(hover_state(np.array([[0.0, 0.0, 10.0]])))
+    velocity = np.array([0.3, 0.0, 0.0])
+    for k in range(1, 1201):
+        fleet.reference = Reference(pos_m=[velocity * k * 0.05 + [0, 0, 10]])
+        fleet.advance(0.05)
+    lag = velocity[0] * 60.0 - fleet.pos_m[0, 0]
+    assert lag == pytest.approx(0.3, abs=0.01)
+
+
+def test_velocity_only_axes_track_velocity():
+    fleet = QuadrotorFleet(hover_state(np.array([[0.0, 0.0, 10.0]])))
+    fleet.reference = Reference(pos_m=[[0.0, 0.0, 10.0]], vel_mps=[[2.0, 0.0, 0.0]],
+                                track_pos=[[False, True, True]])
+    fly(fleet, 10.0)
+    assert fleet.vel_mps[0, 0] == pytest.approx(2.0, abs=1e-3)
+    assert abs(fleet.pos_m[0, 1]) < 1e-6
+
+
+def test_yaw_setpoint_and_yaw_rate():
+    fleet = QuadrotorFleet(hover_state(np.array([[0.0, 0.0, 10.0], [0.0, 0.0, 10.0]])))
+    fleet.reference = Reference(pos_m=[[0, 0, 10], [0, 0, 10]], yaw_rad=[math.radians(170), 0.0],
+                                yaw_rate_radps=[0.0, 0.5], track_yaw=[True, False])
+    fly(fleet, 6.0)
+    assert fleet.euler_rad[0, 2] == pytest.approx(math.radians(170), abs=1e-3)
+    assert fleet.state[1, 11] == pytest.approx(0.5, abs=1e-3)
+
+
+def test_disarmed_vehicle_falls_and_rests_on_the_ground():
+    fleet = QuadrotorFleet(hover_state(np.array([[3.0, 4.0, 2.0]])))
+    fleet.motors_on[:] = False
+    fly(fleet, 2.0)
+    np.testing.assert_allclose(fleet.pos_m[0], [3.0, 4.0, 0.0], atol=1e-12)
+    assert fleet.on_ground[0] and np.all(fleet.vel_mps == 0.0)
+
+
+def test_takeoff_from_the_ground():
+    fleet = QuadrotorFleet(hover_state(np.array([[0.0, 0.0, 0.0]])))
+    fleet.reference = Reference(pos_m=[[0.0, 0.0, 10.0]])
+    fly(fleet, 8.0)
+    assert fleet.pos_m[0, 2] == pytest.approx(10.0, abs=0.05)
+
+
+@pytest.mark.parametrize("kwargs,name", [
+    ({"lambdas": (1.0,) * 11}, "lambdas"),
+    ({"lambdas": (1.0,) * 11 + (-1.0,)}, "λ12"),
+    ({"tilt_limit_rad": 0.0}, "tilt_limit_rad"),
+])
+def test_bad_gains_name_themselves(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        BacksteppingGains(**kwargs)
+
+
+def test_physics_rate_too_low_for_attitude_loop_is_refused():
+    with pytest.raises(ValueError, match="physics_hz"):
+        QuadrotorFleet(hover_state(np.zeros((1, 3))), physics_hz=50.0)
