@@ -41,7 +41,7 @@ def _advance(state, ref_pos, ref_vel, ref_acc, track_pos, ref_yaw, ref_yaw_rate,
         for _ in range(steps):
             if motors_on[i]:
                 control_one(s, ref_pos[i], ref_vel[i], ref_acc[i], track_pos[i], ref_yaw[i],
-                            ref_yaw_rate[i], track_yaw[i], omega[i], p, g, u)
+                            ref_yaw_rate[i], track_yaw[i], omega[i], p, g[i], u)
                 rotor_speeds_one(u, p, w)
             else:
                 w[:] = 0.0
@@ -85,7 +85,7 @@ class QuadrotorFleet:
         self.rotor_speeds_radps = np.zeros((n, 4))
         self._omega_gyro = np.zeros(n)
         self._packed_params = pack_params(params)
-        self._packed_gains = gains.pack()
+        self._packed_gains = np.tile(gains.pack(), (n, 1))
         self._carry_s = 0.0
 
     @property
@@ -113,6 +113,13 @@ class QuadrotorFleet:
     @property
     def on_ground(self) -> np.ndarray:
         return self.state[:, 2] <= 0.0
+
+    def set_gains(self, index: int, gains: BacksteppingGains) -> None:
+        """Give vehicle ``index`` its own gains (a PARAM_SET of a λ or the tilt limit)."""
+        minimum_hz = MIN_STEPS_PER_FASTEST_TIME_CONSTANT * gains.fastest_pole_radps()
+        if minimum_hz * self.dt_s > 1.0:
+            raise ValueError(f"gains need physics at {minimum_hz:.0f} Hz, running at {1 / self.dt_s:.0f} Hz")
+        self._packed_gains[index] = gains.pack()
 
     def step(self, steps: int = 1) -> None:
         """Run ``steps`` physics steps for the whole fleet."""

@@ -1,0 +1,703 @@
+"""The per-vehicle autopilot: arming, modes, takeoff, landing, setpoints and failsafes.
+
+No I/O: the MAVLink endpoint decodes packets into calls on an :class:`Autopilot` and turns
+its events into STATUSTEXT. Positions here are in the fleet frame of the paper (ENU, m).
+
+Two personalities follow their family's documented behaviour:
+
+* :class:`Px4Autopilot`: PX4 modes (POSCTL, AUTO.*, OFFBOARD). OFFBOARD is refused with
+  MAV_RESULT_TEMPORARILY_REJECTED unless setpoints have streamed for ≥ 1 s at > 2 Hz; when
+  they stop for COM_OF_LOSS_T it falls back to AUTO.LOITER, then lands after SIM_OBL_LAND_T.
+  NAV_TAKEOFF param7 is an AMSL altitude (NaN: MIS_TAKEOFF_ALT above home). Local targets
+  in MAV_FRAME_LOCAL_NED and MAV_FRAME_BODY_NED only. Refused arm/disarm:
+  TEMPORARILY_REJECTED, as PX4's commander answers.
+* :class:`ArduCopterAutopilot`: ArduCopter mode numbers. NAV_TAKEOFF only in GUIDED while
+  armed and landed, param7 relative to home; position targets accepted once airborne in
+  GUIDED; velocity/acceleration targets stop after GUID_TIMEOUT (3 s). Refused
+  arm/disarm/takeoff: MAV_RESULT_FAILED, as ArduPilot answers.
+
+Without an RC link the manual modes (STABILIZE, ALT_HOLD, POSCTL, ...) hold position, as a
+vehicle with centred sticks would.
+"""
+from __future__ import annotations
+
+import enum
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from protocol import modes
+from protocol.dialect import mavlink
+from sitl_sim.parameters import INT32, ParameterTable, ParamRejected, ParamSpec
+
+FORCE_MAGIC = 21196  # param2 of COMPONENT_ARM_DISARM that forces it, in both autopilots
+MAX_ABS_POSITION_M = 100_000.0
+MAX_ABS_VELOCITY_MPS = 50.0
+MAX_ABS_ACCELERATION_MPS2 = 50.0
+LANDED_SPEED_MPS = 0.3
+TAKEOFF_DONE_TOLERANCE_M = 0.3
+OFFBOARD_MIN_STREAM_S = 1.0
+OFFBOARD_MIN_RATE_HZ = 2.0
+
+RESULT = mavlink  # MAV_RESULT_* constants live on the dialect module
+ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
+DENIED = mavlink.MAV_RESULT_DENIED
+FAILED = mavlink.MAV_RESULT_FAILED
+TEMPORARILY_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
+
+
+class Behaviour(enum.Enum):
+    """What the vehicle is doing, whatever its family calls the mode."""
+
+    HOLD = "hold"
+    TAKEOFF = "takeoff"
+    EXTERNAL = "external"  # OFFBOARD / GUIDED: tracks the GCS's setpoints
+    LAND = "land"
+    RTL = "rtl"
+
+
+class LandedState(enum.IntEnum):
+    """MAV_LANDED_STATE values, as EXTENDED_SYS_STATE reports them."""
+
+    ON_GROUND = mavlink.MAV_LANDED_STATE_ON_GROUND
+    IN_AIR = mavlink.MAV_LANDED_STATE_IN_AIR
+    TAKEOFF = mavlink.MAV_LANDED_STATE_TAKEOFF
+    LANDING = mavlink.MAV_LANDED_STATE_LANDING
+
+
+@dataclass
+class Target:
+    """An external setpoint in the fleet frame (ENU); None fields are not commanded."""
+
+    pos_m: np.ndarray | None = None
+    vel_mps: np.ndarray | None = None
+    acc_mps2: np.ndarray | None = None
+    yaw_rad: float | None = None
+    yaw_rate_radps: float | None = None
+
+    def problem(self) -> str | None:
+        """Why this target must not be applied, or None if it is sane."""
+        for name, value, limit in (("position", self.pos_m, MAX_ABS_POSITION_M),
+                                   ("velocity", self.vel_mps, MAX_ABS_VELOCITY_MPS),
+                                   ("acceleration", self.acc_mps2, MAX_ABS_ACCELERATION_MPS2)):
+            if value is None:
+                continue
+            if not np.all(np.isfinite(value)):
+                return f"{name} not finite"
+            if np.any(np.abs(value) > limit):
+                return f"{name} beyond {limit:g}"
+        for name, scalar, limit in (("yaw", self.yaw_rad, 4 * math.pi), ("yaw rate", self.yaw_rate_radps, 20.0)):
+            if scalar is not None and not (math.isfinite(scalar) and abs(scalar) <= limit):
+                return f"{name} out of range"
+        if self.pos_m is None and self.vel_mps is None and self.acc_mps2 is None:
+            return "no position, velocity or acceleration"
+        return None
+
+
+@dataclass
+class VehicleView:
+    """What the autopilot senses of its vehicle this tick (fleet frame, ENU)."""
+
+    pos_m: np.ndarray
+    vel_mps: np.ndarray
+    yaw_rad: float
+    on_ground: bool
+
+
+@dataclass
+class ReferenceRow:
+    """One vehicle's row of :class:`sitl_sim.control.Reference`."""
+
+    pos_m: np.ndarray
+    vel_mps: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    acc_mps2: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    track_pos: np.ndarray = field(default_factory=lambda: np.ones(3, bool))
+    yaw_rad: float = 0.0
+    yaw_rate_radps: float = 0.0
+    track_yaw: bool = True
+
+
+def _common_specs(tilt_name: str, tilt_default: float, tilt_scale: float) -> list[ParamSpec]:
+    lambdas = (2.0, 2.0, 1.0, 1.0, 1.0, 1.0, 12.0, 12.0, 12.0, 12.0, 6.0, 6.0)
+    specs = [ParamSpec(f"BS_LAMBDA{i}", lam, 0.01, 100.0, doc="backstepping gain λ (eq. 36-43), 1/s")
+             for i, lam in enumerate(lambdas, start=1)]
+    specs.append(ParamSpec(tilt_name, tilt_default, 5.0 * tilt_scale, 70.0 * tilt_scale, doc="tilt limit"))
+    specs.append(ParamSpec("SYSID_THISMAV" if tilt_name == "ANGLE_MAX" else "MAV_SYS_ID", 1, 1, 255, INT32,
+                           doc="system id (read-only here; set with --sysid-base)"))
+    return specs
+
+
+class Autopilot:
+    """Shared state machine; the subclasses supply their family's rules."""
+
+    family = "generic"
+    autopilot_type = mavlink.MAV_AUTOPILOT_GENERIC
+    boot_mode = "HOLD"
+    tilt_param = "ANGLE_MAX"
+    tilt_param_per_rad = 1.0
+
+    def __init__(self, *, system_id: int, home_enu_m: np.ndarray, params: ParameterTable) -> None:
+        self.system_id = system_id
+        self.home_enu_m = np.asarray(home_enu_m, float).copy()
+        self.params = params
+        self.armed = False
+        self.mode = self.boot_mode
+        self.behaviour = self.behaviour_of(self.mode)
+        self.landed_state = LandedState.ON_GROUND
+        self.target: Target | None = None
+        self.target_received_s = -math.inf
+        self.events: list[tuple[int, str]] = []
+        self._hold_m: np.ndarray | None = None
+        self._hold_yaw = 0.0
+        self._carrot_m: np.ndarray | None = None
+        self._takeoff_alt_m = 0.0
+        self._landed_since_s: float | None = None
+        self._armed_since_s = 0.0
+        self._setpoint_times: deque[float] = deque(maxlen=64)
+        self._stream_start_s: float | None = None
+        self._now_s = 0.0
+        self._view: VehicleView | None = None
+
+    # ----- the family's rules (overridden) -----
+    def behaviour_of(self, mode: str) -> Behaviour:
+        raise NotImplementedError
+
+    def custom_mode(self) -> int:
+        raise NotImplementedError
+
+    def base_mode(self) -> int:
+        raise NotImplementedError
+
+    def mode_from_set_mode(self, base_mode: int, custom_mode: int) -> str:
+        raise NotImplementedError
+
+    def mode_from_command(self, params: tuple[float, ...]) -> str:
+        raise NotImplementedError
+
+    def accepts_local_frame(self, frame: int) -> bool:
+        raise NotImplementedError
+
+    def refuse_result(self) -> int:
+        """The MAV_RESULT this family answers a refused arm/disarm/takeoff with."""
+        raise NotImplementedError
+
+    def takeoff_altitude_m(self, param7: float, home_alt_amsl_m: float) -> float:
+        """Takeoff altitude above home from NAV_TAKEOFF's param7."""
+        raise NotImplementedError
+
+    def check_takeoff(self) -> str | None:
+        raise NotImplementedError
+
+    def mode_change_problem(self, mode: str) -> str | None:
+        return None
+
+    def target_problem(self) -> str | None:
+        """Why an external target is ignored in the current state (None: it is taken)."""
+        return None
+
+    @property
+    def disarm_delay_s(self) -> float:
+        raise NotImplementedError
+
+    # ----- inputs -----
+    def say(self, severity: int, text: str) -> None:
+        self.events.append((severity, text[:50]))
+
+    def arm(self, arm: bool, *, force: bool) -> int:
+        if arm:
+            if self.armed:
+                return ACCEPTED
+            if self._view is not None and not self._view.on_ground and not force:
+                self.say(mavlink.MAV_SEVERITY_CRITICAL, "Arming denied: not landed")
+                return self.refuse_result()
+            if self.behaviour in (Behaviour.LAND, Behaviour.RTL) and not force:
+                self.say(mavlink.MAV_SEVERITY_CRITICAL, f"Arming denied: mode {self.mode} not armable")
+                return self.refuse_result()
+            self.armed = True
+            self._armed_since_s = self._now_s
+            self._landed_since_s = self._now_s
+            self.say(mavlink.MAV_SEVERITY_INFO, "Armed")
+            return ACCEPTED
+        if not self.armed:
+            return ACCEPTED
+        if self.landed_state != LandedState.ON_GROUND and not force:
+            self.say(mavlink.MAV_SEVERITY_CRITICAL, "Disarming denied: not landed")
+            return self.refuse_result()
+        self._disarm("Disarmed")
+        return ACCEPTED
+
+    def set_mode(self, mode: str) -> int:
+        problem = self.mode_change_problem(mode)
+        if problem is not None:
+            self.say(mavlink.MAV_SEVERITY_WARNING, problem)
+            return TEMPORARILY_REJECTED
+        self._enter(mode)
+        return ACCEPTED
+
+    def takeoff(self, param7: float, home_alt_amsl_m: float) -> int:
+        altitude = self.takeoff_altitude_m(param7, home_alt_amsl_m)
+        if not (math.isfinite(altitude) and 0.5 <= altitude <= 1000.0):
+            self.say(mavlink.MAV_SEVERITY_WARNING, "Takeoff denied: altitude out of range")
+            return DENIED
+        problem = self.check_takeoff()
+        if problem is not None:
+            self.say(mavlink.MAV_SEVERITY_CRITICAL, problem)
+            return self.refuse_result()
+        self._takeoff_alt_m = altitude
+        self._start_takeoff()
+        return ACCEPTED
+
+    def land(self) -> int:
+        self._enter(self.land_mode)
+        return ACCEPTED
+
+    def return_to_launch(self) -> int:
+        self._enter(self.rtl_mode)
+        return ACCEPTED
+
+    def offer_target(self, target: Target) -> bool:
+        """A SET_POSITION_TARGET_* in the fleet frame; returns whether it was taken."""
+        problem = target.problem()
+        if problem is not None:
+            self.say(mavlink.MAV_SEVERITY_WARNING, f"Setpoint rejected: {problem}")
+            return False
+        gap = self._now_s - self._setpoint_times[-1] if self._setpoint_times else math.inf
+        if gap > 1.0 / OFFBOARD_MIN_RATE_HZ:
+            self._stream_start_s = self._now_s
+        self._setpoint_times.append(self._now_s)
+        if self.target_problem() is not None:
+            return False
+        self.target = target
+        self.target_received_s = self._now_s
+        return True
+
+    def setpoint_stream_ok(self) -> bool:
+        """Setpoints for ≥ 1 s at > 2 Hz, up to now (PX4's OFFBOARD entry condition)."""
+        if self._stream_start_s is None or not self._setpoint_times:
+            return False
+        if self._now_s - self._setpoint_times[-1] > 1.0 / OFFBOARD_MIN_RATE_HZ:
+            return False
+        if self._now_s - self._stream_start_s < OFFBOARD_MIN_STREAM_S:
+            return False
+        recent = sum(1 for t in self._setpoint_times if self._now_s - t <= 1.0)
+        return recent > OFFBOARD_MIN_RATE_HZ
+
+    # ----- the tick -----
+    def update(self, now_s: float, view: VehicleView) -> tuple[ReferenceRow, bool]:
+        """Advance the state machine; return the reference to track and motors-on."""
+        self._now_s = now_s
+        self._view = view
+        self._failsafes(now_s, view)
+        self._landing_logic(now_s, view)
+        if not self.armed:
+            self._hold_m = view.pos_m.copy()
+            self._hold_yaw = view.yaw_rad
+            return ReferenceRow(pos_m=view.pos_m.copy(), yaw_rad=view.yaw_rad), False
+        return self._reference(now_s, view), True
+
+    def _reference(self, now_s: float, view: VehicleView) -> ReferenceRow:
+        dt = self._tick_s
+        if self.behaviour is Behaviour.TAKEOFF:
+            goal = self._hold_xy_at(self._takeoff_alt_m)
+            speed = self.takeoff_speed_mps
+            row = self._carrot_towards(goal, speed, dt)
+            if abs(view.pos_m[2] - goal[2]) < TAKEOFF_DONE_TOLERANCE_M:
+                self._takeoff_done(view)
+            return row
+        if self.behaviour is Behaviour.LAND:
+            pos = self._hold_m if self._hold_m is not None else view.pos_m
+            return ReferenceRow(pos_m=pos.copy(), vel_mps=np.array([0.0, 0.0, -self.land_speed_mps]),
+                                track_pos=np.array([True, True, False]), yaw_rad=self._hold_yaw)
+        if self.behaviour is Behaviour.RTL:
+            return self._rtl_reference(view, dt)
+        if self.behaviour is Behaviour.EXTERNAL and self.target is not None and self.landed_state != LandedState.ON_GROUND:
+            return self._target_reference(view)
+        if self.landed_state == LandedState.ON_GROUND:
+            # Armed on the ground with nothing to do: idle thrust, resting.
+            return ReferenceRow(pos_m=np.array([view.pos_m[0], view.pos_m[1], -1.0]), yaw_rad=view.yaw_rad)
+        pos = self._hold_m if self._hold_m is not None else view.pos_m
+        return ReferenceRow(pos_m=pos.copy(), yaw_rad=self._hold_yaw)
+
+    _tick_s = 0.02
+    takeoff_speed_mps = 2.5
+    land_speed_mps = 0.7
+    rtl_speed_mps = 5.0
+    rtl_alt_m = 30.0
+
+    def set_tick(self, dt_s: float) -> None:
+        self._tick_s = dt_s
+
+    def _target_reference(self, view: VehicleView) -> ReferenceRow:
+        t = self.target
+        assert t is not None
+        track = np.ones(3, bool) if t.pos_m is not None else np.zeros(3, bool)
+        pos = t.pos_m if t.pos_m is not None else view.pos_m
+        vel = t.vel_mps if t.vel_mps is not None else np.zeros(3)
+        acc = t.acc_mps2 if t.acc_mps2 is not None else np.zeros(3)
+        if t.yaw_rad is not None:
+            return ReferenceRow(pos_m=pos.copy(), vel_mps=vel.copy(), acc_mps2=acc.copy(), track_pos=track,
+                                yaw_rad=t.yaw_rad)
+        if t.yaw_rate_radps is not None:
+            return ReferenceRow(pos_m=pos.copy(), vel_mps=vel.copy(), acc_mps2=acc.copy(), track_pos=track,
+                                yaw_rate_radps=t.yaw_rate_radps, track_yaw=False)
+        return ReferenceRow(pos_m=pos.copy(), vel_mps=vel.copy(), acc_mps2=acc.copy(), track_pos=track,
+                            yaw_rad=self._hold_yaw)
+
+    def _hold_xy_at(self, alt_above_home_m: float) -> np.ndarray:
+        base = self._hold_m if self._hold_m is not None else self.home_enu_m
+        return np.array([base[0], base[1], self.home_enu_m[2] + alt_above_home_m])
+
+    def _carrot_towards(self, goal: np.ndarray, speed_mps: float, dt_s: float) -> ReferenceRow:
+        """A reference moving at ``speed_mps`` towards ``goal``, with its velocity fed forward."""
+        if self._carrot_m is None:
+            self._carrot_m = self._view.pos_m.copy() if self._view is not None else goal.copy()
+        offset = goal - self._carrot_m
+        distance = float(np.linalg.norm(offset))
+        step = speed_mps * dt_s
+        if distance <= step:
+            self._carrot_m = goal.copy()
+            return ReferenceRow(pos_m=goal.copy(), yaw_rad=self._hold_yaw)
+        direction = offset / distance
+        self._carrot_m = self._carrot_m + direction * step
+        return ReferenceRow(pos_m=self._carrot_m.copy(), vel_mps=direction * speed_mps, yaw_rad=self._hold_yaw)
+
+    def _rtl_reference(self, view: VehicleView, dt_s: float) -> ReferenceRow:
+        alt = max(self.rtl_alt_m, view.pos_m[2] - self.home_enu_m[2])
+        above_home = np.array([self.home_enu_m[0], self.home_enu_m[1], self.home_enu_m[2] + alt])
+        climb = np.array([view.pos_m[0], view.pos_m[1], above_home[2]])
+        if self._carrot_m is None or self._carrot_m[2] < above_home[2] - 0.5:
+            goal = climb if view.pos_m[2] < above_home[2] - 0.5 else above_home
+        else:
+            goal = above_home
+        row = self._carrot_towards(goal, self.rtl_speed_mps, dt_s)
+        if np.linalg.norm(view.pos_m[:2] - above_home[:2]) < 1.0 and np.array_equal(self._carrot_m, above_home):
+            self._hold_m = above_home
+            self.behaviour = Behaviour.LAND
+            self.landed_state = LandedState.LANDING
+            self.say(mavlink.MAV_SEVERITY_INFO, "RTL: landing at home")
+        return row
+
+    # ----- transitions -----
+    def _enter(self, mode: str) -> None:
+        view = self._view
+        self.mode = mode
+        self.behaviour = self.behaviour_of(mode)
+        self._carrot_m = None
+        if view is not None:
+            self._hold_m = view.pos_m.copy()
+            self._hold_yaw = view.yaw_rad
+        if self.behaviour is Behaviour.EXTERNAL:
+            self.target = None
+        if self.behaviour is Behaviour.LAND and self.landed_state != LandedState.ON_GROUND:
+            self.landed_state = LandedState.LANDING
+        self.say(mavlink.MAV_SEVERITY_INFO, f"Mode {mode}")
+
+    def _start_takeoff(self) -> None:
+        self.behaviour = Behaviour.TAKEOFF
+        self._carrot_m = None
+        self.landed_state = LandedState.TAKEOFF
+        self.say(mavlink.MAV_SEVERITY_INFO, f"Takeoff to {self._takeoff_alt_m:.1f} m")
+
+    def _takeoff_done(self, view: VehicleView) -> None:
+        self.landed_state = LandedState.IN_AIR
+        self._hold_m = self._hold_xy_at(self._takeoff_alt_m)
+        self.behaviour = self.behaviour_of(self.mode)
+        self.say(mavlink.MAV_SEVERITY_INFO, "Takeoff complete")
+
+    def _disarm(self, why: str) -> None:
+        self.armed = False
+        self.landed_state = LandedState.ON_GROUND
+        self.target = None
+        self.say(mavlink.MAV_SEVERITY_INFO, why)
+
+    def _landing_logic(self, now_s: float, view: VehicleView) -> None:
+        if not self.armed:
+            return
+        resting = view.on_ground and abs(view.vel_mps[2]) < LANDED_SPEED_MPS
+        if self.landed_state in (LandedState.IN_AIR, LandedState.LANDING) and resting:
+            self.landed_state = LandedState.ON_GROUND
+            self._landed_since_s = now_s
+            self.say(mavlink.MAV_SEVERITY_INFO, "Landed")
+        elif self.landed_state == LandedState.ON_GROUND and not view.on_ground and view.pos_m[2] > 0.5:
+            self.landed_state = LandedState.IN_AIR
+            self._landed_since_s = None
+        if self.landed_state == LandedState.ON_GROUND and self._landed_since_s is not None:
+            if now_s - self._landed_since_s >= self.disarm_delay_s:
+                self._disarm("Disarmed after landing")
+
+    def _failsafes(self, now_s: float, view: VehicleView) -> None:
+        """Subclasses add their setpoint-loss behaviour."""
+
+
+class Px4Autopilot(Autopilot):
+    family = "px4"
+    autopilot_type = mavlink.MAV_AUTOPILOT_PX4
+    boot_mode = "POSCTL"
+    land_mode = "AUTO.LAND"
+    rtl_mode = "AUTO.RTL"
+    tilt_param = "MPC_TILTMAX_AIR"
+
+    _BEHAVIOURS = {"AUTO.TAKEOFF": Behaviour.TAKEOFF, "AUTO.LAND": Behaviour.LAND, "AUTO.RTL": Behaviour.RTL,
+                   "OFFBOARD": Behaviour.EXTERNAL}
+
+    @staticmethod
+    def parameter_specs() -> list[ParamSpec]:
+        return _common_specs("MPC_TILTMAX_AIR", 35.0, 1.0) + [
+            ParamSpec("COM_OF_LOSS_T", 1.0, 0.1, 60.0, doc="offboard setpoint loss timeout, s"),
+            ParamSpec("SIM_OBL_LAND_T", 5.0, 0.0, 600.0, doc="SITL: hold after offboard loss, then land, s"),
+            ParamSpec("COM_DISARM_LAND", 2.0, 0.0, 60.0, doc="disarm delay after landing, s"),
+            ParamSpec("MIS_TAKEOFF_ALT", 2.5, 0.5, 1000.0, doc="default takeoff altitude above home, m"),
+            ParamSpec("MPC_TKO_SPEED", 1.5, 0.1, 10.0, doc="takeoff climb speed, m/s"),
+            ParamSpec("MPC_LAND_SPEED", 0.7, 0.1, 5.0, doc="landing descent speed, m/s"),
+            ParamSpec("MPC_XY_CRUISE", 5.0, 0.5, 20.0, doc="RTL horizontal speed, m/s"),
+            ParamSpec("RTL_RETURN_ALT", 30.0, 2.0, 500.0, doc="RTL altitude above home, m"),
+        ]
+
+    def behaviour_of(self, mode: str) -> Behaviour:
+        return self._BEHAVIOURS.get(mode, Behaviour.HOLD)
+
+    def custom_mode(self) -> int:
+        return modes.px4_custom_mode(self.mode)
+
+    def base_mode(self) -> int:
+        return modes.px4_base_mode(self.mode, armed=self.armed)
+
+    def mode_from_set_mode(self, base_mode: int, custom_mode: int) -> str:
+        name = modes.px4_mode_name(custom_mode)
+        if name not in modes.PX4_MODES:
+            raise ValueError(f"unknown PX4 custom_mode {custom_mode}")
+        return name
+
+    def mode_from_command(self, params: tuple[float, ...]) -> str:
+        return modes.px4_mode_from_command(params[1], params[2])
+
+    def accepts_local_frame(self, frame: int) -> bool:
+        return frame in (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_NED)
+
+    def refuse_result(self) -> int:
+        return TEMPORARILY_REJECTED
+
+    def takeoff_altitude_m(self, param7: float, home_alt_amsl_m: float) -> float:
+        if math.isnan(param7):
+            return self.params["MIS_TAKEOFF_ALT"]
+        return param7 - home_alt_amsl_m
+
+    def check_takeoff(self) -> str | None:
+        if not self.armed:
+            return "Takeoff denied: disarmed"
+        if self.landed_state != LandedState.ON_GROUND:
+            return "Takeoff denied: already flying"
+        return None
+
+    def _start_takeoff(self) -> None:
+        self.mode = "AUTO.TAKEOFF"
+        super()._start_takeoff()
+
+    def _takeoff_done(self, view: VehicleView) -> None:
+        super()._takeoff_done(view)
+        self._enter("AUTO.LOITER")
+
+    def mode_change_problem(self, mode: str) -> str | None:
+        if mode not in modes.PX4_MODES:
+            return f"Unknown mode {mode}"
+        if mode == "OFFBOARD" and not self.setpoint_stream_ok():
+            return "Offboard denied: no setpoint stream"
+        if mode == "AUTO.TAKEOFF" and self.landed_state != LandedState.ON_GROUND:
+            return "Takeoff mode denied: in air"
+        return None
+
+    def set_mode(self, mode: str) -> int:
+        if mode == "AUTO.TAKEOFF" and self.mode_change_problem(mode) is None:
+            self._takeoff_alt_m = self.params["MIS_TAKEOFF_ALT"]
+            result = super().set_mode(mode)
+            if self.armed:
+                self._start_takeoff()
+            return result
+        return super().set_mode(mode)
+
+    def _enter(self, mode: str) -> None:
+        keep = self.target if mode == "OFFBOARD" else None
+        super()._enter(mode)
+        if mode == "OFFBOARD":
+            self.target = keep  # PX4 flies the stream it already has
+
+    def _reference(self, now_s: float, view: VehicleView) -> ReferenceRow:
+        if self.behaviour is Behaviour.EXTERNAL and self.target is not None and self.landed_state == LandedState.ON_GROUND:
+            # PX4 takes off straight from OFFBOARD when the setpoint is above the ground.
+            goal_z = self.target.pos_m[2] if self.target.pos_m is not None else None
+            climbing = self.target.vel_mps is not None and self.target.vel_mps[2] > 0.1
+            if (goal_z is not None and goal_z > view.pos_m[2] + 0.5) or climbing:
+                self.landed_state = LandedState.TAKEOFF
+        if self.landed_state == LandedState.TAKEOFF and self.behaviour is Behaviour.EXTERNAL:
+            if view.pos_m[2] - self.home_enu_m[2] > 0.5:
+                self.landed_state = LandedState.IN_AIR
+            return self._target_reference(view)
+        return super()._reference(now_s, view)
+
+    @property
+    def takeoff_speed_mps(self) -> float:  # type: ignore[override]
+        return self.params["MPC_TKO_SPEED"]
+
+    @property
+    def land_speed_mps(self) -> float:  # type: ignore[override]
+        return self.params["MPC_LAND_SPEED"]
+
+    @property
+    def rtl_speed_mps(self) -> float:  # type: ignore[override]
+        return self.params["MPC_XY_CRUISE"]
+
+    @property
+    def rtl_alt_m(self) -> float:  # type: ignore[override]
+        return self.params["RTL_RETURN_ALT"]
+
+    @property
+    def disarm_delay_s(self) -> float:
+        return self.params["COM_DISARM_LAND"]
+
+    def _failsafes(self, now_s: float, view: VehicleView) -> None:
+        if not self.armed:
+            return
+        silence = now_s - self._setpoint_times[-1] if self._setpoint_times else math.inf
+        if self.mode == "OFFBOARD" and silence > self.params["COM_OF_LOSS_T"]:
+            self._enter("AUTO.LOITER")
+            self._offboard_lost_s = now_s
+            self.say(mavlink.MAV_SEVERITY_CRITICAL, "Failsafe: offboard lost, holding")
+        lost_at = getattr(self, "_offboard_lost_s", None)
+        if lost_at is not None:
+            if self.mode != "AUTO.LOITER":
+                self._offboard_lost_s = None
+            elif now_s - lost_at > self.params["SIM_OBL_LAND_T"]:
+                self._offboard_lost_s = None
+                self._enter("AUTO.LAND")
+                self.say(mavlink.MAV_SEVERITY_CRITICAL, "Failsafe: landing")
+
+
+class ArduCopterAutopilot(Autopilot):
+    family = "ardupilot"
+    autopilot_type = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+    boot_mode = "STABILIZE"
+    land_mode = "LAND"
+    rtl_mode = "RTL"
+    tilt_param = "ANGLE_MAX"
+
+    _BEHAVIOURS = {"GUIDED": Behaviour.EXTERNAL, "LAND": Behaviour.LAND, "RTL": Behaviour.RTL,
+                   "SMART_RTL": Behaviour.RTL}
+    _ARMABLE = frozenset({"STABILIZE", "ALT_HOLD", "LOITER", "GUIDED", "POSHOLD", "ACRO", "SPORT", "DRIFT",
+                          "BRAKE", "AUTO"})
+
+    @staticmethod
+    def parameter_specs() -> list[ParamSpec]:
+        return _common_specs("ANGLE_MAX", 3500.0, 100.0) + [
+            ParamSpec("GUID_TIMEOUT", 3.0, 0.1, 5.0, doc="guided velocity/accel target timeout, s"),
+            ParamSpec("DISARM_DELAY", 10.0, 0.0, 127.0, INT32, doc="disarm delay after landing, s"),
+            ParamSpec("PILOT_TKOFF_ALT", 250.0, 0.0, 100000.0, doc="takeoff altitude when param7 is NaN, cm"),
+            ParamSpec("WPNAV_SPEED_UP", 250.0, 10.0, 1000.0, doc="climb speed, cm/s"),
+            ParamSpec("LAND_SPEED", 50.0, 30.0, 200.0, doc="final descent speed, cm/s"),
+            ParamSpec("WPNAV_SPEED", 500.0, 20.0, 2000.0, doc="RTL horizontal speed, cm/s"),
+            ParamSpec("RTL_ALT", 1500.0, 200.0, 300000.0, doc="RTL altitude above home, cm"),
+            ParamSpec("SR0_EXT_STAT", 0.0, 0.0, 50.0, INT32, doc="SYS_STATUS, GPS_RAW_INT, ... rate, Hz"),
+            ParamSpec("SR0_POSITION", 0.0, 0.0, 50.0, INT32, doc="GLOBAL/LOCAL_POSITION rate, Hz"),
+            ParamSpec("SR0_EXTRA1", 0.0, 0.0, 50.0, INT32, doc="ATTITUDE rate, Hz"),
+            ParamSpec("SR0_EXTRA3", 0.0, 0.0, 50.0, INT32, doc="SYSTEM_TIME, BATTERY_STATUS rate, Hz"),
+        ]
+
+    def behaviour_of(self, mode: str) -> Behaviour:
+        return self._BEHAVIOURS.get(mode, Behaviour.HOLD)
+
+    def custom_mode(self) -> int:
+        return modes.copter_mode_number(self.mode)
+
+    def base_mode(self) -> int:
+        return modes.copter_base_mode(self.mode, armed=self.armed)
+
+    def mode_from_set_mode(self, base_mode: int, custom_mode: int) -> str:
+        name = modes.copter_mode_name(custom_mode)
+        if name not in modes.COPTER_MODES:
+            raise ValueError(f"unknown ArduCopter mode number {custom_mode}")
+        return name
+
+    def mode_from_command(self, params: tuple[float, ...]) -> str:
+        return self.mode_from_set_mode(int(params[0]), int(params[1]))
+
+    def accepts_local_frame(self, frame: int) -> bool:
+        return frame in (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_OFFSET_NED,
+                         mavlink.MAV_FRAME_BODY_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED)
+
+    def refuse_result(self) -> int:
+        return FAILED
+
+    def takeoff_altitude_m(self, param7: float, home_alt_amsl_m: float) -> float:
+        return self.params["PILOT_TKOFF_ALT"] / 100.0 if math.isnan(param7) else param7
+
+    def check_takeoff(self) -> str | None:
+        if self.mode != "GUIDED":
+            return "Takeoff failed: not in GUIDED"
+        if not self.armed:
+            return "Takeoff failed: disarmed"
+        if self.landed_state != LandedState.ON_GROUND:
+            return "Takeoff failed: already flying"
+        return None
+
+    def arm(self, arm: bool, *, force: bool) -> int:
+        if arm and not self.armed and not force and self.mode not in self._ARMABLE:
+            self.say(mavlink.MAV_SEVERITY_CRITICAL, f"Arm: Mode not armable")
+            return FAILED
+        return super().arm(arm, force=force)
+
+    def target_problem(self) -> str | None:
+        if self.mode != "GUIDED":
+            return "not in GUIDED"
+        if self.landed_state in (LandedState.ON_GROUND, LandedState.TAKEOFF):
+            return "not airborne"
+        return None
+
+    @property
+    def takeoff_speed_mps(self) -> float:  # type: ignore[override]
+        return self.params["WPNAV_SPEED_UP"] / 100.0
+
+    @property
+    def land_speed_mps(self) -> float:  # type: ignore[override]
+        return self.params["LAND_SPEED"] / 100.0
+
+    @property
+    def rtl_speed_mps(self) -> float:  # type: ignore[override]
+        return self.params["WPNAV_SPEED"] / 100.0
+
+    @property
+    def rtl_alt_m(self) -> float:  # type: ignore[override]
+        return self.params["RTL_ALT"] / 100.0
+
+    @property
+    def disarm_delay_s(self) -> float:
+        return self.params["DISARM_DELAY"]
+
+    def _failsafes(self, now_s: float, view: VehicleView) -> None:
+        t = self.target
+        if t is None or t.pos_m is not None:
+            return
+        if now_s - self.target_received_s > self.params["GUID_TIMEOUT"]:
+            # ArduCopter stops a velocity/acceleration target that is not refreshed.
+            self.target = Target(pos_m=view.pos_m.copy())
+            self.say(mavlink.MAV_SEVERITY_WARNING, "Guided target timed out: stopping")
+
+
+AUTOPILOTS: dict[str, type[Autopilot]] = {"px4": Px4Autopilot, "ardupilot": ArduCopterAutopilot}
+
+
+def make_autopilot(family: str, *, system_id: int, home_enu_m: np.ndarray) -> Autopilot:
+    """A fresh autopilot of ``family`` ("px4" or "ardupilot") with its default parameters."""
+    try:
+        cls = AUTOPILOTS[family]
+    except KeyError:
+        raise ValueError(f"unknown autopilot {family!r}; choose from {', '.join(AUTOPILOTS)}") from None
+    table = ParameterTable(cls.parameter_specs())
+    sysid_param = "SYSID_THISMAV" if family == "ardupilot" else "MAV_SYS_ID"
+    table.set(sysid_param, system_id)
+    return cls(system_id=system_id, home_enu_m=home_enu_m, params=table)
+
+
+__all__ = ["Autopilot", "Px4Autopilot", "ArduCopterAutopilot", "Behaviour", "LandedState", "Target",
+           "VehicleView", "ReferenceRow", "make_autopilot", "ParamRejected", "FORCE_MAGIC"]

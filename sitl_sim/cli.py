@@ -1,0 +1,130 @@
+"""``sitl-fleet``: serve a fleet of simulated quadrotors as MAVLink autopilots over UDP."""
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+import math
+import signal
+import sys
+from collections.abc import Sequence
+from typing import NoReturn
+
+import numpy as np
+
+from protocol.frames import GeoPoint
+from sitl_sim.autopilot import AUTOPILOTS
+from sitl_sim.fleet import DEFAULT_LOOP_HZ, FleetConfig, FleetError, SitlFleet
+from sitl_sim.sim import DEFAULT_PHYSICS_HZ
+
+# PX4 SITL's default home (Zürich), used when neither --home nor a scenario gives one.
+DEFAULT_HOME = GeoPoint(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0)
+GRID_SPACING_M = 5.0
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _home(text: str) -> GeoPoint:
+    try:
+        lat, lon, alt = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LAT,LON,ALT, got {text!r}") from None
+    if not (abs(lat) <= 90 and abs(lon) <= 180 and math.isfinite(alt)):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a valid position")
+    return GeoPoint(lat_deg=lat, lon_deg=lon, alt_m=alt)
+
+
+def _positive(kind: type) -> object:
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+        if not value > 0 or (kind is float and not math.isfinite(value)):
+            raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+        return value
+    return parse
+
+
+def _autopilots(text: str) -> list[str]:
+    names = [name.strip() for name in text.split(",")]
+    for name in names:
+        if name not in AUTOPILOTS:
+            raise argparse.ArgumentTypeError(f"unknown autopilot {name!r}; choose from {', '.join(AUTOPILOTS)}")
+    return names
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="sitl-fleet", description=__doc__)
+    layout = parser.add_mutually_exclusive_group()
+    layout.add_argument("--count", type=_positive(int), help="number of vehicles, on a 5 m grid (default 1)")
+    layout.add_argument("--scenario", help="place the vehicles as scenario NAME or file PATH does")
+    parser.add_argument("--bind", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    parser.add_argument("--base-port", type=_positive(int), default=14540,
+                        help="vehicle i listens on UDP base-port+i (default 14540)")
+    parser.add_argument("--sysid-base", type=_positive(int), default=1, help="system id of vehicle 0 (default 1)")
+    parser.add_argument("--home", type=_home, help="fleet origin LAT,LON,ALT (deg, deg, m AMSL)")
+    parser.add_argument("--out", action="append", default=[], metavar="udp:HOST:PORT",
+                        help="also stream every vehicle to this address (repeatable)")
+    parser.add_argument("--speedup", type=_positive(float), default=1.0, help="sim time / wall time (default 1)")
+    parser.add_argument("--physics-hz", type=_positive(float), default=DEFAULT_PHYSICS_HZ,
+                        help=f"physics and control rate (default {DEFAULT_PHYSICS_HZ:g})")
+    parser.add_argument("--autopilot", type=_autopilots, default=["px4"],
+                        help="px4 or ardupilot, or one per vehicle: px4,ardupilot,px4 (default px4)")
+    return parser
+
+
+def _layout(args: argparse.Namespace) -> tuple[np.ndarray, GeoPoint]:
+    if args.scenario is not None:
+        from gcs.scenario import load_scenario  # the scenario format belongs to the GCS side
+
+        scenario = load_scenario(args.scenario)
+        origin = scenario.origin
+        pos = np.array(scenario.initial_positions_m, float)
+        pos[:, 2] = 0.0  # every vehicle starts on the ground under its initial point
+        return pos, args.home or GeoPoint(lat_deg=origin.lat_deg, lon_deg=origin.lon_deg, alt_m=origin.alt_m)
+    count = args.count or 1
+    cols = math.ceil(math.sqrt(count))
+    pos = np.array([[GRID_SPACING_M * (i % cols), GRID_SPACING_M * (i // cols), 0.0] for i in range(count)])
+    return pos, args.home or DEFAULT_HOME
+
+
+async def _serve(config: FleetConfig) -> int:
+    fleet = SitlFleet(config)
+    await fleet.open()
+    for endpoint in fleet.endpoints:
+        h = endpoint.home
+        print(f"vehicle sysid={endpoint.sysid} {endpoint.autopilot.family} "
+              f"udp {config.bind_host}:{endpoint.link.local_address[1]} "
+              f"home {h.lat_deg:.7f},{h.lon_deg:.7f},{h.alt_m:.2f}", flush=True)
+    print(f"sitl-fleet: {len(fleet.endpoints)} vehicles at --speedup {config.speedup:g}; Ctrl-C stops", flush=True)
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    try:
+        await fleet.run(stop)
+    finally:
+        await fleet.close()
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="sitl-fleet: %(message)s")
+    try:
+        positions, origin = _layout(args)
+        autopilots = args.autopilot * len(positions) if len(args.autopilot) == 1 else args.autopilot
+        config = FleetConfig(initial_positions_m=positions, origin=origin, autopilots=tuple(autopilots),
+                             bind_host=args.bind, base_port=args.base_port, sysid_base=args.sysid_base,
+                             outs=tuple(args.out), speedup=args.speedup, physics_hz=args.physics_hz,
+                             loop_hz=DEFAULT_LOOP_HZ)
+        return asyncio.run(_serve(config))
+    except (FleetError, ValueError) as exc:
+        print(f"sitl-fleet: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 0
