@@ -1,0 +1,214 @@
+"""Frames at the MAVLink boundary: the paper's ENU world frame, MAVLink's NED, WGS-84.
+
+The math frame is the paper's: x east, y north, z up, metres (ENU). MAVLink local frames
+(LOCAL_POSITION_NED, SET_POSITION_TARGET_LOCAL_NED) are x north, y east, z down (NED).
+Converting swaps x and y and negates z, the same for positions, velocities and
+accelerations. Headings: ENU yaw is measured from +x (east) counter-clockwise, NED yaw
+from north clockwise; both are wrapped to [-pi, pi).
+
+Geodetic <-> local tangent plane goes exactly through ECEF on the WGS-84 ellipsoid. The
+altitudes of a point and of its origin must share one datum (both AMSL or both ellipsoidal);
+the conversion treats them as heights above the ellipsoid.
+
+Also here: the POSITION_TARGET_TYPEMASK bits of SET_POSITION_TARGET_* as an IntFlag, and
+builders so that no magic type_mask integers appear elsewhere.
+"""
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from protocol.dialect import mavlink
+
+WGS84_A_M = 6378137.0
+"""WGS-84 semi-major axis."""
+WGS84_F = 1.0 / 298.257223563
+"""WGS-84 flattening."""
+_E2 = WGS84_F * (2.0 - WGS84_F)
+_B_M = WGS84_A_M * (1.0 - WGS84_F)
+_EP2 = _E2 / (1.0 - _E2)
+
+FloatArray = NDArray[np.float64]
+
+
+def _as_vectors(v: ArrayLike) -> FloatArray:
+    array = np.asarray(v, dtype=np.float64)
+    if array.ndim == 0 or array.shape[-1] != 3:
+        raise ValueError(f"expected an array of shape (..., 3), got shape {array.shape}")
+    return array
+
+
+def enu_to_ned(v: ArrayLike) -> FloatArray:
+    """ENU vectors (..., 3) to NED: (e, n, u) -> (n, e, -u). Returns a new array."""
+    out = _as_vectors(v)[..., [1, 0, 2]]
+    out[..., 2] *= -1.0
+    return out
+
+
+def ned_to_enu(v: ArrayLike) -> FloatArray:
+    """NED vectors (..., 3) to ENU: (n, e, d) -> (e, n, -d). Returns a new array."""
+    return enu_to_ned(v)  # the swap is its own inverse
+
+
+def _wrap_pi(angle_rad: ArrayLike) -> FloatArray:
+    return np.mod(np.asarray(angle_rad, dtype=np.float64) + np.pi, 2.0 * np.pi) - np.pi
+
+
+def yaw_enu_to_ned(yaw_enu_rad: ArrayLike) -> FloatArray:
+    """ENU heading (from east, counter-clockwise) to NED yaw (from north, clockwise)."""
+    return _wrap_pi(np.pi / 2.0 - np.asarray(yaw_enu_rad, dtype=np.float64))
+
+
+def yaw_ned_to_enu(yaw_ned_rad: ArrayLike) -> FloatArray:
+    """NED yaw (from north, clockwise) to ENU heading (from east, counter-clockwise)."""
+    return yaw_enu_to_ned(yaw_ned_rad)  # the reflection about 45 degrees is its own inverse
+
+
+@dataclass(frozen=True)
+class GeoPoint:
+    """A WGS-84 position: latitude and longitude in degrees, altitude in metres."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+
+    def __post_init__(self) -> None:
+        if not -90.0 <= self.lat_deg <= 90.0:
+            raise ValueError(f"latitude {self.lat_deg} deg is outside -90..90")
+        if not -180.0 <= self.lon_deg <= 180.0:
+            raise ValueError(f"longitude {self.lon_deg} deg is outside -180..180")
+
+
+def _geodetic_to_ecef(lat_rad: FloatArray, lon_rad: FloatArray, alt_m: FloatArray) -> FloatArray:
+    sin_lat = np.sin(lat_rad)
+    cos_lat = np.cos(lat_rad)
+    n = WGS84_A_M / np.sqrt(1.0 - _E2 * sin_lat**2)
+    return np.stack(
+        [
+            (n + alt_m) * cos_lat * np.cos(lon_rad),
+            (n + alt_m) * cos_lat * np.sin(lon_rad),
+            (n * (1.0 - _E2) + alt_m) * sin_lat,
+        ],
+        axis=-1,
+    )
+
+
+def _ecef_to_geodetic(ecef_m: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Heikkinen's closed form (exact, no iteration); returns radians and metres."""
+    x, y, z = ecef_m[..., 0], ecef_m[..., 1], ecef_m[..., 2]
+    p = np.hypot(x, y)
+    f = 54.0 * _B_M**2 * z**2
+    g = p**2 + (1.0 - _E2) * z**2 - _E2 * (WGS84_A_M**2 - _B_M**2)
+    c = _E2**2 * f * p**2 / g**3
+    s = np.cbrt(1.0 + c + np.sqrt(c**2 + 2.0 * c))
+    k = s + 1.0 + 1.0 / s
+    big_p = f / (3.0 * k**2 * g**2)
+    q = np.sqrt(1.0 + 2.0 * _E2**2 * big_p)
+    r0 = -(big_p * _E2 * p) / (1.0 + q) + np.sqrt(
+        0.5 * WGS84_A_M**2 * (1.0 + 1.0 / q) - big_p * (1.0 - _E2) * z**2 / (q * (1.0 + q)) - 0.5 * big_p * p**2
+    )
+    u = np.hypot(p - _E2 * r0, z)
+    v = np.sqrt((p - _E2 * r0) ** 2 + (1.0 - _E2) * z**2)
+    z0 = _B_M**2 * z / (WGS84_A_M * v)
+    alt_m = u * (1.0 - _B_M**2 / (WGS84_A_M * v))
+    return np.arctan2(z + _EP2 * z0, p), np.arctan2(y, x), alt_m
+
+
+def _enu_rotation(origin: GeoPoint) -> FloatArray:
+    """Rows are the east, north and up unit vectors of ``origin`` in ECEF."""
+    lat, lon = np.radians(origin.lat_deg), np.radians(origin.lon_deg)
+    sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
+    return np.array([[-so, co, 0.0], [-sl * co, -sl * so, cl], [cl * co, cl * so, sl]])
+
+
+def _origin_ecef(origin: GeoPoint) -> FloatArray:
+    return _geodetic_to_ecef(
+        np.radians(np.float64(origin.lat_deg)), np.radians(np.float64(origin.lon_deg)), np.float64(origin.alt_m)
+    )
+
+
+def geodetic_to_enu(lat_deg: ArrayLike, lon_deg: ArrayLike, alt_m: ArrayLike, origin: GeoPoint) -> FloatArray:
+    """Positions (broadcast together) to ENU metres (..., 3) in the tangent plane at ``origin``."""
+    lat, lon, alt = np.broadcast_arrays(*(np.asarray(x, dtype=np.float64) for x in (lat_deg, lon_deg, alt_m)))
+    ecef = _geodetic_to_ecef(np.radians(lat), np.radians(lon), alt)
+    return (ecef - _origin_ecef(origin)) @ _enu_rotation(origin).T
+
+
+def enu_to_geodetic(enu_m: ArrayLike, origin: GeoPoint) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """ENU metres (..., 3) at ``origin`` to (lat_deg, lon_deg, alt_m) arrays of shape (...)."""
+    ecef = _as_vectors(enu_m) @ _enu_rotation(origin) + _origin_ecef(origin)
+    lat_rad, lon_rad, alt_m = _ecef_to_geodetic(ecef)
+    return np.degrees(lat_rad), np.degrees(lon_rad), alt_m
+
+
+class TypeMask(enum.IntFlag):
+    """POSITION_TARGET_TYPEMASK bits: a set bit means "ignore this field"."""
+
+    X_IGNORE = mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE
+    Y_IGNORE = mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE
+    Z_IGNORE = mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE
+    VX_IGNORE = mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE
+    VY_IGNORE = mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE
+    VZ_IGNORE = mavlink.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+    AX_IGNORE = mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE
+    AY_IGNORE = mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE
+    AZ_IGNORE = mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+    FORCE_SET = mavlink.POSITION_TARGET_TYPEMASK_FORCE_SET
+    YAW_IGNORE = mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+    YAW_RATE_IGNORE = mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+
+    POSITION_IGNORE = X_IGNORE | Y_IGNORE | Z_IGNORE
+    VELOCITY_IGNORE = VX_IGNORE | VY_IGNORE | VZ_IGNORE
+    ACCELERATION_IGNORE = AX_IGNORE | AY_IGNORE | AZ_IGNORE
+
+
+class UsedFields(NamedTuple):
+    """Which groups of a SET_POSITION_TARGET_* message a type_mask leaves in use."""
+
+    position: bool
+    velocity: bool
+    acceleration: bool
+    yaw: bool
+    yaw_rate: bool
+
+
+def position_target_type_mask(
+    *, position: bool, velocity: bool, acceleration: bool, yaw: bool, yaw_rate: bool
+) -> int:
+    """type_mask using exactly the given groups (True = used); FORCE_SET is never set.
+
+    Position only, yaw and yaw rate ignored: 0b1101_1111_1000 = 3576 (0x0DF8).
+    """
+    mask = TypeMask(0)
+    if not position:
+        mask |= TypeMask.POSITION_IGNORE
+    if not velocity:
+        mask |= TypeMask.VELOCITY_IGNORE
+    if not acceleration:
+        mask |= TypeMask.ACCELERATION_IGNORE
+    if not yaw:
+        mask |= TypeMask.YAW_IGNORE
+    if not yaw_rate:
+        mask |= TypeMask.YAW_RATE_IGNORE
+    return int(mask)
+
+
+def used_fields(type_mask: int) -> UsedFields:
+    """The groups a received type_mask uses.
+
+    A group counts as used only if none of its ignore bits is set: a partial mask (say X
+    and Y used, Z ignored) reads as that group unused, which is what ArduPilot does
+    (PX4 honours single axes). FORCE_SET is not reported.
+    """
+    mask = TypeMask(type_mask & 0xFFFF)
+    return UsedFields(
+        position=not mask & TypeMask.POSITION_IGNORE,
+        velocity=not mask & TypeMask.VELOCITY_IGNORE,
+        acceleration=not mask & TypeMask.ACCELERATION_IGNORE,
+        yaw=not mask & TypeMask.YAW_IGNORE,
+        yaw_rate=not mask & TypeMask.YAW_RATE_IGNORE,
+    )

@@ -1,0 +1,588 @@
+"""Asyncio MAVLink endpoints over UDP and TCP, with pymavlink's codec and nothing else.
+
+Open one with a pymavlink-style connection string (see :mod:`protocol.connection`)::
+
+    link = await open_link("udpin:0.0.0.0:14550", source_system=1, source_component=1,
+                           on_message=handle)
+    ack = link.wait_for(is_my_ack, timeout_s=1.0)   # registered now, before the request
+    link.send(command)                              # packs MAVLink 2 and sends; never blocks
+    reply = await ack                               # LinkTimeout if nothing matched in time
+    with link.subscribe(is_param_value) as values:  # a stream of replies, queued from now on
+        link.send(request)
+        first = await values.get(timeout_s=0.5)
+    await link.aclose()                             # or ``async with await open_link(...)``
+
+Kinds of link:
+
+- ``udpin``: binds HOST:PORT; every address that sends it a valid packet becomes a peer, and
+  :meth:`Link.send` goes to every peer plus the fixed destinations added with
+  :meth:`Link.add_destination` (how the SITL serves ``--out udp:127.0.0.1:14550``).
+- ``udpout``: sends to HOST:PORT from an ephemeral port and receives the replies.
+- ``tcp``: a client, parsing the byte stream.  ``tcpin``: a server, any number of clients,
+  each with its own parser; sends go to all of them.
+
+Receiving: each decoded message goes first to ``on_message`` and then to the registered
+waiters and subscriptions. Exceptions from ``on_message`` are logged and counted in
+``stats.callback_errors``; the reader carries on. Garbage, bad CRCs, unknown message ids and
+truncated frames are counted in ``stats.parse_errors`` and never delivered. MAVLink 1 frames
+are accepted. A UDP datagram is parsed on its own: a frame cut at the end of a datagram is
+dropped rather than glued to the next datagram.
+
+Sending never raises on a socket error and never blocks: errors, and frames dropped because
+the OS send buffer stays full beyond ``max_send_buffer_bytes``, are counted in
+``stats.send_errors``. Sending on a link closed with :meth:`Link.close` raises
+:class:`LinkClosed`.
+
+Signing: not implemented. ``link.mav`` is the pymavlink object that packs for this link, and
+every parser shares its ``signing`` state, so setting a key there later covers both ways.
+"""
+from __future__ import annotations
+
+import abc
+import asyncio
+import collections
+import functools
+import ipaddress
+import itertools
+import logging
+import socket
+import time
+from collections.abc import Callable, Iterable
+from typing import Any, cast
+
+from protocol.connection import ConnectionSpec, parse_connection
+from protocol.dialect import mavlink
+from protocol.link_stats import LinkStats
+
+logger = logging.getLogger(__name__)
+
+DEFAULT_MAX_SEND_BUFFER_BYTES = 256 * 1024
+"""Above this many bytes queued in the OS-facing buffer, new frames are dropped."""
+
+Message = mavlink.MAVLink_message
+Predicate = Callable[[Message], bool]
+Address = tuple[str, int]
+
+_PARSER_RESET_LENGTH = mavlink.HEADER_LEN_V1 + 2
+
+
+class LinkError(Exception):
+    """Base class of the errors of this module."""
+
+
+class LinkOpenError(LinkError):
+    """The link could not bind, connect or resolve its address."""
+
+
+class LinkClosed(LinkError):
+    """The link was closed while a send, a waiter or a subscription needed it."""
+
+
+class LinkTimeout(LinkError, asyncio.TimeoutError):
+    """No matching message arrived in time (also an ``asyncio.TimeoutError``)."""
+
+
+class _Waiter:
+    """One-shot matcher behind :meth:`Link.wait_for`."""
+
+    __slots__ = ("future", "predicate")
+
+    def __init__(self, predicate: Predicate, future: asyncio.Future[Message]) -> None:
+        self.predicate = predicate
+        self.future = future
+
+    def offer(self, msg: Message) -> None:
+        if self.future.done():
+            return
+        try:
+            matched = self.predicate(msg)
+        except Exception as exc:  # the waiting caller gets the predicate's error
+            self.future.set_exception(exc)
+            return
+        if matched:
+            self.future.set_result(msg)
+
+    def fail(self, exc: BaseException) -> None:
+        if not self.future.done():
+            self.future.set_exception(exc)
+
+
+class Subscription:
+    """Messages matching a predicate, queued from creation until :meth:`close`.
+
+    Use it where several replies are expected (parameter lists, progress ACKs): nothing
+    that arrives between two :meth:`get` calls is lost. Works as a context manager.
+    """
+
+    def __init__(self, link: Link, key: int, predicate: Predicate) -> None:
+        self._link = link
+        self._key = key
+        self._predicate = predicate
+        self._items: collections.deque[Message] = collections.deque()
+        self._wakeup: asyncio.Future[None] | None = None
+        self._error: BaseException | None = None
+
+    def offer(self, msg: Message) -> None:
+        """Queue ``msg`` if it matches (called by the link)."""
+        try:
+            matched = self._predicate(msg)
+        except Exception as exc:
+            self.fail(exc)
+            return
+        if matched:
+            self._items.append(msg)
+            self._wake()
+
+    def fail(self, exc: BaseException) -> None:
+        """Make the next :meth:`get` on an empty queue raise ``exc``."""
+        self._error = exc
+        self._wake()
+
+    def _wake(self) -> None:
+        if self._wakeup is not None and not self._wakeup.done():
+            self._wakeup.set_result(None)
+
+    async def get(self, timeout_s: float) -> Message:
+        """The next queued message; LinkTimeout if none arrives within ``timeout_s``."""
+        try:
+            async with asyncio.timeout(timeout_s):
+                while not self._items:
+                    if self._error is not None:
+                        raise self._error
+                    self._wakeup = asyncio.get_running_loop().create_future()
+                    try:
+                        await self._wakeup
+                    finally:
+                        self._wakeup = None
+        except TimeoutError:
+            raise LinkTimeout(f"link {self._link.name}: nothing matched within {timeout_s:g} s") from None
+        return self._items.popleft()
+
+    def close(self) -> None:
+        """Stop collecting; queued messages stay readable."""
+        self._link._matchers.pop(self._key, None)
+
+    def __enter__(self) -> Subscription:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+
+class Link(abc.ABC):
+    """A MAVLink endpoint; create it with :func:`open_link`."""
+
+    def __init__(
+        self,
+        spec: ConnectionSpec,
+        *,
+        source_system: int,
+        source_component: int,
+        on_message: Callable[[Message], None] | None,
+        clock: Callable[[], float],
+        name: str,
+        max_send_buffer_bytes: int,
+    ) -> None:
+        if not 1 <= source_system <= 255:
+            raise ValueError(f"source_system must be 1..255, got {source_system}")
+        if not 0 <= source_component <= 255:
+            raise ValueError(f"source_component must be 0..255, got {source_component}")
+        self.spec = spec
+        self.name = name
+        self.mav = mavlink.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
+        self.stats = LinkStats(clock)
+        self._on_message = on_message
+        self._max_send_buffer_bytes = max_send_buffer_bytes
+        self._matchers: dict[int, _Waiter | Subscription] = {}
+        self._keys = itertools.count()
+        self._closed = False
+        self._closed_future: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+
+    def __repr__(self) -> str:
+        return f"<{type(self).__name__} {self.name!r} {self.spec}>"
+
+    @property
+    def source_system(self) -> int:
+        return self.mav.srcSystem
+
+    @property
+    def source_component(self) -> int:
+        return self.mav.srcComponent
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    @property
+    @abc.abstractmethod
+    def local_address(self) -> Address:
+        """The bound ``(host, port)``: read it back after binding port 0."""
+
+    @property
+    @abc.abstractmethod
+    def peers(self) -> tuple[Address, ...]:
+        """Remote addresses this link currently sends to (besides fixed destinations)."""
+
+    @abc.abstractmethod
+    async def _open(self) -> None:
+        """Bind or connect; raise LinkOpenError on failure."""
+
+    def add_destination(self, host: str, port: int) -> None:
+        """Also send every frame to ``host:port`` (UDP links only; ``host`` an IP literal)."""
+        raise LinkError(f"link {self.name}: add_destination needs a udpin or udpout link")
+
+    def send(self, msg: Message) -> None:
+        """Pack ``msg`` as MAVLink 2 with this link's ids and next sequence number, and send."""
+        if self._closed:
+            raise LinkClosed(f"link {self.name} is closed")
+        mav = self.mav
+        buf = msg.pack(mav)
+        mav.seq = (mav.seq + 1) & 0xFF
+        self._write(buf)
+
+    def send_bytes(self, buf: bytes) -> None:
+        """Send an already packed buffer as it is."""
+        if self._closed:
+            raise LinkClosed(f"link {self.name} is closed")
+        self._write(buf)
+
+    @abc.abstractmethod
+    def _write(self, buf: bytes) -> None:
+        """Hand ``buf`` to every destination, counting tx and send errors."""
+
+    def _socket_error(self, exc: Exception) -> None:
+        self.stats.send_errors += 1
+        logger.debug("link %s: socket error %s", self.name, exc)
+
+    def _new_parser(self) -> mavlink.MAVLink:
+        parser = mavlink.MAVLink(None, srcSystem=self.mav.srcSystem, srcComponent=self.mav.srcComponent)
+        parser.robust_parsing = True
+        parser.signing = self.mav.signing
+        return parser
+
+    def _dispatch(self, msgs: Iterable[Message]) -> None:
+        """Count and deliver decoded messages, dropping bad data."""
+        stats = self.stats
+        on_message = self._on_message
+        matchers = self._matchers
+        for msg in msgs:
+            header = msg.get_header()
+            if header.msgId < 0:  # MAVLink_bad_data (-1) or MAVLink_unknown (-2)
+                stats.parse_errors += 1
+                continue
+            stats.record(msg, header)
+            if on_message is not None:
+                try:
+                    on_message(msg)
+                except Exception:
+                    stats.callback_errors += 1
+                    logger.exception("link %s: on_message failed on %s", self.name, msg.get_type())
+            if matchers:
+                for matcher in tuple(matchers.values()):
+                    matcher.offer(msg)
+
+    def wait_for(self, predicate: Predicate, timeout_s: float) -> asyncio.Future[Message]:
+        """A future for the first message matching ``predicate``, registered immediately.
+
+        Create it, then send the request, then await it. It fails with LinkTimeout after
+        ``timeout_s`` (counted from now) and with LinkClosed if the link closes; cancel it
+        if you stop waiting. An exception raised by ``predicate`` fails the future.
+        """
+        if self._closed:
+            raise LinkClosed(f"link {self.name} is closed")
+        loop = asyncio.get_running_loop()
+        future: asyncio.Future[Message] = loop.create_future()
+        key = next(self._keys)
+        self._matchers[key] = _Waiter(predicate, future)
+        timer = loop.call_later(timeout_s, self._expire, future, timeout_s)
+        future.add_done_callback(functools.partial(self._forget, key, timer))
+        return future
+
+    def subscribe(self, predicate: Predicate) -> Subscription:
+        """Queue every message matching ``predicate`` from now until the subscription closes."""
+        if self._closed:
+            raise LinkClosed(f"link {self.name} is closed")
+        key = next(self._keys)
+        subscription = Subscription(self, key, predicate)
+        self._matchers[key] = subscription
+        return subscription
+
+    def _expire(self, future: asyncio.Future[Message], timeout_s: float) -> None:
+        if not future.done():
+            future.set_exception(LinkTimeout(f"link {self.name}: nothing matched within {timeout_s:g} s"))
+
+    def _forget(self, key: int, timer: asyncio.TimerHandle, _future: asyncio.Future[Message]) -> None:
+        timer.cancel()
+        self._matchers.pop(key, None)
+
+    def close(self) -> None:
+        """Close the sockets and fail pending waiters with LinkClosed; idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        self._close_transports()
+        error = LinkClosed(f"link {self.name} closed")
+        for matcher in tuple(self._matchers.values()):
+            matcher.fail(error)
+        self._matchers.clear()
+
+    @abc.abstractmethod
+    def _close_transports(self) -> None:
+        """Close the sockets; call _transport_closed once they are all released."""
+
+    def _transport_closed(self) -> None:
+        if not self._closed_future.done():
+            self._closed_future.set_result(None)
+
+    async def wait_closed(self) -> None:
+        """Wait until the sockets are released after :meth:`close`."""
+        await self._closed_future
+
+    async def aclose(self) -> None:
+        """Close and wait until the sockets are released."""
+        self.close()
+        await self.wait_closed()
+
+    async def __aenter__(self) -> Link:
+        return self
+
+    async def __aexit__(self, *exc_info: object) -> None:
+        await self.aclose()
+
+
+class UdpLink(Link, asyncio.DatagramProtocol):
+    """``udpin`` / ``udpout``: one datagram socket; see the module docstring."""
+
+    def __init__(self, spec: ConnectionSpec, **kwargs: Any) -> None:
+        super().__init__(spec, **kwargs)
+        self._transport: asyncio.DatagramTransport | None = None
+        self._parser = self._new_parser()
+        self._learn_peers = spec.scheme == "udpin"
+        self._peers: dict[Address, None] = {}
+        self._destinations: dict[Address, None] = {}
+        self._targets: tuple[Address, ...] = ()
+
+    async def _open(self) -> None:
+        loop = asyncio.get_running_loop()
+        spec = self.spec
+        try:
+            if spec.scheme == "udpin":
+                await loop.create_datagram_endpoint(lambda: self, local_addr=(spec.host, spec.port))
+            else:
+                infos = await loop.getaddrinfo(spec.host, spec.port, type=socket.SOCK_DGRAM)
+                family, _, _, _, sockaddr = infos[0]
+                wildcard = "::" if family == socket.AF_INET6 else "0.0.0.0"
+                await loop.create_datagram_endpoint(lambda: self, local_addr=(wildcard, 0), family=family)
+                self._destinations[sockaddr[:2]] = None
+                self._update_targets()
+        except OSError as exc:
+            raise LinkOpenError(f"cannot open {spec}: {exc}") from exc
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        # asyncio's selector datagram transport does not subclass DatagramTransport.
+        self._transport = cast(asyncio.DatagramTransport, transport)
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self._transport_closed()
+
+    def error_received(self, exc: Exception) -> None:
+        self._socket_error(exc)
+
+    @property
+    def local_address(self) -> Address:
+        assert self._transport is not None
+        return self._transport.get_extra_info("sockname")[:2]
+
+    @property
+    def peers(self) -> tuple[Address, ...]:
+        return tuple(self._peers)
+
+    @property
+    def destinations(self) -> tuple[Address, ...]:
+        """Fixed destinations (the udpout target and those added with add_destination)."""
+        return tuple(self._destinations)
+
+    def add_destination(self, host: str, port: int) -> None:
+        try:
+            ipaddress.ip_address(host)
+        except ValueError:
+            raise ValueError(f"link {self.name}: destination host {host!r} must be an IP address") from None
+        if not 1 <= port <= 65535:
+            raise ValueError(f"link {self.name}: destination port {port} is outside 1..65535")
+        self._destinations[(host, port)] = None
+        self._update_targets()
+
+    def _update_targets(self) -> None:
+        self._targets = tuple(dict.fromkeys([*self._peers, *self._destinations]))
+
+    def _write(self, buf: bytes) -> None:
+        transport = self._transport
+        stats = self.stats
+        assert transport is not None
+        for address in self._targets:
+            if transport.get_write_buffer_size() > self._max_send_buffer_bytes:
+                stats.send_errors += 1
+                continue
+            errors = stats.send_errors
+            transport.sendto(buf, address)  # reports OSError through error_received
+            if stats.send_errors == errors:
+                stats.tx_packets += 1
+                stats.tx_bytes += len(buf)
+
+    def datagram_received(self, data: bytes, addr: tuple[Any, ...]) -> None:
+        if self._closed:
+            return
+        self.stats.rx_bytes += len(data)
+        parser = self._parser
+        msgs = parser.parse_buffer(data)
+        if parser.buf_len():
+            # MAVLink frames never span datagrams: what is left is a truncated frame.
+            self.stats.parse_errors += 1
+            parser.buf = bytearray()
+            parser.buf_index = 0
+            parser.expected_length = _PARSER_RESET_LENGTH
+        if msgs is None:
+            return
+        if self._learn_peers:
+            peer = addr[:2]
+            # Learn before dispatching, so that a reply sent from on_message reaches the peer.
+            if peer not in self._peers and any(msg.get_header().msgId >= 0 for msg in msgs):
+                self._peers[peer] = None
+                self._update_targets()
+        self._dispatch(msgs)
+
+    def _close_transports(self) -> None:
+        assert self._transport is not None
+        self._transport.close()
+
+
+class _TcpConnection(asyncio.Protocol):
+    """One TCP stream of a :class:`TcpLink`, with its own parser."""
+
+    def __init__(self, link: TcpLink) -> None:
+        self._link = link
+        self._parser = link._new_parser()
+        self.transport: asyncio.Transport | None = None
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = cast(asyncio.Transport, transport)
+        self._link._connection_made(self)
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self._link._connection_lost(self)
+
+    def data_received(self, data: bytes) -> None:
+        link = self._link
+        if link.closed:
+            return
+        link.stats.rx_bytes += len(data)
+        msgs = self._parser.parse_buffer(data)
+        if msgs is not None:
+            link._dispatch(msgs)
+
+
+class TcpLink(Link):
+    """``tcp`` (one client connection) or ``tcpin`` (a server, any number of clients)."""
+
+    def __init__(self, spec: ConnectionSpec, **kwargs: Any) -> None:
+        super().__init__(spec, **kwargs)
+        self._server: asyncio.Server | None = None
+        self._connections: dict[_TcpConnection, None] = {}
+
+    async def _open(self) -> None:
+        loop = asyncio.get_running_loop()
+        spec = self.spec
+        factory = functools.partial(_TcpConnection, self)
+        try:
+            if spec.scheme == "tcpin":
+                self._server = await loop.create_server(factory, spec.host, spec.port)
+            else:
+                await loop.create_connection(factory, spec.host, spec.port)
+        except OSError as exc:
+            raise LinkOpenError(f"cannot open {spec}: {exc}") from exc
+
+    def _connection_made(self, connection: _TcpConnection) -> None:
+        if self._closed:
+            assert connection.transport is not None
+            connection.transport.close()
+            return
+        self._connections[connection] = None
+
+    def _connection_lost(self, connection: _TcpConnection) -> None:
+        self._connections.pop(connection, None)
+        if self._closed and not self._connections:
+            self._transport_closed()
+        elif self._server is None:
+            logger.info("link %s: connection closed by the peer", self.name)
+
+    @property
+    def local_address(self) -> Address:
+        if self._server is not None:
+            return self._server.sockets[0].getsockname()[:2]
+        for connection in self._connections:
+            assert connection.transport is not None
+            return connection.transport.get_extra_info("sockname")[:2]
+        raise LinkError(f"link {self.name} is not connected")
+
+    @property
+    def peers(self) -> tuple[Address, ...]:
+        return tuple(
+            connection.transport.get_extra_info("peername")[:2]
+            for connection in self._connections
+            if connection.transport is not None
+        )
+
+    def _write(self, buf: bytes) -> None:
+        stats = self.stats
+        if not self._connections and self._server is None:
+            stats.send_errors += 1  # the client's connection is gone
+            return
+        for connection in self._connections:
+            transport = connection.transport
+            assert transport is not None
+            if transport.is_closing() or transport.get_write_buffer_size() > self._max_send_buffer_bytes:
+                stats.send_errors += 1
+                continue
+            transport.write(buf)
+            stats.tx_packets += 1
+            stats.tx_bytes += len(buf)
+
+    def _close_transports(self) -> None:
+        for connection in tuple(self._connections):
+            assert connection.transport is not None
+            connection.transport.close()
+        if self._server is not None:
+            self._server.close()  # closes the listening sockets at once
+        if not self._connections:
+            self._transport_closed()
+
+
+async def open_link(
+    url: str,
+    *,
+    source_system: int,
+    source_component: int,
+    on_message: Callable[[Message], None] | None = None,
+    clock: Callable[[], float] = time.monotonic,
+    name: str | None = None,
+    max_send_buffer_bytes: int = DEFAULT_MAX_SEND_BUFFER_BYTES,
+) -> Link:
+    """Open a link for a connection string (``udpin:``, ``udpout:``, ``udp:``, ``tcp:``, ``tcpin:``).
+
+    ``source_system`` / ``source_component`` are the ids this link packs with; ``clock``
+    timestamps heartbeats in ``stats``; ``name`` (default: the URL) appears in logs and errors.
+    Raises ValueError for a bad URL and LinkOpenError when binding or connecting fails.
+    """
+    spec = parse_connection(url)
+    kind = UdpLink if spec.scheme in ("udpin", "udpout") else TcpLink
+    link = kind(
+        spec,
+        source_system=source_system,
+        source_component=source_component,
+        on_message=on_message,
+        clock=clock,
+        name=name or url,
+        max_send_buffer_bytes=max_send_buffer_bytes,
+    )
+    await link._open()
+    return link
