@@ -41,7 +41,6 @@ TAKEOFF_DONE_TOLERANCE_M = 0.3
 OFFBOARD_MIN_STREAM_S = 1.0
 OFFBOARD_MIN_RATE_HZ = 2.0
 
-RESULT = mavlink  # MAV_RESULT_* constants live on the dialect module
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 DENIED = mavlink.MAV_RESULT_DENIED
 FAILED = mavlink.MAV_RESULT_FAILED
@@ -155,7 +154,7 @@ class Autopilot:
         self._carrot_m: np.ndarray | None = None
         self._takeoff_alt_m = 0.0
         self._landed_since_s: float | None = None
-        self._armed_since_s = 0.0
+        self._has_flown = False
         self._setpoint_times: deque[float] = deque(maxlen=64)
         self._stream_start_s: float | None = None
         self._now_s = 0.0
@@ -217,7 +216,7 @@ class Autopilot:
                 self.say(mavlink.MAV_SEVERITY_CRITICAL, f"Arming denied: mode {self.mode} not armable")
                 return self.refuse_result()
             self.armed = True
-            self._armed_since_s = self._now_s
+            self._has_flown = False
             self._landed_since_s = self._now_s
             self.say(mavlink.MAV_SEVERITY_INFO, "Armed")
             return ACCEPTED
@@ -417,6 +416,8 @@ class Autopilot:
         if not self.armed:
             return
         resting = view.on_ground and abs(view.vel_mps[2]) < LANDED_SPEED_MPS
+        if self.landed_state != LandedState.ON_GROUND:
+            self._has_flown = True
         if self.landed_state in (LandedState.IN_AIR, LandedState.LANDING) and resting:
             self.landed_state = LandedState.ON_GROUND
             self._landed_since_s = now_s
@@ -443,12 +444,17 @@ class Px4Autopilot(Autopilot):
     _BEHAVIOURS = {"AUTO.TAKEOFF": Behaviour.TAKEOFF, "AUTO.LAND": Behaviour.LAND, "AUTO.RTL": Behaviour.RTL,
                    "OFFBOARD": Behaviour.EXTERNAL}
 
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self._offboard_lost_s: float | None = None
+
     @staticmethod
     def parameter_specs() -> list[ParamSpec]:
         return _common_specs("MPC_TILTMAX_AIR", 35.0, 1.0) + [
             ParamSpec("COM_OF_LOSS_T", 1.0, 0.1, 60.0, doc="offboard setpoint loss timeout, s"),
             ParamSpec("SIM_OBL_LAND_T", 5.0, 0.0, 600.0, doc="SITL: hold after offboard loss, then land, s"),
             ParamSpec("COM_DISARM_LAND", 2.0, 0.0, 60.0, doc="disarm delay after landing, s"),
+            ParamSpec("COM_DISARM_PRFLT", 10.0, 0.0, 60.0, doc="disarm delay when armed but not taking off, s"),
             ParamSpec("MIS_TAKEOFF_ALT", 2.5, 0.5, 1000.0, doc="default takeoff altitude above home, m"),
             ParamSpec("MPC_TKO_SPEED", 1.5, 0.1, 10.0, doc="takeoff climb speed, m/s"),
             ParamSpec("MPC_LAND_SPEED", 0.7, 0.1, 5.0, doc="landing descent speed, m/s"),
@@ -555,7 +561,7 @@ class Px4Autopilot(Autopilot):
 
     @property
     def disarm_delay_s(self) -> float:
-        return self.params["COM_DISARM_LAND"]
+        return self.params["COM_DISARM_LAND" if self._has_flown else "COM_DISARM_PRFLT"]
 
     def _failsafes(self, now_s: float, view: VehicleView) -> None:
         if not self.armed:
@@ -565,7 +571,7 @@ class Px4Autopilot(Autopilot):
             self._enter("AUTO.LOITER")
             self._offboard_lost_s = now_s
             self.say(mavlink.MAV_SEVERITY_CRITICAL, "Failsafe: offboard lost, holding")
-        lost_at = getattr(self, "_offboard_lost_s", None)
+        lost_at = self._offboard_lost_s
         if lost_at is not None:
             if self.mode != "AUTO.LOITER":
                 self._offboard_lost_s = None
@@ -643,7 +649,7 @@ class ArduCopterAutopilot(Autopilot):
 
     def arm(self, arm: bool, *, force: bool) -> int:
         if arm and not self.armed and not force and self.mode not in self._ARMABLE:
-            self.say(mavlink.MAV_SEVERITY_CRITICAL, f"Arm: Mode not armable")
+            self.say(mavlink.MAV_SEVERITY_CRITICAL, "Arm: Mode not armable")
             return FAILED
         return super().arm(arm, force=force)
 
