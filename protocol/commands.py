@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 from protocol.dialect import mavlink
 from protocol.link import Link, LinkTimeout, Message, Predicate
@@ -156,12 +157,12 @@ async def send_command(
                 )
             )
             try:
-                ack = await acks.get(timeout_s)
+                ack = cast(mavlink.MAVLink_command_ack_message, await acks.get(timeout_s))
             except LinkTimeout:
                 continue
             while ack.result == mavlink.MAV_RESULT_IN_PROGRESS:
                 try:
-                    ack = await acks.get(in_progress_timeout_s)
+                    ack = cast(mavlink.MAVLink_command_ack_message, await acks.get(in_progress_timeout_s))
                 except LinkTimeout:
                     raise CommandTimeout(
                         f"{command_name(command)} to {target}: in progress ({ack.progress}%), "

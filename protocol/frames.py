@@ -126,9 +126,8 @@ def _enu_rotation(origin: GeoPoint) -> FloatArray:
 
 
 def _origin_ecef(origin: GeoPoint) -> FloatArray:
-    return _geodetic_to_ecef(
-        np.radians(np.float64(origin.lat_deg)), np.radians(np.float64(origin.lon_deg)), np.float64(origin.alt_m)
-    )
+    lat, lon, alt = (np.asarray(x, dtype=np.float64) for x in (origin.lat_deg, origin.lon_deg, origin.alt_m))
+    return _geodetic_to_ecef(np.radians(lat), np.radians(lon), alt)
 
 
 def geodetic_to_enu(lat_deg: ArrayLike, lon_deg: ArrayLike, alt_m: ArrayLike, origin: GeoPoint) -> FloatArray:

@@ -28,10 +28,10 @@ truncated frames are counted in ``stats.parse_errors`` and never delivered. MAVL
 are accepted. A UDP datagram is parsed on its own: a frame cut at the end of a datagram is
 dropped rather than glued to the next datagram.
 
-Sending never raises on a socket error and never blocks: errors, and frames dropped because
-the OS send buffer stays full beyond ``max_send_buffer_bytes``, are counted in
-``stats.send_errors``. Sending on a link closed with :meth:`Link.close` raises
-:class:`LinkClosed`.
+Sending never raises on a socket error and never blocks: errors, and frames dropped while
+asyncio has paused writing (its buffer in front of a full socket is above the high-water
+mark, 64 KiB by default), are counted in ``stats.send_errors``. Sending on a link closed
+with :meth:`Link.close` raises :class:`LinkClosed`.
 
 Signing: not implemented. ``link.mav`` is the pymavlink object that packs for this link, and
 every parser shares its ``signing`` state, so setting a key there later covers both ways.
@@ -48,7 +48,7 @@ import logging
 import socket
 import time
 from collections.abc import Callable, Iterable
-from typing import Any, cast
+from typing import Any, TypeAlias, cast
 
 from protocol.connection import ConnectionSpec, parse_connection
 from protocol.dialect import mavlink
@@ -56,12 +56,9 @@ from protocol.link_stats import LinkStats
 
 logger = logging.getLogger(__name__)
 
-DEFAULT_MAX_SEND_BUFFER_BYTES = 256 * 1024
-"""Above this many bytes queued in the OS-facing buffer, new frames are dropped."""
-
-Message = mavlink.MAVLink_message
-Predicate = Callable[[Message], bool]
-Address = tuple[str, int]
+Message: TypeAlias = mavlink.MAVLink_message
+Predicate: TypeAlias = Callable[[Message], bool]
+Address: TypeAlias = tuple[str, int]
 
 _PARSER_RESET_LENGTH = mavlink.HEADER_LEN_V1 + 2
 
@@ -181,7 +178,6 @@ class Link(abc.ABC):
         on_message: Callable[[Message], None] | None,
         clock: Callable[[], float],
         name: str,
-        max_send_buffer_bytes: int,
     ) -> None:
         if not 1 <= source_system <= 255:
             raise ValueError(f"source_system must be 1..255, got {source_system}")
@@ -192,7 +188,6 @@ class Link(abc.ABC):
         self.mav = mavlink.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self.stats = LinkStats(clock)
         self._on_message = on_message
-        self._max_send_buffer_bytes = max_send_buffer_bytes
         self._matchers: dict[int, _Waiter | Subscription] = {}
         self._keys = itertools.count()
         self._closed = False
@@ -361,6 +356,7 @@ class UdpLink(Link, asyncio.DatagramProtocol):
         self._peers: dict[Address, None] = {}
         self._destinations: dict[Address, None] = {}
         self._targets: tuple[Address, ...] = ()
+        self._paused = False
 
     async def _open(self) -> None:
         loop = asyncio.get_running_loop()
@@ -373,7 +369,7 @@ class UdpLink(Link, asyncio.DatagramProtocol):
                 family, _, _, _, sockaddr = infos[0]
                 wildcard = "::" if family == socket.AF_INET6 else "0.0.0.0"
                 await loop.create_datagram_endpoint(lambda: self, local_addr=(wildcard, 0), family=family)
-                self._destinations[sockaddr[:2]] = None
+                self._destinations[(str(sockaddr[0]), int(sockaddr[1]))] = None
                 self._update_targets()
         except OSError as exc:
             raise LinkOpenError(f"cannot open {spec}: {exc}") from exc
@@ -387,6 +383,12 @@ class UdpLink(Link, asyncio.DatagramProtocol):
 
     def error_received(self, exc: Exception) -> None:
         self._socket_error(exc)
+
+    def pause_writing(self) -> None:
+        self._paused = True
+
+    def resume_writing(self) -> None:
+        self._paused = False
 
     @property
     def local_address(self) -> Address:
@@ -419,10 +421,10 @@ class UdpLink(Link, asyncio.DatagramProtocol):
         transport = self._transport
         stats = self.stats
         assert transport is not None
+        if self._paused:
+            stats.send_errors += len(self._targets)
+            return
         for address in self._targets:
-            if transport.get_write_buffer_size() > self._max_send_buffer_bytes:
-                stats.send_errors += 1
-                continue
             errors = stats.send_errors
             transport.sendto(buf, address)  # reports OSError through error_received
             if stats.send_errors == errors:
@@ -463,6 +465,7 @@ class _TcpConnection(asyncio.Protocol):
         self._link = link
         self._parser = link._new_parser()
         self.transport: asyncio.Transport | None = None
+        self.paused = False
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.transport = cast(asyncio.Transport, transport)
@@ -470,6 +473,12 @@ class _TcpConnection(asyncio.Protocol):
 
     def connection_lost(self, exc: Exception | None) -> None:
         self._link._connection_lost(self)
+
+    def pause_writing(self) -> None:
+        self.paused = True
+
+    def resume_writing(self) -> None:
+        self.paused = False
 
     def data_received(self, data: bytes) -> None:
         link = self._link
@@ -540,7 +549,7 @@ class TcpLink(Link):
         for connection in self._connections:
             transport = connection.transport
             assert transport is not None
-            if transport.is_closing() or transport.get_write_buffer_size() > self._max_send_buffer_bytes:
+            if connection.paused or transport.is_closing():
                 stats.send_errors += 1
                 continue
             transport.write(buf)
@@ -565,7 +574,6 @@ async def open_link(
     on_message: Callable[[Message], None] | None = None,
     clock: Callable[[], float] = time.monotonic,
     name: str | None = None,
-    max_send_buffer_bytes: int = DEFAULT_MAX_SEND_BUFFER_BYTES,
 ) -> Link:
     """Open a link for a connection string (``udpin:``, ``udpout:``, ``udp:``, ``tcp:``, ``tcpin:``).
 
@@ -582,7 +590,6 @@ async def open_link(
         on_message=on_message,
         clock=clock,
         name=name or url,
-        max_send_buffer_bytes=max_send_buffer_bytes,
     )
     await link._open()
     return link

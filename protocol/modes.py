@@ -16,6 +16,8 @@ The base_mode helpers reproduce what each autopilot puts in HEARTBEAT.base_mode:
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 from protocol.dialect import mavlink
 
 _CUSTOM = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -74,7 +76,7 @@ _COPTER_POSITION_MODES = frozenset(
 )
 
 
-def _unknown(family: str, name: str, valid: dict[str, object]) -> ValueError:
+def _unknown(family: str, name: str, valid: Mapping[str, object]) -> ValueError:
     return ValueError(f"unknown {family} mode {name!r}; valid modes: {', '.join(valid)}")
 
 

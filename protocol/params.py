@@ -23,6 +23,7 @@ from __future__ import annotations
 import enum
 import math
 import struct
+from typing import cast
 
 from protocol.dialect import mavlink
 from protocol.link import Link, LinkTimeout, Message, Predicate
@@ -101,7 +102,7 @@ def encode_param_value(value: float, param_type: int, encoding: ParamEncoding = 
         raise ValueError(f"{number} is out of range for {_type_name(param_type)}") from None
     if encoding is ParamEncoding.C_CAST:
         return float(number)
-    (wire,) = struct.unpack("<f", raw.ljust(4, b"\x00"))
+    wire: float = struct.unpack("<f", raw.ljust(4, b"\x00"))[0]
     if struct.pack("<f", wire) != raw.ljust(4, b"\x00"):
         raise ValueError(f"{number} ({_type_name(param_type)}) cannot be sent bytewise: its bytes are a float NaN")
     return wire
@@ -171,7 +172,7 @@ async def fetch_all_params(
         link.send(mavlink.MAVLink_param_request_list_message(target_system, target_component))
         while count is None or len(names) < count:
             try:
-                msg = await replies.get(timeout_s)
+                msg = cast(mavlink.MAVLink_param_value_message, await replies.get(timeout_s))
             except LinkTimeout:
                 if idle_rounds == retries:
                     got = f"{len(names)} of {count}" if count is not None else "none"
@@ -220,7 +221,7 @@ async def set_param(
         for _ in range(retries + 1):
             link.send(mavlink.MAVLink_param_set_message(target_system, target_component, param_id, wire, param_type))
             try:
-                echo = await echoes.get(timeout_s)
+                echo = cast(mavlink.MAVLink_param_value_message, await echoes.get(timeout_s))
             except LinkTimeout:
                 continue
             return decode_param_value(echo.param_value, echo.param_type, encoding)

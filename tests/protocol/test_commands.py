@@ -53,7 +53,10 @@ class FakeVehicle:
         return [msg.confirmation for msg in self.commands]
 
 
-async def start(open_: OpenLink, behaviour: Callable[[FakeVehicle, mavlink.MAVLink_message], None]) -> tuple[FakeVehicle, Link]:
+Behaviour = Callable[[FakeVehicle, mavlink.MAVLink_message], None]
+
+
+async def start(open_: OpenLink, behaviour: Behaviour) -> tuple[FakeVehicle, Link]:
     vehicle = FakeVehicle(behaviour)
     vehicle.link = await open_(
         "udpin:127.0.0.1:0",
@@ -239,14 +242,24 @@ async def test_request_message_denied_raises_command_failed() -> None:
 async def test_set_message_interval_converts_seconds_to_microseconds() -> None:
     async with link_pool() as open_:
         vehicle, gcs = await start(open_, answer_requests)
-        target = dict(target_system=VEHICLE_SYSTEM, target_component=VEHICLE_COMPONENT, timeout_s=FAST_S)
         message_id = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
-        assert (await set_message_interval(gcs, message_id=message_id, interval_s=0.02, **target)).accepted
-        await set_message_interval(gcs, message_id=message_id, interval_s=None, **target)
-        await set_message_interval(gcs, message_id=message_id, interval_s=0.0, **target)
-        assert [(m.param1, m.param2) for m in vehicle.commands] == [(message_id, 20000.0), (message_id, -1.0), (message_id, 0.0)]
+
+        async def set_interval(interval_s: float | None) -> CommandResult:
+            return await set_message_interval(
+                gcs, target_system=VEHICLE_SYSTEM, target_component=VEHICLE_COMPONENT,
+                message_id=message_id, interval_s=interval_s, timeout_s=FAST_S,
+            )  # fmt: skip
+
+        assert (await set_interval(0.02)).accepted
+        await set_interval(None)
+        await set_interval(0.0)
+        assert [(m.param1, m.param2) for m in vehicle.commands] == [
+            (message_id, 20000.0),
+            (message_id, -1.0),
+            (message_id, 0.0),
+        ]
         with pytest.raises(ValueError, match="interval_s"):
-            await set_message_interval(gcs, message_id=message_id, interval_s=-1.0, **target)
+            await set_interval(-1.0)
 
 
 def test_command_names() -> None:

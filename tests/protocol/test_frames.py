@@ -144,7 +144,8 @@ def test_type_mask_known_values(used: dict[str, bool], mask: int) -> None:
 
 
 def test_position_only_is_3576() -> None:
-    assert position_target_type_mask(position=True, velocity=False, acceleration=False, yaw=False, yaw_rate=False) == 3576
+    mask = position_target_type_mask(position=True, velocity=False, acceleration=False, yaw=False, yaw_rate=False)
+    assert mask == 3576 == 0x0DF8
 
 
 def test_partial_masks_read_as_group_unused() -> None:

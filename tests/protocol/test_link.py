@@ -5,7 +5,7 @@ import random
 import pytest
 
 from protocol.dialect import mavlink
-from protocol.link import LinkClosed, LinkError, LinkOpenError, LinkTimeout
+from protocol.link import Link, LinkClosed, LinkError, LinkOpenError, LinkTimeout, TcpLink, UdpLink
 from protocol.link_stats import LinkStats
 from tests.protocol.helpers import (
     GCS_COMPONENT,
@@ -62,7 +62,7 @@ async def test_udp_messages_flow_both_ways() -> None:
 
 async def test_udpin_reply_from_on_message_reaches_a_new_peer() -> None:
     async with link_pool() as open_:
-        holder = []
+        holder: list[Link] = []
         vehicle, gcs = await vehicle_and_gcs(open_, on_message=lambda msg: holder[0].send(heartbeat(custom_mode=6)))
         holder.append(vehicle)
         answered = gcs.wait_for(of_type("HEARTBEAT"), WAIT_S)
@@ -111,6 +111,7 @@ async def test_add_destination_reaches_a_listener_that_never_spoke() -> None:
     async with link_pool() as open_:
         qgc = await open_("udpin:127.0.0.1:0")
         vehicle = await open_("udpin:127.0.0.1:0", source_system=VEHICLE_SYSTEM, source_component=1)
+        assert isinstance(vehicle, UdpLink)
         vehicle.add_destination("127.0.0.1", qgc.local_address[1])
         assert vehicle.peers == ()
         assert vehicle.destinations == (("127.0.0.1", qgc.local_address[1]),)
@@ -134,7 +135,7 @@ async def test_add_destination_validates_its_arguments() -> None:
         vehicle = await open_("udpin:127.0.0.1:0")
         with pytest.raises(ValueError, match="must be an IP address"):
             vehicle.add_destination("localhost", 14550)
-        with pytest.raises(ValueError, match="outside 1..65535"):
+        with pytest.raises(ValueError, match=r"outside 1\.\.65535"):
             vehicle.add_destination("127.0.0.1", 0)
         server = await open_("tcpin:127.0.0.1:0")
         with pytest.raises(LinkError, match="needs a udpin or udpout link"):
@@ -383,6 +384,24 @@ async def test_socket_errors_are_counted_not_raised() -> None:
         await eventually(lambda: not client.peers)  # the client saw the server hang up
         client.send(heartbeat())
         assert client.stats.send_errors == 1
+
+
+async def test_a_client_that_stops_reading_makes_frames_drop_not_pile_up() -> None:
+    async with link_pool() as open_:
+        server = await open_("tcpin:127.0.0.1:0")
+        _, writer = await asyncio.open_connection("127.0.0.1", server.local_address[1])  # never reads
+        try:
+            await eventually(lambda: bool(server.peers))
+            chunk = bytes(60_000)
+            for _ in range(500):  # 30 MB, far beyond the socket buffers
+                server.send_bytes(chunk)
+            assert server.stats.send_errors > 0
+            assert isinstance(server, TcpLink)
+            (connection,) = server._connections
+            assert connection.transport is not None
+            assert connection.transport.get_write_buffer_size() <= 64 * 1024 + len(chunk)
+        finally:
+            writer.close()
 
 
 async def test_open_errors_name_the_connection() -> None:

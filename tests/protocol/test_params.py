@@ -1,5 +1,6 @@
 import math
 import struct
+from typing import Any
 
 import pytest
 
@@ -25,7 +26,7 @@ INT8 = mavlink.MAV_PARAM_TYPE_INT8
 BYTEWISE = ParamEncoding.BYTEWISE
 C_CAST = ParamEncoding.C_CAST
 FAST_S = 0.1
-TARGET = dict(target_system=VEHICLE_SYSTEM, target_component=VEHICLE_COMPONENT)
+TARGET: dict[str, Any] = dict(target_system=VEHICLE_SYSTEM, target_component=VEHICLE_COMPONENT)
 
 
 def float_bits(value: float) -> int:
