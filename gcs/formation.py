@@ -1,0 +1,190 @@
+"""The total control laws of the leader, eq. (13), and of the members, eq. (24). Pure numpy.
+
+For the whole fleet at once, from positions and velocities in the fleet frame (ENU, m):
+
+* the leader l feels the target (6)-(9) and the obstacles in N_l^β (10)-(12), nothing else
+  (eq. 3);
+* a member i feels its neighbours in N_i^α (2), (15)-(18), from which the leader is
+  excluded, the obstacles in N_i^β (19)-(21), and the leader at every distance (22)-(23).
+
+Every damping term opposes the velocity relative to the other body, −k (v_i − v_other), and
+is counted once per body in the set (ERRATA.md, eq. 10, 15, 20, 22).
+
+Inactive (lost) vehicles get zero force and belong to no neighbour set. If the leader is
+inactive the members lose (22) and keep only neighbours and obstacles: the leader's state
+is unknown, so no force can be computed from it.
+
+Neighbour sets are recomputed on every call, from dense pairwise distances for small fleets
+and from a KD-tree from :data:`KDTREE_MIN_VEHICLES` eligible members on; both give the same
+pairs.
+
+Coincident points (d = 0): the force takes its limit value as d → 0⁺ (the potential module
+evaluates its formulas at 0) along a fixed fallback direction instead of the undefined n:
++x (east) on a vehicle that sits on the target or on an obstacle, and for two vehicles i < j
+at one point (a member on the leader included) +x on i and −x on j, so a pair force stays
+antisymmetric. The damping terms are unaffected.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+from itertools import accumulate
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from gcs.potential import FieldParams, leader_force, neighbour_force, obstacle_force, target_force
+
+# Dense distances cost N² memory and time; a KD-tree pays off from about this many vehicles.
+KDTREE_MIN_VEHICLES = 128
+# The KD-tree is queried slightly wider, then filtered with the dense distance formula,
+# so both paths decide d ≤ r^α on bit-identical numbers.
+_KDTREE_RADIUS_MARGIN = 1e-9
+
+
+def _norm(diff: np.ndarray) -> np.ndarray:
+    """Euclidean norm over the last axis (3), the same arithmetic on every path."""
+    return np.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1] + diff[..., 2] * diff[..., 2])
+
+
+def _unit(diff: np.ndarray, d: np.ndarray, receivers: np.ndarray, sources: np.ndarray) -> np.ndarray:
+    """diff/d; where d = 0, +e_x if the receiver has the lower body index, else −e_x."""
+    if d.min(initial=1.0) > 0.0:
+        return diff / d[:, None]
+    zero = d == 0.0
+    unit = diff / np.where(zero, 1.0, d)[:, None]
+    unit[zero, 0] = np.where(receivers[zero] < sources[zero], 1.0, -1.0)
+    return unit
+
+
+@lru_cache(maxsize=16)
+def _upper_pairs(k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every (a, b), a < b < k, in lexicographic order (read-only, cached per fleet size)."""
+    a, b = np.triu_indices(k, 1)
+    a.setflags(write=False)
+    b.setflags(write=False)
+    return a, b
+
+
+def neighbour_pairs(pos_m: np.ndarray, eligible: np.ndarray, radius_m: float, *,
+                    use_kdtree: bool | None = None) -> np.ndarray:
+    """Pairs (i, j), i < j, of eligible vehicles with ‖p_i − p_j‖ ≤ radius_m, eq. (2).
+
+    Args:
+        pos_m: positions (N, 3), m.
+        eligible: (N,) bool, the vehicles that may be neighbours.
+        radius_m: r^α, m.
+        use_kdtree: force the KD-tree (True) or dense (False) path; None chooses by
+            :data:`KDTREE_MIN_VEHICLES`.
+
+    Returns:
+        (K, 2) int array of fleet indices, sorted lexicographically.
+    """
+    pos = np.asarray(pos_m, dtype=float)
+    candidates = np.flatnonzero(eligible)
+    k = candidates.size
+    if k < 2:
+        return np.empty((0, 2), dtype=np.intp)
+    sub = pos[candidates]
+    if use_kdtree is None:
+        use_kdtree = k >= KDTREE_MIN_VEHICLES
+    if use_kdtree:
+        local = cKDTree(sub).query_pairs(radius_m * (1.0 + _KDTREE_RADIUS_MARGIN), output_type="ndarray")
+        local = np.sort(local.astype(np.intp), axis=1)
+        local = local[np.lexsort((local[:, 1], local[:, 0]))]
+        a, b = local[:, 0], local[:, 1]
+    else:
+        a, b = _upper_pairs(k)
+    keep = _norm(sub[a] - sub[b]) <= radius_m
+    pairs = np.empty((int(keep.sum()), 2), dtype=np.intp)
+    pairs[:, 0] = candidates[a[keep]]
+    pairs[:, 1] = candidates[b[keep]]
+    return pairs
+
+
+@lru_cache(maxsize=64)
+def _fixed_interactions(n: int, leader: int, obstacles: int, active: bytes
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[int, int, int]]:
+    """The interactions that do not depend on positions, for one activity pattern.
+
+    Bodies are the vehicles 0..N-1, the target N and the obstacles N+1..N+M. Returns the
+    receivers, the sources, the members eligible as neighbours, and the block sizes
+    (leader <- target, member <- leader, vehicle <- obstacle).
+    """
+    live = np.frombuffer(active, dtype=bool)
+    idx = np.flatnonzero(live)
+    members = idx[idx != leader]
+    lead = np.array([leader] if live[leader] else [], dtype=np.intp)
+    followers = members if lead.size else np.empty(0, dtype=np.intp)
+    receivers = np.concatenate((lead, followers, np.repeat(idx, obstacles)))
+    sources = np.concatenate((np.full(lead.size, n), np.full(followers.size, leader),
+                              np.tile(np.arange(n + 1, n + 1 + obstacles), idx.size)))
+    eligible = np.zeros(n, dtype=bool)
+    eligible[members] = True
+    for array in (receivers, sources, eligible):
+        array.setflags(write=False)
+    return receivers, sources, eligible, (lead.size, followers.size, idx.size * obstacles)
+
+
+def formation_forces(pos_m: np.ndarray, vel_mps: np.ndarray, *, leader: int, active: np.ndarray,
+                     target_pos_m: np.ndarray, target_vel_mps: np.ndarray,
+                     obstacle_pos_m: np.ndarray, obstacle_vel_mps: np.ndarray,
+                     params: FieldParams, planar: bool = False) -> np.ndarray:
+    """Control forces u (N, 3), newtons: eq. (13) for the leader, (24) for the members.
+
+    Args:
+        pos_m, vel_mps: fleet positions and velocities (N, 3), m and m/s.
+        leader: index of the leader l.
+        active: (N,) bool; inactive vehicles get zero force and are nobody's neighbour.
+        target_pos_m, target_vel_mps: target position and velocity (3,), m and m/s.
+        obstacle_pos_m, obstacle_vel_mps: obstacles (M, 3), m and m/s; M may be 0.
+        params: the potential-field constants.
+        planar: project every force onto the xy plane (flight in the plane z = z_d).
+    """
+    pos = np.asarray(pos_m, dtype=float)
+    vel = np.asarray(vel_mps, dtype=float)
+    active = np.asarray(active, dtype=bool)
+    n = pos.shape[0]
+    if pos.shape != (n, 3) or vel.shape != (n, 3) or active.shape != (n,):
+        raise ValueError(f"pos_m and vel_mps must be (N, 3) and active (N,), got "
+                         f"{pos.shape}, {vel.shape}, {active.shape}")
+    if not 0 <= leader < n:
+        raise ValueError(f"leader index {leader} out of range for {n} vehicles")
+    obs_pos = np.asarray(obstacle_pos_m, dtype=float).reshape(-1, 3)
+    obs_vel = np.asarray(obstacle_vel_mps, dtype=float).reshape(-1, 3)
+    if obs_pos.shape != obs_vel.shape:
+        raise ValueError(f"obstacle positions {obs_pos.shape} and velocities {obs_vel.shape} differ")
+
+    # Every interaction is a (receiver, source) pair of bodies: the vehicles 0..N-1, the
+    # target N and the obstacles N+1..N+M, in four blocks, one per law: leader <- target
+    # (6)-(9), member <- leader (22)-(23), vehicle <- obstacle (10)-(12), (19)-(21), and
+    # member <-> neighbour (15)-(18). Geometry and damping are evaluated once for all.
+    body_pos = np.concatenate((pos, np.reshape(target_pos_m, (1, 3)), obs_pos))
+    body_vel = np.concatenate((vel, np.reshape(target_vel_mps, (1, 3)), obs_vel))
+    fixed_receivers, fixed_sources, eligible, sizes = _fixed_interactions(
+        n, leader, obs_pos.shape[0], active.tobytes())
+    pairs = neighbour_pairs(pos, eligible, params.r_alpha_m)
+    receivers = np.concatenate((fixed_receivers, pairs[:, 0], pairs[:, 1]))
+    sources = np.concatenate((fixed_sources, pairs[:, 1], pairs[:, 0]))
+    force = np.zeros((n, 3))
+    if not receivers.size:
+        return force
+    ends = list(accumulate((0, *sizes, 2 * pairs.shape[0])))
+    to_target, to_leader, to_obstacle, to_neighbour = (slice(a, b) for a, b in zip(ends[:-1], ends[1:]))
+
+    diff = body_pos[receivers] - body_pos[sources]
+    d = _norm(diff)
+    magnitude = np.empty_like(d)
+    damping = np.empty_like(d)
+    for block, law, gain in ((to_target, target_force, params.k_vt), (to_leader, leader_force, params.k_vl),
+                             (to_obstacle, obstacle_force, params.k_vo), (to_neighbour, neighbour_force, params.k_vj)):
+        if block.stop > block.start:
+            magnitude[block] = law(d[block], params)
+            damping[block] = gain
+    # The obstacle damping acts only on obstacles in N^beta (eq. 10, 20).
+    damping[to_obstacle] *= d[to_obstacle] <= params.r_beta_m
+    unit = _unit(diff, d, receivers, sources)
+    push = magnitude[:, None] * unit - damping[:, None] * (body_vel[receivers] - body_vel[sources])
+    np.add.at(force, receivers, push)
+    if planar:
+        force[:, 2] = 0.0
+    return force

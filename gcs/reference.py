@@ -1,0 +1,153 @@
+"""From formation force to vehicle setpoint: a reference point mass per vehicle. Pure numpy.
+
+Design (deliberate). The paper's Fig. 7 feeds the potential-field force u through the point
+mass model (1), ṗ = v, v̇ = u/m, and the backstepping position loop tracks the resulting
+desired trajectory. The ground station does the same: it keeps, per vehicle, a reference
+point mass (p_ref, v_ref), initialised at the vehicle's measured position and velocity when
+the formation starts. Each control tick of period dt it
+
+1. evaluates the law on the *measured* fleet state (so neighbours react to where vehicles
+   really are, not to where their references are),
+2. sets a_ref = u/m and integrates the reference exactly over dt with constant
+   acceleration: p_ref += v_ref dt + ½ a_ref dt², v_ref += a_ref dt,
+3. sends (p_ref, v_ref, a_ref): position, velocity and acceleration feed-forward, the state
+   the vehicle should have at the end of the tick. A vehicle that tracks perfectly therefore
+   follows model (1) exactly.
+
+Leash: if ‖p_ref − p_meas‖ exceeds ``leash_m`` the reference is put back on the sphere of
+that radius around the vehicle and loses the velocity component pointing further out, like
+a mass on a rope. A vehicle that cannot follow (saturated, blocked, slow to take off) thus
+does not wind up a runaway reference. In planar mode the leash is measured horizontally, so
+a vehicle still climbing to z_d is not held back.
+
+Planar mode holds p_ref_z = z_d and v_ref_z = a_ref_z = 0 (the swarm cases fly in the
+plane z = z_d). Inactive vehicles are held: their reference stays where it is, at rest.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from gcs.potential import DEFAULT_MASS_KG
+
+DEFAULT_LEASH_M = 5.0
+DEFAULT_Z_D_M = 10.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReferenceConfig:
+    """Settings of the reference point masses.
+
+    Attributes:
+        mass_kg: m of model (1), kg.
+        leash_m: largest allowed ‖p_ref − p_meas‖, m.
+        planar: keep the references in the plane z = z_d_m.
+        z_d_m: flight altitude of planar mode, m.
+    """
+
+    mass_kg: float = DEFAULT_MASS_KG
+    leash_m: float = DEFAULT_LEASH_M
+    planar: bool = False
+    z_d_m: float = DEFAULT_Z_D_M
+
+    def __post_init__(self) -> None:
+        for name in ("mass_kg", "leash_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"ReferenceConfig.{name} must be a positive finite number, got {value!r}")
+        if not math.isfinite(self.z_d_m):
+            raise ValueError(f"ReferenceConfig.z_d_m must be finite, got {self.z_d_m!r}")
+
+
+DEFAULT_REFERENCE = ReferenceConfig()
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Setpoints:
+    """What each vehicle is asked to track, (N, 3) arrays in the fleet frame (ENU)."""
+
+    pos_m: np.ndarray
+    vel_mps: np.ndarray
+    acc_mps2: np.ndarray
+
+
+class ReferenceIntegrator:
+    """The reference point masses of N vehicles, stepped once per control tick."""
+
+    def __init__(self, config: ReferenceConfig = DEFAULT_REFERENCE) -> None:
+        self.config = config
+        self._pos = np.zeros((0, 3))
+        self._vel = np.zeros((0, 3))
+
+    @property
+    def pos_m(self) -> np.ndarray:
+        """p_ref (N, 3), m (a copy)."""
+        return self._pos.copy()
+
+    @property
+    def vel_mps(self) -> np.ndarray:
+        """v_ref (N, 3), m/s (a copy)."""
+        return self._vel.copy()
+
+    def reset(self, pos_m: np.ndarray, vel_mps: np.ndarray) -> None:
+        """Start every reference at the measured state (N, 3), m and m/s."""
+        pos = np.array(pos_m, dtype=float)
+        vel = np.array(vel_mps, dtype=float)
+        if pos.ndim != 2 or pos.shape[1] != 3 or vel.shape != pos.shape:
+            raise ValueError(f"pos_m and vel_mps must be (N, 3), got {pos.shape} and {vel.shape}")
+        if self.config.planar:
+            pos[:, 2] = self.config.z_d_m
+            vel[:, 2] = 0.0
+        self._pos, self._vel = pos, vel
+
+    def step(self, force_n: np.ndarray, pos_meas_m: np.ndarray, dt_s: float, *,
+             active: np.ndarray | None = None) -> Setpoints:
+        """Advance every reference by ``dt_s`` under ``force_n`` (N, 3), N.
+
+        Args:
+            force_n: formation forces u (N, 3) from the measured state, N.
+            pos_meas_m: measured positions (N, 3), m, for the leash.
+            dt_s: control period, s.
+            active: (N,) bool; inactive references are held at rest. All active if None.
+
+        Returns:
+            The setpoints (p_ref, v_ref, a_ref) at the end of the tick.
+        """
+        n = self._pos.shape[0]
+        force = np.asarray(force_n, dtype=float)
+        meas = np.asarray(pos_meas_m, dtype=float)
+        if force.shape != (n, 3) or meas.shape != (n, 3):
+            raise ValueError(f"force_n and pos_meas_m must be ({n}, 3) like the reset state, "
+                             f"got {force.shape} and {meas.shape}")
+        if not (math.isfinite(dt_s) and dt_s > 0):
+            raise ValueError(f"dt_s must be positive, got {dt_s!r}")
+        acc = force / self.config.mass_kg
+        live = None if active is None else np.asarray(active, dtype=bool)
+        if live is not None and not live.all():
+            acc[~live] = 0.0
+            self._vel[~live] = 0.0
+        if self.config.planar:
+            acc[:, 2] = 0.0
+        self._pos += (self._vel + 0.5 * dt_s * acc) * dt_s
+        self._vel += acc * dt_s
+        self._apply_leash(meas, live)
+        return Setpoints(pos_m=self._pos.copy(), vel_mps=self._vel.copy(), acc_mps2=acc)
+
+    def _apply_leash(self, meas: np.ndarray, live: np.ndarray | None) -> None:
+        offset = self._pos - meas
+        if self.config.planar:
+            offset[:, 2] = 0.0
+        dist2 = (offset * offset).sum(axis=1)
+        over = dist2 > self.config.leash_m ** 2
+        if live is not None:
+            over &= live
+        if not over.any():
+            return
+        out = offset[over] / np.sqrt(dist2[over])[:, None]
+        self._pos[over] = meas[over] + self.config.leash_m * out
+        if self.config.planar:
+            self._pos[over, 2] = self.config.z_d_m
+        outward = np.maximum((self._vel[over] * out).sum(axis=1), 0.0)
+        self._vel[over] -= outward[:, None] * out

@@ -1,0 +1,221 @@
+"""Offline run of a scenario: the formation law and the vehicles in one process, no MAVLink.
+
+Each control tick (20 Hz by default, the period the MAVLink ground station uses) evaluates
+the law (13)/(24) on the measured fleet state, steps the reference point masses
+(:mod:`gcs.reference`) and hands the setpoints to the plant, as fast as the CPU allows:
+
+* ``point-mass``: the plant is the reference itself, model (1) exactly;
+* ``quadrotor``: :class:`sitl_sim.sim.QuadrotorFleet`, the model (32)-(35) under the
+  backstepping loops (36)-(43), tracking the setpoints with feed-forward.
+
+Start state: planar (swarm) scenarios start with every vehicle hovering at (x0, y0, z_d),
+which is what a MAVLink flight looks like once the vehicles have taken off and the
+formation starts; a 3-D scenario (case 1) starts at rest at its initial positions. The
+formation starts at t = 0, the time origin of the target and obstacle models.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal, Protocol
+
+import numpy as np
+
+from gcs.formation import formation_forces
+from gcs.metrics import MetricsRecorder
+from gcs.reference import ReferenceConfig, ReferenceIntegrator, Setpoints
+from gcs.scenario import Scenario, ScenarioError, load_scenario
+
+Model = Literal["point-mass", "quadrotor"]
+MODELS: tuple[str, ...] = ("point-mass", "quadrotor")
+DEFAULT_MODEL: Model = "quadrotor"
+DEFAULT_RATE_HZ = 20.0
+
+
+class SimulationError(RuntimeError):
+    """An offline run cannot be set up (bad settings, missing vehicle model)."""
+
+
+class _Plant(Protocol):
+    pos_m: np.ndarray
+    vel_mps: np.ndarray
+    tilt_rad: np.ndarray | None
+
+    def track(self, setpoints: Setpoints, dt_s: float) -> None: ...
+
+
+class _PointMassPlant:
+    """Model (1): the vehicle is exactly where its reference is."""
+
+    def __init__(self, pos_m: np.ndarray) -> None:
+        self.pos_m = np.array(pos_m, dtype=float)
+        self.vel_mps = np.zeros_like(self.pos_m)
+        self.tilt_rad: np.ndarray | None = None
+
+    def track(self, setpoints: Setpoints, dt_s: float) -> None:
+        self.pos_m = setpoints.pos_m
+        self.vel_mps = setpoints.vel_mps
+
+
+class _QuadrotorPlant:
+    """The lead's quadrotor fleet, tracking position, velocity and acceleration setpoints."""
+
+    def __init__(self, pos_m: np.ndarray) -> None:
+        try:
+            from sitl_sim.control import Reference
+            from sitl_sim.sim import QuadrotorFleet, hover_state
+        except ImportError as exc:
+            raise SimulationError(f"model 'quadrotor' needs sitl_sim.sim: {exc}") from None
+        self._reference = Reference
+        self._fleet = QuadrotorFleet(hover_state(pos_m))
+
+    @property
+    def pos_m(self) -> np.ndarray:
+        return self._fleet.pos_m
+
+    @property
+    def vel_mps(self) -> np.ndarray:
+        return self._fleet.vel_mps
+
+    @property
+    def tilt_rad(self) -> np.ndarray:
+        return self._fleet.tilt_rad
+
+    def track(self, setpoints: Setpoints, dt_s: float) -> None:
+        self._fleet.reference = self._reference(pos_m=setpoints.pos_m, vel_mps=setpoints.vel_mps,
+                                                acc_mps2=setpoints.acc_mps2)
+        self._fleet.advance(dt_s)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimulationResult:
+    """Metrics (JSON-able, see :mod:`gcs.metrics`) and the wall-clock time of the run."""
+
+    metrics: dict[str, Any]
+    wall_time_s: float
+
+
+def start_positions_m(scenario: Scenario) -> np.ndarray:
+    """Where the offline run starts: (x0, y0, z_d) if planar, else the initial positions."""
+    pos = np.array(scenario.initial_positions_m, dtype=float)
+    if scenario.planar:
+        pos[:, 2] = scenario.z_d_m
+    return pos
+
+
+def simulate(scenario: Scenario, *, duration_s: float | None = None, model: Model = DEFAULT_MODEL,
+             rate_hz: float = DEFAULT_RATE_HZ) -> SimulationResult:
+    """Fly ``scenario`` offline for ``duration_s`` (default: the scenario's) at ``rate_hz``.
+
+    Raises:
+        SimulationError: a non-positive duration or rate, or an unknown model.
+    """
+    duration = scenario.duration_s if duration_s is None else duration_s
+    if not (math.isfinite(duration) and duration > 0):
+        raise SimulationError(f"duration must be a positive number of seconds, got {duration!r}")
+    if not (math.isfinite(rate_hz) and rate_hz > 0):
+        raise SimulationError(f"rate must be a positive number of hertz, got {rate_hz!r}")
+    if model not in MODELS:
+        raise SimulationError(f"unknown model {model!r}; choose {' or '.join(MODELS)}")
+
+    start = start_positions_m(scenario)
+    plant: _Plant = _PointMassPlant(start) if model == "point-mass" else _QuadrotorPlant(start)
+    n = scenario.vehicle_count
+    active = np.ones(n, dtype=bool)  # no vehicle is ever lost offline
+    field = scenario.field
+    reference = ReferenceIntegrator(ReferenceConfig(mass_kg=field.mass_kg, planar=scenario.planar,
+                                                    z_d_m=scenario.z_d_m))
+    reference.reset(plant.pos_m, plant.vel_mps)
+    recorder = MetricsRecorder(scenario=scenario.name, vehicles=n, z_d_m=scenario.z_d_m)
+    obstacles = scenario.obstacles
+    dt = 1.0 / rate_hz
+    ticks = max(1, round(duration * rate_hz))
+
+    wall_start = time.perf_counter()
+    for k in range(ticks + 1):
+        t = k * dt
+        target_pos = scenario.target.position_m(t)
+        obstacle_pos = obstacles.position_m(t)
+        pos, vel = np.array(plant.pos_m), np.array(plant.vel_mps)
+        recorder.count_telemetry(n)
+        recorder.record(t, pos, target_pos_m=target_pos, leader=scenario.leader,
+                        tilt_rad=plant.tilt_rad, obstacle_pos_m=obstacle_pos)
+        if k == ticks:
+            break
+        force = formation_forces(pos, vel, leader=scenario.leader, active=active,
+                                 target_pos_m=target_pos, target_vel_mps=scenario.target.velocity_mps(t),
+                                 obstacle_pos_m=obstacle_pos, obstacle_vel_mps=obstacles.velocity_mps(t),
+                                 params=field, planar=scenario.planar)
+        setpoints = reference.step(force, pos, dt)
+        recorder.count_setpoints(n)
+        plant.track(setpoints, dt)
+    wall = time.perf_counter() - wall_start
+
+    metrics = recorder.result()
+    metrics.update(model=model, rate_hz=rate_hz)
+    return SimulationResult(metrics=metrics, wall_time_s=wall)
+
+
+def _fmt(value: float | None, unit: str) -> str:
+    return "n/a" if value is None else f"{value:.2f} {unit}"
+
+
+def summary_lines(scenario: Scenario, result: SimulationResult) -> list[str]:
+    """A short human-readable summary of a run's metrics."""
+    m = result.metrics
+    return [
+        f"scenario {m['scenario']}: {m['vehicles']} vehicle(s), model {m['model']}, "
+        f"{m['sim_time_s']:.1f} s simulated in {result.wall_time_s:.1f} s",
+        f"  leader-target distance at the end: {_fmt(m['leader_target_distance_final_m'], 'm')}",
+        f"  closest pair: {_fmt(m['min_pair_distance_m'], 'm')} (safety {scenario.safety_distance_m:g} m)",
+        f"  closest obstacle: {_fmt(m['min_obstacle_distance_m'], 'm')} "
+        f"(clearance {scenario.min_obstacle_clearance_m:g} m)",
+        f"  formation settled at: {_fmt(m['formation_settled_time_s'], 's')}",
+        f"  max altitude error after reaching z_d: {_fmt(m['max_altitude_error_m'], 'm')}",
+        f"  max tilt: {_fmt(m['max_tilt_deg'], 'deg')}",
+    ]
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    """Register ``gcs simulate``."""
+    parser = subparsers.add_parser("simulate", help="fly a scenario offline (no MAVLink), as fast as possible",
+                                   description=__doc__.split("\n\n")[0])
+    parser.add_argument("scenario", help="packaged scenario name or path of a .toml file")
+    parser.add_argument("--duration", type=_positive_float, metavar="S", help="seconds to fly (default: scenario's)")
+    parser.add_argument("--model", choices=MODELS, default=DEFAULT_MODEL, help=f"vehicle model (default {DEFAULT_MODEL})")
+    parser.add_argument("--metrics-json", type=Path, metavar="PATH", help="write the metrics to this JSON file")
+    parser.add_argument("--rate-hz", type=_positive_float, default=DEFAULT_RATE_HZ,
+                        help=f"control rate (default {DEFAULT_RATE_HZ:g})")
+    parser.set_defaults(handler=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    try:
+        scenario = load_scenario(args.scenario)
+        result = simulate(scenario, duration_s=args.duration, model=args.model, rate_hz=args.rate_hz)
+    except (ScenarioError, SimulationError) as exc:
+        print(f"gcs simulate: error: {exc}", file=sys.stderr)
+        return 2
+    if args.metrics_json is not None:
+        try:
+            args.metrics_json.write_text(json.dumps(result.metrics, indent=1) + "\n", encoding="utf-8")
+        except OSError as exc:
+            print(f"gcs simulate: error: cannot write {args.metrics_json}: {exc.strerror or exc}", file=sys.stderr)
+            return 2
+    print("\n".join(summary_lines(scenario, result)))
+    return 0
