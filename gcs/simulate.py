@@ -26,15 +26,14 @@ from typing import Any, Literal, Protocol
 
 import numpy as np
 
-from gcs.formation import formation_forces
+from gcs.controller import DEFAULT_RATE_HZ, FormationController
 from gcs.metrics import MetricsRecorder
-from gcs.reference import ReferenceConfig, ReferenceIntegrator, Setpoints
+from gcs.reference import Setpoints
 from gcs.scenario import Scenario, ScenarioError, load_scenario
 
 Model = Literal["point-mass", "quadrotor"]
 MODELS: tuple[str, ...] = ("point-mass", "quadrotor")
 DEFAULT_MODEL: Model = "quadrotor"
-DEFAULT_RATE_HZ = 20.0
 
 
 class SimulationError(RuntimeError):
@@ -127,31 +126,22 @@ def simulate(scenario: Scenario, *, duration_s: float | None = None, model: Mode
     plant: _Plant = _PointMassPlant(start) if model == "point-mass" else _QuadrotorPlant(start)
     n = scenario.vehicle_count
     active = np.ones(n, dtype=bool)  # no vehicle is ever lost offline
-    field = scenario.field
-    reference = ReferenceIntegrator(ReferenceConfig(mass_kg=field.mass_kg, planar=scenario.planar,
-                                                    z_d_m=scenario.z_d_m))
-    reference.reset(plant.pos_m, plant.vel_mps)
+    controller = FormationController(scenario, rate_hz=rate_hz)
+    controller.start(0.0, plant.pos_m, plant.vel_mps)
     recorder = MetricsRecorder(scenario=scenario.name, vehicles=n, z_d_m=scenario.z_d_m)
-    obstacles = scenario.obstacles
-    dt = 1.0 / rate_hz
+    dt = controller.dt_s
     ticks = max(1, round(duration * rate_hz))
 
     wall_start = time.perf_counter()
     for k in range(ticks + 1):
         t = k * dt
-        target_pos = scenario.target.position_m(t)
-        obstacle_pos = obstacles.position_m(t)
         pos, vel = np.array(plant.pos_m), np.array(plant.vel_mps)
         recorder.count_telemetry(n)
-        recorder.record(t, pos, target_pos_m=target_pos, leader=scenario.leader,
-                        tilt_rad=plant.tilt_rad, obstacle_pos_m=obstacle_pos)
+        recorder.record(t, pos, target_pos_m=controller.target_pos_m(t), leader=scenario.leader,
+                        tilt_rad=plant.tilt_rad, obstacle_pos_m=controller.obstacle_pos_m(t))
         if k == ticks:
             break
-        force = formation_forces(pos, vel, leader=scenario.leader, active=active,
-                                 target_pos_m=target_pos, target_vel_mps=scenario.target.velocity_mps(t),
-                                 obstacle_pos_m=obstacle_pos, obstacle_vel_mps=obstacles.velocity_mps(t),
-                                 params=field, planar=scenario.planar)
-        setpoints = reference.step(force, pos, dt)
+        setpoints = controller.tick(t, pos, vel, active)
         recorder.count_setpoints(n)
         plant.track(setpoints, dt)
     wall = time.perf_counter() - wall_start
