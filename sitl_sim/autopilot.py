@@ -21,6 +21,7 @@ vehicle with centred sticks would.
 """
 from __future__ import annotations
 
+import abc
 import enum
 import math
 from collections import deque
@@ -129,7 +130,7 @@ def _common_specs(tilt_name: str, tilt_default: float, tilt_scale: float) -> lis
     return specs
 
 
-class Autopilot:
+class Autopilot(abc.ABC):
     """Shared state machine; the subclasses supply their family's rules."""
 
     family = "generic"
@@ -158,37 +159,45 @@ class Autopilot:
         self._setpoint_times: deque[float] = deque(maxlen=64)
         self._stream_start_s: float | None = None
         self._now_s = 0.0
+        self._tick_s = 0.02
         self._view: VehicleView | None = None
 
     # ----- the family's rules (overridden) -----
+    @abc.abstractmethod
     def behaviour_of(self, mode: str) -> Behaviour:
-        raise NotImplementedError
+        """What the vehicle does in ``mode``."""
 
+    @abc.abstractmethod
     def custom_mode(self) -> int:
-        raise NotImplementedError
+        """HEARTBEAT.custom_mode of the current mode."""
 
+    @abc.abstractmethod
     def base_mode(self) -> int:
-        raise NotImplementedError
+        """HEARTBEAT.base_mode flags, as the family sets them."""
 
+    @abc.abstractmethod
     def mode_from_set_mode(self, base_mode: int, custom_mode: int) -> str:
-        raise NotImplementedError
+        """Mode name of a SET_MODE message; ValueError if unknown."""
 
+    @abc.abstractmethod
     def mode_from_command(self, params: tuple[float, ...]) -> str:
-        raise NotImplementedError
+        """Mode name of MAV_CMD_DO_SET_MODE params; ValueError if unknown."""
 
+    @abc.abstractmethod
     def accepts_local_frame(self, frame: int) -> bool:
-        raise NotImplementedError
+        """Whether SET_POSITION_TARGET_LOCAL_NED in ``frame`` is accepted."""
 
+    @abc.abstractmethod
     def refuse_result(self) -> int:
         """The MAV_RESULT this family answers a refused arm/disarm/takeoff with."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def takeoff_altitude_m(self, param7: float, home_alt_amsl_m: float) -> float:
         """Takeoff altitude above home from NAV_TAKEOFF's param7."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def check_takeoff(self) -> str | None:
-        raise NotImplementedError
+        """Why a takeoff is refused now, or None."""
 
     def mode_change_problem(self, mode: str) -> str | None:
         return None
@@ -198,8 +207,29 @@ class Autopilot:
         return None
 
     @property
+    @abc.abstractmethod
     def disarm_delay_s(self) -> float:
-        raise NotImplementedError
+        """Auto-disarm delay on the ground, s."""
+
+    @property
+    @abc.abstractmethod
+    def takeoff_speed_mps(self) -> float:
+        """Climb speed of a takeoff, m/s."""
+
+    @property
+    @abc.abstractmethod
+    def land_speed_mps(self) -> float:
+        """Descent speed when landing, m/s."""
+
+    @property
+    @abc.abstractmethod
+    def rtl_speed_mps(self) -> float:
+        """Horizontal speed of a return to launch, m/s."""
+
+    @property
+    @abc.abstractmethod
+    def rtl_alt_m(self) -> float:
+        """Return-to-launch altitude above home, m."""
 
     # ----- inputs -----
     def say(self, severity: int, text: str) -> None:
@@ -319,12 +349,6 @@ class Autopilot:
             return ReferenceRow(pos_m=np.array([view.pos_m[0], view.pos_m[1], -1.0]), yaw_rad=view.yaw_rad)
         pos = self._hold_m if self._hold_m is not None else view.pos_m
         return ReferenceRow(pos_m=pos.copy(), yaw_rad=self._hold_yaw)
-
-    _tick_s = 0.02
-    takeoff_speed_mps = 2.5
-    land_speed_mps = 0.7
-    rtl_speed_mps = 5.0
-    rtl_alt_m = 30.0
 
     def set_tick(self, dt_s: float) -> None:
         self._tick_s = dt_s
@@ -544,19 +568,19 @@ class Px4Autopilot(Autopilot):
         return super()._reference(now_s, view)
 
     @property
-    def takeoff_speed_mps(self) -> float:  # type: ignore[override]
+    def takeoff_speed_mps(self) -> float:
         return self.params["MPC_TKO_SPEED"]
 
     @property
-    def land_speed_mps(self) -> float:  # type: ignore[override]
+    def land_speed_mps(self) -> float:
         return self.params["MPC_LAND_SPEED"]
 
     @property
-    def rtl_speed_mps(self) -> float:  # type: ignore[override]
+    def rtl_speed_mps(self) -> float:
         return self.params["MPC_XY_CRUISE"]
 
     @property
-    def rtl_alt_m(self) -> float:  # type: ignore[override]
+    def rtl_alt_m(self) -> float:
         return self.params["RTL_RETURN_ALT"]
 
     @property
@@ -661,19 +685,19 @@ class ArduCopterAutopilot(Autopilot):
         return None
 
     @property
-    def takeoff_speed_mps(self) -> float:  # type: ignore[override]
+    def takeoff_speed_mps(self) -> float:
         return self.params["WPNAV_SPEED_UP"] / 100.0
 
     @property
-    def land_speed_mps(self) -> float:  # type: ignore[override]
+    def land_speed_mps(self) -> float:
         return self.params["LAND_SPEED"] / 100.0
 
     @property
-    def rtl_speed_mps(self) -> float:  # type: ignore[override]
+    def rtl_speed_mps(self) -> float:
         return self.params["WPNAV_SPEED"] / 100.0
 
     @property
-    def rtl_alt_m(self) -> float:  # type: ignore[override]
+    def rtl_alt_m(self) -> float:
         return self.params["RTL_ALT"] / 100.0
 
     @property
