@@ -11,7 +11,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import NoReturn
 
-from gcs import simulate
+from gcs import demo, run, simulate
 from gcs.scenario import ScenarioError, list_scenarios
 
 USAGE_ERROR = 2
@@ -46,6 +46,8 @@ def _list_scenarios(args: argparse.Namespace) -> int:
 SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     add_scenarios_parser,
     simulate.add_parser,
+    run.add_parser,
+    demo.add_parser,
 )
 
 

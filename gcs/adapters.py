@@ -1,0 +1,500 @@
+"""Autopilot adapters: one class per autopilot family, registered by its MAV_AUTOPILOT value.
+
+Each adapter holds its family's mode table and the sequence that family needs to get a
+vehicle from the ground to z_d under external position control and back. The ground
+station asks the adapter (:func:`adapter_for`) and never branches on the autopilot itself.
+Every step sends its command, waits for the COMMAND_ACK and then for the HEARTBEAT (or
+telemetry) that shows the new state; waits are registered before the request goes out and
+measured on the vehicle's clock. A refused command raises :class:`CommandRefused` with the
+MAV_RESULT and the vehicle's latest STATUSTEXT.
+
+PX4 (:class:`Px4Adapter`), after the PX4 user guide, "Offboard Mode": the vehicle must
+already receive a setpoint stream (> 2 Hz, for more than a second) before it is switched to
+OFFBOARD or armed in it, and leaves OFFBOARD when the stream stops. Sequence: raise the
+LOCAL_POSITION_NED rate (MAV_CMD_SET_MESSAGE_INTERVAL; PX4 streams telemetry unasked), stream
+a hold setpoint at the current position for 1.5 s, MAV_CMD_DO_SET_MODE OFFBOARD, arm, then
+climb *in OFFBOARD* along a ramp setpoint (``climb_speed_mps``, velocity fed forward) to
+z_d and hold there. We chose the OFFBOARD climb over AUTO.TAKEOFF + OFFBOARD: one mode
+change fewer, and the ground station shapes the whole climb. Setpoints never stop while the
+vehicle is in OFFBOARD.
+
+ArduCopter (:class:`ArduCopterAdapter`), after ArduPilot's "Requesting Data From The
+Autopilot" and "Copter Commands in Guided Mode": it sends only HEARTBEAT until streams are
+requested, so ask for each message with MAV_CMD_SET_MESSAGE_INTERVAL (ArduPilot 4.0+),
+falling back to REQUEST_DATA_STREAM groups if that is DENIED or UNSUPPORTED; then GUIDED
+(mode 4), arm, MAV_CMD_NAV_TAKEOFF with param7 the altitude above home, wait for z_d, and
+only then stream position targets (GUIDED takes them once airborne).
+
+Both land with MAV_CMD_NAV_LAND and wait for the vehicle to disarm.
+"""
+from __future__ import annotations
+
+import abc
+import asyncio
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from gcs.vehicles import SetpointSource, Vehicle, VehicleError, VehicleTimeout
+from protocol.commands import CommandError, CommandResult, CommandTimeout, request_message, result_name, send_command
+from protocol.dialect import mavlink
+from protocol.frames import geodetic_to_enu
+from protocol.link import LinkError
+from protocol.modes import (copter_do_set_mode_params, copter_mode_name, copter_mode_number, px4_custom_mode,
+                            px4_do_set_mode_params, px4_mode_name)
+
+logger = logging.getLogger(__name__)
+
+DEFAULT_SETPOINT_RATE_HZ = 20.0
+DEFAULT_CLIMB_SPEED_MPS = 1.5  # PX4's MPC_TKO_SPEED default
+DEFAULT_ALTITUDE_TOLERANCE_M = 0.2
+DEFAULT_VERTICAL_SPEED_TOLERANCE_MPS = 0.1
+OFFBOARD_PRESTREAM_S = 1.5  # PX4 needs more than 1 s of setpoints before OFFBOARD
+PX4_MIN_SETPOINT_RATE_HZ = 2.0
+MODE_CHANGE_TIMEOUT_S = 5.0  # vehicle time; HEARTBEAT comes at 1 Hz
+ARM_TIMEOUT_S = 5.0
+STREAM_START_TIMEOUT_S = 5.0
+TAKEOFF_MARGIN_S = 30.0
+VERTICAL_SPEED_FLOOR_MPS = 0.3  # for climb and landing timeouts
+LAND_MARGIN_S = 60.0
+REFUSAL_TEXT_WAIT_S = 0.5  # wall time for the STATUSTEXT that explains a refusal
+ATTITUDE_INTERVAL_S = 0.1
+GLOBAL_POSITION_INTERVAL_S = 0.2
+STATUS_INTERVAL_S = 1.0
+
+MULTIROTOR_TYPES = frozenset({
+    mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_TYPE_HEXAROTOR, mavlink.MAV_TYPE_OCTOROTOR, mavlink.MAV_TYPE_TRICOPTER,
+    mavlink.MAV_TYPE_COAXIAL, mavlink.MAV_TYPE_HELICOPTER, mavlink.MAV_TYPE_DECAROTOR,
+    mavlink.MAV_TYPE_DODECAROTOR,
+})
+
+
+class CommandRefused(VehicleError):
+    """The vehicle answered a command with something other than MAV_RESULT_ACCEPTED."""
+
+    def __init__(self, vehicle: Vehicle, what: str, result: CommandResult) -> None:
+        super().__init__(f"{vehicle.name}: {what} refused: {result_name(result.result)}{vehicle.status_hint()}")
+        self.result = result
+
+
+class UnsupportedAutopilot(VehicleError):
+    """No adapter flies this vehicle (autopilot family or vehicle type)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class FlightSettings:
+    """How the adapters fly a vehicle.
+
+    Attributes:
+        setpoint_rate_hz: rate of the setpoint stream, Hz of vehicle time.
+        climb_speed_mps: speed of the PX4 climb ramp, m/s.
+        altitude_tolerance_m: a vehicle is at z_d within this, m.
+        vertical_speed_tolerance_mps: ... and moving vertically slower than this, m/s.
+    """
+
+    setpoint_rate_hz: float = DEFAULT_SETPOINT_RATE_HZ
+    climb_speed_mps: float = DEFAULT_CLIMB_SPEED_MPS
+    altitude_tolerance_m: float = DEFAULT_ALTITUDE_TOLERANCE_M
+    vertical_speed_tolerance_mps: float = DEFAULT_VERTICAL_SPEED_TOLERANCE_MPS
+
+    def __post_init__(self) -> None:
+        for name in ("setpoint_rate_hz", "climb_speed_mps", "altitude_tolerance_m", "vertical_speed_tolerance_mps"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"FlightSettings.{name} must be a positive number, got {value!r}")
+
+    @property
+    def position_interval_s(self) -> float:
+        """LOCAL_POSITION_NED interval asked for: twice the setpoint rate, so state is fresh each tick."""
+        return 0.5 / self.setpoint_rate_hz
+
+
+DEFAULT_SETTINGS = FlightSettings()
+
+
+def hold_source(pos_m: np.ndarray) -> SetpointSource:
+    """A setpoint source holding ``pos_m`` (fleet frame) at rest."""
+    pos = np.array(pos_m, dtype=float)
+    zero = np.zeros(3)
+    return lambda _t_s: (pos, zero, zero)
+
+
+def climb_source(start_m: np.ndarray, z_m: float, speed_mps: float, t0_s: float) -> SetpointSource:
+    """A vertical ramp from ``start_m`` to altitude ``z_m`` at ``speed_mps``, from vehicle time ``t0_s``.
+
+    Position and velocity are fed forward; after the ramp the source holds (x0, y0, z_m).
+    """
+    start = np.array(start_m, dtype=float)
+    end = np.array([start[0], start[1], z_m])
+    climb = z_m - start[2]
+    duration_s = abs(climb) / speed_mps
+    vel = np.array([0.0, 0.0, math.copysign(speed_mps, climb)])
+    zero = np.zeros(3)
+
+    def at(t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        elapsed = t_s - t0_s
+        if elapsed >= duration_s:
+            return end, zero, zero
+        return start + vel * max(elapsed, 0.0), vel, zero
+
+    return at
+
+
+def _forget(future: asyncio.Future[Any]) -> None:
+    """Drop a wait we no longer need, without an 'exception never retrieved' warning."""
+    if not future.done():
+        future.cancel()
+    elif not future.cancelled():
+        future.exception()
+
+
+class AutopilotAdapter(abc.ABC):
+    """The flight sequence of one autopilot family, for one vehicle."""
+
+    autopilot: ClassVar[int]
+    family: ClassVar[str]
+    external_mode: ClassVar[str]
+    land_mode: ClassVar[str]
+
+    def __init__(self, vehicle: Vehicle, settings: FlightSettings = DEFAULT_SETTINGS) -> None:
+        self.vehicle = vehicle
+        self.settings = settings
+
+    def __repr__(self) -> str:
+        return f"<{type(self).__name__} {self.vehicle.name}>"
+
+    # ----- the family's mode table -----
+    @abc.abstractmethod
+    def custom_mode_of(self, name: str) -> int:
+        """HEARTBEAT ``custom_mode`` of mode ``name``."""
+
+    @abc.abstractmethod
+    def mode_name(self, custom_mode: int) -> str:
+        """Name of a HEARTBEAT ``custom_mode``."""
+
+    @abc.abstractmethod
+    def set_mode_params(self, name: str) -> tuple[float, ...]:
+        """MAV_CMD_DO_SET_MODE params for mode ``name``."""
+
+    @abc.abstractmethod
+    def land_params(self) -> tuple[float, ...]:
+        """MAV_CMD_NAV_LAND params that land where the vehicle is."""
+
+    @property
+    def mode(self) -> str:
+        """The vehicle's current mode name."""
+        return self.mode_name(self.vehicle.custom_mode)
+
+    @property
+    def in_external_mode(self) -> bool:
+        """Whether the vehicle flies the ground station's setpoints (OFFBOARD / GUIDED)."""
+        return self.vehicle.custom_mode == self.custom_mode_of(self.external_mode)
+
+    # ----- the sequence -----
+    async def prepare(self) -> None:
+        """Get telemetry streaming and the vehicle's local origin, so it has a fleet position."""
+        await self.configure_streams()
+        await self._fetch_origin()
+
+    @abc.abstractmethod
+    async def configure_streams(self) -> None:
+        """Make LOCAL_POSITION_NED, ATTITUDE, ... arrive at the rates the formation needs."""
+
+    @abc.abstractmethod
+    async def take_off(self, z_d_m: float) -> None:
+        """Climb to fleet altitude ``z_d_m`` under external control; return holding there.
+
+        On return a hold setpoint streams at ``settings.setpoint_rate_hz`` until the caller
+        replaces it.
+        """
+
+    async def land(self) -> None:
+        """MAV_CMD_NAV_LAND where the vehicle is, then wait until it has disarmed."""
+        v = self.vehicle
+        if not v.armed:
+            v.stream_setpoints(None)
+            return
+        if v.pos_m is not None:
+            # Keep a setpoint stream alive until the landing mode has taken over (PX4 would
+            # otherwise fail over on setpoint loss in between).
+            v.stream_setpoints(hold_source(v.pos_m), rate_hz=self.settings.setpoint_rate_hz)
+        landing = self.custom_mode_of(self.land_mode)
+        seen = v.when(lambda v: v.custom_mode == landing or not v.armed, timeout_s=MODE_CHANGE_TIMEOUT_S,
+                      what=f"mode {self.land_mode}")
+        try:
+            await self.command("landing", mavlink.MAV_CMD_NAV_LAND, self.land_params())
+            await seen
+        finally:
+            _forget(seen)
+        v.stream_setpoints(None)
+        height_m = -v.local_position.pos_ned_m[2] if v.local_position is not None else 0.0
+        timeout_s = max(height_m, 0.0) / VERTICAL_SPEED_FLOOR_MPS + LAND_MARGIN_S
+        await v.when(lambda v: not v.armed, timeout_s=timeout_s, what="disarmed after landing")
+
+    # ----- steps -----
+    async def command(self, what: str, command: int, params: tuple[float, ...] = (), *,
+                      allow: tuple[int, ...] = ()) -> CommandResult:
+        """Send a command to the autopilot and return its final ACK.
+
+        Results in ``allow`` are returned; any other refusal raises :class:`CommandRefused`
+        (after a moment for the STATUSTEXT that explains it), no ACK :class:`VehicleTimeout`.
+        """
+        v = self.vehicle
+        assert v.link is not None and v.system_id is not None and v.component_id is not None
+        explained = v.link.wait_for(lambda m: m.get_type() == "STATUSTEXT" and m.get_srcSystem() == v.system_id,
+                                    REFUSAL_TEXT_WAIT_S)
+        try:
+            result = await send_command(v.link, target_system=v.system_id, target_component=v.component_id,
+                                        command=command, params=params)
+        except CommandTimeout as exc:
+            _forget(explained)
+            raise VehicleTimeout(f"{v.name}: {what}: {exc}") from None
+        except BaseException:
+            _forget(explained)
+            raise
+        if result.accepted or result.result in allow:
+            _forget(explained)
+            return result
+        try:
+            await explained
+        except LinkError:
+            pass  # no explanation came; the latest STATUSTEXT, if any, is shown
+        raise CommandRefused(v, what, result)
+
+    async def set_mode(self, name: str) -> None:
+        """MAV_CMD_DO_SET_MODE, then wait for the HEARTBEAT showing mode ``name``."""
+        custom = self.custom_mode_of(name)
+        seen = self.vehicle.when(lambda v: v.custom_mode == custom, timeout_s=MODE_CHANGE_TIMEOUT_S,
+                                 what=f"mode {name} in HEARTBEAT")
+        try:
+            await self.command(f"mode {name}", mavlink.MAV_CMD_DO_SET_MODE, self.set_mode_params(name))
+            await seen
+        finally:
+            _forget(seen)
+
+    async def arm(self) -> None:
+        """Arm, then wait for the HEARTBEAT showing the vehicle armed."""
+        armed = self.vehicle.when(lambda v: v.armed, timeout_s=ARM_TIMEOUT_S, what="armed in HEARTBEAT")
+        try:
+            await self.command("arming", mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,))
+            await armed
+        finally:
+            _forget(armed)
+
+    def _flight_problem(self, vehicle: Vehicle) -> str | None:
+        if not vehicle.armed:
+            return "disarmed"
+        if not self.in_external_mode:
+            return f"left {self.external_mode} (now {self.mode})"
+        return None
+
+    async def wait_altitude(self, z_d_m: float, timeout_s: float) -> None:
+        """Wait until the vehicle holds fleet altitude ``z_d_m``, still armed and in its external mode."""
+        tol_m = self.settings.altitude_tolerance_m
+        tol_mps = self.settings.vertical_speed_tolerance_mps
+
+        def arrived(v: Vehicle) -> bool:
+            return (v.pos_m is not None and v.vel_mps is not None and abs(v.pos_m[2] - z_d_m) <= tol_m
+                    and abs(v.vel_mps[2]) <= tol_mps)
+
+        await self.vehicle.when(arrived, timeout_s=timeout_s, what=f"altitude {z_d_m:g} m",
+                                problem=self._flight_problem)
+
+    async def wait_position_stream(self) -> None:
+        """Wait for LOCAL_POSITION_NED to arrive."""
+        await self.vehicle.when(lambda v: v.local_position is not None, timeout_s=STREAM_START_TIMEOUT_S,
+                                what="LOCAL_POSITION_NED telemetry")
+
+    async def _fetch_origin(self) -> None:
+        """Ask for GPS_GLOBAL_ORIGIN and HOME_POSITION; the vehicle places itself from either."""
+        v = self.vehicle
+        assert v.link is not None and v.system_id is not None and v.component_id is not None
+        placed = v.when(lambda v: v.origin_enu_m is not None and v.pos_m is not None,
+                        timeout_s=STREAM_START_TIMEOUT_S, what="GPS_GLOBAL_ORIGIN or HOME_POSITION")
+        try:
+            for message_id in (mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, mavlink.MAVLINK_MSG_ID_HOME_POSITION):
+                try:
+                    await request_message(v.link, target_system=v.system_id, target_component=v.component_id,
+                                          message_id=message_id)
+                except CommandError as exc:
+                    logger.info("%s: %s", v.name, exc)  # the other one, or the stream, may still come
+            await placed
+        finally:
+            _forget(placed)
+
+    @property
+    def home_altitude_m(self) -> float:
+        """The vehicle's home altitude in the fleet frame (its current one if home is unknown), m."""
+        v = self.vehicle
+        if v.home is not None:
+            return float(geodetic_to_enu(v.home.lat_deg, v.home.lon_deg, v.home.alt_m, v.fleet_origin)[2])
+        assert v.pos_m is not None
+        return float(v.pos_m[2])
+
+
+ADAPTERS: dict[int, type[AutopilotAdapter]] = {}
+"""Adapter class by MAV_AUTOPILOT value."""
+
+
+def register(cls: type[AutopilotAdapter]) -> type[AutopilotAdapter]:
+    """Class decorator: make ``cls`` the adapter of its ``autopilot`` value."""
+    ADAPTERS[cls.autopilot] = cls
+    return cls
+
+
+def adapter_for(vehicle: Vehicle, settings: FlightSettings = DEFAULT_SETTINGS) -> AutopilotAdapter:
+    """The adapter for a bound vehicle's autopilot.
+
+    Raises:
+        UnsupportedAutopilot: no adapter for its MAV_AUTOPILOT, or it is not a multirotor.
+    """
+    cls = ADAPTERS.get(vehicle.autopilot)
+    if cls is None:
+        supported = ", ".join(f"{c.family} ({_enum_name('MAV_AUTOPILOT', a)})" for a, c in ADAPTERS.items())
+        raise UnsupportedAutopilot(f"{vehicle.name}: autopilot {_enum_name('MAV_AUTOPILOT', vehicle.autopilot)} "
+                                   f"is not supported; supported: {supported}")
+    if vehicle.mav_type not in MULTIROTOR_TYPES:
+        raise UnsupportedAutopilot(f"{vehicle.name}: vehicle type {_enum_name('MAV_TYPE', vehicle.mav_type)} "
+                                   f"cannot fly the formation; it needs multirotors")
+    return cls(vehicle, settings)
+
+
+def _enum_name(enum: str, value: int) -> str:
+    entry = mavlink.enums[enum].get(value)
+    return entry.name if entry is not None else f"{enum}({value})"
+
+
+@register
+class Px4Adapter(AutopilotAdapter):
+    """PX4: OFFBOARD after a setpoint stream, arm in OFFBOARD, climb on a ramp setpoint."""
+
+    autopilot = mavlink.MAV_AUTOPILOT_PX4
+    family = "PX4"
+    external_mode = "OFFBOARD"
+    land_mode = "AUTO.LAND"
+
+    def __init__(self, vehicle: Vehicle, settings: FlightSettings = DEFAULT_SETTINGS) -> None:
+        if settings.setpoint_rate_hz <= PX4_MIN_SETPOINT_RATE_HZ:
+            raise UnsupportedAutopilot(f"{vehicle.name}: PX4 leaves OFFBOARD below {PX4_MIN_SETPOINT_RATE_HZ:g} Hz "
+                                       f"of setpoints; {settings.setpoint_rate_hz:g} Hz is too slow")
+        super().__init__(vehicle, settings)
+
+    def custom_mode_of(self, name: str) -> int:
+        return px4_custom_mode(name)
+
+    def mode_name(self, custom_mode: int) -> str:
+        return px4_mode_name(custom_mode)
+
+    def set_mode_params(self, name: str) -> tuple[float, ...]:
+        return px4_do_set_mode_params(name)
+
+    def land_params(self) -> tuple[float, ...]:
+        # NaN: land here, keep the heading and altitude reference (MAV_CMD_NAV_LAND).
+        return (0.0, 0.0, 0.0, math.nan, math.nan, math.nan, math.nan)
+
+    async def configure_streams(self) -> None:
+        interval_us = round(self.settings.position_interval_s * 1e6)
+        result = await self.command("LOCAL_POSITION_NED rate", mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                                    (float(mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED), float(interval_us)),
+                                    allow=(mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_UNSUPPORTED,
+                                           mavlink.MAV_RESULT_FAILED))
+        if not result.accepted:
+            logger.warning("%s: %s; flying on PX4's default LOCAL_POSITION_NED rate", self.vehicle.name, result)
+        await self.wait_position_stream()
+
+    async def take_off(self, z_d_m: float) -> None:
+        v = self.vehicle
+        rate_hz = self.settings.setpoint_rate_hz
+        assert v.pos_m is not None and v.time_s is not None
+        start = v.pos_m.copy()
+        v.stream_setpoints(hold_source(start), rate_hz=rate_hz)
+        streaming_since_s = v.time_s
+        await v.when(lambda v: v.time_s is not None and v.time_s >= streaming_since_s + OFFBOARD_PRESTREAM_S,
+                     timeout_s=OFFBOARD_PRESTREAM_S + STREAM_START_TIMEOUT_S, what="setpoint stream before OFFBOARD")
+        await self.set_mode(self.external_mode)
+        await self.arm()
+        assert v.time_s is not None
+        speed = self.settings.climb_speed_mps
+        v.stream_setpoints(climb_source(start, z_d_m, speed, v.time_s), rate_hz=rate_hz)
+        await self.wait_altitude(z_d_m, abs(z_d_m - start[2]) / speed + TAKEOFF_MARGIN_S)
+
+
+@register
+class ArduCopterAdapter(AutopilotAdapter):
+    """ArduCopter: streams on request, GUIDED, arm, NAV_TAKEOFF, then position targets."""
+
+    autopilot = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+    family = "ArduPilot"
+    external_mode = "GUIDED"
+    land_mode = "LAND"
+
+    def custom_mode_of(self, name: str) -> int:
+        return copter_mode_number(name)
+
+    def mode_name(self, custom_mode: int) -> str:
+        return copter_mode_name(custom_mode)
+
+    def set_mode_params(self, name: str) -> tuple[float, ...]:
+        return copter_do_set_mode_params(name)
+
+    def land_params(self) -> tuple[float, ...]:
+        return (0.0,) * 7  # latitude and longitude 0: land at the current location
+
+    def _intervals_s(self) -> dict[int, float]:
+        return {
+            mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self.settings.position_interval_s,
+            mavlink.MAVLINK_MSG_ID_ATTITUDE: ATTITUDE_INTERVAL_S,
+            mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: GLOBAL_POSITION_INTERVAL_S,
+            mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: STATUS_INTERVAL_S,
+            mavlink.MAVLINK_MSG_ID_SYS_STATUS: STATUS_INTERVAL_S,
+        }
+
+    async def configure_streams(self) -> None:
+        fallback = (mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_UNSUPPORTED)
+        for k, (message_id, interval_s) in enumerate(self._intervals_s().items()):
+            result = await self.command(f"message interval of {_message_name(message_id)}",
+                                        mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                                        (float(message_id), float(round(interval_s * 1e6))),
+                                        allow=fallback if k == 0 else ())
+            if not result.accepted:
+                logger.info("%s: %s; requesting data streams instead", self.vehicle.name, result)
+                await self._request_data_streams()
+                return
+        await self.wait_position_stream()
+
+    async def _request_data_streams(self) -> None:
+        """REQUEST_DATA_STREAM for the groups that carry our messages (no ACK: wait for the data)."""
+        v = self.vehicle
+        arrived = v.when(lambda v: v.local_position is not None, timeout_s=STREAM_START_TIMEOUT_S,
+                         what="LOCAL_POSITION_NED after REQUEST_DATA_STREAM")
+        position_hz = max(1, round(1.0 / self.settings.position_interval_s))
+        groups = ((mavlink.MAV_DATA_STREAM_POSITION, position_hz),
+                  (mavlink.MAV_DATA_STREAM_EXTRA1, round(1.0 / ATTITUDE_INTERVAL_S)),
+                  (mavlink.MAV_DATA_STREAM_EXTENDED_STATUS, round(1.0 / STATUS_INTERVAL_S)))
+        try:
+            for stream_id, rate_hz in groups:
+                v.send(mavlink.MAVLink_request_data_stream_message(v.system_id, v.component_id, stream_id, rate_hz, 1))
+            await arrived
+        finally:
+            _forget(arrived)
+
+    async def take_off(self, z_d_m: float) -> None:
+        v = self.vehicle
+        await self.set_mode(self.external_mode)
+        await self.arm()
+        assert v.pos_m is not None
+        above_home_m = z_d_m - self.home_altitude_m
+        await self.command(f"takeoff to {above_home_m:.1f} m", mavlink.MAV_CMD_NAV_TAKEOFF,
+                           (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, above_home_m))
+        xy = v.pos_m[:2].copy()
+        climb_m = abs(z_d_m - v.pos_m[2])
+        await self.wait_altitude(z_d_m, climb_m / VERTICAL_SPEED_FLOOR_MPS + TAKEOFF_MARGIN_S)
+        v.stream_setpoints(hold_source(np.array([xy[0], xy[1], z_d_m])), rate_hz=self.settings.setpoint_rate_hz)
+
+
+def _message_name(message_id: int) -> str:
+    cls = mavlink.mavlink_map.get(message_id)
+    return cls.msgname if cls is not None else f"message {message_id}"

@@ -1,0 +1,244 @@
+"""Fly a scenario against a simulated fleet in about a minute (``gcs demo``).
+
+Starts ``sitl-fleet`` for the scenario as a subprocess (``python -m sitl_sim``) on free
+loopback ports, sped up so that the whole formation takes about ``DEMO_WALL_TIME_S`` of wall
+time, flies it with ``gcs run``'s flight in this process, and stops the subprocess on the way
+out, whatever happens (SIGTERM, then SIGKILL if it does not exit). The subprocess gets its
+own session, so a Ctrl-C in the terminal reaches only the ground station, which lands the
+vehicles before the simulator is stopped.
+"""
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import math
+import signal
+import socket
+import sys
+import tempfile
+from collections.abc import Callable
+from typing import IO
+
+from gcs.run import (DEFAULT_SYSID_BASE, EXIT_INTERRUPTED, EXIT_USAGE, FlightFailed, FormationFlight, RunConfig,
+                     RunResult, add_flight_arguments, default_urls, fly_and_report)
+from gcs.scenario import Scenario, ScenarioError, load_scenario
+
+DEFAULT_SCENARIO = "paper-three-continuous"
+DEFAULT_AUTOPILOT = "px4"
+AUTOPILOTS = ("px4", "ardupilot")
+DEMO_WALL_TIME_S = 60.0
+# The first start compiles the physics kernels (numba caches them afterwards).
+SITL_STARTUP_TIMEOUT_S = 120.0
+SITL_STOP_TIMEOUT_S = 5.0
+SITL_HEARTBEAT_TIMEOUT_S = 30.0
+PORT_ATTEMPTS = 20
+STDERR_TAIL_LINES = 5
+
+
+class SitlFailed(RuntimeError):
+    """``sitl-fleet`` did not start or died; the message says why."""
+
+
+def demo_speedup(scenario: Scenario, duration_s: float | None = None) -> float:
+    """The speed-up that flies ``duration_s`` (default: the scenario's) in about a minute, at least 1."""
+    duration = scenario.duration_s if duration_s is None else duration_s
+    return max(1.0, duration / DEMO_WALL_TIME_S)
+
+
+def free_udp_base(count: int, *, host: str = "127.0.0.1") -> int:
+    """A port P such that P..P+count-1 are free UDP ports on ``host`` (probed by binding)."""
+    for _ in range(PORT_ATTEMPTS):
+        with contextlib.ExitStack() as stack:
+            first = stack.enter_context(socket.socket(socket.AF_INET, socket.SOCK_DGRAM))
+            first.bind((host, 0))
+            base = first.getsockname()[1]
+            if base + count - 1 > 65535:
+                continue
+            try:
+                for port in range(base + 1, base + count):
+                    stack.enter_context(socket.socket(socket.AF_INET, socket.SOCK_DGRAM)).bind((host, port))
+            except OSError:
+                continue
+            return base
+    raise SitlFailed(f"no {count} consecutive free UDP ports on {host} after {PORT_ATTEMPTS} tries")
+
+
+class SitlFleetProcess:
+    """A running ``sitl-fleet`` subprocess; use :meth:`start` and always :meth:`stop`."""
+
+    def __init__(self, process: asyncio.subprocess.Process, stderr: IO[bytes], base_port: int) -> None:
+        self.process = process
+        self.base_port = base_port
+        self._stderr = stderr
+        self._drain: asyncio.Task[None] | None = None
+
+    @classmethod
+    async def start(cls, scenario: str, *, speedup: float, autopilot: str, count: int,
+                    sysid_base: int = DEFAULT_SYSID_BASE) -> SitlFleetProcess:
+        """Start the fleet for ``scenario`` (name or path) and wait until it serves every vehicle.
+
+        Raises:
+            SitlFailed: it exited or stayed silent for ``SITL_STARTUP_TIMEOUT_S``.
+        """
+        base = free_udp_base(count)
+        stderr = tempfile.TemporaryFile()
+        try:
+            process = await asyncio.create_subprocess_exec(
+                sys.executable, "-m", "sitl_sim", "--scenario", scenario, "--speedup", f"{speedup:g}",
+                "--autopilot", autopilot, "--base-port", str(base), "--sysid-base", str(sysid_base),
+                stdin=asyncio.subprocess.DEVNULL, stdout=asyncio.subprocess.PIPE, stderr=stderr,
+                start_new_session=True)
+        except OSError as exc:
+            stderr.close()
+            raise SitlFailed(f"cannot start {sys.executable} -m sitl_sim: {exc.strerror or exc}") from None
+        fleet = cls(process, stderr, base)
+        try:
+            await asyncio.wait_for(fleet._wait_ready(), SITL_STARTUP_TIMEOUT_S)
+        except TimeoutError:
+            await fleet.stop()
+            raise SitlFailed(f"sitl-fleet did not report ready within {SITL_STARTUP_TIMEOUT_S:g} s") from None
+        except BaseException:
+            await fleet.stop()
+            raise
+        return fleet
+
+    async def _wait_ready(self) -> None:
+        """Read stdout up to the line announcing the fleet, then keep draining it in the background."""
+        assert self.process.stdout is not None
+        while True:
+            line = await self.process.stdout.readline()
+            if not line:
+                code = await self.process.wait()
+                raise SitlFailed(f"sitl-fleet exited with code {code} while starting{self.stderr_tail()}")
+            if line.startswith(b"sitl-fleet:"):
+                break
+        self._drain = asyncio.get_running_loop().create_task(self._drain_stdout())
+
+    async def _drain_stdout(self) -> None:
+        assert self.process.stdout is not None
+        while await self.process.stdout.read(65536):
+            pass
+
+    def stderr_tail(self) -> str:
+        """``: <last lines of its stderr>``, or nothing."""
+        self._stderr.seek(0)
+        lines = self._stderr.read().decode(errors="replace").strip().splitlines()[-STDERR_TAIL_LINES:]
+        return f": {' | '.join(lines)}" if lines else ""
+
+    @property
+    def exited(self) -> bool:
+        return self.process.returncode is not None
+
+    async def stop(self) -> None:
+        """Terminate, wait up to ``SITL_STOP_TIMEOUT_S``, then kill; idempotent."""
+        process = self.process
+        if process.returncode is None:
+            with contextlib.suppress(ProcessLookupError):
+                process.terminate()
+            try:
+                await asyncio.wait_for(asyncio.shield(process.wait()), SITL_STOP_TIMEOUT_S)
+            except TimeoutError:
+                with contextlib.suppress(ProcessLookupError):
+                    process.kill()
+                await process.wait()
+        if self._drain is not None:
+            self._drain.cancel()
+        self._stderr.close()
+
+
+async def fly_demo(scenario: Scenario, scenario_arg: str, *, speedup: float, autopilot: str,
+                   duration_s: float | None, rate_hz: float,
+                   on_status: Callable[[str], None] | None) -> RunResult:
+    """Start the fleet, fly the scenario against it, stop the fleet.
+
+    SIGINT/SIGTERM: before the flight they stop the start-up; during it the vehicles land.
+
+    Raises:
+        FlightFailed: the flight failed, or ``sitl-fleet`` did.
+    """
+    loop = asyncio.get_running_loop()
+    main = asyncio.current_task()
+    assert main is not None
+    flight: FormationFlight | None = None
+    stopping = False
+
+    def on_signal() -> None:
+        if flight is not None:
+            flight.interrupt()
+        elif not stopping:  # stopping the subprocess is bounded; let it finish
+            main.cancel()
+
+    signals = (signal.SIGINT, signal.SIGTERM)
+    for sig in signals:
+        loop.add_signal_handler(sig, on_signal)
+    try:
+        if on_status is not None:
+            on_status(f"starting sitl-fleet: {scenario.vehicle_count} {autopilot} vehicle(s) at {speedup:.1f}x")
+        try:
+            sitl = await SitlFleetProcess.start(scenario_arg, speedup=speedup, autopilot=autopilot,
+                                                count=scenario.vehicle_count)
+        except SitlFailed as exc:
+            raise FlightFailed(str(exc), metrics=None) from None
+        try:
+            config = RunConfig(urls=default_urls(scenario.vehicle_count, base_port=sitl.base_port),
+                               expected_system_ids=tuple(DEFAULT_SYSID_BASE + i for i in range(scenario.vehicle_count)),
+                               duration_s=duration_s, rate_hz=rate_hz, heartbeat_timeout_s=SITL_HEARTBEAT_TIMEOUT_S)
+            flight = FormationFlight(scenario, config, on_status=on_status)
+            try:
+                return await flight.fly()
+            except FlightFailed as exc:
+                if sitl.exited:
+                    raise FlightFailed(f"sitl-fleet exited with code {sitl.process.returncode}"
+                                       f"{sitl.stderr_tail()}; {exc}", metrics=exc.metrics) from None
+                raise
+        finally:
+            flight, stopping = None, True
+            await sitl.stop()
+    finally:
+        for sig in signals:
+            loop.remove_signal_handler(sig)
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    """Register ``gcs demo``."""
+    parser = subparsers.add_parser("demo", help="fly a scenario against a sped-up sitl-fleet in about a minute",
+                                   description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scenario", default=DEFAULT_SCENARIO,
+                        help=f"packaged scenario name or path of a .toml file (default {DEFAULT_SCENARIO})")
+    parser.add_argument("--speedup", type=_positive_float, metavar="S",
+                        help=f"sim time / wall time (default: the flight in about {DEMO_WALL_TIME_S:g} s)")
+    parser.add_argument("--autopilot", choices=AUTOPILOTS, default=DEFAULT_AUTOPILOT,
+                        help=f"autopilot personality of the simulated vehicles (default {DEFAULT_AUTOPILOT})")
+    add_flight_arguments(parser)
+    parser.set_defaults(handler=_demo)
+
+
+def _demo(args: argparse.Namespace) -> int:
+    try:
+        scenario = load_scenario(args.scenario)
+    except ScenarioError as exc:
+        print(f"gcs demo: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    speedup = args.speedup if args.speedup is not None else demo_speedup(scenario, args.duration)
+
+    def fly(on_status: Callable[[str], None] | None) -> RunResult:
+        return asyncio.run(fly_demo(scenario, args.scenario, speedup=speedup, autopilot=args.autopilot,
+                                    duration_s=args.duration, rate_hz=args.rate_hz, on_status=on_status))
+
+    try:
+        return fly_and_report("gcs demo", scenario, fly, metrics_json=args.metrics_json,
+                              dashboard=not args.no_dashboard)
+    except asyncio.CancelledError:
+        print("gcs demo: interrupted while starting sitl-fleet", file=sys.stderr)
+        return EXIT_INTERRUPTED

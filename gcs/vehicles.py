@@ -1,0 +1,556 @@
+"""Vehicles on MAVLink links: their telemetry in the one fleet frame, setpoints in their own.
+
+A :class:`Fleet` opens one link per vehicle, sends the ground station's HEARTBEAT on each
+(1 Hz, MAV_TYPE_GCS), and binds each link to the first autopilot that answers on it: a
+HEARTBEAT whose ``autopilot`` is not MAV_AUTOPILOT_INVALID and whose ``type`` is a vehicle,
+not a GCS, camera, gimbal or companion computer. From then on a :class:`Vehicle` keeps the
+state of that (system id, component id) and ignores everyone else.
+
+Frames. Every vehicle reports LOCAL_POSITION_NED relative to its own local origin (the EKF
+origin, GPS_GLOBAL_ORIGIN; HOME_POSITION minus its local offset when the origin is not
+known). The vehicle places that origin in the fleet frame (the paper's ENU, metres from the
+scenario origin) with :func:`protocol.frames.geodetic_to_enu`, so its fleet position is
+``origin_enu_m + ned_to_enu(local NED)``. Setpoints go the other way, into the vehicle's
+local NED frame.
+
+Time. Waits that are about the vehicle (a climb, a mode change seen in HEARTBEAT) are
+measured on the vehicle's own clock, the newest ``time_boot_ms`` it sent, so a simulated
+fleet at any speed-up behaves the same. A wall-clock guard fails every wait when the vehicle
+has been silent for ``silence_timeout_s``.
+"""
+from __future__ import annotations
+
+import asyncio
+import collections
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from protocol.dialect import mavlink
+from protocol.frames import GeoPoint, enu_to_ned, geodetic_to_enu, ned_to_enu, position_target_type_mask
+from protocol.link import Link, LinkTimeout, Message, open_link
+
+GCS_SYSTEM_ID = 255
+GCS_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER
+GCS_HEARTBEAT_INTERVAL_S = 1.0
+DEFAULT_HEARTBEAT_TIMEOUT_S = 10.0
+DEFAULT_SILENCE_TIMEOUT_S = 5.0
+STATUSTEXT_HISTORY = 32
+_WATCHDOG_PERIOD_S = 0.25
+
+# HEARTBEAT types that are never the vehicle's autopilot, even with ``autopilot`` set.
+NON_VEHICLE_TYPES = frozenset({
+    mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_TYPE_GIMBAL, mavlink.MAV_TYPE_CAMERA,
+    mavlink.MAV_TYPE_ADSB, mavlink.MAV_TYPE_ANTENNA_TRACKER, mavlink.MAV_TYPE_ODID,
+})
+# Position, velocity and acceleration used; yaw and yaw rate ignored (the vehicle holds its heading).
+SETPOINT_TYPE_MASK = position_target_type_mask(position=True, velocity=True, acceleration=True, yaw=False,
+                                               yaw_rate=False)
+
+Condition = Callable[["Vehicle"], bool]
+Problem = Callable[["Vehicle"], str | None]
+SetpointSource = Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+
+class VehicleError(Exception):
+    """A vehicle cannot be reached, refuses, or misbehaves; the message names it."""
+
+
+class NoHeartbeat(VehicleError):
+    """No autopilot heartbeat arrived on a link in time."""
+
+
+class DuplicateSystemId(VehicleError):
+    """Two links reach autopilots with the same system id."""
+
+
+class VehicleTimeout(VehicleError):
+    """A state the vehicle should reach (a mode, an altitude, disarmed) did not come in time."""
+
+
+class TelemetryLost(VehicleError):
+    """The vehicle went silent."""
+
+
+class VehicleFailed(VehicleError):
+    """The vehicle left the expected state while we waited (disarmed, changed mode)."""
+
+
+def is_autopilot_heartbeat(msg: Message) -> bool:
+    """A HEARTBEAT from a vehicle's autopilot (not a GCS, camera, gimbal, companion, ...)."""
+    return (msg.get_type() == "HEARTBEAT" and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID
+            and msg.type not in NON_VEHICLE_TYPES)
+
+
+@dataclass(frozen=True)
+class LocalPosition:
+    """LOCAL_POSITION_NED: vehicle time (s), position (m) and velocity (m/s) in its local NED frame."""
+
+    time_s: float
+    pos_ned_m: np.ndarray
+    vel_ned_mps: np.ndarray
+
+
+@dataclass(frozen=True)
+class GlobalPosition:
+    """GLOBAL_POSITION_INT: vehicle time (s), WGS-84 position (alt AMSL, m), height above home (m)."""
+
+    time_s: float
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+    relative_alt_m: float
+
+
+@dataclass(frozen=True)
+class StatusText:
+    """One STATUSTEXT: MAV_SEVERITY and text."""
+
+    severity: int
+    text: str
+
+    def __str__(self) -> str:
+        return self.text
+
+
+class _Wait:
+    """A pending :meth:`Vehicle.when`."""
+
+    __slots__ = ("condition", "problem", "future", "deadline_s", "what", "timeout_s")
+
+    def __init__(self, condition: Condition, problem: Problem | None, future: asyncio.Future[None],
+                 deadline_s: float, what: str, timeout_s: float) -> None:
+        self.condition = condition
+        self.problem = problem
+        self.future = future
+        self.deadline_s = deadline_s
+        self.what = what
+        self.timeout_s = timeout_s
+
+
+class Vehicle:
+    """One autopilot on one link: telemetry state, fleet-frame position, setpoint output.
+
+    Create it with :meth:`open`; :class:`Fleet` does that and binds it to an autopilot.
+
+    Args:
+        url: the link's connection string (names the vehicle in errors until bound).
+        fleet_origin: geodetic origin of the fleet frame.
+        expected_system_id: bind only to this system id (None: the first autopilot heard).
+        silence_timeout_s: wall seconds without a message after which waits fail.
+    """
+
+    def __init__(self, url: str, *, fleet_origin: GeoPoint, expected_system_id: int | None = None,
+                 silence_timeout_s: float = DEFAULT_SILENCE_TIMEOUT_S) -> None:
+        self.url = url
+        self.fleet_origin = fleet_origin
+        self.expected_system_id = expected_system_id
+        self.silence_timeout_s = silence_timeout_s
+        self.link: Link | None = None
+        self.system_id: int | None = None
+        self.component_id: int | None = None
+        self.autopilot = mavlink.MAV_AUTOPILOT_INVALID
+        self.mav_type = mavlink.MAV_TYPE_GENERIC
+        self.base_mode = 0
+        self.custom_mode = 0
+        self.system_status = mavlink.MAV_STATE_UNINIT
+        self.landed_state = mavlink.MAV_LANDED_STATE_UNDEFINED
+        self.local_position: LocalPosition | None = None
+        self.global_position: GlobalPosition | None = None
+        self.gps_origin: GeoPoint | None = None
+        self.home: GeoPoint | None = None
+        self.home_local_ned_m: np.ndarray | None = None
+        self.origin_enu_m: np.ndarray | None = None
+        self.tilt_rad: float | None = None
+        self.time_s: float | None = None
+        self.statustexts: collections.deque[StatusText] = collections.deque(maxlen=STATUSTEXT_HISTORY)
+        self.statustext_count = 0
+        self.position_updates = 0
+        self.setpoints_sent = 0
+        self.heard_system_ids: set[int] = set()
+        self._last_rx_wall_s = time.monotonic()
+        self._clock_wall_s = math.inf  # when the vehicle's clock last advanced (wall time)
+        self._waits: list[_Wait] = []
+        self._source: SetpointSource | None = None
+        self._source_period_s = math.inf
+        self._next_source_s = -math.inf
+        self._watchdog: asyncio.Task[None] | None = None
+
+    @classmethod
+    async def open(cls, url: str, *, fleet_origin: GeoPoint, expected_system_id: int | None = None,
+                   silence_timeout_s: float = DEFAULT_SILENCE_TIMEOUT_S) -> Vehicle:
+        """A vehicle with its link open (GCS ids 255/MAV_COMP_ID_MISSIONPLANNER), not yet bound."""
+        vehicle = cls(url, fleet_origin=fleet_origin, expected_system_id=expected_system_id,
+                      silence_timeout_s=silence_timeout_s)
+        vehicle.link = await open_link(url, source_system=GCS_SYSTEM_ID, source_component=GCS_COMPONENT_ID,
+                                       on_message=vehicle._on_message)
+        return vehicle
+
+    def __repr__(self) -> str:
+        return f"<Vehicle {self.name}>"
+
+    @property
+    def name(self) -> str:
+        """``URL (system N)`` once bound, else the URL."""
+        return self.url if self.system_id is None else f"{self.url} (system {self.system_id})"
+
+    @property
+    def armed(self) -> bool:
+        return bool(self.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    @property
+    def pos_m(self) -> np.ndarray | None:
+        """Latest position in the fleet frame (ENU), m; None until position and origin are known."""
+        if self.local_position is None or self.origin_enu_m is None:
+            return None
+        return self.origin_enu_m + ned_to_enu(self.local_position.pos_ned_m)
+
+    @property
+    def vel_mps(self) -> np.ndarray | None:
+        """Latest velocity in the fleet frame (ENU), m/s."""
+        return None if self.local_position is None else ned_to_enu(self.local_position.vel_ned_mps)
+
+    @property
+    def last_statustext(self) -> StatusText | None:
+        return self.statustexts[-1] if self.statustexts else None
+
+    # ----- binding -----
+    def accepts_heartbeat(self, msg: Message) -> bool:
+        """Whether ``msg`` is the HEARTBEAT of the autopilot this vehicle should bind to."""
+        if not is_autopilot_heartbeat(msg):
+            return False
+        return self.expected_system_id is None or msg.get_srcSystem() == self.expected_system_id
+
+    def bind(self, heartbeat: Message) -> None:
+        """Follow the autopilot that sent ``heartbeat`` from now on."""
+        self.system_id = heartbeat.get_srcSystem()
+        self.component_id = heartbeat.get_srcComponent()
+        self.autopilot = heartbeat.autopilot
+        self.mav_type = heartbeat.type
+        self._on_heartbeat(heartbeat)
+        self._watchdog = asyncio.get_running_loop().create_task(self._watch_silence())
+
+    # ----- receiving -----
+    def _on_message(self, msg: Message) -> None:
+        kind = msg.get_type()
+        if self.system_id is None:
+            if kind == "HEARTBEAT" and is_autopilot_heartbeat(msg):
+                self.heard_system_ids.add(msg.get_srcSystem())
+            return
+        if msg.get_srcSystem() != self.system_id:
+            return
+        self._last_rx_wall_s = time.monotonic()
+        if kind == "STATUSTEXT":  # any component of the vehicle may explain a refusal
+            self.statustexts.append(StatusText(msg.severity, msg.text))
+            self.statustext_count += 1
+        elif msg.get_srcComponent() != self.component_id:
+            return
+        handler = self._HANDLERS.get(kind)
+        if handler is not None:
+            handler(self, msg)
+        if self._waits:
+            self._check_waits()
+
+    def _clock(self, time_boot_ms: int) -> float:
+        t = time_boot_ms * 1e-3
+        if self.time_s is None or t > self.time_s:
+            self.time_s = t
+            self._clock_wall_s = self._last_rx_wall_s
+        return t
+
+    def _on_heartbeat(self, msg: Message) -> None:
+        self.base_mode = msg.base_mode
+        self.custom_mode = msg.custom_mode
+        self.system_status = msg.system_status
+
+    def _on_local_position(self, msg: Message) -> None:
+        t = self._clock(msg.time_boot_ms)
+        self.local_position = LocalPosition(time_s=t, pos_ned_m=np.array([msg.x, msg.y, msg.z]),
+                                            vel_ned_mps=np.array([msg.vx, msg.vy, msg.vz]))
+        self.position_updates += 1
+        if self._source is not None and t >= self._next_source_s and self.origin_enu_m is not None:
+            # Stream at the source's period of vehicle time, so a sped-up fleet sees the same rate.
+            self._next_source_s = t + self._source_period_s * 0.999
+            self.send_setpoint(*self._source(t))
+
+    def _on_global_position(self, msg: Message) -> None:
+        self.global_position = GlobalPosition(time_s=self._clock(msg.time_boot_ms), lat_deg=msg.lat * 1e-7,
+                                              lon_deg=msg.lon * 1e-7, alt_m=msg.alt * 1e-3,
+                                              relative_alt_m=msg.relative_alt * 1e-3)
+
+    def _on_attitude(self, msg: Message) -> None:
+        self._clock(msg.time_boot_ms)
+        self.tilt_rad = math.acos(max(-1.0, min(1.0, math.cos(msg.roll) * math.cos(msg.pitch))))
+
+    def _on_gps_origin(self, msg: Message) -> None:
+        self.gps_origin = GeoPoint(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
+        self._place_origin()
+
+    def _on_home(self, msg: Message) -> None:
+        self.home = GeoPoint(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
+        self.home_local_ned_m = np.array([msg.x, msg.y, msg.z])
+        self._place_origin()
+
+    def _on_extended_sys_state(self, msg: Message) -> None:
+        self.landed_state = msg.landed_state
+
+    _HANDLERS: dict[str, Callable[[Vehicle, Message], None]] = {
+        "HEARTBEAT": _on_heartbeat, "LOCAL_POSITION_NED": _on_local_position,
+        "GLOBAL_POSITION_INT": _on_global_position, "ATTITUDE": _on_attitude,
+        "GPS_GLOBAL_ORIGIN": _on_gps_origin, "HOME_POSITION": _on_home,
+        "EXTENDED_SYS_STATE": _on_extended_sys_state,
+    }
+
+    def _place_origin(self) -> None:
+        """The local NED origin in the fleet frame: GPS_GLOBAL_ORIGIN, else home minus its local offset."""
+        if self.gps_origin is not None:
+            o = self.gps_origin
+            origin = geodetic_to_enu(o.lat_deg, o.lon_deg, o.alt_m, self.fleet_origin)
+        elif self.home is not None and self.home_local_ned_m is not None:
+            h = self.home
+            origin = geodetic_to_enu(h.lat_deg, h.lon_deg, h.alt_m, self.fleet_origin) - ned_to_enu(self.home_local_ned_m)
+        else:
+            return
+        self.origin_enu_m = np.asarray(origin, dtype=float).reshape(3)
+
+    # ----- waiting -----
+    def when(self, condition: Condition, *, timeout_s: float, what: str,
+             problem: Problem | None = None) -> asyncio.Future[None]:
+        """A future that completes once ``condition(self)`` holds; registered (and checked) now.
+
+        Args:
+            condition: the state to wait for.
+            timeout_s: limit in vehicle time (wall time until the vehicle's clock is known);
+                ``math.inf`` waits as long as the vehicle talks.
+            what: names the state in the error, e.g. "mode OFFBOARD".
+            problem: called on every update; a returned message fails the wait with
+                :class:`VehicleFailed` (e.g. "disarmed").
+
+        The future fails with :class:`VehicleTimeout`, :class:`VehicleFailed`, or
+        :class:`TelemetryLost` when the vehicle is silent for ``silence_timeout_s``.
+        """
+        loop = asyncio.get_running_loop()
+        future: asyncio.Future[None] = loop.create_future()
+        if condition(self):
+            future.set_result(None)
+            return future
+        deadline = math.inf
+        if math.isfinite(timeout_s):
+            if self.time_s is not None:
+                deadline = self.time_s + timeout_s
+            else:
+                timer = loop.call_later(timeout_s, self._expire, future, what, timeout_s, "s")
+                future.add_done_callback(lambda _f: timer.cancel())
+        wait = _Wait(condition, problem, future, deadline, what, timeout_s)
+        self._waits.append(wait)
+        future.add_done_callback(lambda _f: self._waits.remove(wait) if wait in self._waits else None)
+        return future
+
+    def _expire(self, future: asyncio.Future[None], what: str, timeout_s: float, unit: str) -> None:
+        if not future.done():
+            future.set_exception(VehicleTimeout(f"{self.name}: {what} not reached within {timeout_s:g} {unit}"
+                                                f"{self.status_hint()}"))
+
+    def _check_waits(self) -> None:
+        for wait in tuple(self._waits):
+            future = wait.future
+            if future.done():
+                continue
+            if wait.condition(self):
+                future.set_result(None)
+                continue
+            problem = wait.problem(self) if wait.problem is not None else None
+            if problem is not None:
+                future.set_exception(VehicleFailed(f"{self.name}: {problem} while waiting for {wait.what}"
+                                                   f"{self.status_hint()}"))
+            elif self.time_s is not None and self.time_s >= wait.deadline_s:
+                self._expire(future, wait.what, wait.timeout_s, "s of vehicle time")
+
+    def status_hint(self) -> str:
+        """``; vehicle says: '<latest STATUSTEXT>'``, or nothing."""
+        text = self.last_statustext
+        return f"; vehicle says: {text.text!r}" if text is not None else ""
+
+    async def _watch_silence(self) -> None:
+        while True:
+            await asyncio.sleep(_WATCHDOG_PERIOD_S)
+            if not self._waits:
+                continue
+            now = time.monotonic()
+            if now - self._last_rx_wall_s >= self.silence_timeout_s:
+                error = TelemetryLost(f"{self.name}: no telemetry for {now - self._last_rx_wall_s:.0f} s")
+            elif now - self._clock_wall_s >= self.silence_timeout_s:
+                error = TelemetryLost(f"{self.name}: its clock stopped: no time-stamped telemetry for "
+                                      f"{now - self._clock_wall_s:.0f} s")
+            else:
+                continue
+            for wait in tuple(self._waits):
+                if not wait.future.done():
+                    wait.future.set_exception(error)
+
+    # ----- sending -----
+    def send(self, msg: Message) -> None:
+        """Send ``msg`` on this vehicle's link."""
+        assert self.link is not None
+        self.link.send(msg)
+
+    def send_setpoint(self, pos_m: np.ndarray, vel_mps: np.ndarray, acc_mps2: np.ndarray) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED from a fleet-frame setpoint (position, velocity, acceleration)."""
+        if self.origin_enu_m is None:
+            raise VehicleError(f"{self.name}: no local origin yet, cannot place a setpoint")
+        self.send_local_setpoint(enu_to_ned(np.stack((np.asarray(pos_m, dtype=float) - self.origin_enu_m,
+                                                      vel_mps, acc_mps2))))
+
+    def send_local_setpoint(self, setpoint_ned: np.ndarray) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED of rows (position m, velocity m/s, acceleration m/s²) in local NED."""
+        (n, e, d), (vn, ve, vd), (an, ae, ad) = setpoint_ned.tolist()
+        time_boot_ms = int(round((self.time_s or 0.0) * 1000)) & 0xFFFFFFFF
+        self.send(mavlink.MAVLink_set_position_target_local_ned_message(
+            time_boot_ms, self.system_id, self.component_id, mavlink.MAV_FRAME_LOCAL_NED, SETPOINT_TYPE_MASK,
+            n, e, d, vn, ve, vd, an, ae, ad, 0.0, 0.0))
+        self.setpoints_sent += 1
+
+    def stream_setpoints(self, source: SetpointSource | None, *, rate_hz: float = 20.0) -> None:
+        """Send ``source(vehicle time)`` every 1/rate_hz s of vehicle time, or stop (None).
+
+        Sending is driven by the vehicle's own LOCAL_POSITION_NED, so it keeps pace with a
+        sped-up simulation.
+        """
+        self._source = source
+        self._source_period_s = 1.0 / rate_hz
+        self._next_source_s = -math.inf
+
+    async def aclose(self) -> None:
+        """Stop the watchdog and close the link."""
+        if self._watchdog is not None:
+            self._watchdog.cancel()
+        if self.link is not None:
+            await self.link.aclose()
+
+
+class Fleet:
+    """The vehicles of one flight, one link each, in scenario order.
+
+    Use :meth:`connect`, as an async context manager::
+
+        async with await Fleet.connect(urls, fleet_origin=origin) as fleet:
+            ...
+    """
+
+    def __init__(self, vehicles: Sequence[Vehicle]) -> None:
+        self.vehicles = list(vehicles)
+        self.by_key: dict[tuple[int, int], Vehicle] = {}
+        self._heartbeat_task: asyncio.Task[None] | None = None
+
+    def __len__(self) -> int:
+        return len(self.vehicles)
+
+    def __iter__(self):
+        return iter(self.vehicles)
+
+    def __getitem__(self, index: int) -> Vehicle:
+        return self.vehicles[index]
+
+    @classmethod
+    async def connect(cls, urls: Sequence[str], *, fleet_origin: GeoPoint,
+                      expected_system_ids: Sequence[int | None] | None = None,
+                      heartbeat_timeout_s: float = DEFAULT_HEARTBEAT_TIMEOUT_S,
+                      silence_timeout_s: float = DEFAULT_SILENCE_TIMEOUT_S) -> Fleet:
+        """Open every link, announce the GCS, and bind each link to its autopilot.
+
+        Raises:
+            NoHeartbeat: a link heard no (matching) autopilot within ``heartbeat_timeout_s``.
+            DuplicateSystemId: two links reach the same system id.
+            ValueError: a bad connection string; LinkOpenError: a link cannot be opened.
+        """
+        expected = list(expected_system_ids) if expected_system_ids is not None else [None] * len(urls)
+        if len(expected) != len(urls):
+            raise ValueError(f"{len(urls)} links but {len(expected)} expected system ids")
+        fleet = cls([])
+        try:
+            for url, sysid in zip(urls, expected):
+                fleet.vehicles.append(await Vehicle.open(url, fleet_origin=fleet_origin, expected_system_id=sysid,
+                                                         silence_timeout_s=silence_timeout_s))
+            await fleet._bind_all(heartbeat_timeout_s)
+        except BaseException:
+            await fleet.aclose()
+            raise
+        return fleet
+
+    async def _bind_all(self, timeout_s: float) -> None:
+        waits = []
+        for vehicle in self.vehicles:
+            assert vehicle.link is not None
+            waits.append(vehicle.link.wait_for(vehicle.accepts_heartbeat, timeout_s))
+        self._heartbeat_task = asyncio.get_running_loop().create_task(self._send_heartbeats())
+        results = await asyncio.gather(*waits, return_exceptions=True)
+        missing = []
+        for vehicle, result in zip(self.vehicles, results):
+            if isinstance(result, LinkTimeout):
+                missing.append(_no_heartbeat(vehicle, timeout_s))
+            elif isinstance(result, BaseException):
+                raise result
+        if missing:
+            raise NoHeartbeat("; ".join(missing))
+        seen: dict[int, Vehicle] = {}
+        for vehicle, heartbeat in zip(self.vehicles, results):
+            sysid = heartbeat.get_srcSystem()
+            if sysid in seen:
+                raise DuplicateSystemId(f"system id {sysid} answers on both {seen[sysid].url} and {vehicle.url}; "
+                                        f"give every vehicle its own system id")
+            seen[sysid] = vehicle
+            vehicle.bind(heartbeat)
+            self.by_key[(sysid, heartbeat.get_srcComponent())] = vehicle
+
+    async def _send_heartbeats(self) -> None:
+        heartbeat = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                      mavlink.MAV_STATE_ACTIVE, 3)
+        while True:
+            for vehicle in self.vehicles:
+                vehicle.send(heartbeat)
+            await asyncio.sleep(GCS_HEARTBEAT_INTERVAL_S)
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Latest measured positions and velocities (N, 3), fleet frame, m and m/s."""
+        n = len(self.vehicles)
+        ned = np.empty((n, 2, 3))
+        origin = np.empty((n, 3))
+        for i, vehicle in enumerate(self.vehicles):
+            if vehicle.local_position is None or vehicle.origin_enu_m is None:
+                raise VehicleError(f"{vehicle.name}: no position in the fleet frame yet")
+            ned[i, 0] = vehicle.local_position.pos_ned_m
+            ned[i, 1] = vehicle.local_position.vel_ned_mps
+            origin[i] = vehicle.origin_enu_m
+        enu = ned_to_enu(ned)
+        return origin + enu[:, 0], enu[:, 1]
+
+    def send_setpoints(self, pos_m: np.ndarray, vel_mps: np.ndarray, acc_mps2: np.ndarray) -> None:
+        """Send every vehicle its row of the fleet-frame setpoints (N, 3 each), in its own local frame."""
+        origin = np.array([vehicle.origin_enu_m for vehicle in self.vehicles], dtype=float)
+        ned = enu_to_ned(np.stack((pos_m - origin, vel_mps, acc_mps2), axis=1))
+        for vehicle, row in zip(self.vehicles, ned):
+            vehicle.send_local_setpoint(row)
+
+    async def aclose(self) -> None:
+        """Stop the GCS heartbeat and close every link."""
+        if self._heartbeat_task is not None:
+            self._heartbeat_task.cancel()
+        for vehicle in self.vehicles:
+            await vehicle.aclose()
+
+    async def __aenter__(self) -> Fleet:
+        return self
+
+    async def __aexit__(self, *exc_info: object) -> None:
+        await self.aclose()
+
+
+def _no_heartbeat(vehicle: Vehicle, timeout_s: float) -> str:
+    others = sorted(vehicle.heard_system_ids - {vehicle.expected_system_id})
+    if vehicle.expected_system_id is not None and others:
+        return (f"no heartbeat from autopilot system {vehicle.expected_system_id} on {vehicle.url} after "
+                f"{timeout_s:g} s (heard system {', '.join(map(str, others))} instead)")
+    return f"no autopilot heartbeat on {vehicle.url} after {timeout_s:g} s"

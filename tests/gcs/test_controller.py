@@ -1,0 +1,85 @@
+"""The formation tick: the offline run's numerics, formation time, inactive vehicles."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gcs.controller import ControllerNotStarted, FormationController
+from gcs.metrics import MetricsRecorder
+from gcs.scenario import load_scenario
+from gcs.simulate import simulate, start_positions_m
+
+
+def _point_mass_run(name: str, duration_s: float, rate_hz: float) -> dict:
+    """The offline point-mass loop, written with the controller."""
+    scenario = load_scenario(name)
+    controller = FormationController(scenario, rate_hz=rate_hz)
+    pos = start_positions_m(scenario)
+    vel = np.zeros_like(pos)
+    n = scenario.vehicle_count
+    active = np.ones(n, dtype=bool)
+    recorder = MetricsRecorder(scenario=scenario.name, vehicles=n, z_d_m=scenario.z_d_m)
+    controller.start(0.0, pos, vel)
+    ticks = round(duration_s * rate_hz)
+    for k in range(ticks + 1):
+        t = k * controller.dt_s
+        recorder.count_telemetry(n)
+        recorder.record(t, pos, target_pos_m=controller.target_pos_m(t), leader=scenario.leader, active=active,
+                        obstacle_pos_m=controller.obstacle_pos_m(t))
+        if k == ticks:
+            break
+        setpoints = controller.tick(t, pos, vel, active)
+        recorder.count_setpoints(n)
+        pos, vel = setpoints.pos_m, setpoints.vel_mps
+    return recorder.result()
+
+
+@pytest.mark.parametrize("name", ["paper-three-continuous", "paper-case1"])
+def test_controller_reproduces_the_offline_run_exactly(name):
+    offline = simulate(load_scenario(name), duration_s=60.0, model="point-mass", rate_hz=20.0).metrics
+    ours = _point_mass_run(name, 60.0, 20.0)
+    assert [e["pos_m"] for e in ours["trajectory"]] == [e["pos_m"] for e in offline["trajectory"]]
+    for key in ("leader_target_distance_final_m", "min_pair_distance_m", "min_obstacle_distance_m",
+                "setpoints_sent", "telemetry_received"):
+        assert ours[key] == offline[key]
+
+
+def test_formation_time_is_measured_from_the_start():
+    scenario = load_scenario("paper-three-continuous")
+    pos = start_positions_m(scenario)
+    vel = np.zeros_like(pos)
+    active = np.ones(scenario.vehicle_count, dtype=bool)
+    late, early = FormationController(scenario), FormationController(scenario)
+    late.start(1000.0, pos, vel)
+    early.start(0.0, pos, vel)
+    np.testing.assert_array_equal(late.target_pos_m(1000.0), scenario.target.position_m(0.0))
+    a = late.tick(1000.0 + 40.0, pos, vel, active)
+    b = early.tick(40.0, pos, vel, active)
+    np.testing.assert_allclose(a.pos_m, b.pos_m, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(a.acc_mps2, b.acc_mps2, rtol=0, atol=1e-9)
+
+
+def test_inactive_vehicle_is_held_and_planar_stays_at_z_d():
+    scenario = load_scenario("paper-three-continuous")
+    controller = FormationController(scenario, rate_hz=10.0)
+    pos = start_positions_m(scenario)
+    pos[:, 2] += 0.4  # measured slightly high: the planar reference stays at z_d
+    controller.start(0.0, pos, np.zeros_like(pos))
+    active = np.array([True, False, True])
+    for k in range(50):
+        setpoints = controller.tick(k * controller.dt_s, pos, np.zeros_like(pos), active)
+    np.testing.assert_allclose(setpoints.pos_m[1], [pos[1, 0], pos[1, 1], scenario.z_d_m])
+    np.testing.assert_array_equal(setpoints.vel_mps[1], 0.0)
+    assert np.all(setpoints.pos_m[:, 2] == scenario.z_d_m)
+    assert np.linalg.norm(setpoints.vel_mps[0]) > 0.0
+
+
+def test_tick_before_start_and_bad_input_raise():
+    scenario = load_scenario("paper-case1")
+    controller = FormationController(scenario)
+    with pytest.raises(ControllerNotStarted):
+        controller.tick(0.0, np.zeros((1, 3)), np.zeros((1, 3)), np.ones(1, dtype=bool))
+    with pytest.raises(ValueError, match="1, 3"):
+        controller.start(0.0, np.zeros((2, 3)), np.zeros((2, 3)))
+    with pytest.raises(ValueError, match="rate_hz"):
+        FormationController(scenario, rate_hz=0.0)

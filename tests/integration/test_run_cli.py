@@ -1,0 +1,33 @@
+"""``gcs run`` and ``gcs demo`` command lines: bad input is one line and exit code 2, before any network."""
+from __future__ import annotations
+
+import pytest
+
+from gcs.cli import main
+from gcs.demo import demo_speedup
+from gcs.scenario import load_scenario
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["run", "paper-nine"], "unknown scenario"),
+    (["run", "paper-three-continuous", "--connect", "udpout:127.0.0.1:14540"], "has 3 vehicles but --connect gave 1"),
+    (["run", "paper-case1", "--connect", "serial:/dev/ttyUSB0"], "unknown scheme"),
+    (["run", "paper-case1", "--rate-hz", "0"], "must be a positive number"),
+    (["run", "paper-case1", "--base-port", "70000"], "port must be within"),
+    (["run", "paper-seven", "--sysid-base", "250"], "exceed 254"),
+    (["demo", "--scenario", "paper-nine"], "unknown scenario"),
+    (["demo", "--speedup", "-3"], "must be a positive number"),
+])
+def test_bad_input_exits_2_with_one_line(argv, message, capsys):
+    with pytest.raises(SystemExit) as info:
+        raise SystemExit(main(argv))
+    assert info.value.code == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert len(captured.err.strip().splitlines()) == 1
+    assert message in captured.err
+
+
+def test_demo_flies_a_scenario_in_about_a_minute():
+    assert demo_speedup(load_scenario("paper-three-continuous")) == pytest.approx(1000.0 / 60.0)
+    assert demo_speedup(load_scenario("paper-case1"), duration_s=30.0) == 1.0
