@@ -5,25 +5,44 @@ vehicle from the ground to z_d under external position control and back. The gro
 station asks the adapter (:func:`adapter_for`) and never branches on the autopilot itself.
 Every step sends its command, waits for the COMMAND_ACK and then for the HEARTBEAT (or
 telemetry) that shows the new state; waits are registered before the request goes out and
-measured on the vehicle's clock. A refused command raises :class:`CommandRefused` with the
-MAV_RESULT and the vehicle's latest STATUSTEXT.
+measured on the vehicle's clock. Commands are resent with ``confirmation`` incremented and
+MAV_RESULT_IN_PROGRESS is waited through (:func:`protocol.commands.send_command`). A refused
+command raises :class:`CommandRefused` with the MAV_RESULT and the STATUSTEXTs the vehicle
+sent about it (ArduPilot's "PreArm: ..." reasons, PX4's "Arming denied ...").
+
+The adapter is chosen from the HEARTBEAT's MAV_AUTOPILOT; AUTOPILOT_VERSION then gives the
+firmware version and capabilities (a vehicle without SET_POSITION_TARGET_LOCAL_NED is
+refused). Once the vehicle holds z_d under external control the adapter *engages* it: from
+then on a HEARTBEAT showing it disarmed or out of OFFBOARD / GUIDED (the pilot took over, a
+failsafe fired) releases it (:meth:`gcs.vehicles.Vehicle.release`): no more setpoints, no
+landing command; the ground station leaves it to the pilot.
 
 PX4 (:class:`Px4Adapter`), after the PX4 user guide, "Offboard Mode": the vehicle must
-already receive a setpoint stream (> 2 Hz, for more than a second) before it is switched to
-OFFBOARD or armed in it, and leaves OFFBOARD when the stream stops. Sequence: raise the
-LOCAL_POSITION_NED rate (MAV_CMD_SET_MESSAGE_INTERVAL; PX4 streams telemetry unasked), stream
-a hold setpoint at the current position for 1.5 s, MAV_CMD_DO_SET_MODE OFFBOARD, arm, then
-climb *in OFFBOARD* along a ramp setpoint (``climb_speed_mps``, velocity fed forward) to
-z_d and hold there. We chose the OFFBOARD climb over AUTO.TAKEOFF + OFFBOARD: one mode
-change fewer, and the ground station shapes the whole climb. Setpoints never stop while the
-vehicle is in OFFBOARD.
+already receive a setpoint stream (> 2 Hz) before it is switched to OFFBOARD or armed in
+it, and leaves OFFBOARD when the stream stops (COM_OF_LOSS_T). Local setpoints only in
+MAV_FRAME_LOCAL_NED or MAV_FRAME_BODY_NED. Sequence: raise the LOCAL_POSITION_NED rate
+(MAV_CMD_SET_MESSAGE_INTERVAL; PX4 streams telemetry unasked), stream a hold setpoint for
+``OFFBOARD_PRESTREAM_S`` (the v1.16 guide's "more than a second"), MAV_CMD_DO_SET_MODE
+OFFBOARD (main mode 6 in custom_mode bits 16-23; retried while TEMPORARILY_REJECTED, the
+answer while PX4 has not seen the stream yet), then either
+
+* ``px4_takeoff="offboard"`` (default): arm in OFFBOARD and climb on a ramp setpoint
+  (``climb_speed_mps``, velocity fed forward) to z_d: one mode change fewer, and the ground
+  station shapes the whole climb; or
+* ``px4_takeoff="auto"``: arm, MAV_CMD_NAV_TAKEOFF (param7 an AMSL altitude) through
+  AUTO.TAKEOFF (main 4, sub 2) into AUTO.LOITER at z_d, and only then stream and switch to
+  OFFBOARD, as MAVSDK's offboard examples do.
 
 ArduCopter (:class:`ArduCopterAdapter`), after ArduPilot's "Requesting Data From The
-Autopilot" and "Copter Commands in Guided Mode": it sends only HEARTBEAT until streams are
-requested, so ask for each message with MAV_CMD_SET_MESSAGE_INTERVAL (ArduPilot 4.0+),
-falling back to REQUEST_DATA_STREAM groups if that is DENIED or UNSUPPORTED; then GUIDED
-(mode 4), arm, MAV_CMD_NAV_TAKEOFF with param7 the altitude above home, wait for z_d, and
-only then stream position targets (GUIDED takes them once airborne).
+Autopilot", "Copter Commands in Guided Mode" and "Pre-Arm Safety Checks": it sends only
+HEARTBEAT until streams are requested, so ask for each message with
+MAV_CMD_SET_MESSAGE_INTERVAL (ArduPilot 4.0+, from AUTOPILOT_VERSION), falling back to
+REQUEST_DATA_STREAM groups if that is refused; wait for the EKF origin (GPS_GLOBAL_ORIGIN,
+re-requested) and a 3D fix (GPS_RAW_INT.fix_type ≥ 3), showing the "PreArm:" STATUSTEXTs
+meanwhile; then GUIDED (mode 4), arm, MAV_CMD_NAV_TAKEOFF with param7 the altitude above home (home is where it armed),
+wait for z_d, and only then stream position targets (GUIDED takes them once airborne).
+LOCAL_POSITION_NED and SET_POSITION_TARGET_LOCAL_NED are relative to the EKF origin, not
+home, so an ArduPilot vehicle is placed only from GPS_GLOBAL_ORIGIN.
 
 Both land with MAV_CMD_NAV_LAND and wait for the vehicle to disarm.
 """
@@ -38,7 +57,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from gcs.vehicles import SetpointSource, Vehicle, VehicleError, VehicleTimeout
+from gcs.vehicles import (SETPOINT_FRAME, Condition, Problem, SetpointSource, Vehicle, VehicleError,
+                          VehicleTimeout)
 from protocol.commands import CommandError, CommandResult, CommandTimeout, request_message, result_name, send_command
 from protocol.dialect import mavlink
 from protocol.frames import geodetic_to_enu
@@ -52,18 +72,25 @@ DEFAULT_SETPOINT_RATE_HZ = 20.0
 DEFAULT_CLIMB_SPEED_MPS = 1.5  # PX4's MPC_TKO_SPEED default
 DEFAULT_ALTITUDE_TOLERANCE_M = 0.2
 DEFAULT_VERTICAL_SPEED_TOLERANCE_MPS = 0.1
-OFFBOARD_PRESTREAM_S = 1.5  # PX4 needs more than 1 s of setpoints before OFFBOARD
+DEFAULT_PREFLIGHT_TIMEOUT_S = 120.0  # ArduPilot SITL sets its EKF origin some 30 s after boot
+PX4_TAKEOFF_METHODS = ("offboard", "auto")
+OFFBOARD_PRESTREAM_S = 1.5  # PX4 user guide (v1.16): the stream for more than a second before OFFBOARD
+OFFBOARD_ATTEMPTS = 4
+OFFBOARD_RETRY_S = 0.5  # vehicle time between two OFFBOARD requests
 PX4_MIN_SETPOINT_RATE_HZ = 2.0
 MODE_CHANGE_TIMEOUT_S = 5.0  # vehicle time; HEARTBEAT comes at 1 Hz
 ARM_TIMEOUT_S = 5.0
 STREAM_START_TIMEOUT_S = 5.0
+ORIGIN_REQUEST_INTERVAL_S = 2.0  # wall time between GPS_GLOBAL_ORIGIN requests while waiting for it
 TAKEOFF_MARGIN_S = 30.0
 VERTICAL_SPEED_FLOOR_MPS = 0.3  # for climb and landing timeouts
 LAND_MARGIN_S = 60.0
 REFUSAL_TEXT_WAIT_S = 0.5  # wall time for the STATUSTEXT that explains a refusal
+PREARM_PREFIX = "PreArm:"
 ATTITUDE_INTERVAL_S = 0.1
 GLOBAL_POSITION_INTERVAL_S = 0.2
 STATUS_INTERVAL_S = 1.0
+MESSAGE_INTERVAL_SINCE = (4, 0, 0)  # ArduPilot version that takes MAV_CMD_SET_MESSAGE_INTERVAL
 
 MULTIROTOR_TYPES = frozenset({
     mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_TYPE_HEXAROTOR, mavlink.MAV_TYPE_OCTOROTOR, mavlink.MAV_TYPE_TRICOPTER,
@@ -73,10 +100,16 @@ MULTIROTOR_TYPES = frozenset({
 
 
 class CommandRefused(VehicleError):
-    """The vehicle answered a command with something other than MAV_RESULT_ACCEPTED."""
+    """The vehicle answered a command with something other than MAV_RESULT_ACCEPTED.
 
-    def __init__(self, vehicle: Vehicle, what: str, result: CommandResult) -> None:
-        super().__init__(f"{vehicle.name}: {what} refused: {result_name(result.result)}{vehicle.status_hint()}")
+    Args:
+        since: the vehicle's ``statustext_count`` when the command went out; the texts after
+            it explain the refusal (None: the latest text).
+    """
+
+    def __init__(self, vehicle: Vehicle, what: str, result: CommandResult, since: int | None = None) -> None:
+        super().__init__(f"{vehicle.name}: {what} refused: {result_name(result.result)}"
+                         f"{vehicle.status_hint(since)}")
         self.result = result
 
 
@@ -93,18 +126,26 @@ class FlightSettings:
         climb_speed_mps: speed of the PX4 climb ramp, m/s.
         altitude_tolerance_m: a vehicle is at z_d within this, m.
         vertical_speed_tolerance_mps: ... and moving vertically slower than this, m/s.
+        preflight_timeout_s: vehicle time to wait for the EKF origin and a 3D fix, s.
+        px4_takeoff: "offboard" (climb in OFFBOARD) or "auto" (AUTO.TAKEOFF, then OFFBOARD).
     """
 
     setpoint_rate_hz: float = DEFAULT_SETPOINT_RATE_HZ
     climb_speed_mps: float = DEFAULT_CLIMB_SPEED_MPS
     altitude_tolerance_m: float = DEFAULT_ALTITUDE_TOLERANCE_M
     vertical_speed_tolerance_mps: float = DEFAULT_VERTICAL_SPEED_TOLERANCE_MPS
+    preflight_timeout_s: float = DEFAULT_PREFLIGHT_TIMEOUT_S
+    px4_takeoff: str = "offboard"
 
     def __post_init__(self) -> None:
-        for name in ("setpoint_rate_hz", "climb_speed_mps", "altitude_tolerance_m", "vertical_speed_tolerance_mps"):
+        for name in ("setpoint_rate_hz", "climb_speed_mps", "altitude_tolerance_m", "vertical_speed_tolerance_mps",
+                     "preflight_timeout_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"FlightSettings.{name} must be a positive number, got {value!r}")
+        if self.px4_takeoff not in PX4_TAKEOFF_METHODS:
+            raise ValueError(f"FlightSettings.px4_takeoff must be one of {', '.join(PX4_TAKEOFF_METHODS)}, "
+                             f"got {self.px4_takeoff!r}")
 
     @property
     def position_interval_s(self) -> float:
@@ -151,6 +192,10 @@ def _forget(future: asyncio.Future[Any]) -> None:
         future.exception()
 
 
+def _disarmed(vehicle: Vehicle) -> str | None:
+    return None if vehicle.armed else "disarmed"
+
+
 class AutopilotAdapter(abc.ABC):
     """The flight sequence of one autopilot family, for one vehicle."""
 
@@ -158,10 +203,23 @@ class AutopilotAdapter(abc.ABC):
     family: ClassVar[str]
     external_mode: ClassVar[str]
     land_mode: ClassVar[str]
+    local_frames: ClassVar[frozenset[int]]
+    """Frames of SET_POSITION_TARGET_LOCAL_NED the family documents as accepted."""
+    origin_from_home: ClassVar[bool]
+    """Whether HOME_POSITION (minus its local offset) may stand in for GPS_GLOBAL_ORIGIN."""
+    setpoint_timeout_s: ClassVar[float]
+    """How long the family flies on without a setpoint before its failsafe, by default, s."""
 
     def __init__(self, vehicle: Vehicle, settings: FlightSettings = DEFAULT_SETTINGS) -> None:
+        if SETPOINT_FRAME not in self.local_frames:
+            raise UnsupportedAutopilot(f"{vehicle.name}: {self.family} does not take setpoints in frame "
+                                       f"{SETPOINT_FRAME}")
         self.vehicle = vehicle
         self.settings = settings
+        self.firmware_version: tuple[int, int, int] | None = None
+        self.capabilities: int | None = None
+        vehicle.origin_from_home = self.origin_from_home
+        vehicle.setpoint_timeout_s = self.setpoint_timeout_s
 
     def __repr__(self) -> str:
         return f"<{type(self).__name__} {self.vehicle.name}>"
@@ -195,25 +253,64 @@ class AutopilotAdapter(abc.ABC):
 
     # ----- the sequence -----
     async def prepare(self) -> None:
-        """Get telemetry streaming and the vehicle's local origin, so it has a fleet position."""
+        """Identify the firmware, get telemetry streaming and the vehicle's local origin (its fleet position)."""
+        await self.identify()
         await self.configure_streams()
-        await self._fetch_origin()
+        await self.wait_preflight()
+
+    async def identify(self) -> None:
+        """Read AUTOPILOT_VERSION: the firmware version and the MAVLink capabilities.
+
+        Raises:
+            UnsupportedAutopilot: the vehicle says it takes no SET_POSITION_TARGET_LOCAL_NED.
+        """
+        v = self.vehicle
+        assert v.link is not None and v.system_id is not None and v.component_id is not None
+        try:
+            version = await request_message(v.link, target_system=v.system_id, target_component=v.component_id,
+                                            message_id=mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+        except CommandError as exc:
+            logger.info("%s: no AUTOPILOT_VERSION (%s); assuming a current %s", v.name, exc, self.family)
+            return
+        sw = version.flight_sw_version
+        self.firmware_version = (sw >> 24 & 0xFF, sw >> 16 & 0xFF, sw >> 8 & 0xFF)
+        self.capabilities = version.capabilities
+        logger.info("%s: %s %s", v.name, self.family, ".".join(map(str, self.firmware_version)))
+        if not version.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED:
+            raise UnsupportedAutopilot(f"{v.name}: its AUTOPILOT_VERSION says it takes no "
+                                       f"SET_POSITION_TARGET_LOCAL_NED; the formation needs it")
 
     @abc.abstractmethod
     async def configure_streams(self) -> None:
         """Make LOCAL_POSITION_NED, ATTITUDE, ... arrive at the rates the formation needs."""
 
+    async def wait_preflight(self) -> None:
+        """Wait until the vehicle can be placed in the fleet frame (its local origin is known)."""
+        await self._fetch_origin(lambda v: v.origin_enu_m is not None and v.pos_m is not None,
+                                 "GPS_GLOBAL_ORIGIN or HOME_POSITION", STREAM_START_TIMEOUT_S)
+
     @abc.abstractmethod
     async def take_off(self, z_d_m: float) -> None:
-        """Climb to fleet altitude ``z_d_m`` under external control; return holding there.
+        """Climb to fleet altitude ``z_d_m`` under external control; return holding there, engaged.
 
         On return a hold setpoint streams at ``settings.setpoint_rate_hz`` until the caller
-        replaces it.
+        replaces it, and :meth:`engage` watches the vehicle.
         """
 
+    def engage(self) -> None:
+        """From now on, release the vehicle when it disarms or leaves its external mode."""
+        self.vehicle.guard = self._flight_problem
+
     async def land(self) -> None:
-        """MAV_CMD_NAV_LAND where the vehicle is, then wait until it has disarmed."""
+        """MAV_CMD_NAV_LAND where the vehicle is, then wait until it has disarmed.
+
+        A released vehicle is left alone: it is the pilot's (or its failsafe's).
+        """
         v = self.vehicle
+        v.guard = None
+        if v.released is not None:
+            logger.warning("%s: not landing it: %s", v.name, v.released)
+            return
         if not v.armed:
             v.stream_setpoints(None)
             return
@@ -222,13 +319,10 @@ class AutopilotAdapter(abc.ABC):
             # otherwise fail over on setpoint loss in between).
             v.stream_setpoints(hold_source(v.pos_m), rate_hz=self.settings.setpoint_rate_hz)
         landing = self.custom_mode_of(self.land_mode)
-        seen = v.when(lambda v: v.custom_mode == landing or not v.armed, timeout_s=MODE_CHANGE_TIMEOUT_S,
-                      what=f"mode {self.land_mode}")
-        try:
-            await self.command("landing", mavlink.MAV_CMD_NAV_LAND, self.land_params())
-            await seen
-        finally:
-            _forget(seen)
+        await self.command_until("landing", mavlink.MAV_CMD_NAV_LAND, self.land_params(),
+                                 lambda v: v.custom_mode == landing or not v.armed,
+                                 what_state=f"mode {self.land_mode}",
+                                 timeout_s=MODE_CHANGE_TIMEOUT_S)
         v.stream_setpoints(None)
         height_m = -v.local_position.pos_ned_m[2] if v.local_position is not None else 0.0
         timeout_s = max(height_m, 0.0) / VERTICAL_SPEED_FLOOR_MPS + LAND_MARGIN_S
@@ -244,6 +338,7 @@ class AutopilotAdapter(abc.ABC):
         """
         v = self.vehicle
         assert v.link is not None and v.system_id is not None and v.component_id is not None
+        since = v.statustext_count
         explained = v.link.wait_for(lambda m: m.get_type() == "STATUSTEXT" and m.get_srcSystem() == v.system_id,
                                     REFUSAL_TEXT_WAIT_S)
         try:
@@ -258,31 +353,43 @@ class AutopilotAdapter(abc.ABC):
         if result.accepted or result.result in allow:
             _forget(explained)
             return result
+        if v.statustext_count == since:
+            try:
+                await explained
+            except LinkError:
+                pass  # no explanation came
+        else:
+            _forget(explained)
+        raise CommandRefused(v, what, result, since)
+
+    async def command_until(self, what: str, command: int, params: tuple[float, ...], condition: Condition, *,
+                            what_state: str, timeout_s: float) -> None:
+        """:meth:`command`, then wait for the state it asks for.
+
+        The wait is registered before the command goes out (a fast change is not missed); its
+        limit, ``timeout_s`` of vehicle time, counts from the ACK, so resends after a lost
+        packet (wall time) do not use it up on a sped-up simulation.
+        """
+        v = self.vehicle
+        seen = v.when(condition, timeout_s=math.inf, what=what_state)
         try:
-            await explained
-        except LinkError:
-            pass  # no explanation came; the latest STATUSTEXT, if any, is shown
-        raise CommandRefused(v, what, result)
+            await self.command(what, command, params)
+            if not seen.done():
+                await v.when(condition, timeout_s=timeout_s, what=what_state)
+        finally:
+            _forget(seen)
 
     async def set_mode(self, name: str) -> None:
         """MAV_CMD_DO_SET_MODE, then wait for the HEARTBEAT showing mode ``name``."""
         custom = self.custom_mode_of(name)
-        seen = self.vehicle.when(lambda v: v.custom_mode == custom, timeout_s=MODE_CHANGE_TIMEOUT_S,
-                                 what=f"mode {name} in HEARTBEAT")
-        try:
-            await self.command(f"mode {name}", mavlink.MAV_CMD_DO_SET_MODE, self.set_mode_params(name))
-            await seen
-        finally:
-            _forget(seen)
+        await self.command_until(f"mode {name}", mavlink.MAV_CMD_DO_SET_MODE, self.set_mode_params(name),
+                                 lambda v: v.custom_mode == custom, what_state=f"mode {name} in HEARTBEAT",
+                                 timeout_s=MODE_CHANGE_TIMEOUT_S)
 
     async def arm(self) -> None:
         """Arm, then wait for the HEARTBEAT showing the vehicle armed."""
-        armed = self.vehicle.when(lambda v: v.armed, timeout_s=ARM_TIMEOUT_S, what="armed in HEARTBEAT")
-        try:
-            await self.command("arming", mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,))
-            await armed
-        finally:
-            _forget(armed)
+        await self.command_until("arming", mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), lambda v: v.armed,
+                                 what_state="armed in HEARTBEAT", timeout_s=ARM_TIMEOUT_S)
 
     def _flight_problem(self, vehicle: Vehicle) -> str | None:
         if not vehicle.armed:
@@ -291,8 +398,11 @@ class AutopilotAdapter(abc.ABC):
             return f"left {self.external_mode} (now {self.mode})"
         return None
 
-    async def wait_altitude(self, z_d_m: float, timeout_s: float) -> None:
-        """Wait until the vehicle holds fleet altitude ``z_d_m``, still armed and in its external mode."""
+    async def wait_altitude(self, z_d_m: float, timeout_s: float, problem: Problem | None = None) -> None:
+        """Wait until the vehicle holds fleet altitude ``z_d_m``.
+
+        ``problem`` fails the wait (default: disarmed or out of the external mode).
+        """
         tol_m = self.settings.altitude_tolerance_m
         tol_mps = self.settings.vertical_speed_tolerance_mps
 
@@ -301,29 +411,55 @@ class AutopilotAdapter(abc.ABC):
                     and abs(v.vel_mps[2]) <= tol_mps)
 
         await self.vehicle.when(arrived, timeout_s=timeout_s, what=f"altitude {z_d_m:g} m",
-                                problem=self._flight_problem)
+                                problem=problem or self._flight_problem)
 
     async def wait_position_stream(self) -> None:
         """Wait for LOCAL_POSITION_NED to arrive."""
         await self.vehicle.when(lambda v: v.local_position is not None, timeout_s=STREAM_START_TIMEOUT_S,
                                 what="LOCAL_POSITION_NED telemetry")
 
-    async def _fetch_origin(self) -> None:
-        """Ask for GPS_GLOBAL_ORIGIN and HOME_POSITION; the vehicle places itself from either."""
+    async def wait_vehicle_time(self, duration_s: float) -> None:
+        """Let ``duration_s`` of the vehicle's own time pass."""
+        v = self.vehicle
+        assert v.time_s is not None
+        until_s = v.time_s + duration_s
+        await v.when(lambda v: v.time_s is not None and v.time_s >= until_s,
+                     timeout_s=duration_s + STREAM_START_TIMEOUT_S, what=f"{duration_s:g} s of vehicle time")
+
+    async def _fetch_origin(self, ready: Condition, what: str, timeout_s: float) -> None:
+        """Ask for GPS_GLOBAL_ORIGIN and HOME_POSITION (again every ``ORIGIN_REQUEST_INTERVAL_S``)
+        until ``ready(vehicle)``; new "PreArm:" STATUSTEXTs are logged meanwhile."""
         v = self.vehicle
         assert v.link is not None and v.system_id is not None and v.component_id is not None
-        placed = v.when(lambda v: v.origin_enu_m is not None and v.pos_m is not None,
-                        timeout_s=STREAM_START_TIMEOUT_S, what="GPS_GLOBAL_ORIGIN or HOME_POSITION")
+        since = v.statustext_count
+        shown = since
+        placed = v.when(ready, timeout_s=timeout_s, what=what)
         try:
-            for message_id in (mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, mavlink.MAVLINK_MSG_ID_HOME_POSITION):
-                try:
-                    await request_message(v.link, target_system=v.system_id, target_component=v.component_id,
-                                          message_id=message_id)
-                except CommandError as exc:
-                    logger.info("%s: %s", v.name, exc)  # the other one, or the stream, may still come
+            while not placed.done():
+                for message_id in (mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, mavlink.MAVLINK_MSG_ID_HOME_POSITION):
+                    try:
+                        await request_message(v.link, target_system=v.system_id, target_component=v.component_id,
+                                              message_id=message_id)
+                    except CommandError as exc:
+                        logger.info("%s: %s", v.name, exc)  # not there yet, or it comes with the stream
+                    if placed.done():
+                        break
+                for text in self._prearm_texts(shown):
+                    logger.warning("%s: %s", v.name, text)
+                shown = v.statustext_count
+                await asyncio.wait([placed], timeout=ORIGIN_REQUEST_INTERVAL_S)
             await placed
+        except VehicleTimeout as exc:
+            texts = self._prearm_texts(since)
+            raise VehicleTimeout(f"{exc}" + (f"; pre-arm checks: {'; '.join(texts)}" if texts else "")) from None
         finally:
             _forget(placed)
+
+    def _prearm_texts(self, since: int) -> list[str]:
+        """The distinct "PreArm:" STATUSTEXTs after the ``since``-th, oldest first."""
+        v = self.vehicle
+        recent = list(v.statustexts)[max(0, len(v.statustexts) - (v.statustext_count - since)):]
+        return list(dict.fromkeys(t.text for t in recent if t.text.startswith(PREARM_PREFIX)))
 
     @property
     def home_altitude_m(self) -> float:
@@ -369,12 +505,15 @@ def _enum_name(enum: str, value: int) -> str:
 
 @register
 class Px4Adapter(AutopilotAdapter):
-    """PX4: OFFBOARD after a setpoint stream, arm in OFFBOARD, climb on a ramp setpoint."""
+    """PX4: OFFBOARD after a setpoint stream; climb in OFFBOARD, or AUTO.TAKEOFF then OFFBOARD."""
 
     autopilot = mavlink.MAV_AUTOPILOT_PX4
     family = "PX4"
     external_mode = "OFFBOARD"
     land_mode = "AUTO.LAND"
+    local_frames = frozenset({mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_NED})
+    origin_from_home = True  # PX4's HOME_POSITION x, y, z is home in the local frame
+    setpoint_timeout_s = 1.0  # COM_OF_LOSS_T
 
     def __init__(self, vehicle: Vehicle, settings: FlightSettings = DEFAULT_SETTINGS) -> None:
         if settings.setpoint_rate_hz <= PX4_MIN_SETPOINT_RATE_HZ:
@@ -405,31 +544,77 @@ class Px4Adapter(AutopilotAdapter):
             logger.warning("%s: %s; flying on PX4's default LOCAL_POSITION_NED rate", self.vehicle.name, result)
         await self.wait_position_stream()
 
+    async def enter_offboard(self, hold_m: np.ndarray) -> None:
+        """Stream a hold setpoint at ``hold_m`` (fleet frame), then OFFBOARD; the stream goes on.
+
+        PX4 answers TEMPORARILY_REJECTED until its commander has seen the stream; that is
+        retried ``OFFBOARD_ATTEMPTS`` times, ``OFFBOARD_RETRY_S`` of vehicle time apart.
+        """
+        v = self.vehicle
+        v.stream_setpoints(hold_source(hold_m), rate_hz=self.settings.setpoint_rate_hz)
+        await self.wait_vehicle_time(OFFBOARD_PRESTREAM_S)
+        for attempt in range(1, OFFBOARD_ATTEMPTS + 1):
+            try:
+                await self.set_mode(self.external_mode)
+                return
+            except CommandRefused as exc:
+                if exc.result.result != mavlink.MAV_RESULT_TEMPORARILY_REJECTED or attempt == OFFBOARD_ATTEMPTS:
+                    raise
+                logger.info("%s: OFFBOARD rejected (attempt %d of %d), streaming on", v.name, attempt,
+                            OFFBOARD_ATTEMPTS)
+            await self.wait_vehicle_time(OFFBOARD_RETRY_S)
+
     async def take_off(self, z_d_m: float) -> None:
         v = self.vehicle
-        rate_hz = self.settings.setpoint_rate_hz
-        assert v.pos_m is not None and v.time_s is not None
+        assert v.pos_m is not None
         start = v.pos_m.copy()
-        v.stream_setpoints(hold_source(start), rate_hz=rate_hz)
-        streaming_since_s = v.time_s
-        await v.when(lambda v: v.time_s is not None and v.time_s >= streaming_since_s + OFFBOARD_PRESTREAM_S,
-                     timeout_s=OFFBOARD_PRESTREAM_S + STREAM_START_TIMEOUT_S, what="setpoint stream before OFFBOARD")
-        await self.set_mode(self.external_mode)
+        if self.settings.px4_takeoff == "auto":
+            await self._auto_takeoff(z_d_m)
+            assert v.pos_m is not None
+            await self.enter_offboard(np.array([v.pos_m[0], v.pos_m[1], z_d_m]))
+            await self.wait_altitude(z_d_m, TAKEOFF_MARGIN_S)
+        else:
+            await self.enter_offboard(start)
+            await self.arm()
+            assert v.time_s is not None
+            speed = self.settings.climb_speed_mps
+            v.stream_setpoints(climb_source(start, z_d_m, speed, v.time_s), rate_hz=self.settings.setpoint_rate_hz)
+            await self.wait_altitude(z_d_m, abs(z_d_m - start[2]) / speed + TAKEOFF_MARGIN_S)
+        self.engage()
+
+    async def _auto_takeoff(self, z_d_m: float) -> None:
+        """Arm, MAV_CMD_NAV_TAKEOFF to z_d (param7 AMSL), wait until PX4 holds there (AUTO.LOITER)."""
+        v = self.vehicle
+        assert v.pos_m is not None
+        climb_m = z_d_m - v.pos_m[2]
+        if v.global_position is not None:
+            target_amsl_m = v.global_position.alt_m + climb_m
+        elif v.home is not None:
+            target_amsl_m = v.home.alt_m + (z_d_m - self.home_altitude_m)
+        else:
+            raise VehicleError(f"{v.name}: neither GLOBAL_POSITION_INT nor HOME_POSITION: no AMSL altitude "
+                               f"for MAV_CMD_NAV_TAKEOFF")
         await self.arm()
-        assert v.time_s is not None
-        speed = self.settings.climb_speed_mps
-        v.stream_setpoints(climb_source(start, z_d_m, speed, v.time_s), rate_hz=rate_hz)
-        await self.wait_altitude(z_d_m, abs(z_d_m - start[2]) / speed + TAKEOFF_MARGIN_S)
+        await self.command(f"takeoff to {target_amsl_m:.1f} m AMSL", mavlink.MAV_CMD_NAV_TAKEOFF,
+                           (0.0, 0.0, 0.0, math.nan, math.nan, math.nan, target_amsl_m))  # NaN: here, this heading
+        loiter = self.custom_mode_of("AUTO.LOITER")
+        await self.wait_altitude(z_d_m, abs(climb_m) / VERTICAL_SPEED_FLOOR_MPS + TAKEOFF_MARGIN_S, _disarmed)
+        await v.when(lambda v: v.custom_mode == loiter, timeout_s=MODE_CHANGE_TIMEOUT_S, what="mode AUTO.LOITER",
+                     problem=_disarmed)
 
 
 @register
 class ArduCopterAdapter(AutopilotAdapter):
-    """ArduCopter: streams on request, GUIDED, arm, NAV_TAKEOFF, then position targets."""
+    """ArduCopter: streams on request, EKF origin and 3D fix, GUIDED, arm, NAV_TAKEOFF, then targets."""
 
     autopilot = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
     family = "ArduPilot"
     external_mode = "GUIDED"
     land_mode = "LAND"
+    local_frames = frozenset({mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_OFFSET_NED,
+                              mavlink.MAV_FRAME_BODY_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED})
+    origin_from_home = False  # local NED is relative to the EKF origin, which home is not
+    setpoint_timeout_s = 3.0  # GUID_TIMEOUT
 
     def custom_mode_of(self, name: str) -> int:
         return copter_mode_number(name)
@@ -448,17 +633,20 @@ class ArduCopterAdapter(AutopilotAdapter):
             mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self.settings.position_interval_s,
             mavlink.MAVLINK_MSG_ID_ATTITUDE: ATTITUDE_INTERVAL_S,
             mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: GLOBAL_POSITION_INTERVAL_S,
+            mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: STATUS_INTERVAL_S,
             mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: STATUS_INTERVAL_S,
             mavlink.MAVLINK_MSG_ID_SYS_STATUS: STATUS_INTERVAL_S,
         }
 
     async def configure_streams(self) -> None:
-        fallback = (mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_UNSUPPORTED)
-        for k, (message_id, interval_s) in enumerate(self._intervals_s().items()):
+        if self.firmware_version is not None and self.firmware_version < MESSAGE_INTERVAL_SINCE:
+            await self._request_data_streams()  # SET_MESSAGE_INTERVAL came with ArduPilot 4.0
+            return
+        refused = (mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_UNSUPPORTED, mavlink.MAV_RESULT_FAILED)
+        for message_id, interval_s in self._intervals_s().items():
             result = await self.command(f"message interval of {_message_name(message_id)}",
                                         mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
-                                        (float(message_id), float(round(interval_s * 1e6))),
-                                        allow=fallback if k == 0 else ())
+                                        (float(message_id), float(round(interval_s * 1e6))), allow=refused)
             if not result.accepted:
                 logger.info("%s: %s; requesting data streams instead", self.vehicle.name, result)
                 await self._request_data_streams()
@@ -481,18 +669,26 @@ class ArduCopterAdapter(AutopilotAdapter):
         finally:
             _forget(arrived)
 
+    async def wait_preflight(self) -> None:
+        """Wait for the EKF origin (GPS_GLOBAL_ORIGIN) and a 3D fix; ArduCopter will not arm without."""
+        await self._fetch_origin(
+            lambda v: (v.gps_origin is not None and v.pos_m is not None
+                       and v.gps_fix_type >= mavlink.GPS_FIX_TYPE_3D_FIX),
+            "the EKF origin (GPS_GLOBAL_ORIGIN) and a 3D GPS fix", self.settings.preflight_timeout_s)
+
     async def take_off(self, z_d_m: float) -> None:
         v = self.vehicle
         await self.set_mode(self.external_mode)
         await self.arm()
         assert v.pos_m is not None
-        above_home_m = z_d_m - self.home_altitude_m
+        # ArduCopter sets home where it arms, and takes off to param7 m above home.
+        above_home_m = z_d_m - float(v.pos_m[2])
         await self.command(f"takeoff to {above_home_m:.1f} m", mavlink.MAV_CMD_NAV_TAKEOFF,
                            (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, above_home_m))
         xy = v.pos_m[:2].copy()
-        climb_m = abs(z_d_m - v.pos_m[2])
-        await self.wait_altitude(z_d_m, climb_m / VERTICAL_SPEED_FLOOR_MPS + TAKEOFF_MARGIN_S)
+        await self.wait_altitude(z_d_m, abs(above_home_m) / VERTICAL_SPEED_FLOOR_MPS + TAKEOFF_MARGIN_S)
         v.stream_setpoints(hold_source(np.array([xy[0], xy[1], z_d_m])), rate_hz=self.settings.setpoint_rate_hz)
+        self.engage()
 
 
 def _message_name(message_id: int) -> str:

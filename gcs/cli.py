@@ -11,7 +11,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import NoReturn
 
-from gcs import demo, run, simulate
+from gcs import demo, plot_command, replay, reproduce, run, scenario, simulate
 from gcs.scenario import ScenarioError, list_scenarios
 
 USAGE_ERROR = 2
@@ -45,9 +45,13 @@ def _list_scenarios(args: argparse.Namespace) -> int:
 
 SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     add_scenarios_parser,
+    scenario.add_parser,
     simulate.add_parser,
     run.add_parser,
     demo.add_parser,
+    replay.add_parser,
+    plot_command.add_parser,
+    reproduce.add_parser,
 )
 
 

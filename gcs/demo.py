@@ -17,11 +17,24 @@ import signal
 import socket
 import sys
 import tempfile
-from collections.abc import Callable
 from typing import IO
 
-from gcs.run import (DEFAULT_SYSID_BASE, EXIT_INTERRUPTED, EXIT_USAGE, FlightFailed, FormationFlight, RunConfig,
-                     RunResult, add_flight_arguments, default_urls, fly_and_report)
+from gcs.fleet_view import FlightStatus
+from gcs.flight_log import FlightLog
+from gcs.run import (
+    DEFAULT_SYSID_BASE,
+    EXIT_INTERRUPTED,
+    EXIT_USAGE,
+    Display,
+    FlightFailed,
+    FormationFlight,
+    RunConfig,
+    RunResult,
+    add_flight_arguments,
+    default_urls,
+    fly_and_report,
+    watched,
+)
 from gcs.scenario import Scenario, ScenarioError, load_scenario
 
 DEFAULT_SCENARIO = "paper-three-continuous"
@@ -148,9 +161,10 @@ class SitlFleetProcess:
 
 
 async def fly_demo(scenario: Scenario, scenario_arg: str, *, speedup: float, autopilot: str,
-                   duration_s: float | None, rate_hz: float,
-                   on_status: Callable[[str], None] | None) -> RunResult:
-    """Start the fleet, fly the scenario against it, stop the fleet.
+                   duration_s: float | None, rate_hz: float, display: Display | None = None,
+                   log: FlightLog | None = None) -> RunResult:
+    """Start the fleet, fly the scenario against it (``display`` showing it, ``log`` recording
+    it), stop the fleet.
 
     SIGINT/SIGTERM: before the flight they stop the start-up; during it the vehicles land.
 
@@ -172,9 +186,11 @@ async def fly_demo(scenario: Scenario, scenario_arg: str, *, speedup: float, aut
     signals = (signal.SIGINT, signal.SIGTERM)
     for sig in signals:
         loop.add_signal_handler(sig, on_signal)
-    try:
-        if on_status is not None:
-            on_status(f"starting sitl-fleet: {scenario.vehicle_count} {autopilot} vehicle(s) at {speedup:.1f}x")
+    status = FlightStatus(scenario, phase=f"starting sitl-fleet: {scenario.vehicle_count} {autopilot} "
+                                          f"vehicle(s) at {speedup:.1f}x")
+
+    async def start_and_fly() -> RunResult:
+        nonlocal flight, stopping
         try:
             sitl = await SitlFleetProcess.start(scenario_arg, speedup=speedup, autopilot=autopilot,
                                                 count=scenario.vehicle_count)
@@ -184,7 +200,7 @@ async def fly_demo(scenario: Scenario, scenario_arg: str, *, speedup: float, aut
             config = RunConfig(urls=default_urls(scenario.vehicle_count, base_port=sitl.base_port),
                                expected_system_ids=tuple(DEFAULT_SYSID_BASE + i for i in range(scenario.vehicle_count)),
                                duration_s=duration_s, rate_hz=rate_hz, heartbeat_timeout_s=SITL_HEARTBEAT_TIMEOUT_S)
-            flight = FormationFlight(scenario, config, on_status=on_status)
+            flight = FormationFlight(scenario, config, status=status, log=log)
             try:
                 return await flight.fly()
             except FlightFailed as exc:
@@ -195,6 +211,9 @@ async def fly_demo(scenario: Scenario, scenario_arg: str, *, speedup: float, aut
         finally:
             flight, stopping = None, True
             await sitl.stop()
+
+    try:
+        return await watched(start_and_fly(), status, display)
     finally:
         for sig in signals:
             loop.remove_signal_handler(sig)
@@ -232,13 +251,12 @@ def _demo(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     speedup = args.speedup if args.speedup is not None else demo_speedup(scenario, args.duration)
 
-    def fly(on_status: Callable[[str], None] | None) -> RunResult:
+    def fly(display: Display | None, log: FlightLog | None) -> RunResult:
         return asyncio.run(fly_demo(scenario, args.scenario, speedup=speedup, autopilot=args.autopilot,
-                                    duration_s=args.duration, rate_hz=args.rate_hz, on_status=on_status))
+                                    duration_s=args.duration, rate_hz=args.rate_hz, display=display, log=log))
 
     try:
-        return fly_and_report("gcs demo", scenario, fly, metrics_json=args.metrics_json,
-                              dashboard=not args.no_dashboard)
+        return fly_and_report("gcs demo", scenario, fly, args)
     except asyncio.CancelledError:
         print("gcs demo: interrupted while starting sitl-fleet", file=sys.stderr)
         return EXIT_INTERRUPTED

@@ -18,6 +18,12 @@ Neighbour sets are recomputed on every call, from dense pairwise distances for s
 and from a KD-tree from :data:`KDTREE_MIN_VEHICLES` eligible members on; both give the same
 pairs.
 
+Speed: the interactions are evaluated and summed in one numba-compiled loop that calls the
+scalar force laws of :mod:`gcs.potential`; with a handful of vehicles a tick is then a few
+tens of µs instead of hundreds spent in numpy's per-call overhead. The loop sums each
+vehicle's pushes in the order the interaction list gives them, so the forces do not depend
+on the path (dense or KD-tree) that found the pairs.
+
 Coincident points (d = 0): the force takes its limit value as d → 0⁺ (the potential module
 evaluates its formulas at 0) along a fixed fallback direction instead of the undefined n:
 +x (east) on a vehicle that sits on the target or on an obstacle, and for two vehicles i < j
@@ -26,43 +32,47 @@ antisymmetric. The damping terms are unaffected.
 """
 from __future__ import annotations
 
+import math
 from functools import lru_cache
-from itertools import accumulate
 
 import numpy as np
+from numba import njit
 from scipy.spatial import cKDTree
 
-from gcs.potential import FieldParams, leader_force, neighbour_force, obstacle_force, target_force
+from gcs.potential import (FieldParams, leader_far_field, leader_force_one, neighbour_force_one, obstacle_force_one,
+                           target_force_one)
 
-# Dense distances cost N² memory and time; a KD-tree pays off from about this many vehicles.
-KDTREE_MIN_VEHICLES = 128
+# The compiled dense loop costs N² time; a KD-tree (N log N) pays off from about this many vehicles.
+KDTREE_MIN_VEHICLES = 512
 # The KD-tree is queried slightly wider, then filtered with the dense distance formula,
 # so both paths decide d ≤ r^α on bit-identical numbers.
 _KDTREE_RADIUS_MARGIN = 1e-9
 
 
 def _norm(diff: np.ndarray) -> np.ndarray:
-    """Euclidean norm over the last axis (3), the same arithmetic on every path."""
+    """Euclidean norm over the last axis (3), the arithmetic of :func:`_distance`."""
     return np.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1] + diff[..., 2] * diff[..., 2])
 
 
-def _unit(diff: np.ndarray, d: np.ndarray, receivers: np.ndarray, sources: np.ndarray) -> np.ndarray:
-    """diff/d; where d = 0, +e_x if the receiver has the lower body index, else −e_x."""
-    if d.min(initial=1.0) > 0.0:
-        return diff / d[:, None]
-    zero = d == 0.0
-    unit = diff / np.where(zero, 1.0, d)[:, None]
-    unit[zero, 0] = np.where(receivers[zero] < sources[zero], 1.0, -1.0)
-    return unit
+@njit(cache=True)
+def _distance(p: np.ndarray, a: int, b: int) -> float:
+    dx, dy, dz = p[a, 0] - p[b, 0], p[a, 1] - p[b, 1], p[a, 2] - p[b, 2]
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
-@lru_cache(maxsize=16)
-def _upper_pairs(k: int) -> tuple[np.ndarray, np.ndarray]:
-    """Every (a, b), a < b < k, in lexicographic order (read-only, cached per fleet size)."""
-    a, b = np.triu_indices(k, 1)
-    a.setflags(write=False)
-    b.setflags(write=False)
-    return a, b
+@njit(cache=True)
+def _dense_pairs(pos: np.ndarray, candidates: np.ndarray, radius_m: float) -> np.ndarray:
+    """Every (candidates[a], candidates[b]), a < b, within ``radius_m``, in lexicographic order."""
+    k = candidates.size
+    out = np.empty((k * (k - 1) // 2, 2), dtype=np.intp)
+    count = 0
+    for a in range(k):
+        for b in range(a + 1, k):
+            if _distance(pos, candidates[a], candidates[b]) <= radius_m:
+                out[count, 0] = candidates[a]
+                out[count, 1] = candidates[b]
+                count += 1
+    return out[:count].copy()
 
 
 def neighbour_pairs(pos_m: np.ndarray, eligible: np.ndarray, radius_m: float, *,
@@ -79,21 +89,20 @@ def neighbour_pairs(pos_m: np.ndarray, eligible: np.ndarray, radius_m: float, *,
     Returns:
         (K, 2) int array of fleet indices, sorted lexicographically.
     """
-    pos = np.asarray(pos_m, dtype=float)
+    pos = np.ascontiguousarray(pos_m, dtype=float)
     candidates = np.flatnonzero(eligible)
     k = candidates.size
     if k < 2:
         return np.empty((0, 2), dtype=np.intp)
-    sub = pos[candidates]
     if use_kdtree is None:
         use_kdtree = k >= KDTREE_MIN_VEHICLES
-    if use_kdtree:
-        local = cKDTree(sub).query_pairs(radius_m * (1.0 + _KDTREE_RADIUS_MARGIN), output_type="ndarray")
-        local = np.sort(local.astype(np.intp), axis=1)
-        local = local[np.lexsort((local[:, 1], local[:, 0]))]
-        a, b = local[:, 0], local[:, 1]
-    else:
-        a, b = _upper_pairs(k)
+    if not use_kdtree:
+        return _dense_pairs(pos, candidates, float(radius_m))
+    sub = pos[candidates]
+    local = cKDTree(sub).query_pairs(radius_m * (1.0 + _KDTREE_RADIUS_MARGIN), output_type="ndarray")
+    local = np.sort(local.astype(np.intp), axis=1)
+    local = local[np.lexsort((local[:, 1], local[:, 0]))]
+    a, b = local[:, 0], local[:, 1]
     keep = _norm(sub[a] - sub[b]) <= radius_m
     pairs = np.empty((int(keep.sum()), 2), dtype=np.intp)
     pairs[:, 0] = candidates[a[keep]]
@@ -157,34 +166,62 @@ def formation_forces(pos_m: np.ndarray, vel_mps: np.ndarray, *, leader: int, act
     # Every interaction is a (receiver, source) pair of bodies: the vehicles 0..N-1, the
     # target N and the obstacles N+1..N+M, in four blocks, one per law: leader <- target
     # (6)-(9), member <- leader (22)-(23), vehicle <- obstacle (10)-(12), (19)-(21), and
-    # member <-> neighbour (15)-(18). Geometry and damping are evaluated once for all.
+    # member <-> neighbour (15)-(18), each pair (i, j) once as i <- j, then once as j <- i.
     body_pos = np.concatenate((pos, np.reshape(target_pos_m, (1, 3)), obs_pos))
     body_vel = np.concatenate((vel, np.reshape(target_vel_mps, (1, 3)), obs_vel))
     fixed_receivers, fixed_sources, eligible, sizes = _fixed_interactions(
         n, leader, obs_pos.shape[0], active.tobytes())
     pairs = neighbour_pairs(pos, eligible, params.r_alpha_m)
-    receivers = np.concatenate((fixed_receivers, pairs[:, 0], pairs[:, 1]))
-    sources = np.concatenate((fixed_sources, pairs[:, 1], pairs[:, 0]))
     force = np.zeros((n, 3))
-    if not receivers.size:
-        return force
-    ends = list(accumulate((0, *sizes, 2 * pairs.shape[0])))
-    to_target, to_leader, to_obstacle, to_neighbour = (slice(a, b) for a, b in zip(ends[:-1], ends[1:]))
-
-    diff = body_pos[receivers] - body_pos[sources]
-    d = _norm(diff)
-    magnitude = np.empty_like(d)
-    damping = np.empty_like(d)
-    for block, law, gain in ((to_target, target_force, params.k_vt), (to_leader, leader_force, params.k_vl),
-                             (to_obstacle, obstacle_force, params.k_vo), (to_neighbour, neighbour_force, params.k_vj)):
-        if block.stop > block.start:
-            magnitude[block] = law(d[block], params)
-            damping[block] = gain
-    # The obstacle damping acts only on obstacles in N^beta (eq. 10, 20).
-    damping[to_obstacle] *= d[to_obstacle] <= params.r_beta_m
-    unit = _unit(diff, d, receivers, sources)
-    push = magnitude[:, None] * unit - damping[:, None] * (body_vel[receivers] - body_vel[sources])
-    np.add.at(force, receivers, push)
+    p = params
+    _accumulate(body_pos, body_vel, fixed_receivers, fixed_sources, sizes[0], sizes[1], pairs, force,
+                p.k_lt, p.r_tau_m, p.k_vt, p.k_vl, p.k_o, p.r_beta_m, p.k_delta_m, p.k_vo, p.k_vj,
+                p.r0_alpha_m, p.r_alpha_m, p.k1, p.k2_m, p.k3, *leader_far_field(p))
     if planar:
         force[:, 2] = 0.0
     return force
+
+
+@njit(cache=True)
+def _accumulate(body_pos, body_vel, receivers, sources, to_target, to_leader, pairs, force,
+                k_lt, r_tau, k_vt, k_vl, k_o, r_beta, k_delta, k_vo, k_vj,
+                r0, ra, k1, k2, k3, far_n, far_npm) -> None:
+    """Add every interaction's push F(d)·n − k_v (v_r − v_s) to ``force``, in list order."""
+    fixed = receivers.size
+    total = fixed + 2 * pairs.shape[0]
+    for k in range(total):
+        if k < fixed:
+            r, s = receivers[k], sources[k]
+        elif k < fixed + pairs.shape[0]:
+            r, s = pairs[k - fixed, 0], pairs[k - fixed, 1]
+        else:
+            r, s = pairs[k - fixed - pairs.shape[0], 1], pairs[k - fixed - pairs.shape[0], 0]
+        d = _distance(body_pos, r, s)
+        if k < to_target:
+            magnitude, damping = target_force_one(d, k_lt, r_tau), k_vt
+        elif k < to_target + to_leader:
+            magnitude, damping = leader_force_one(d, r0, ra, k1, k2, k3, far_n, far_npm), k_vl
+        elif k < fixed:
+            # The obstacle damping acts only on obstacles in N^beta (eq. 10, 20).
+            magnitude, damping = obstacle_force_one(d, k_o, r_beta, k_delta), k_vo if d <= r_beta else 0.0
+        else:
+            magnitude, damping = neighbour_force_one(d, r0, ra, k1, k2, k3), k_vj
+        for axis in range(3):
+            diff = body_pos[r, axis] - body_pos[s, axis]
+            if d != 0.0:
+                unit = diff / d
+            else:  # coincident: the fixed fallback direction of the module docstring
+                unit = (1.0 if r < s else -1.0) if axis == 0 else diff
+            force[r, axis] += magnitude * unit - damping * (body_vel[r, axis] - body_vel[s, axis])
+
+
+def _load_kernels() -> None:
+    """Compile the loops now (or load them from numba's cache): a first call in the middle of a
+    flight would stall the ground station, which at a high speed-up costs seconds of vehicle time."""
+    two = np.zeros((2, 3))
+    formation_forces(two, two, leader=0, active=np.ones(2, bool), target_pos_m=np.zeros(3),
+                     target_vel_mps=np.zeros(3), obstacle_pos_m=np.ones((1, 3)), obstacle_vel_mps=np.zeros((1, 3)),
+                     params=FieldParams())
+
+
+_load_kernels()

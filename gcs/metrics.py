@@ -9,18 +9,24 @@ Settling: ``formation_settled_time_s`` is the first sample time from which on *e
 of vehicles (the leader's pairs included, not only neighbours in N^α) stays within
 ``settle_band_m`` of its final distance. It is null without pairs, or when the band is only
 reached at the last sample. The pair distances of every sample are kept for this, which costs
-N(N−1)/2 float32 per sample.
+N(N−1)/2 float32 per sample (in one array that doubles when full, so that the history is a
+slice, not a copy).
 """
 from __future__ import annotations
 
+import bisect
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from gcs.scenario import Scenario
 
 DEFAULT_TRAJECTORY_INTERVAL_S = 1.0
 DEFAULT_SETTLE_BAND_M = 1.0
 DEFAULT_ALTITUDE_CAPTURE_M = 0.5
+INITIAL_HISTORY_ROWS = 1024
 
 
 _EMPTY = np.empty((0, 3))
@@ -30,6 +36,13 @@ _Sample = tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 def _json_float(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
+
+
+def scenario_fields(scenario: Scenario) -> dict[str, Any]:
+    """What the figures need of the scenario, for a metrics dict: leader, z_d, limits, r0^α and r^α."""
+    return {"leader": scenario.leader, "z_d_m": scenario.z_d_m, "safety_distance_m": scenario.safety_distance_m,
+            "min_obstacle_clearance_m": scenario.min_obstacle_clearance_m,
+            "r0_alpha_m": scenario.field.r0_alpha_m, "r_alpha_m": scenario.field.r_alpha_m}
 
 
 def _trajectory_entry(sample: _Sample) -> dict[str, Any]:
@@ -71,7 +84,7 @@ class MetricsRecorder:
         self.telemetry_received = 0
         self._pair_i, self._pair_j = np.triu_indices(vehicles, 1)
         self._times: list[float] = []
-        self._pair_rows: list[np.ndarray] = []
+        self._pairs = np.empty((INITIAL_HISTORY_ROWS, self._pair_i.size), dtype=np.float32)
         self._min_pair = math.inf
         self._min_obstacle = math.inf
         self._captured = np.zeros(vehicles, dtype=bool)
@@ -120,8 +133,8 @@ class MetricsRecorder:
         pair = np.sqrt((diff * diff).sum(axis=1))
         if not all_live:
             pair[~(live[self._pair_i] & live[self._pair_j])] = np.nan
+        self._append_pairs(pair)
         self._times.append(float(t_s))
-        self._pair_rows.append(pair.astype(np.float32))
         if pair.size and (all_live or not np.isnan(pair).all()):
             self._min_pair = min(self._min_pair, float(pair.min() if all_live else np.nanmin(pair)))
 
@@ -151,11 +164,46 @@ class MetricsRecorder:
             steps = math.floor((t_s - start) / self.trajectory_interval_s + 1e-9) + 1
             self._next_trajectory_t = start + steps * self.trajectory_interval_s
 
+    def _append_pairs(self, pair: np.ndarray) -> None:
+        row = len(self._times)
+        if row == self._pairs.shape[0]:
+            grown = np.empty((2 * row, self._pairs.shape[1]), dtype=np.float32)
+            grown[:row] = self._pairs
+            self._pairs = grown
+        self._pairs[row] = pair
+
+    def _pair_history(self, start: int = 0) -> np.ndarray:
+        """Pair distances (samples, pairs) of the samples from ``start`` on."""
+        return self._pairs[start:len(self._times)]
+
+    @property
+    def min_pair_distance_m(self) -> float | None:
+        """Closest distance between two active vehicles so far, m (None: no pair yet)."""
+        return _json_float(self._min_pair)
+
+    @property
+    def min_obstacle_distance_m(self) -> float | None:
+        """Closest distance between an active vehicle and an obstacle so far, m (None: none yet)."""
+        return _json_float(self._min_obstacle)
+
+    def settled_over(self, window_s: float) -> bool | None:
+        """Whether every pair tracked now stayed within ``settle_band_m`` of its latest distance
+        over the last ``window_s`` of samples (False until that much was recorded; None without pairs)."""
+        if self._pair_i.size == 0 or not self._times:
+            return None
+        times = self._times
+        if times[-1] - times[0] < window_s:
+            return False
+        history = self._pair_history(bisect.bisect_left(times, times[-1] - window_s))
+        latest = history[-1]
+        tracked = ~np.isnan(latest)
+        return bool(tracked.any() and (np.abs(history[:, tracked] - latest[tracked]) <= self.settle_band_m).all())
+
     def settled_time_s(self) -> float | None:
         """``formation_settled_time_s``, see the module docstring."""
-        if not self._pair_rows or self._pair_i.size == 0:
+        if not self._times or self._pair_i.size == 0:
             return None
-        history = np.stack(self._pair_rows)
+        history = self._pair_history()
         final = history[-1]
         tracked = ~np.isnan(final)
         if not tracked.any():

@@ -7,6 +7,11 @@ ERRATA.md reads them. At d = 0 every function returns its limit value as d → 0
 caller picks the direction (see :mod:`gcs.formation`).
 
 Distances are arrays of any shape; results have the same shape.
+
+Speed: each force law is written once, on one distance, as a numba-compiled scalar kernel
+(``*_force_one``): :mod:`gcs.formation` calls it per interaction inside its compiled loop,
+and the public ``*_force`` function maps the same code over an array as a ufunc. numpy's
+per-call overhead (~µs per ``np.where``) would otherwise dominate a formation tick.
 """
 from __future__ import annotations
 
@@ -15,6 +20,7 @@ from dataclasses import dataclass, fields
 from typing import Literal
 
 import numpy as np
+from numba import njit, vectorize
 
 FarField = Literal["printed", "continuous", "linear"]
 FAR_FIELD_READINGS: tuple[str, ...] = ("printed", "continuous", "linear")
@@ -120,11 +126,17 @@ def target_potential(d_m: np.ndarray | float, params: FieldParams) -> np.ndarray
     return np.where(d < r, k * d * d / (2.0 * r), k * (d - r / 2.0))
 
 
+def _target_force(d: float, k_lt: float, r_tau: float) -> float:
+    return -k_lt * d / r_tau if d < r_tau else -k_lt
+
+
+target_force_one = njit(cache=True)(_target_force)
+_target_force_ufunc = vectorize(["float64(float64, float64, float64)"], cache=True)(_target_force)
+
+
 def target_force(d_m: np.ndarray | float, params: FieldParams) -> np.ndarray:
     """Leader-target force, eq. (9): −(k/r^τ) d inside r^τ, saturated at −k outside."""
-    d = _as_distance(d_m)
-    k, r = params.k_lt, params.r_tau_m
-    return np.where(d < r, -k * d / r, -k)
+    return _target_force_ufunc(_as_distance(d_m), params.k_lt, params.r_tau_m)
 
 
 def obstacle_potential(d_m: np.ndarray | float, params: FieldParams) -> np.ndarray:
@@ -134,12 +146,21 @@ def obstacle_potential(d_m: np.ndarray | float, params: FieldParams) -> np.ndarr
     return np.where(d <= params.r_beta_m, 0.5 * params.k_o * (q - 1.0) ** 2, 0.0)
 
 
+def _obstacle_force(d: float, k_o: float, r_beta: float, k_delta: float) -> float:
+    if not d <= r_beta:
+        return 0.0
+    a = r_beta + k_delta
+    s = d + k_delta
+    return k_o * (a / s - 1.0) * a / (s * s)
+
+
+obstacle_force_one = njit(cache=True)(_obstacle_force)
+_obstacle_force_ufunc = vectorize(["float64(float64, float64, float64, float64)"], cache=True)(_obstacle_force)
+
+
 def obstacle_force(d_m: np.ndarray | float, params: FieldParams) -> np.ndarray:
     """Obstacle repulsion, eq. (12)/(21); continuous, zero at and beyond r^β."""
-    d = _as_distance(d_m)
-    a = params.r_beta_m + params.k_delta_m
-    s = d + params.k_delta_m
-    return np.where(d <= params.r_beta_m, params.k_o * (a / s - 1.0) * a / (s * s), 0.0)
+    return _obstacle_force_ufunc(_as_distance(d_m), params.k_o, params.r_beta_m, params.k_delta_m)
 
 
 def _repulsive_potential(d: np.ndarray, params: FieldParams) -> np.ndarray:
@@ -147,11 +168,12 @@ def _repulsive_potential(d: np.ndarray, params: FieldParams) -> np.ndarray:
     return 0.5 * params.k1 * (q - 1.0) ** 2
 
 
-def _repulsive_force(d: np.ndarray, params: FieldParams) -> np.ndarray:
+@njit(cache=True)
+def _repulsive_force(d: float, r0: float, k1: float, k2: float) -> float:
     # Unsquared form: −dV/dd of (16), as (23) prints it (ERRATA.md, eq. 18).
-    a = params.r0_alpha_m + params.k2_m
-    s = d + params.k2_m
-    return params.k1 * (a / s - 1.0) * a / (s * s)
+    a = r0 + k2
+    s = d + k2
+    return k1 * (a / s - 1.0) * a / (s * s)
 
 
 def neighbour_potential(d_m: np.ndarray | float, params: FieldParams) -> np.ndarray:
@@ -162,15 +184,26 @@ def neighbour_potential(d_m: np.ndarray | float, params: FieldParams) -> np.ndar
     return np.where(d < r0, _repulsive_potential(d, params), np.where(d <= ra, spring, 0.0))
 
 
+def _neighbour_force(d: float, r0: float, ra: float, k1: float, k2: float, k3: float) -> float:
+    if d < r0:
+        return _repulsive_force(d, r0, k1, k2)
+    if d <= ra:
+        return -2.0 * k3 * (d - r0)
+    return 0.0
+
+
+neighbour_force_one = njit(cache=True)(_neighbour_force)
+_neighbour_force_ufunc = vectorize(["float64(float64, float64, float64, float64, float64, float64)"],
+                                   cache=True)(_neighbour_force)
+
+
 def neighbour_force(d_m: np.ndarray | float, params: FieldParams) -> np.ndarray:
     """Member-member force, eq. (18) with the errata's unsquared repulsive branch.
 
     Continuous at r0^α (both branches are 0); jumps from −2k3(r^α − r0^α) to 0 past r^α.
     """
-    d = _as_distance(d_m)
-    r0, ra = params.r0_alpha_m, params.r_alpha_m
-    spring = -2.0 * params.k3 * (d - r0)
-    return np.where(d < r0, _repulsive_force(d, params), np.where(d <= ra, spring, 0.0))
+    return _neighbour_force_ufunc(_as_distance(d_m), params.r0_alpha_m, params.r_alpha_m, params.k1, params.k2_m,
+                                  params.k3)
 
 
 def leader_potential(d_m: np.ndarray | float, params: FieldParams) -> np.ndarray:
@@ -193,19 +226,34 @@ def leader_potential(d_m: np.ndarray | float, params: FieldParams) -> np.ndarray
     return np.where(d < r0, _repulsive_potential(d, params), np.where(d < ra, spring, far))
 
 
+def _leader_force(d: float, r0: float, ra: float, k1: float, k2: float, k3: float, far_n: float,
+                  far_npm: float) -> float:
+    if d < r0:
+        return _repulsive_force(d, r0, k1, k2)
+    if d < ra:
+        return -2.0 * k3 * (d - r0)
+    return far_n if far_npm == 0.0 else far_npm * d
+
+
+leader_force_one = njit(cache=True)(_leader_force)
+_leader_force_ufunc = vectorize(["float64(float64, float64, float64, float64, float64, float64, float64, float64)"],
+                                cache=True)(_leader_force)
+
+
+def leader_far_field(params: FieldParams) -> tuple[float, float]:
+    """Eq. (23) beyond r^α as (constant N, slope N/m): F = constant, or F = slope·d if the slope is not 0."""
+    if params.far_field == "printed":
+        return -params.k4, 0.0
+    if params.far_field == "continuous":
+        return -2.0 * params.k3 * (params.r_alpha_m - params.r0_alpha_m), 0.0
+    return 0.0, -params.k4
+
+
 def leader_force(d_m: np.ndarray | float, params: FieldParams) -> np.ndarray:
     """Member-leader force, eq. (23), acting at every distance (eq. 22).
 
     At and beyond r^α: −k4 ("printed", jumps from −1.2 N to −0.01 N), −2k3(r^α − r0^α)
     ("continuous") or −k4 d ("linear", jumps from −1.2 N to −0.3 N) with Table I values.
     """
-    d = _as_distance(d_m)
-    r0, ra = params.r0_alpha_m, params.r_alpha_m
-    if params.far_field == "printed":
-        far = np.full_like(d, -params.k4)
-    elif params.far_field == "continuous":
-        far = np.full_like(d, -2.0 * params.k3 * (ra - r0))
-    else:
-        far = -params.k4 * d
-    spring = -2.0 * params.k3 * (d - r0)
-    return np.where(d < r0, _repulsive_force(d, params), np.where(d < ra, spring, far))
+    return _leader_force_ufunc(_as_distance(d_m), params.r0_alpha_m, params.r_alpha_m, params.k1, params.k2_m,
+                               params.k3, *leader_far_field(params))

@@ -1,4 +1,4 @@
-"""From formation force to vehicle setpoint: a reference point mass per vehicle. Pure numpy.
+"""From formation force to vehicle setpoint: a reference point mass per vehicle. No I/O.
 
 Design (deliberate). The paper's Fig. 7 feeds the potential-field force u through the point
 mass model (1), ṗ = v, v̇ = u/m, and the backstepping position loop tracks the resulting
@@ -22,6 +22,9 @@ a vehicle still climbing to z_d is not held back.
 
 Planar mode holds p_ref_z = z_d and v_ref_z = a_ref_z = 0 (the swarm cases fly in the
 plane z = z_d). Inactive vehicles are held: their reference stays where it is, at rest.
+
+Speed: the tick is one numba-compiled loop over the vehicles (a dozen numpy calls of a few
+µs each would cost more than the formation law itself).
 """
 from __future__ import annotations
 
@@ -29,6 +32,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from gcs.potential import DEFAULT_MASS_KG
 
@@ -123,31 +127,52 @@ class ReferenceIntegrator:
                              f"got {force.shape} and {meas.shape}")
         if not (math.isfinite(dt_s) and dt_s > 0):
             raise ValueError(f"dt_s must be positive, got {dt_s!r}")
-        acc = force / self.config.mass_kg
-        live = None if active is None else np.asarray(active, dtype=bool)
-        if live is not None and not live.all():
-            acc[~live] = 0.0
-            self._vel[~live] = 0.0
-        if self.config.planar:
-            acc[:, 2] = 0.0
-        self._pos += (self._vel + 0.5 * dt_s * acc) * dt_s
-        self._vel += acc * dt_s
-        self._apply_leash(meas, live)
+        live = np.ones(n, dtype=bool) if active is None else np.asarray(active, dtype=bool)
+        if live.shape != (n,):
+            raise ValueError(f"active must be ({n},), got {live.shape}")
+        acc = np.empty((n, 3))
+        cfg = self.config
+        _step(self._pos, self._vel, np.ascontiguousarray(force), np.ascontiguousarray(meas), live, cfg.mass_kg,
+              float(dt_s), cfg.planar, cfg.z_d_m, cfg.leash_m, acc)
         return Setpoints(pos_m=self._pos.copy(), vel_mps=self._vel.copy(), acc_mps2=acc)
 
-    def _apply_leash(self, meas: np.ndarray, live: np.ndarray | None) -> None:
-        offset = self._pos - meas
-        if self.config.planar:
-            offset[:, 2] = 0.0
-        dist2 = (offset * offset).sum(axis=1)
-        over = dist2 > self.config.leash_m ** 2
-        if live is not None:
-            over &= live
-        if not over.any():
-            return
-        out = offset[over] / np.sqrt(dist2[over])[:, None]
-        self._pos[over] = meas[over] + self.config.leash_m * out
-        if self.config.planar:
-            self._pos[over, 2] = self.config.z_d_m
-        outward = np.maximum((self._vel[over] * out).sum(axis=1), 0.0)
-        self._vel[over] -= outward[:, None] * out
+
+@njit(cache=True)
+def _step(pos, vel, force, meas, live, mass, dt, planar, z_d, leash, acc) -> None:
+    """The tick of :meth:`ReferenceIntegrator.step` in place on ``pos``, ``vel``; fills ``acc``.
+
+    Per vehicle: a_ref = u/m (0 if inactive, and z in planar mode), the exact constant-
+    acceleration update, then the leash (see the module docstring).
+    """
+    half = 0.5 * dt
+    leash2 = leash ** 2
+    for i in range(pos.shape[0]):
+        if not live[i]:
+            vel[i, 0] = vel[i, 1] = vel[i, 2] = 0.0
+        for k in range(3):
+            acc[i, k] = 0.0 if not live[i] or (planar and k == 2) else force[i, k] / mass
+            pos[i, k] += (vel[i, k] + half * acc[i, k]) * dt
+            vel[i, k] += acc[i, k] * dt
+        ox, oy = pos[i, 0] - meas[i, 0], pos[i, 1] - meas[i, 1]
+        oz = 0.0 if planar else pos[i, 2] - meas[i, 2]
+        d2 = ox * ox + oy * oy + oz * oz
+        if live[i] and d2 > leash2:
+            r = math.sqrt(d2)
+            ux, uy, uz = ox / r, oy / r, oz / r
+            pos[i, 0] = meas[i, 0] + leash * ux
+            pos[i, 1] = meas[i, 1] + leash * uy
+            pos[i, 2] = z_d if planar else meas[i, 2] + leash * uz
+            outward = max(vel[i, 0] * ux + vel[i, 1] * uy + vel[i, 2] * uz, 0.0)
+            vel[i, 0] -= outward * ux
+            vel[i, 1] -= outward * uy
+            vel[i, 2] -= outward * uz
+
+
+def _load_kernel() -> None:
+    """Compile the loop now (or load it from numba's cache), not at the first tick of a flight."""
+    reference = ReferenceIntegrator()
+    reference.reset(np.zeros((1, 3)), np.zeros((1, 3)))
+    reference.step(np.zeros((1, 3)), np.zeros((1, 3)), 0.05)
+
+
+_load_kernel()

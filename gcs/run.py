@@ -10,11 +10,16 @@ when the leader's LOCAL_POSITION_NED reports vehicle time ≥ T0 + k/rate_hz, an
 latest measured state of every vehicle, so a fleet simulated at any speed-up flies the same
 trajectory. Tick k evaluates the target and obstacle models at t = k/rate_hz exactly, as the
 offline run does. A vehicle counts as inactive (no force, reference held) while its
-position is older than ``STALE_AFTER_S`` of formation time or it is not armed in its
-external mode (OFFBOARD / GUIDED).
+position is older than :data:`gcs.sampling.STALE_AFTER_S` of formation time or it is not
+armed in its external mode (OFFBOARD / GUIDED).
 
 Metrics (``--metrics-json``) have the schema of ``gcs simulate``, from the measured
 positions (tilt from ATTITUDE), with ``model`` = "mavlink" and the vehicles' autopilots.
+
+Watching: on a terminal the rich dashboard (:mod:`gcs.dashboard`), else a status line
+every few seconds; ``--no-dashboard``: neither. ``--tlog PATH`` records every packet of
+every link and the formation's ticks (:mod:`gcs.flight_log`), for ``gcs replay`` and
+pymavlink's tools; ``--plot DIR`` draws the paper's figures from the metrics (:mod:`gcs.plots`).
 """
 from __future__ import annotations
 
@@ -26,27 +31,28 @@ import signal
 import sys
 import time
 from collections.abc import Awaitable, Callable, Coroutine, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Protocol, TypeVar
 
-import numpy as np
-
-from gcs.adapters import AutopilotAdapter, FlightSettings, adapter_for
+from gcs import plots, report
+from gcs.adapters import PX4_TAKEOFF_METHODS, AutopilotAdapter, FlightSettings, adapter_for
 from gcs.controller import DEFAULT_RATE_HZ, FormationController
-from gcs.metrics import MetricsRecorder
+from gcs.dashboard import Dashboard, StatusLines
+from gcs.fleet_view import FlightStatus
+from gcs.flight_log import FlightLog
+from gcs.metrics import MetricsRecorder, scenario_fields
+from gcs.sampling import FormationSampler
 from gcs.scenario import Scenario, ScenarioError, load_scenario
-from gcs.simulate import SimulationResult, summary_lines
-from gcs.vehicles import DEFAULT_HEARTBEAT_TIMEOUT_S, Fleet, VehicleError
+from gcs.vehicles import DEFAULT_HEARTBEAT_TIMEOUT_S, GCS_SYSTEM_ID, Fleet, VehicleError
 from protocol.connection import parse_connection
 from protocol.frames import GeoPoint
 from protocol.link import LinkError
+from protocol.tlog import TlogError
 
 DEFAULT_BASE_PORT = 14540
 DEFAULT_SYSID_BASE = 1
 DEFAULT_HOST = "127.0.0.1"
-STATUS_INTERVAL_S = 0.5
-STALE_AFTER_S = 1.0
 # time_boot_ms has 1 ms resolution: a report within this of a tick's due time counts for it.
 TICK_TOLERANCE_S = 0.0015
 EXIT_FAILED = 1
@@ -74,6 +80,9 @@ class RunConfig:
         duration_s: formation time to fly, s (None: the scenario's).
         rate_hz: formation tick and setpoint rate, Hz of vehicle time.
         heartbeat_timeout_s: wall time to wait for each autopilot's first heartbeat.
+        gcs_system_id: the ground station's own system id.
+        leader_system_id: the vehicle that leads (None: the scenario's leader).
+        px4_takeoff: how PX4 vehicles take off, see :class:`gcs.adapters.FlightSettings`.
     """
 
     urls: tuple[str, ...]
@@ -81,6 +90,9 @@ class RunConfig:
     duration_s: float | None = None
     rate_hz: float = DEFAULT_RATE_HZ
     heartbeat_timeout_s: float = DEFAULT_HEARTBEAT_TIMEOUT_S
+    gcs_system_id: int = GCS_SYSTEM_ID
+    leader_system_id: int | None = None
+    px4_takeoff: str = "offboard"
 
     def __post_init__(self) -> None:
         if not self.urls:
@@ -107,15 +119,11 @@ class RunResult:
     interrupted: bool
 
 
-@dataclass
-class _Snapshot:
-    """What the status line shows; written by the flight, read twice a second."""
+class Display(Protocol):
+    """Something that shows a flight while it flies (:mod:`gcs.dashboard`)."""
 
-    phase: str = "connecting"
-    t_s: float | None = None
-    pos_m: np.ndarray | None = None
-    target_m: np.ndarray | None = None
-    active: np.ndarray | None = None
+    async def follow(self, status: FlightStatus) -> None:
+        """Show ``status`` until cancelled."""
 
 
 class FormationFlight:
@@ -124,21 +132,22 @@ class FormationFlight:
     Args:
         scenario: what to fly.
         config: links and rates.
-        on_status: called at most every ``STATUS_INTERVAL_S`` wall seconds with a one-line
-            status (phase, formation time, leader-target and closest-pair distances).
+        status: kept up to date for displays (default: a new one, :attr:`status`).
+        log: records every packet of every link, and the formation's notes.
     """
 
-    def __init__(self, scenario: Scenario, config: RunConfig, *,
-                 on_status: Callable[[str], None] | None = None) -> None:
+    def __init__(self, scenario: Scenario, config: RunConfig, *, status: FlightStatus | None = None,
+                 log: FlightLog | None = None) -> None:
         if len(config.urls) != scenario.vehicle_count:
             raise ValueError(f"scenario {scenario.name!r} has {scenario.vehicle_count} vehicles "
                              f"but {len(config.urls)} links were given")
         self.scenario = scenario
         self.config = config
-        self.settings = FlightSettings(setpoint_rate_hz=config.rate_hz)
-        self.on_status = on_status
+        self.settings = FlightSettings(setpoint_rate_hz=config.rate_hz, px4_takeoff=config.px4_takeoff)
+        self.status = status if status is not None else FlightStatus(scenario)
+        self.status.altitude_tolerance_m = self.settings.altitude_tolerance_m
+        self.log = log
         self.recorder: MetricsRecorder | None = None
-        self.snapshot = _Snapshot()
         self._autopilots: list[str] = []
         self._fleet: Fleet | None = None
         self._phase_task: asyncio.Task[Any] | None = None
@@ -158,20 +167,17 @@ class FormationFlight:
             FlightFailed: a vehicle could not be reached, refused, or failed, or landing failed.
         """
         wall0 = time.perf_counter()
-        status = asyncio.get_running_loop().create_task(self._report_status()) if self.on_status else None
-        try:
-            return await self._fly(wall0)
-        finally:
-            if status is not None:
-                status.cancel()
-
-    async def _fly(self, wall0: float) -> RunResult:
+        status = self.status
+        status.phase = "connecting"
+        if self.log is not None:
+            self.log.note_scenario(self.scenario.name)
         origin = self.scenario.origin
         try:
             fleet = await self._phase(Fleet.connect(
                 self.config.urls, fleet_origin=GeoPoint(origin.lat_deg, origin.lon_deg, origin.alt_m),
                 expected_system_ids=self.config.expected_system_ids,
-                heartbeat_timeout_s=self.config.heartbeat_timeout_s))
+                heartbeat_timeout_s=self.config.heartbeat_timeout_s, gcs_system_id=self.config.gcs_system_id,
+                packet_tap=self.log.tap if self.log is not None else None))
         except (VehicleError, LinkError) as exc:
             raise FlightFailed(str(exc), metrics=None) from None
         except asyncio.CancelledError:
@@ -179,13 +185,19 @@ class FormationFlight:
                 raise
             return RunResult(metrics=None, wall_time_s=time.perf_counter() - wall0, interrupted=True)
         self._fleet = fleet
+        status.vehicles = fleet.vehicles
+        status.link_stats = [v.link.stats for v in fleet if v.link is not None]
         async with fleet:
             failure: str | None = None
             unexpected: Exception | None = None
             interrupted = False
             try:
+                if self.config.leader_system_id is not None:
+                    self.scenario = replace(self.scenario, leader=fleet.index_of(self.config.leader_system_id))
+                    status.scenario = self.scenario
                 adapters = [adapter_for(v, self.settings) for v in fleet]
                 self._autopilots = [a.family for a in adapters]
+                status.adapters = adapters
             except VehicleError as exc:
                 raise FlightFailed(str(exc), metrics=None) from None
             try:
@@ -198,7 +210,7 @@ class FormationFlight:
                 interrupted = True
             except Exception as exc:  # a bug: land first, then let it surface
                 unexpected = exc
-            self.snapshot.phase = "landing"
+            status.phase = "landing"
             self._landing = True
             landing_errors: list[str] = []
             try:
@@ -208,7 +220,7 @@ class FormationFlight:
                     raise
                 landing_errors = ["abandoned on a second interrupt"]
                 interrupted = True
-            self.snapshot.phase = "landed" if not landing_errors else "landing failed"
+            status.phase = "landed" if not landing_errors else "landing failed"
         if unexpected is not None:
             raise unexpected
         metrics = self._metrics()
@@ -234,23 +246,25 @@ class FormationFlight:
         return task is not None and task.cancelling() > 0
 
     async def _take_off_and_fly(self, fleet: Fleet, adapters: list[AutopilotAdapter]) -> None:
-        self.snapshot.phase = "preparing"
+        status = self.status
+        status.phase = "preparing"
         await _all(a.prepare() for a in adapters)
-        self.snapshot.phase = "taking off"
+        status.phase = "taking off"
         await _all(a.take_off(self.scenario.z_d_m) for a in adapters)
-        self.snapshot.phase = "formation"
+        status.phase = "formation"
         await self._formation(fleet, adapters)
-        self.snapshot.phase = "formation done"
+        status.phase = "formation done"
 
     async def _formation(self, fleet: Fleet, adapters: list[AutopilotAdapter]) -> None:
         scenario = self.scenario
         n = len(fleet)
-        controller = FormationController(scenario, rate_hz=self.config.rate_hz)
-        recorder = self.recorder = MetricsRecorder(scenario=scenario.name, vehicles=n, z_d_m=scenario.z_d_m)
+        rate_hz = self.config.rate_hz
+        controller = FormationController(scenario, rate_hz=rate_hz)
+        recorder = self.recorder = self.status.recorder = MetricsRecorder(scenario=scenario.name, vehicles=n,
+                                                                          z_d_m=scenario.z_d_m)
         duration = scenario.duration_s if self.config.duration_s is None else self.config.duration_s
         dt = controller.dt_s
-        ticks = max(1, round(duration * self.config.rate_hz))
-        stale_ticks = max(1, math.ceil(STALE_AFTER_S * self.config.rate_hz))
+        ticks = max(1, round(duration * rate_hz))
         leader = fleet[scenario.leader]
         assert leader.local_position is not None
         for vehicle in fleet:
@@ -258,34 +272,30 @@ class FormationFlight:
         t0 = leader.local_position.time_s
         pos, vel = fleet.state()
         controller.start(0.0, pos, vel)
-        updates = [v.position_updates for v in fleet]
-        fresh_at = [0] * n
-        active = np.ones(n, dtype=bool)
-        tilt = np.zeros(n)
-        for k in range(ticks + 1):
-            due = t0 + k * dt - TICK_TOLERANCE_S
-            if leader.local_position.time_s < due:
-                await leader.when(lambda v, due=due: v.local_position.time_s >= due, timeout_s=math.inf,
-                                  what="the leader's next position report")
-            t = k * dt
-            pos, vel = fleet.state()
-            for i, (vehicle, adapter) in enumerate(zip(fleet, adapters)):
-                if vehicle.position_updates != updates[i]:
-                    recorder.count_telemetry(vehicle.position_updates - updates[i])
-                    updates[i] = vehicle.position_updates
-                    fresh_at[i] = k
-                active[i] = k - fresh_at[i] < stale_ticks and vehicle.armed and adapter.in_external_mode
-                tilt[i] = vehicle.tilt_rad if vehicle.tilt_rad is not None else 0.0
-            target = controller.target_pos_m(t)
-            recorder.record(t, pos, target_pos_m=target, leader=scenario.leader, active=active, tilt_rad=tilt,
-                            obstacle_pos_m=controller.obstacle_pos_m(t))
-            self.snapshot.t_s, self.snapshot.pos_m, self.snapshot.target_m = t, pos, target
-            self.snapshot.active = active.copy()
-            if k == ticks:
-                break
-            setpoints = controller.tick(t, pos, vel, active)
-            fleet.send_setpoints(setpoints.pos_m, setpoints.vel_mps, setpoints.acc_mps2)
-            recorder.count_setpoints(n)
+        sampler = FormationSampler(scenario, fleet, adapters, recorder, rate_hz=rate_hz)
+        log = self.log
+        if log is not None:
+            log.note_start(rate_hz=rate_hz, system_ids=[v.system_id for v in fleet if v.system_id is not None],
+                           leader_system_id=leader.system_id or 0)
+        completed = False
+        try:
+            for k in range(ticks + 1):
+                due = t0 + k * dt - TICK_TOLERANCE_S
+                if leader.local_position.time_s < due:
+                    await leader.when(lambda v, due=due: v.local_position.time_s >= due, timeout_s=math.inf,
+                                      what="the leader's next position report")
+                sample = self.status.tick = sampler.sample(k)
+                if log is not None:
+                    log.note_tick(k, time_s=leader.local_position.time_s)
+                if k == ticks:
+                    completed = True
+                    break
+                setpoints = controller.tick(sample.t_s, sample.pos_m, sample.vel_mps, sample.active)
+                fleet.send_setpoints(setpoints.pos_m, setpoints.vel_mps, setpoints.acc_mps2)
+                recorder.count_setpoints(n)
+        finally:
+            if log is not None:
+                log.note_end(completed=completed)
 
     async def _land_all(self, adapters: list[AutopilotAdapter]) -> list[str]:
         results = await asyncio.gather(*(a.land() for a in adapters), return_exceptions=True)
@@ -305,37 +315,10 @@ class FormationFlight:
         except ValueError:  # no sample yet
             return None
         metrics.update(model="mavlink", rate_hz=self.config.rate_hz, autopilots=self._autopilots,
-                       links=list(self.config.urls))
+                       links=list(self.config.urls),
+                       released={v.name: v.released for v in self._fleet or () if v.released is not None},
+                       **scenario_fields(self.scenario))
         return metrics
-
-    async def _report_status(self) -> None:
-        assert self.on_status is not None
-        while True:
-            self.on_status(self.status_line())
-            await asyncio.sleep(STATUS_INTERVAL_S)
-
-    def status_line(self) -> str:
-        """One line: the phase and its progress (formation: time, leader-target distance, closest pair)."""
-        s = self.snapshot
-        fleet = self._fleet
-        if fleet is not None and s.phase == "taking off":
-            tol = self.settings.altitude_tolerance_m
-            up = sum(1 for v in fleet if v.pos_m is not None and abs(v.pos_m[2] - self.scenario.z_d_m) <= tol)
-            return f"taking off  {up}/{len(fleet)} at z_d = {self.scenario.z_d_m:g} m"
-        if fleet is not None and s.phase == "landing":
-            return f"landing  {sum(1 for v in fleet if v.armed)}/{len(fleet)} still armed"
-        if s.phase != "formation" or s.t_s is None or s.pos_m is None or s.target_m is None:
-            return f"{s.phase}..."
-        leader = self.scenario.leader
-        parts = [f"{s.phase}", f"t {s.t_s:7.1f} s",
-                 f"leader-target {float(np.linalg.norm(s.pos_m[leader] - s.target_m)):6.1f} m"]
-        if len(s.pos_m) > 1:
-            diff = s.pos_m[:, None, :] - s.pos_m[None, :, :]
-            dist = np.sqrt((diff * diff).sum(axis=2))
-            parts.append(f"min pair {float(dist[np.triu_indices(len(s.pos_m), 1)].min()):6.1f} m")
-        if s.active is not None and not s.active.all():
-            parts.append(f"{int((~s.active).sum())} inactive")
-        return "  ".join(parts)
 
 
 async def _all(coros: Iterable[Awaitable[None]]) -> None:
@@ -353,38 +336,30 @@ def _first(group: BaseExceptionGroup) -> BaseException:
     return _first(first) if isinstance(first, BaseExceptionGroup) else first
 
 
-class StatusPrinter:
-    """Writes status lines to a stream: rewritten in place on a terminal, one per line otherwise."""
-
-    def __init__(self, stream: Any = None) -> None:
-        self.stream = stream if stream is not None else sys.stdout
-        self._tty = bool(getattr(self.stream, "isatty", lambda: False)())
-        self._dirty = False
-
-    def __call__(self, line: str) -> None:
-        if self._tty:
-            self.stream.write(f"\r{line}\x1b[K")
-            self._dirty = True
-        else:
-            self.stream.write(line + "\n")
-        self.stream.flush()
-
-    def close(self) -> None:
-        """End the line being rewritten."""
-        if self._dirty:
-            self.stream.write("\n")
-            self.stream.flush()
-            self._dirty = False
+async def watched(coro: Coroutine[Any, Any, T], status: FlightStatus, display: Display | None) -> T:
+    """Await ``coro`` while ``display`` follows ``status``; the display stops (and draws its last) after."""
+    if display is None:
+        return await coro
+    follower = asyncio.get_running_loop().create_task(display.follow(status))
+    try:
+        return await coro
+    finally:
+        follower.cancel()
+        try:
+            await follower
+        except asyncio.CancelledError:
+            if FormationFlight._cancelled_from_outside():
+                raise
 
 
-def run_flight(scenario: Scenario, config: RunConfig, *,
-               on_status: Callable[[str], None] | None = None) -> RunResult:
+def run_flight(scenario: Scenario, config: RunConfig, *, display: Display | None = None,
+               log: FlightLog | None = None) -> RunResult:
     """Fly ``scenario`` in a fresh event loop; SIGINT/SIGTERM land the vehicles (twice: abandon).
 
     Raises:
         FlightFailed: see :meth:`FormationFlight.fly`.
     """
-    flight = FormationFlight(scenario, config, on_status=on_status)
+    flight = FormationFlight(scenario, config, log=log)
 
     async def main() -> RunResult:
         loop = asyncio.get_running_loop()
@@ -392,7 +367,7 @@ def run_flight(scenario: Scenario, config: RunConfig, *,
         for sig in signals:
             loop.add_signal_handler(sig, flight.interrupt)
         try:
-            return await flight.fly()
+            return await watched(flight.fly(), flight.status, display)
         finally:
             for sig in signals:
                 loop.remove_signal_handler(sig)
@@ -400,16 +375,13 @@ def run_flight(scenario: Scenario, config: RunConfig, *,
     return asyncio.run(main())
 
 
-def summary(scenario: Scenario, result: RunResult) -> list[str]:
-    """A short human-readable summary of a MAVLink run."""
+def run_title(result: RunResult) -> str:
+    """The first line of a MAVLink run's summary (it has metrics)."""
     m = result.metrics
-    if m is None:
-        return [f"scenario {scenario.name}: the formation did not start"]
-    head = (f"scenario {m['scenario']}: {m['vehicles']} vehicle(s) over MAVLink ({', '.join(sorted(set(m['autopilots'])))}), "
-            f"{m['sim_time_s']:.1f} s of formation in {result.wall_time_s:.1f} s wall time"
-            f"{' (interrupted)' if result.interrupted else ''}")
-    lines = summary_lines(scenario, SimulationResult(metrics=m, wall_time_s=result.wall_time_s))[1:]
-    return [head, *lines, f"  setpoints sent: {m['setpoints_sent']}, position reports: {m['telemetry_received']}"]
+    assert m is not None
+    return (f"scenario {m['scenario']}: {m['vehicles']} vehicle(s) over MAVLink "
+            f"({', '.join(sorted(set(m['autopilots'])))}), {m['sim_time_s']:.1f} s of formation in "
+            f"{result.wall_time_s:.1f} s wall time{' (interrupted)' if result.interrupted else ''}")
 
 
 def write_metrics(path: Path, metrics: dict[str, Any]) -> None:
@@ -442,8 +414,8 @@ def _sysid(text: str) -> int:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a system id: {text!r}") from None
-    if not 1 <= value <= 254:
-        raise argparse.ArgumentTypeError(f"system id must be within 1..254, got {value}")
+    if not 1 <= value <= 255:
+        raise argparse.ArgumentTypeError(f"system id must be within 1..255, got {value}")
     return value
 
 
@@ -452,7 +424,12 @@ def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=_positive_float, metavar="S",
                         help="formation time to fly, s (default: the scenario's)")
     parser.add_argument("--metrics-json", type=Path, metavar="PATH", help="write the metrics to this JSON file")
-    parser.add_argument("--no-dashboard", action="store_true", help="no live status line")
+    parser.add_argument("--no-dashboard", action="store_true",
+                        help="no live display (default: the dashboard on a terminal, status lines otherwise)")
+    parser.add_argument("--tlog", type=Path, metavar="PATH",
+                        help="record every MAVLink packet sent and received to this .tlog (for gcs replay, "
+                             "mavlogdump.py, MAVExplorer)")
+    parser.add_argument("--plot", type=Path, metavar="DIR", help="write the paper's figures (PNG) to this directory")
     parser.add_argument("--rate-hz", type=_positive_float, default=DEFAULT_RATE_HZ,
                         help=f"formation and setpoint rate, Hz of vehicle time (default {DEFAULT_RATE_HZ:g})")
 
@@ -472,6 +449,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help=f"system id of vehicle 0 for the default links (default {DEFAULT_SYSID_BASE})")
     parser.add_argument("--heartbeat-timeout", type=_positive_float, default=DEFAULT_HEARTBEAT_TIMEOUT_S,
                         metavar="S", help=f"wait this long for each autopilot (default {DEFAULT_HEARTBEAT_TIMEOUT_S:g} s)")
+    parser.add_argument("--gcs-sysid", type=_sysid, default=GCS_SYSTEM_ID, metavar="SYSID",
+                        help=f"the ground station's own system id (default {GCS_SYSTEM_ID})")
+    parser.add_argument("--leader", type=_sysid, metavar="SYSID",
+                        help="system id of the leader (default: the scenario's)")
+    parser.add_argument("--px4-takeoff", choices=PX4_TAKEOFF_METHODS, default="offboard",
+                        help="PX4: climb in OFFBOARD, or AUTO.TAKEOFF then OFFBOARD (default offboard)")
     parser.set_defaults(handler=_run)
 
 
@@ -489,39 +472,75 @@ def _run(args: argparse.Namespace) -> int:
         if expected is not None and expected[-1] > 254:
             raise ValueError(f"--sysid-base {args.sysid_base}: system ids up to {expected[-1]} exceed 254")
         config = RunConfig(urls=urls, expected_system_ids=expected, duration_s=args.duration,
-                           rate_hz=args.rate_hz, heartbeat_timeout_s=args.heartbeat_timeout)
+                           rate_hz=args.rate_hz, heartbeat_timeout_s=args.heartbeat_timeout,
+                           gcs_system_id=args.gcs_sysid, leader_system_id=args.leader, px4_takeoff=args.px4_takeoff)
     except (ScenarioError, ValueError) as exc:
         print(f"gcs run: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    return fly_and_report("gcs run", scenario, lambda on_status: run_flight(scenario, config, on_status=on_status),
-                          metrics_json=args.metrics_json, dashboard=not args.no_dashboard)
+    return fly_and_report("gcs run", scenario,
+                          lambda display, log: run_flight(scenario, config, display=display, log=log), args,
+                          gcs_system_id=args.gcs_sysid)
 
 
-def fly_and_report(prog: str, scenario: Scenario, fly: Callable[[Callable[[str], None] | None], RunResult], *,
-                   metrics_json: Path | None, dashboard: bool) -> int:
-    """Run ``fly(on_status)``, write the metrics, print the summary or one error line; the exit code."""
-    printer = StatusPrinter() if dashboard else None
+def choose_display(dashboard: bool) -> Display | None:
+    """The dashboard on a terminal, status lines on anything else, nothing without ``dashboard``."""
+    if not dashboard:
+        return None
+    return Dashboard() if sys.stdout.isatty() else StatusLines()
+
+
+def fly_and_report(prog: str, scenario: Scenario, fly: Callable[[Display | None, FlightLog | None], RunResult],
+                   args: argparse.Namespace, *, gcs_system_id: int = GCS_SYSTEM_ID) -> int:
+    """Run ``fly(display, log)`` with the options of :func:`add_flight_arguments`: write the metrics,
+    the tlog and the figures, print the summary or one error line; the exit code."""
+    if args.plot is not None:
+        try:
+            plots.require_matplotlib()
+        except plots.PlotError as exc:
+            print(f"{prog}: error: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+    try:
+        log = FlightLog(args.tlog, system_id=gcs_system_id) if args.tlog is not None else None
+    except TlogError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     failure: FlightFailed | None = None
     result: RunResult | None = None
     try:
-        result = fly(printer)
+        result = fly(choose_display(not args.no_dashboard), log)
         metrics = result.metrics
     except FlightFailed as exc:
         failure, metrics = exc, exc.metrics
     finally:
-        if printer is not None:
-            printer.close()
-    if metrics_json is not None and metrics is not None:
+        if log is not None:
+            log.close()
+    if metrics is not None:
         try:
-            write_metrics(metrics_json, metrics)
+            if args.metrics_json is not None:
+                write_metrics(args.metrics_json, metrics)
+            if args.plot is not None:
+                plots.write_figures(metrics, args.plot)
         except OSError as exc:
-            print(f"{prog}: error: cannot write {metrics_json}: {exc.strerror or exc}", file=sys.stderr)
+            print(f"{prog}: error: cannot write {exc.filename or args.metrics_json}: {exc.strerror or exc}",
+                  file=sys.stderr)
+            return EXIT_FAILED
+        except plots.PlotError as exc:
+            print(f"{prog}: error: {exc}", file=sys.stderr)
             return EXIT_FAILED
     if failure is not None:
         print(f"{prog}: error: {failure}", file=sys.stderr)
         return EXIT_FAILED
     assert result is not None
-    print("\n".join(summary(scenario, result)))
+    if result.metrics is None:
+        print(f"scenario {scenario.name}: the formation did not start")
+    else:
+        report.print_summary(run_title(result), result.metrics, scenario,
+                             extra_rows=report.mavlink_rows(result.metrics))
+    if log is not None:
+        if log.error is not None:
+            print(f"{prog}: error: {log.error}", file=sys.stderr)
+            return EXIT_FAILED
+        print(f"tlog: {log.path} ({log.tlog.rx_packets} packets received, {log.tlog.tx_packets} sent)")
     if result.interrupted:
         print(f"{prog}: interrupted; vehicles landed", file=sys.stderr)
         return EXIT_INTERRUPTED

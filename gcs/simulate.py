@@ -12,6 +12,9 @@ Start state: planar (swarm) scenarios start with every vehicle hovering at (x0, 
 which is what a MAVLink flight looks like once the vehicles have taken off and the
 formation starts; a 3-D scenario (case 1) starts at rest at its initial positions. The
 formation starts at t = 0, the time origin of the target and obstacle models.
+
+On a terminal the CLI shows a progress bar (sim time, speed); at the end it prints the
+metrics as a table, and ``--plot DIR`` draws the paper's figures (:mod:`gcs.plots`).
 """
 from __future__ import annotations
 
@@ -20,20 +23,27 @@ import json
 import math
 import sys
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, Protocol
 
 import numpy as np
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
+from gcs import plots, report
 from gcs.controller import DEFAULT_RATE_HZ, FormationController
-from gcs.metrics import MetricsRecorder
+from gcs.metrics import MetricsRecorder, scenario_fields
 from gcs.reference import Setpoints
 from gcs.scenario import Scenario, ScenarioError, load_scenario
+from sitl_sim.sim import DEFAULT_PHYSICS_HZ
 
 Model = Literal["point-mass", "quadrotor"]
 MODELS: tuple[str, ...] = ("point-mass", "quadrotor")
 DEFAULT_MODEL: Model = "quadrotor"
+PROGRESS_INTERVAL_S = 1.0  # of sim time between progress reports
+PROGRESS_REFRESH_S = 0.1  # of wall time between redraws of the bar
 
 
 class SimulationError(RuntimeError):
@@ -64,14 +74,17 @@ class _PointMassPlant:
 class _QuadrotorPlant:
     """The lead's quadrotor fleet, tracking position, velocity and acceleration setpoints."""
 
-    def __init__(self, pos_m: np.ndarray) -> None:
+    def __init__(self, pos_m: np.ndarray, physics_hz: float) -> None:
         try:
             from sitl_sim.control import Reference
             from sitl_sim.sim import QuadrotorFleet, hover_state
         except ImportError as exc:
             raise SimulationError(f"model 'quadrotor' needs sitl_sim.sim: {exc}") from None
         self._reference = Reference
-        self._fleet = QuadrotorFleet(hover_state(pos_m))
+        try:
+            self._fleet = QuadrotorFleet(hover_state(pos_m), physics_hz=physics_hz)
+        except ValueError as exc:
+            raise SimulationError(str(exc)) from None
 
     @property
     def pos_m(self) -> np.ndarray:
@@ -108,11 +121,16 @@ def start_positions_m(scenario: Scenario) -> np.ndarray:
 
 
 def simulate(scenario: Scenario, *, duration_s: float | None = None, model: Model = DEFAULT_MODEL,
-             rate_hz: float = DEFAULT_RATE_HZ) -> SimulationResult:
+             rate_hz: float = DEFAULT_RATE_HZ, physics_hz: float = DEFAULT_PHYSICS_HZ,
+             on_progress: Callable[[float], None] | None = None) -> SimulationResult:
     """Fly ``scenario`` offline for ``duration_s`` (default: the scenario's) at ``rate_hz``.
 
+    ``physics_hz`` is the quadrotor model's step rate (``sitl-fleet``'s default, 400 Hz);
+    ``on_progress(t_s)`` is called about every ``PROGRESS_INTERVAL_S`` of sim time.
+
     Raises:
-        SimulationError: a non-positive duration or rate, or an unknown model.
+        SimulationError: a non-positive duration or rate, an unknown model, or a physics rate
+            too slow for the backstepping gains.
     """
     duration = scenario.duration_s if duration_s is None else duration_s
     if not (math.isfinite(duration) and duration > 0):
@@ -123,7 +141,7 @@ def simulate(scenario: Scenario, *, duration_s: float | None = None, model: Mode
         raise SimulationError(f"unknown model {model!r}; choose {' or '.join(MODELS)}")
 
     start = start_positions_m(scenario)
-    plant: _Plant = _PointMassPlant(start) if model == "point-mass" else _QuadrotorPlant(start)
+    plant: _Plant = _PointMassPlant(start) if model == "point-mass" else _QuadrotorPlant(start, physics_hz)
     n = scenario.vehicle_count
     active = np.ones(n, dtype=bool)  # no vehicle is ever lost offline
     controller = FormationController(scenario, rate_hz=rate_hz)
@@ -131,6 +149,7 @@ def simulate(scenario: Scenario, *, duration_s: float | None = None, model: Mode
     recorder = MetricsRecorder(scenario=scenario.name, vehicles=n, z_d_m=scenario.z_d_m)
     dt = controller.dt_s
     ticks = max(1, round(duration * rate_hz))
+    progress_every = max(1, round(PROGRESS_INTERVAL_S * rate_hz))
 
     wall_start = time.perf_counter()
     for k in range(ticks + 1):
@@ -139,6 +158,8 @@ def simulate(scenario: Scenario, *, duration_s: float | None = None, model: Mode
         recorder.count_telemetry(n)
         recorder.record(t, pos, target_pos_m=controller.target_pos_m(t), leader=scenario.leader,
                         tilt_rad=plant.tilt_rad, obstacle_pos_m=controller.obstacle_pos_m(t))
+        if on_progress is not None and k % progress_every == 0:
+            on_progress(t)
         if k == ticks:
             break
         setpoints = controller.tick(t, pos, vel, active)
@@ -147,28 +168,39 @@ def simulate(scenario: Scenario, *, duration_s: float | None = None, model: Mode
     wall = time.perf_counter() - wall_start
 
     metrics = recorder.result()
-    metrics.update(model=model, rate_hz=rate_hz)
+    metrics.update(model=model, rate_hz=rate_hz, **scenario_fields(scenario))
     return SimulationResult(metrics=metrics, wall_time_s=wall)
 
 
-def _fmt(value: float | None, unit: str) -> str:
-    return "n/a" if value is None else f"{value:.2f} {unit}"
-
-
-def summary_lines(scenario: Scenario, result: SimulationResult) -> list[str]:
-    """A short human-readable summary of a run's metrics."""
+def summary_title(result: SimulationResult) -> str:
+    """The first line of an offline run's summary."""
     m = result.metrics
-    return [
-        f"scenario {m['scenario']}: {m['vehicles']} vehicle(s), model {m['model']}, "
-        f"{m['sim_time_s']:.1f} s simulated in {result.wall_time_s:.1f} s",
-        f"  leader-target distance at the end: {_fmt(m['leader_target_distance_final_m'], 'm')}",
-        f"  closest pair: {_fmt(m['min_pair_distance_m'], 'm')} (safety {scenario.safety_distance_m:g} m)",
-        f"  closest obstacle: {_fmt(m['min_obstacle_distance_m'], 'm')} "
-        f"(clearance {scenario.min_obstacle_clearance_m:g} m)",
-        f"  formation settled at: {_fmt(m['formation_settled_time_s'], 's')}",
-        f"  max altitude error after reaching z_d: {_fmt(m['max_altitude_error_m'], 'm')}",
-        f"  max tilt: {_fmt(m['max_tilt_deg'], 'deg')}",
-    ]
+    return (f"scenario {m['scenario']}: {m['vehicles']} vehicle(s), model {m['model']}, "
+            f"{m['sim_time_s']:.1f} s simulated in {result.wall_time_s:.1f} s")
+
+
+@contextmanager
+def progress_bar(duration_s: float) -> Iterator[Callable[[float], None]]:
+    """A rich progress bar of sim time and speed (sim s per wall s), redrawn at most every
+    ``PROGRESS_REFRESH_S``; yields the ``on_progress`` callback that moves it."""
+    progress = Progress(TextColumn("[bold]simulating"), BarColumn(),
+                        TextColumn("{task.completed:7.1f} / {task.total:g} s  {task.fields[speed]}"),
+                        TimeRemainingColumn(), auto_refresh=False, transient=True)
+    task = progress.add_task("simulate", total=duration_s, speed="")
+    wall0 = time.perf_counter()
+    last = -math.inf
+
+    def update(t_s: float) -> None:
+        nonlocal last
+        now = time.perf_counter()
+        if now - last >= PROGRESS_REFRESH_S:
+            speed = f"{t_s / (now - wall0):.0f}x real time" if now > wall0 and t_s > 0 else ""
+            progress.update(task, completed=t_s, speed=speed)
+            progress.refresh()
+            last = now
+
+    with progress:
+        yield update
 
 
 def _positive_float(text: str) -> float:
@@ -191,21 +223,35 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--metrics-json", type=Path, metavar="PATH", help="write the metrics to this JSON file")
     parser.add_argument("--rate-hz", type=_positive_float, default=DEFAULT_RATE_HZ,
                         help=f"control rate (default {DEFAULT_RATE_HZ:g})")
+    parser.add_argument("--physics-hz", type=_positive_float, default=DEFAULT_PHYSICS_HZ,
+                        help=f"quadrotor physics and control rate (default {DEFAULT_PHYSICS_HZ:g})")
+    parser.add_argument("--plot", type=Path, metavar="DIR", help="write the paper's figures (PNG) to this directory")
     parser.set_defaults(handler=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
     try:
         scenario = load_scenario(args.scenario)
-        result = simulate(scenario, duration_s=args.duration, model=args.model, rate_hz=args.rate_hz)
-    except (ScenarioError, SimulationError) as exc:
+        if args.plot is not None:
+            plots.require_matplotlib()
+        duration = scenario.duration_s if args.duration is None else args.duration
+        with progress_bar(duration) if sys.stdout.isatty() else nullcontext(None) as on_progress:
+            result = simulate(scenario, duration_s=args.duration, model=args.model, rate_hz=args.rate_hz,
+                              physics_hz=args.physics_hz, on_progress=on_progress)
+    except (ScenarioError, SimulationError, plots.PlotError) as exc:
         print(f"gcs simulate: error: {exc}", file=sys.stderr)
         return 2
-    if args.metrics_json is not None:
-        try:
+    try:
+        if args.metrics_json is not None:
             args.metrics_json.write_text(json.dumps(result.metrics, indent=1) + "\n", encoding="utf-8")
-        except OSError as exc:
-            print(f"gcs simulate: error: cannot write {args.metrics_json}: {exc.strerror or exc}", file=sys.stderr)
-            return 2
-    print("\n".join(summary_lines(scenario, result)))
+        if args.plot is not None:
+            plots.write_figures(result.metrics, args.plot)
+    except OSError as exc:
+        print(f"gcs simulate: error: cannot write {exc.filename or args.metrics_json}: {exc.strerror or exc}",
+              file=sys.stderr)
+        return 2
+    except plots.PlotError as exc:
+        print(f"gcs simulate: error: {exc}", file=sys.stderr)
+        return 2
+    report.print_summary(summary_title(result), result.metrics, scenario)
     return 0

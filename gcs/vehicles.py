@@ -1,10 +1,16 @@
 """Vehicles on MAVLink links: their telemetry in the one fleet frame, setpoints in their own.
 
 A :class:`Fleet` opens one link per vehicle, sends the ground station's HEARTBEAT on each
-(1 Hz, MAV_TYPE_GCS), and binds each link to the first autopilot that answers on it: a
-HEARTBEAT whose ``autopilot`` is not MAV_AUTOPILOT_INVALID and whose ``type`` is a vehicle,
-not a GCS, camera, gimbal or companion computer. From then on a :class:`Vehicle` keeps the
-state of that (system id, component id) and ignores everyone else.
+(1 Hz, MAV_TYPE_GCS, system id 255 unless told otherwise), and binds each link to the first
+autopilot that answers on it: a HEARTBEAT whose ``autopilot`` is not MAV_AUTOPILOT_INVALID
+and whose ``type`` is a vehicle, not a GCS, camera, gimbal or companion computer. From then
+on a :class:`Vehicle` keeps the state of that (system id, component id) and ignores everyone
+else. Two links reaching one system id, or an autopilot using the GCS's own id, are refused.
+
+Control. Once airborne under the ground station's setpoints a vehicle has a ``guard`` (set
+by its adapter) checked on every HEARTBEAT; when it reports a problem (the pilot switched
+modes, a failsafe, disarmed) the vehicle is *released*: no setpoint is sent to it again, so
+the ground station never fights the pilot or the autopilot's own failsafe.
 
 Frames. Every vehicle reports LOCAL_POSITION_NED relative to its own local origin (the EKF
 origin, GPS_GLOBAL_ORIGIN; HOME_POSITION minus its local offset when the origin is not
@@ -22,6 +28,7 @@ from __future__ import annotations
 
 import asyncio
 import collections
+import logging
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -31,13 +38,18 @@ import numpy as np
 
 from protocol.dialect import mavlink
 from protocol.frames import GeoPoint, enu_to_ned, geodetic_to_enu, ned_to_enu, position_target_type_mask
-from protocol.link import Link, LinkTimeout, Message, open_link
+from protocol.link import Link, LinkTimeout, Message, PacketTap, open_link
+
+logger = logging.getLogger(__name__)
 
 GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER
 GCS_HEARTBEAT_INTERVAL_S = 1.0
 DEFAULT_HEARTBEAT_TIMEOUT_S = 10.0
 DEFAULT_SILENCE_TIMEOUT_S = 5.0
+# Warn when two setpoints are further apart in vehicle time than this share of the autopilot's
+# setpoint timeout: the vehicle is about to fail over (the ground station is falling behind).
+SETPOINT_GAP_WARNING_FRACTION = 0.5
 STATUSTEXT_HISTORY = 32
 _WATCHDOG_PERIOD_S = 0.25
 
@@ -49,6 +61,8 @@ NON_VEHICLE_TYPES = frozenset({
 # Position, velocity and acceleration used; yaw and yaw rate ignored (the vehicle holds its heading).
 SETPOINT_TYPE_MASK = position_target_type_mask(position=True, velocity=True, acceleration=True, yaw=False,
                                                yaw_rate=False)
+# Setpoints are local NED, relative to the vehicle's EKF origin (GPS_GLOBAL_ORIGIN), in both families.
+SETPOINT_FRAME = mavlink.MAV_FRAME_LOCAL_NED
 
 Condition = Callable[["Vehicle"], bool]
 Problem = Callable[["Vehicle"], str | None]
@@ -165,12 +179,23 @@ class Vehicle:
         self.home_local_ned_m: np.ndarray | None = None
         self.origin_enu_m: np.ndarray | None = None
         self.tilt_rad: float | None = None
+        self.battery_remaining_pct: int | None = None
+        self.battery_voltage_v: float | None = None
         self.time_s: float | None = None
         self.statustexts: collections.deque[StatusText] = collections.deque(maxlen=STATUSTEXT_HISTORY)
         self.statustext_count = 0
         self.position_updates = 0
         self.setpoints_sent = 0
+        self.setpoint_timeout_s: float | None = None  # the autopilot's setpoint-loss timeout, set by its adapter
+        self.longest_setpoint_gap_s = 0.0
+        self._last_setpoint_s: float | None = None
         self.heard_system_ids: set[int] = set()
+        self.heard_others: dict[tuple[int, int], int] = {}  # (system, component) -> MAV_TYPE, before binding
+        self.gps_fix_type = mavlink.GPS_FIX_TYPE_NO_GPS
+        self.satellites_visible: int | None = None
+        self.origin_from_home = True
+        self.guard: Problem | None = None
+        self.released: str | None = None
         self._last_rx_wall_s = time.monotonic()
         self._clock_wall_s = math.inf  # when the vehicle's clock last advanced (wall time)
         self._waits: list[_Wait] = []
@@ -181,12 +206,13 @@ class Vehicle:
 
     @classmethod
     async def open(cls, url: str, *, fleet_origin: GeoPoint, expected_system_id: int | None = None,
-                   silence_timeout_s: float = DEFAULT_SILENCE_TIMEOUT_S) -> Vehicle:
-        """A vehicle with its link open (GCS ids 255/MAV_COMP_ID_MISSIONPLANNER), not yet bound."""
+                   silence_timeout_s: float = DEFAULT_SILENCE_TIMEOUT_S,
+                   packet_tap: PacketTap | None = None, gcs_system_id: int = GCS_SYSTEM_ID) -> Vehicle:
+        """A vehicle with its link open (GCS ids ``gcs_system_id``/MAV_COMP_ID_MISSIONPLANNER), not yet bound."""
         vehicle = cls(url, fleet_origin=fleet_origin, expected_system_id=expected_system_id,
                       silence_timeout_s=silence_timeout_s)
-        vehicle.link = await open_link(url, source_system=GCS_SYSTEM_ID, source_component=GCS_COMPONENT_ID,
-                                       on_message=vehicle._on_message)
+        vehicle.link = await open_link(url, source_system=gcs_system_id, source_component=GCS_COMPONENT_ID,
+                                       on_message=vehicle._on_message, packet_tap=packet_tap)
         return vehicle
 
     def __repr__(self) -> str:
@@ -234,11 +260,17 @@ class Vehicle:
         self._watchdog = asyncio.get_running_loop().create_task(self._watch_silence())
 
     # ----- receiving -----
+    def receive(self, msg: Message) -> None:
+        """Take ``msg`` as if it had arrived on the link (a replayed log feeds a vehicle so)."""
+        self._on_message(msg)
+
     def _on_message(self, msg: Message) -> None:
         kind = msg.get_type()
         if self.system_id is None:
             if kind == "HEARTBEAT" and is_autopilot_heartbeat(msg):
                 self.heard_system_ids.add(msg.get_srcSystem())
+            elif kind == "HEARTBEAT":
+                self.heard_others[(msg.get_srcSystem(), msg.get_srcComponent())] = msg.type
             return
         if msg.get_srcSystem() != self.system_id:
             return
@@ -265,15 +297,27 @@ class Vehicle:
         self.base_mode = msg.base_mode
         self.custom_mode = msg.custom_mode
         self.system_status = msg.system_status
+        if self.guard is not None and self.released is None:
+            problem = self.guard(self)
+            if problem is not None:
+                self.release(problem)
+
+    def _on_gps_raw(self, msg: Message) -> None:
+        self.gps_fix_type = msg.fix_type
+        self.satellites_visible = msg.satellites_visible if msg.satellites_visible != 255 else None
 
     def _on_local_position(self, msg: Message) -> None:
         t = self._clock(msg.time_boot_ms)
         self.local_position = LocalPosition(time_s=t, pos_ned_m=np.array([msg.x, msg.y, msg.z]),
                                             vel_ned_mps=np.array([msg.vx, msg.vy, msg.vz]))
         self.position_updates += 1
-        if self._source is not None and t >= self._next_source_s and self.origin_enu_m is not None:
-            # Stream at the source's period of vehicle time, so a sped-up fleet sees the same rate.
-            self._next_source_s = t + self._source_period_s * 0.999
+        period = self._source_period_s
+        if self._source is not None and t >= self._next_source_s - 0.001 * period and self.origin_enu_m is not None:
+            # Stream at the source's period of vehicle time, so a sped-up fleet sees the same rate. Keep
+            # to the schedule rather than one period after the last send: on telemetry that comes at
+            # uneven intervals (a 40 Hz stream from a 50 Hz loop) that would lower the rate.
+            behind = t - self._next_source_s
+            self._next_source_s = self._next_source_s + period if behind < period else t + period
             self.send_setpoint(*self._source(t))
 
     def _on_global_position(self, msg: Message) -> None:
@@ -297,19 +341,24 @@ class Vehicle:
     def _on_extended_sys_state(self, msg: Message) -> None:
         self.landed_state = msg.landed_state
 
+    def _on_sys_status(self, msg: Message) -> None:
+        self.battery_remaining_pct = msg.battery_remaining if msg.battery_remaining >= 0 else None
+        self.battery_voltage_v = msg.voltage_battery * 1e-3 if msg.voltage_battery != 0xFFFF else None
+
     _HANDLERS: dict[str, Callable[[Vehicle, Message], None]] = {
         "HEARTBEAT": _on_heartbeat, "LOCAL_POSITION_NED": _on_local_position,
         "GLOBAL_POSITION_INT": _on_global_position, "ATTITUDE": _on_attitude,
         "GPS_GLOBAL_ORIGIN": _on_gps_origin, "HOME_POSITION": _on_home,
-        "EXTENDED_SYS_STATE": _on_extended_sys_state,
+        "EXTENDED_SYS_STATE": _on_extended_sys_state, "SYS_STATUS": _on_sys_status, "GPS_RAW_INT": _on_gps_raw,
     }
 
     def _place_origin(self) -> None:
-        """The local NED origin in the fleet frame: GPS_GLOBAL_ORIGIN, else home minus its local offset."""
+        """The local NED origin in the fleet frame: GPS_GLOBAL_ORIGIN, else (if ``origin_from_home``)
+        home minus its local offset."""
         if self.gps_origin is not None:
             o = self.gps_origin
             origin = geodetic_to_enu(o.lat_deg, o.lon_deg, o.alt_m, self.fleet_origin)
-        elif self.home is not None and self.home_local_ned_m is not None:
+        elif self.origin_from_home and self.home is not None and self.home_local_ned_m is not None:
             h = self.home
             origin = geodetic_to_enu(h.lat_deg, h.lon_deg, h.alt_m, self.fleet_origin) - ned_to_enu(self.home_local_ned_m)
         else:
@@ -369,10 +418,14 @@ class Vehicle:
             elif self.time_s is not None and self.time_s >= wait.deadline_s:
                 self._expire(future, wait.what, wait.timeout_s, "s of vehicle time")
 
-    def status_hint(self) -> str:
-        """``; vehicle says: '<latest STATUSTEXT>'``, or nothing."""
-        text = self.last_statustext
-        return f"; vehicle says: {text.text!r}" if text is not None else ""
+    def status_hint(self, since: int | None = None) -> str:
+        """``; vehicle says: '<text>'; '<text>'``: the STATUSTEXTs after the ``since``-th (count of
+        ``statustext_count``), or the latest one; nothing if there is none."""
+        if since is None:
+            texts = [self.last_statustext] if self.last_statustext is not None else []
+        else:
+            texts = list(self.statustexts)[max(0, len(self.statustexts) - (self.statustext_count - since)):]
+        return f"; vehicle says: {'; '.join(repr(t.text) for t in texts)}" if texts else ""
 
     async def _watch_silence(self) -> None:
         while True:
@@ -390,6 +443,13 @@ class Vehicle:
             for wait in tuple(self._waits):
                 if not wait.future.done():
                     wait.future.set_exception(error)
+
+    def release(self, reason: str) -> None:
+        """Stop sending setpoints to this vehicle for good (the pilot or a failsafe has it); logged."""
+        self.released = reason
+        self.stream_setpoints(None)
+        logger.warning("%s: %s; no more setpoints to it, it is left to the pilot and its autopilot",
+                       self.name, reason)
 
     # ----- sending -----
     def send(self, msg: Message) -> None:
@@ -409,9 +469,27 @@ class Vehicle:
         (n, e, d), (vn, ve, vd), (an, ae, ad) = setpoint_ned.tolist()
         time_boot_ms = int(round((self.time_s or 0.0) * 1000)) & 0xFFFFFFFF
         self.send(mavlink.MAVLink_set_position_target_local_ned_message(
-            time_boot_ms, self.system_id, self.component_id, mavlink.MAV_FRAME_LOCAL_NED, SETPOINT_TYPE_MASK,
+            time_boot_ms, self.system_id, self.component_id, SETPOINT_FRAME, SETPOINT_TYPE_MASK,
             n, e, d, vn, ve, vd, an, ae, ad, 0.0, 0.0))
         self.setpoints_sent += 1
+        self._note_setpoint_gap()
+
+    def _note_setpoint_gap(self) -> None:
+        """Track the longest vehicle-time gap between setpoints; warn when it nears, then passes, the timeout."""
+        t, last = self.time_s, self._last_setpoint_s
+        self._last_setpoint_s = t
+        timeout = self.setpoint_timeout_s
+        if t is None or last is None or t - last <= self.longest_setpoint_gap_s:
+            return
+        previous, gap = self.longest_setpoint_gap_s, t - last
+        self.longest_setpoint_gap_s = gap
+        if timeout is None:
+            return
+        for limit, outcome in ((timeout, "beyond"), (SETPOINT_GAP_WARNING_FRACTION * timeout, "close to")):
+            if previous <= limit < gap:
+                logger.warning("%s: %.2f s of vehicle time between two setpoints, %s its %g s setpoint timeout: "
+                               "the ground station is not keeping up", self.name, gap, outcome, timeout)
+                break
 
     def stream_setpoints(self, source: SetpointSource | None, *, rate_hz: float = 20.0) -> None:
         """Send ``source(vehicle time)`` every 1/rate_hz s of vehicle time, or stop (None).
@@ -458,12 +536,15 @@ class Fleet:
     async def connect(cls, urls: Sequence[str], *, fleet_origin: GeoPoint,
                       expected_system_ids: Sequence[int | None] | None = None,
                       heartbeat_timeout_s: float = DEFAULT_HEARTBEAT_TIMEOUT_S,
-                      silence_timeout_s: float = DEFAULT_SILENCE_TIMEOUT_S) -> Fleet:
-        """Open every link, announce the GCS, and bind each link to its autopilot.
+                      silence_timeout_s: float = DEFAULT_SILENCE_TIMEOUT_S,
+                      packet_tap: PacketTap | None = None, gcs_system_id: int = GCS_SYSTEM_ID) -> Fleet:
+        """Open every link, announce the GCS (as ``gcs_system_id``), and bind each link to its autopilot.
+
+        ``packet_tap`` sees every frame of every link (see :mod:`protocol.link`).
 
         Raises:
             NoHeartbeat: a link heard no (matching) autopilot within ``heartbeat_timeout_s``.
-            DuplicateSystemId: two links reach the same system id.
+            DuplicateSystemId: two links reach the same system id, or an autopilot uses ``gcs_system_id``.
             ValueError: a bad connection string; LinkOpenError: a link cannot be opened.
         """
         expected = list(expected_system_ids) if expected_system_ids is not None else [None] * len(urls)
@@ -473,7 +554,8 @@ class Fleet:
         try:
             for url, sysid in zip(urls, expected):
                 fleet.vehicles.append(await Vehicle.open(url, fleet_origin=fleet_origin, expected_system_id=sysid,
-                                                         silence_timeout_s=silence_timeout_s))
+                                                         silence_timeout_s=silence_timeout_s,
+                                                         packet_tap=packet_tap, gcs_system_id=gcs_system_id))
             await fleet._bind_all(heartbeat_timeout_s)
         except BaseException:
             await fleet.aclose()
@@ -498,6 +580,10 @@ class Fleet:
         seen: dict[int, Vehicle] = {}
         for vehicle, heartbeat in zip(self.vehicles, results):
             sysid = heartbeat.get_srcSystem()
+            assert vehicle.link is not None
+            if sysid == vehicle.link.source_system:
+                raise DuplicateSystemId(f"the autopilot on {vehicle.url} has system id {sysid}, the ground "
+                                        f"station's own; give the GCS another one (--gcs-sysid)")
             if sysid in seen:
                 raise DuplicateSystemId(f"system id {sysid} answers on both {seen[sysid].url} and {vehicle.url}; "
                                         f"give every vehicle its own system id")
@@ -528,11 +614,23 @@ class Fleet:
         return origin + enu[:, 0], enu[:, 1]
 
     def send_setpoints(self, pos_m: np.ndarray, vel_mps: np.ndarray, acc_mps2: np.ndarray) -> None:
-        """Send every vehicle its row of the fleet-frame setpoints (N, 3 each), in its own local frame."""
+        """Send every vehicle its row of the fleet-frame setpoints (N, 3 each), in its own local frame.
+
+        Released vehicles get nothing.
+        """
         origin = np.array([vehicle.origin_enu_m for vehicle in self.vehicles], dtype=float)
         ned = enu_to_ned(np.stack((pos_m - origin, vel_mps, acc_mps2), axis=1))
         for vehicle, row in zip(self.vehicles, ned):
-            vehicle.send_local_setpoint(row)
+            if vehicle.released is None:
+                vehicle.send_local_setpoint(row)
+
+    def index_of(self, system_id: int) -> int:
+        """Position in the fleet of the vehicle with ``system_id``; VehicleError if there is none."""
+        for i, vehicle in enumerate(self.vehicles):
+            if vehicle.system_id == system_id:
+                return i
+        raise VehicleError(f"no vehicle has system id {system_id}; the fleet has "
+                           f"{', '.join(str(v.system_id) for v in self.vehicles)}")
 
     async def aclose(self) -> None:
         """Stop the GCS heartbeat and close every link."""
@@ -553,4 +651,13 @@ def _no_heartbeat(vehicle: Vehicle, timeout_s: float) -> str:
     if vehicle.expected_system_id is not None and others:
         return (f"no heartbeat from autopilot system {vehicle.expected_system_id} on {vehicle.url} after "
                 f"{timeout_s:g} s (heard system {', '.join(map(str, others))} instead)")
+    if vehicle.heard_others:
+        heard = ", ".join(f"{_type_name(mav_type)} (system {system}, component {component})"
+                          for (system, component), mav_type in sorted(vehicle.heard_others.items()))
+        return f"no autopilot on {vehicle.url}: only heard {heard} within {timeout_s:g} s"
     return f"no autopilot heartbeat on {vehicle.url} after {timeout_s:g} s"
+
+
+def _type_name(mav_type: int) -> str:
+    entry = mavlink.enums["MAV_TYPE"].get(mav_type)
+    return entry.name if entry is not None else f"MAV_TYPE({mav_type})"

@@ -42,11 +42,13 @@ def _as_vectors(v: ArrayLike) -> FloatArray:
     return array
 
 
+_SWAP_XY = np.array([1, 0, 2])
+_FLIP_Z = np.array([1.0, 1.0, -1.0])
+
+
 def enu_to_ned(v: ArrayLike) -> FloatArray:
     """ENU vectors (..., 3) to NED: (e, n, u) -> (n, e, -u). Returns a new array."""
-    out = _as_vectors(v)[..., [1, 0, 2]]
-    out[..., 2] *= -1.0
-    return out
+    return _as_vectors(v).take(_SWAP_XY, axis=-1) * _FLIP_Z
 
 
 def ned_to_enu(v: ArrayLike) -> FloatArray:
@@ -203,11 +205,18 @@ def used_fields(type_mask: int) -> UsedFields:
     and Y used, Z ignored) reads as that group unused, which is what ArduPilot does
     (PX4 honours single axes). FORCE_SET is not reported.
     """
-    mask = TypeMask(type_mask & 0xFFFF)
+    mask = int(type_mask)  # plain int arithmetic: IntFlag operators cost microseconds per setpoint
     return UsedFields(
-        position=not mask & TypeMask.POSITION_IGNORE,
-        velocity=not mask & TypeMask.VELOCITY_IGNORE,
-        acceleration=not mask & TypeMask.ACCELERATION_IGNORE,
-        yaw=not mask & TypeMask.YAW_IGNORE,
-        yaw_rate=not mask & TypeMask.YAW_RATE_IGNORE,
+        position=not mask & _POSITION_IGNORE,
+        velocity=not mask & _VELOCITY_IGNORE,
+        acceleration=not mask & _ACCELERATION_IGNORE,
+        yaw=not mask & _YAW_IGNORE,
+        yaw_rate=not mask & _YAW_RATE_IGNORE,
     )
+
+
+_POSITION_IGNORE = int(TypeMask.POSITION_IGNORE)
+_VELOCITY_IGNORE = int(TypeMask.VELOCITY_IGNORE)
+_ACCELERATION_IGNORE = int(TypeMask.ACCELERATION_IGNORE)
+_YAW_IGNORE = int(TypeMask.YAW_IGNORE)
+_YAW_RATE_IGNORE = int(TypeMask.YAW_RATE_IGNORE)

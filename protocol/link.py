@@ -33,6 +33,12 @@ asyncio has paused writing (its buffer in front of a full socket is above the hi
 mark, 64 KiB by default), are counted in ``stats.send_errors``. Sending on a link closed
 with :meth:`Link.close` raises :class:`LinkClosed`.
 
+Tapping: ``packet_tap`` (an argument of :func:`open_link`, or the attribute of that name),
+if set, is called as ``packet_tap("rx" | "tx", frame)`` with the bytes of every frame the
+link decodes (before ``on_message`` sees it) or sends (once per send, whatever the number of
+destinations); a ``.tlog`` recorder is one. Unset, it costs one attribute test per send and
+per datagram.
+
 Signing: not implemented. ``link.mav`` is the pymavlink object that packs for this link, and
 every parser shares its ``signing`` state, so setting a key there later covers both ways.
 """
@@ -48,7 +54,7 @@ import logging
 import socket
 import time
 from collections.abc import Callable, Iterable
-from typing import Any, TypeAlias, cast
+from typing import Any, Literal, TypeAlias, cast
 
 from protocol.connection import ConnectionSpec, parse_connection
 from protocol.dialect import mavlink
@@ -59,8 +65,22 @@ logger = logging.getLogger(__name__)
 Message: TypeAlias = mavlink.MAVLink_message
 Predicate: TypeAlias = Callable[[Message], bool]
 Address: TypeAlias = tuple[str, int]
+Direction: TypeAlias = Literal["rx", "tx"]
+PacketTap: TypeAlias = Callable[[Direction, bytes], None]
 
 _PARSER_RESET_LENGTH = mavlink.HEADER_LEN_V1 + 2
+_V2_OVERHEAD = mavlink.HEADER_LEN_V2 + 2  # header and CRC around the payload
+
+
+def _is_one_v2_frame(data: bytes) -> bool:
+    """Whether ``data`` is exactly one MAVLink 2 frame by its header (length, signature flag)."""
+    if len(data) < _V2_OVERHEAD or data[0] != mavlink.PROTOCOL_MARKER_V2:
+        return False
+    flags = data[2]
+    if flags & ~mavlink.MAVLINK_IFLAG_SIGNED:
+        return False  # unknown incompatibility flags: the parser reports them
+    signature = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN if flags & mavlink.MAVLINK_IFLAG_SIGNED else 0
+    return len(data) == data[1] + _V2_OVERHEAD + signature
 
 
 class LinkError(Exception):
@@ -178,6 +198,7 @@ class Link(abc.ABC):
         on_message: Callable[[Message], None] | None,
         clock: Callable[[], float],
         name: str,
+        packet_tap: PacketTap | None = None,
     ) -> None:
         if not 1 <= source_system <= 255:
             raise ValueError(f"source_system must be 1..255, got {source_system}")
@@ -187,6 +208,7 @@ class Link(abc.ABC):
         self.name = name
         self.mav = mavlink.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self.stats = LinkStats(clock)
+        self.packet_tap = packet_tap
         self._on_message = on_message
         self._matchers: dict[int, _Waiter | Subscription] = {}
         self._keys = itertools.count()
@@ -233,12 +255,16 @@ class Link(abc.ABC):
         mav = self.mav
         buf = msg.pack(mav)
         mav.seq = (mav.seq + 1) & 0xFF
+        if self.packet_tap is not None:
+            self.packet_tap("tx", buf)
         self._write(buf)
 
     def send_bytes(self, buf: bytes) -> None:
-        """Send an already packed buffer as it is."""
+        """Send an already packed buffer (one frame, for the tap) as it is."""
         if self._closed:
             raise LinkClosed(f"link {self.name} is closed")
+        if self.packet_tap is not None:
+            self.packet_tap("tx", buf)
         self._write(buf)
 
     @abc.abstractmethod
@@ -260,12 +286,15 @@ class Link(abc.ABC):
         stats = self.stats
         on_message = self._on_message
         matchers = self._matchers
+        tap = self.packet_tap
         for msg in msgs:
             header = msg.get_header()
             if header.msgId < 0:  # MAVLink_bad_data (-1) or MAVLink_unknown (-2)
                 stats.parse_errors += 1
                 continue
             stats.record(msg, header)
+            if tap is not None:
+                tap("rx", msg.get_msgbuf())
             if on_message is not None:
                 try:
                     on_message(msg)
@@ -436,7 +465,15 @@ class UdpLink(Link, asyncio.DatagramProtocol):
             return
         self.stats.rx_bytes += len(data)
         parser = self._parser
-        msgs = parser.parse_buffer(data)
+        if _is_one_v2_frame(data):
+            # The rule on UDP: decode the frame at once (pymavlink's decode checks CRC and signature),
+            # skipping the byte-wise parser, a third of the cost of a small message.
+            try:
+                msgs: list[Message] | None = [parser.decode(bytearray(data))]
+            except mavlink.MAVError as reason:
+                msgs = [mavlink.MAVLink_bad_data(bytearray(data), reason.message)]
+        else:
+            msgs = parser.parse_buffer(data)
         if parser.buf_len():
             # MAVLink frames never span datagrams: what is left is a truncated frame.
             self.stats.parse_errors += 1
@@ -574,11 +611,13 @@ async def open_link(
     on_message: Callable[[Message], None] | None = None,
     clock: Callable[[], float] = time.monotonic,
     name: str | None = None,
+    packet_tap: PacketTap | None = None,
 ) -> Link:
     """Open a link for a connection string (``udpin:``, ``udpout:``, ``udp:``, ``tcp:``, ``tcpin:``).
 
     ``source_system`` / ``source_component`` are the ids this link packs with; ``clock``
-    timestamps heartbeats in ``stats``; ``name`` (default: the URL) appears in logs and errors.
+    timestamps heartbeats in ``stats``; ``name`` (default: the URL) appears in logs and errors;
+    ``packet_tap`` sees every frame (see the module docstring).
     Raises ValueError for a bad URL and LinkOpenError when binding or connecting fails.
     """
     spec = parse_connection(url)
@@ -590,6 +629,7 @@ async def open_link(
         on_message=on_message,
         clock=clock,
         name=name or url,
+        packet_tap=packet_tap,
     )
     await link._open()
     return link

@@ -6,8 +6,10 @@ its events into STATUSTEXT. Positions here are in the fleet frame of the paper (
 Two personalities follow their family's documented behaviour:
 
 * :class:`Px4Autopilot`: PX4 modes (POSCTL, AUTO.*, OFFBOARD). OFFBOARD is refused with
-  MAV_RESULT_TEMPORARILY_REJECTED unless setpoints have streamed for ≥ 1 s at > 2 Hz; when
-  they stop for COM_OF_LOSS_T it falls back to AUTO.LOITER, then lands after SIM_OBL_LAND_T.
+  MAV_RESULT_TEMPORARILY_REJECTED unless a setpoint arrived within COM_OF_LOSS_T (PX4's
+  commander makes offboard available at once and loses it after COM_OF_LOSS_T without a
+  setpoint, so MAVSDK's "one setpoint, then start()" works); when the setpoints stop for
+  COM_OF_LOSS_T it falls back to AUTO.LOITER, then lands after SIM_OBL_LAND_T.
   NAV_TAKEOFF param7 is an AMSL altitude (NaN: MIS_TAKEOFF_ALT above home). Local targets
   in MAV_FRAME_LOCAL_NED and MAV_FRAME_BODY_NED only. Refused arm/disarm:
   TEMPORARILY_REJECTED, as PX4's commander answers.
@@ -24,7 +26,6 @@ from __future__ import annotations
 import abc
 import enum
 import math
-from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -39,8 +40,6 @@ MAX_ABS_VELOCITY_MPS = 50.0
 MAX_ABS_ACCELERATION_MPS2 = 50.0
 LANDED_SPEED_MPS = 0.3
 TAKEOFF_DONE_TOLERANCE_M = 0.3
-OFFBOARD_MIN_STREAM_S = 1.0
-OFFBOARD_MIN_RATE_HZ = 2.0
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 DENIED = mavlink.MAV_RESULT_DENIED
@@ -85,9 +84,11 @@ class Target:
                                    ("acceleration", self.acc_mps2, MAX_ABS_ACCELERATION_MPS2)):
             if value is None:
                 continue
-            if not np.all(np.isfinite(value)):
+            # Python floats: numpy's reductions on 3-vectors cost tens of µs per setpoint.
+            components = np.asarray(value, dtype=float).ravel().tolist()
+            if not all(map(math.isfinite, components)):
                 return f"{name} not finite"
-            if np.any(np.abs(value) > limit):
+            if max(map(abs, components), default=0.0) > limit:
                 return f"{name} beyond {limit:g}"
         for name, scalar, limit in (("yaw", self.yaw_rad, 4 * math.pi), ("yaw rate", self.yaw_rate_radps, 20.0)):
             if scalar is not None and not (math.isfinite(scalar) and abs(scalar) <= limit):
@@ -107,14 +108,26 @@ class VehicleView:
     on_ground: bool
 
 
+def _read_only(array: np.ndarray) -> np.ndarray:
+    array.setflags(write=False)
+    return array
+
+
+# Shared defaults of ReferenceRow: every vehicle makes a row on every tick, and nobody writes
+# into one (the fleet copies the rows into its Reference), so they need not be fresh arrays.
+_ZERO_3 = _read_only(np.zeros(3))
+_TRACK_ALL = _read_only(np.ones(3, bool))
+_TRACK_NONE = _read_only(np.zeros(3, bool))
+
+
 @dataclass
 class ReferenceRow:
-    """One vehicle's row of :class:`sitl_sim.control.Reference`."""
+    """One vehicle's row of :class:`sitl_sim.control.Reference` (arrays read-only, not to be written)."""
 
     pos_m: np.ndarray
-    vel_mps: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    acc_mps2: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    track_pos: np.ndarray = field(default_factory=lambda: np.ones(3, bool))
+    vel_mps: np.ndarray = field(default_factory=lambda: _ZERO_3)
+    acc_mps2: np.ndarray = field(default_factory=lambda: _ZERO_3)
+    track_pos: np.ndarray = field(default_factory=lambda: _TRACK_ALL)
     yaw_rad: float = 0.0
     yaw_rate_radps: float = 0.0
     track_yaw: bool = True
@@ -156,8 +169,7 @@ class Autopilot(abc.ABC):
         self._takeoff_alt_m = 0.0
         self._landed_since_s: float | None = None
         self._has_flown = False
-        self._setpoint_times: deque[float] = deque(maxlen=64)
-        self._stream_start_s: float | None = None
+        self._last_setpoint_s = -math.inf
         self._now_s = 0.0
         self._tick_s = 0.02
         self._view: VehicleView | None = None
@@ -293,26 +305,12 @@ class Autopilot(abc.ABC):
         if problem is not None:
             self.say(mavlink.MAV_SEVERITY_WARNING, f"Setpoint rejected: {problem}")
             return False
-        gap = self._now_s - self._setpoint_times[-1] if self._setpoint_times else math.inf
-        if gap > 1.0 / OFFBOARD_MIN_RATE_HZ:
-            self._stream_start_s = self._now_s
-        self._setpoint_times.append(self._now_s)
+        self._last_setpoint_s = self._now_s
         if self.target_problem() is not None:
             return False
         self.target = target
         self.target_received_s = self._now_s
         return True
-
-    def setpoint_stream_ok(self) -> bool:
-        """Setpoints for ≥ 1 s at > 2 Hz, up to now (PX4's OFFBOARD entry condition)."""
-        if self._stream_start_s is None or not self._setpoint_times:
-            return False
-        if self._now_s - self._setpoint_times[-1] > 1.0 / OFFBOARD_MIN_RATE_HZ:
-            return False
-        if self._now_s - self._stream_start_s < OFFBOARD_MIN_STREAM_S:
-            return False
-        recent = sum(1 for t in self._setpoint_times if self._now_s - t <= 1.0)
-        return recent > OFFBOARD_MIN_RATE_HZ
 
     # ----- the tick -----
     def update(self, now_s: float, view: VehicleView) -> tuple[ReferenceRow, bool]:
@@ -356,18 +354,18 @@ class Autopilot(abc.ABC):
     def _target_reference(self, view: VehicleView) -> ReferenceRow:
         t = self.target
         assert t is not None
-        track = np.ones(3, bool) if t.pos_m is not None else np.zeros(3, bool)
-        pos = t.pos_m if t.pos_m is not None else view.pos_m
-        vel = t.vel_mps if t.vel_mps is not None else np.zeros(3)
-        acc = t.acc_mps2 if t.acc_mps2 is not None else np.zeros(3)
+        # The target's arrays go into the row as they are: neither is ever written (this runs
+        # for every vehicle on every tick, so copies count).
+        track = _TRACK_ALL if t.pos_m is not None else _TRACK_NONE
+        pos = t.pos_m if t.pos_m is not None else view.pos_m.copy()
+        vel = t.vel_mps if t.vel_mps is not None else _ZERO_3
+        acc = t.acc_mps2 if t.acc_mps2 is not None else _ZERO_3
         if t.yaw_rad is not None:
-            return ReferenceRow(pos_m=pos.copy(), vel_mps=vel.copy(), acc_mps2=acc.copy(), track_pos=track,
-                                yaw_rad=t.yaw_rad)
+            return ReferenceRow(pos_m=pos, vel_mps=vel, acc_mps2=acc, track_pos=track, yaw_rad=t.yaw_rad)
         if t.yaw_rate_radps is not None:
-            return ReferenceRow(pos_m=pos.copy(), vel_mps=vel.copy(), acc_mps2=acc.copy(), track_pos=track,
+            return ReferenceRow(pos_m=pos, vel_mps=vel, acc_mps2=acc, track_pos=track,
                                 yaw_rate_radps=t.yaw_rate_radps, track_yaw=False)
-        return ReferenceRow(pos_m=pos.copy(), vel_mps=vel.copy(), acc_mps2=acc.copy(), track_pos=track,
-                            yaw_rad=self._hold_yaw)
+        return ReferenceRow(pos_m=pos, vel_mps=vel, acc_mps2=acc, track_pos=track, yaw_rad=self._hold_yaw)
 
     def _hold_xy_at(self, alt_above_home_m: float) -> np.ndarray:
         base = self._hold_m if self._hold_m is not None else self.home_enu_m
@@ -533,7 +531,7 @@ class Px4Autopilot(Autopilot):
     def mode_change_problem(self, mode: str) -> str | None:
         if mode not in modes.PX4_MODES:
             return f"Unknown mode {mode}"
-        if mode == "OFFBOARD" and not self.setpoint_stream_ok():
+        if mode == "OFFBOARD" and self._now_s - self._last_setpoint_s > self.params["COM_OF_LOSS_T"]:
             return "Offboard denied: no setpoint stream"
         if mode == "AUTO.TAKEOFF" and self.landed_state != LandedState.ON_GROUND:
             return "Takeoff mode denied: in air"
@@ -590,7 +588,7 @@ class Px4Autopilot(Autopilot):
     def _failsafes(self, now_s: float, view: VehicleView) -> None:
         if not self.armed:
             return
-        silence = now_s - self._setpoint_times[-1] if self._setpoint_times else math.inf
+        silence = now_s - self._last_setpoint_s
         if self.mode == "OFFBOARD" and silence > self.params["COM_OF_LOSS_T"]:
             self._enter("AUTO.LOITER")
             self._offboard_lost_s = now_s

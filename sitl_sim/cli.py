@@ -8,13 +8,19 @@ import math
 import signal
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import NoReturn
 
 import numpy as np
 
+from protocol.dialect import mavlink
 from protocol.frames import GeoPoint
+from protocol.link import Direction
+from protocol.tlog import TlogError, TlogWriter
 from sitl_sim.autopilot import AUTOPILOTS
+from sitl_sim.endpoint import STREAMED
 from sitl_sim.fleet import DEFAULT_LOOP_HZ, FleetConfig, FleetError, SitlFleet
+from sitl_sim.links import LinkGroup
 from sitl_sim.sim import DEFAULT_PHYSICS_HZ
 
 # PX4 SITL's default home (Zürich), used when neither --home nor a scenario gives one.
@@ -49,6 +55,28 @@ def _positive(kind: type) -> object:
     return parse
 
 
+def _stream(text: str) -> tuple[int, float]:
+    name, _, rate = text.partition("=")
+    msg_id = getattr(mavlink, f"MAVLINK_MSG_ID_{name.strip().upper()}", None)
+    if msg_id not in STREAMED:
+        names = ", ".join(mavlink.mavlink_map[i].msgname for i in STREAMED)
+        raise argparse.ArgumentTypeError(f"{name!r} is not a streamed message; choose from {names}")
+    try:
+        hz = float(rate)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected NAME=HZ, got {text!r}") from None
+    if not (math.isfinite(hz) and hz > 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: the rate must be a positive number of Hz")
+    return msg_id, hz
+
+
+def _shard(text: str) -> tuple[int, int]:
+    k, _, m = text.partition("/")
+    if not (k.isdigit() and m.isdigit() and int(k) < int(m)):
+        raise argparse.ArgumentTypeError(f"expected K/M with 0 <= K < M, got {text!r}")
+    return int(k), int(m)
+
+
 def _autopilots(text: str) -> list[str]:
     names = [name.strip() for name in text.split(",")]
     for name in names:
@@ -62,9 +90,14 @@ def build_parser() -> argparse.ArgumentParser:
     layout = parser.add_mutually_exclusive_group()
     layout.add_argument("--count", type=_positive(int), help="number of vehicles, on a 5 m grid (default 1)")
     layout.add_argument("--scenario", help="place the vehicles as scenario NAME or file PATH does")
+    parser.add_argument("--shard", type=_shard, metavar="K/M",
+                        help="serve only the K-th of M equal slices of the scenario's vehicles (K from 0), for a "
+                             "fleet split over several sitl-fleet processes or machines")
     parser.add_argument("--bind", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     parser.add_argument("--base-port", type=_positive(int), default=14540,
                         help="vehicle i listens on UDP base-port+i (default 14540)")
+    parser.add_argument("--tcp-base-port", type=_positive(int), metavar="P",
+                        help="vehicle i is also served on TCP P+i (ArduPilot SITL's 5760 style), same telemetry")
     parser.add_argument("--sysid-base", type=_positive(int), default=1, help="system id of vehicle 0 (default 1)")
     parser.add_argument("--home", type=_home, help="fleet origin LAT,LON,ALT (deg, deg, m AMSL)")
     parser.add_argument("--out", action="append", default=[], metavar="udp:HOST:PORT",
@@ -72,12 +105,19 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--speedup", type=_positive(float), default=1.0, help="sim time / wall time (default 1)")
     parser.add_argument("--physics-hz", type=_positive(float), default=DEFAULT_PHYSICS_HZ,
                         help=f"physics and control rate (default {DEFAULT_PHYSICS_HZ:g})")
+    parser.add_argument("--tlog", type=Path, metavar="PATH",
+                        help="record every MAVLink packet the vehicles send and receive to this .tlog")
+    parser.add_argument("--stream", type=_stream, action="append", metavar="NAME=HZ",
+                        help="send this message at this rate before any GCS asks, instead of the autopilot's "
+                             "default streams (repeatable: --stream HEARTBEAT=1 --stream LOCAL_POSITION_NED=20)")
     parser.add_argument("--autopilot", type=_autopilots, default=["px4"],
                         help="px4 or ardupilot, or one per vehicle: px4,ardupilot,px4 (default px4)")
     return parser
 
 
 def _layout(args: argparse.Namespace) -> tuple[np.ndarray, GeoPoint]:
+    if args.shard is not None and args.scenario is None:
+        raise FleetError("--shard K/M needs --scenario: it serves a slice of the scenario's vehicles")
     if args.scenario is not None:
         from gcs.scenario import load_scenario  # the scenario format belongs to the GCS side
 
@@ -85,6 +125,12 @@ def _layout(args: argparse.Namespace) -> tuple[np.ndarray, GeoPoint]:
         origin = scenario.origin
         pos = np.array(scenario.initial_positions_m, float)
         pos[:, 2] = 0.0  # every vehicle starts on the ground under its initial point
+        if args.shard is not None:
+            k, m = args.shard
+            pos = np.array_split(pos, m)[k]
+            if not len(pos):
+                raise FleetError(f"--shard {k}/{m}: scenario {scenario.name!r} has only {scenario.vehicle_count} "
+                                 "vehicles")
         return pos, args.home or GeoPoint(lat_deg=origin.lat_deg, lon_deg=origin.lon_deg, alt_m=origin.alt_m)
     count = args.count or 1
     cols = math.ceil(math.sqrt(count))
@@ -92,13 +138,30 @@ def _layout(args: argparse.Namespace) -> tuple[np.ndarray, GeoPoint]:
     return pos, args.home or DEFAULT_HOME
 
 
-async def _serve(config: FleetConfig) -> int:
+def _record(fleet: SitlFleet, tlog: TlogWriter) -> None:
+    """Tap every vehicle's links into ``tlog``: all they receive, and each frame a vehicle sends once
+    (a vehicle on UDP and TCP writes every frame to both links)."""
+    def received_only(direction: Direction, frame: bytes) -> None:
+        if direction == "rx":
+            tlog.tap(direction, frame)
+
+    for endpoint in fleet.endpoints:
+        links = endpoint.link.links if isinstance(endpoint.link, LinkGroup) else (endpoint.link,)
+        links[0].packet_tap = tlog.tap
+        for other in links[1:]:
+            other.packet_tap = received_only
+
+
+async def _serve(config: FleetConfig, tlog: TlogWriter | None) -> int:
     fleet = SitlFleet(config)
     await fleet.open()
-    for endpoint in fleet.endpoints:
+    if tlog is not None:
+        _record(fleet, tlog)
+    for i, endpoint in enumerate(fleet.endpoints):
         h = endpoint.home
+        tcp = f"tcp {config.bind_host}:{config.tcp_base_port + i} " if config.tcp_base_port is not None else ""
         print(f"vehicle sysid={endpoint.sysid} {endpoint.autopilot.family} "
-              f"udp {config.bind_host}:{endpoint.link.local_address[1]} "
+              f"udp {config.bind_host}:{endpoint.link.local_address[1]} {tcp}"
               f"home {h.lat_deg:.7f},{h.lon_deg:.7f},{h.alt_m:.2f}", flush=True)
     print(f"sitl-fleet: {len(fleet.endpoints)} vehicles at --speedup {config.speedup:g}; Ctrl-C stops", flush=True)
     stop = asyncio.Event()
@@ -108,6 +171,7 @@ async def _serve(config: FleetConfig) -> int:
     try:
         await fleet.run(stop)
     finally:
+        print(f"sitl-fleet: {fleet.summary()}", file=sys.stderr, flush=True)
         await fleet.close()
     return 0
 
@@ -119,11 +183,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         positions, origin = _layout(args)
         autopilots = args.autopilot * len(positions) if len(args.autopilot) == 1 else args.autopilot
         config = FleetConfig(initial_positions_m=positions, origin=origin, autopilots=tuple(autopilots),
-                             bind_host=args.bind, base_port=args.base_port, sysid_base=args.sysid_base,
+                             bind_host=args.bind, base_port=args.base_port, tcp_base_port=args.tcp_base_port,
+                             sysid_base=args.sysid_base,
                              outs=tuple(args.out), speedup=args.speedup, physics_hz=args.physics_hz,
-                             loop_hz=DEFAULT_LOOP_HZ)
-        return asyncio.run(_serve(config))
-    except (FleetError, ValueError) as exc:
+                             loop_hz=DEFAULT_LOOP_HZ, streams_hz=dict(args.stream) if args.stream else None)
+        tlog = TlogWriter(args.tlog) if args.tlog is not None else None
+        try:
+            code = asyncio.run(_serve(config, tlog))
+        finally:
+            if tlog is not None:
+                tlog.close()
+        if tlog is not None and tlog.error is not None:
+            print(f"sitl-fleet: error: {tlog.error}", file=sys.stderr)
+            return 1
+        return code
+    except (FleetError, TlogError, ValueError) as exc:
         print(f"sitl-fleet: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -11,16 +11,17 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from protocol.dialect import mavlink
 from protocol.frames import GeoPoint, enu_to_geodetic, enu_to_ned, geodetic_to_enu, ned_to_enu, used_fields
 from protocol.link import Link
-from protocol.params import decode_param_id, encode_param_id
+from protocol.params import ParamEncoding, decode_param_id, decode_param_value, param_value_message
 from sitl_sim.autopilot import (ACCEPTED, DENIED, FORCE_MAGIC, UNSUPPORTED, Autopilot, ReferenceRow, Target,
                                 VehicleView)
+from sitl_sim.links import LinkGroup
 from sitl_sim.parameters import ParamRejected
 
 logger = logging.getLogger(__name__)
@@ -67,40 +68,133 @@ SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | 
            | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
            | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
            | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-           | M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_SENSOR_BATTERY)
+           | M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_SENSOR_BATTERY | M.MAV_SYS_STATUS_PREARM_CHECK)
 CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-                | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                 | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT)
+# How each family carries integer parameters, as its AUTOPILOT_VERSION says (protocol.params).
+PARAM_CAPABILITIES = {
+    "px4": M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
+    "ardupilot": M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST,
+}
 GLOBAL_FRAMES = (M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
 
 
-@dataclass
+class FleetTelemetry:
+    """The whole fleet's physical state at one tick, converted for MAVLink once for all vehicles.
+
+    The fleet builds one after every physics advance from a snapshot of its arrays (fleet
+    frame ENU) that nobody writes to afterwards. Each conversion (NED, attitude, WGS-84, ...)
+    runs vectorised over the fleet the first time a message of the tick needs it and is kept
+    as lists of Python numbers, what the message constructors take: per-vehicle numpy calls
+    cost more than the packing itself.
+
+    Args:
+        state: (N, 12) model states, see :mod:`sitl_sim.model` for the layout.
+        thrust_n: (N,) total rotor thrust, N.
+        home_enu_m: (N, 3) every vehicle's home (its local NED origin) in the fleet frame.
+        origin: geodetic origin of the fleet frame.
+    """
+
+    def __init__(self, *, state: np.ndarray, thrust_n: np.ndarray, home_enu_m: np.ndarray,
+                 origin: GeoPoint) -> None:
+        self.state = state
+        self.thrust_n: list[float] = thrust_n.tolist()
+        self.on_ground: list[bool] = (state[:, 2] <= 0.0).tolist()
+        self.home_enu_m = home_enu_m
+        self.origin = origin
+
+    def row(self, index: int) -> PhysicalState:
+        return PhysicalState(self, index)
+
+    @cached_property
+    def local_ned(self) -> list[list[float]]:
+        """Per vehicle (n, e, d, vn, ve, vd): LOCAL_POSITION_NED relative to its home, m and m/s."""
+        s = self.state
+        return np.hstack((enu_to_ned(s[:, 0:3] - self.home_enu_m), enu_to_ned(s[:, 6:9]))).tolist()
+
+    @cached_property
+    def _euler_ned_rad(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return enu_euler_to_ned(self.state[:, 3:6])
+
+    @cached_property
+    def attitude(self) -> list[list[float]]:
+        """Per vehicle (roll, pitch, yaw, rollspeed, pitchspeed, yawspeed) in NED, see :func:`enu_euler_to_ned`."""
+        s = self.state
+        return np.column_stack((*self._euler_ned_rad, s[:, 9], -s[:, 10], -s[:, 11])).tolist()
+
+    @cached_property
+    def heading_cdeg(self) -> list[int]:
+        """Per vehicle heading from north, clockwise, centidegrees in [0, 36000)."""
+        return (np.rint(np.degrees(self._euler_ned_rad[2]) * 100).astype(np.int64) % 36000).tolist()
+
+    @cached_property
+    def geodetic(self) -> tuple[list[int], list[int], list[float]]:
+        """Per vehicle latitude and longitude (degE7) and altitude AMSL (m)."""
+        lat, lon, alt = enu_to_geodetic(self.state[:, 0:3], self.origin)
+        return (np.rint(lat * 1e7).astype(np.int64).tolist(), np.rint(lon * 1e7).astype(np.int64).tolist(),
+                alt.tolist())
+
+    @cached_property
+    def ground(self) -> tuple[list[float], list[int]]:
+        """Per vehicle horizontal speed (m/s) and course over ground (cdeg from north, clockwise)."""
+        vx, vy = self.state[:, 6], self.state[:, 7]
+        cog = np.rint(np.degrees(np.arctan2(vx, vy)) * 100).astype(np.int64) % 36000
+        return np.hypot(vx, vy).tolist(), cog.tolist()
+
+
 class PhysicalState:
-    """The vehicle's state this tick, read from the fleet (fleet frame ENU, SI units)."""
+    """One vehicle's row of a :class:`FleetTelemetry` (fleet frame ENU, SI units); arrays are copies."""
 
-    pos_m: np.ndarray
-    vel_mps: np.ndarray
-    euler_rad: np.ndarray  # paper convention: φ about x (east), θ about y (north), ψ from x, CCW
-    rates_radps: np.ndarray
-    thrust_n: float
-    on_ground: bool
+    __slots__ = ("fleet", "index")
+
+    def __init__(self, fleet: FleetTelemetry, index: int) -> None:
+        self.fleet = fleet
+        self.index = index
+
+    @property
+    def pos_m(self) -> np.ndarray:
+        return self.fleet.state[self.index, 0:3].copy()
+
+    @property
+    def vel_mps(self) -> np.ndarray:
+        return self.fleet.state[self.index, 6:9].copy()
+
+    @property
+    def euler_rad(self) -> np.ndarray:
+        """Paper convention: φ about x (east), θ about y (north), ψ from x, CCW."""
+        return self.fleet.state[self.index, 3:6].copy()
+
+    @property
+    def rates_radps(self) -> np.ndarray:
+        return self.fleet.state[self.index, 9:12].copy()
+
+    @property
+    def thrust_n(self) -> float:
+        return self.fleet.thrust_n[self.index]
+
+    @property
+    def on_ground(self) -> bool:
+        return self.fleet.on_ground[self.index]
 
 
-def enu_euler_to_ned(euler_rad: np.ndarray) -> tuple[float, float, float]:
-    """Paper Euler angles to MAVLink ATTITUDE roll, pitch, yaw (NED, yaw from north, CW).
+def enu_euler_to_ned(euler_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Paper Euler angles (..., 3) to MAVLink ATTITUDE roll, pitch, yaw (NED, yaw from north, CW).
 
     In the model a positive θ accelerates along the heading (nose down) and a positive φ to
-    the right of it, so roll_ned = φ, pitch_ned = −θ, yaw_ned = π/2 − ψ.
+    the right of it, so roll_ned = φ, pitch_ned = −θ, yaw_ned = π/2 − ψ, wrapped to [−π, π).
+    One vehicle's angles (3,) give three scalars, a fleet's (N, 3) three (N,) arrays.
     """
-    roll, pitch, yaw = float(euler_rad[0]), -float(euler_rad[1]), math.pi / 2 - float(euler_rad[2])
-    return roll, pitch, (yaw + math.pi) % (2 * math.pi) - math.pi
+    e = np.asarray(euler_rad, dtype=float)
+    return e[..., 0], -e[..., 1], np.remainder(np.pi / 2 - e[..., 2] + np.pi, 2 * np.pi) - np.pi
 
 
 class VehicleEndpoint:
     """MAVLink face of one vehicle: system id, link, message rates, protocol handlers."""
 
-    def __init__(self, *, autopilot: Autopilot, link: Link, fleet_origin: GeoPoint,
-                 clock: Callable[[], float], read_state: Callable[[], PhysicalState]) -> None:
+    def __init__(self, *, autopilot: Autopilot, link: Link | LinkGroup, fleet_origin: GeoPoint,
+                 clock: Callable[[], float], read_state: Callable[[], PhysicalState],
+                 default_intervals_s: dict[int, float] | None = None) -> None:
         self.autopilot = autopilot
         self.link = link
         self.sysid = autopilot.system_id
@@ -114,7 +208,8 @@ class VehicleEndpoint:
         self.rejected_packets = 0
         self.consumed_mah = 0.0
         self._last_battery_s = 0.0
-        defaults = PX4_DEFAULT_INTERVALS_S if autopilot.family == "px4" else ARDUPILOT_DEFAULT_INTERVALS_S
+        defaults = default_intervals_s if default_intervals_s is not None else (
+            PX4_DEFAULT_INTERVALS_S if autopilot.family == "px4" else ARDUPILOT_DEFAULT_INTERVALS_S)
         self._defaults = dict(defaults)
         self.intervals_s: dict[int, float] = dict(defaults)
         self._next_due_s: dict[int, float] = {msg_id: 0.0 for msg_id in self.intervals_s}
@@ -141,6 +236,8 @@ class VehicleEndpoint:
             M.MAVLINK_MSG_ID_REQUEST_DATA_STREAM: self._on_request_data_stream,
             M.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
             M.MAVLINK_MSG_ID_MISSION_REQUEST_LIST: self._on_mission_request_list,
+            M.MAVLINK_MSG_ID_PING: self._on_ping,
+            M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: self._on_ftp,
         }
 
     # ----- receiving -----
@@ -175,7 +272,8 @@ class VehicleEndpoint:
             if p[0] not in (0.0, 1.0):
                 ap.say(M.MAV_SEVERITY_WARNING, "Arm: param1 must be 0 or 1")
                 return DENIED
-            return ap.arm(p[0] == 1.0, force=round(p[1]) == FORCE_MAGIC)
+            # Unused params may be NaN (MAVSDK sends them so); NaN is "not forced".
+            return ap.arm(p[0] == 1.0, force=math.isfinite(p[1]) and round(p[1]) == FORCE_MAGIC)
         if command == M.MAV_CMD_NAV_TAKEOFF:
             return ap.takeoff(p[6], self.home.alt_m)
         if command == M.MAV_CMD_NAV_LAND:
@@ -189,6 +287,9 @@ class VehicleEndpoint:
                 ap.say(M.MAV_SEVERITY_WARNING, f"Mode change denied: {exc}")
                 return DENIED
             return ap.set_mode(mode)
+        if command in (M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAV_CMD_REQUEST_MESSAGE) and not math.isfinite(p[0]):
+            ap.say(M.MAV_SEVERITY_WARNING, "Message id must be a number")
+            return DENIED
         if command == M.MAV_CMD_SET_MESSAGE_INTERVAL:
             return self._set_interval(int(p[0]), p[1])
         if command == M.MAV_CMD_REQUEST_MESSAGE:
@@ -244,21 +345,22 @@ class VehicleEndpoint:
             return
         state = self.read_state()
         use = used_fields(msg.type_mask)
-        pos = np.array([msg.x, msg.y, msg.z], float) if use.position else None
-        vel = np.array([msg.vx, msg.vy, msg.vz], float) if use.velocity else None
-        acc = np.array([msg.afx, msg.afy, msg.afz], float) if use.acceleration else None
+        # One (3, 3) array for position, velocity and acceleration: one conversion, not three.
+        ned = np.array((msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, msg.afx, msg.afy, msg.afz), float).reshape(3, 3)
         frame = msg.coordinate_frame
         if frame in (M.MAV_FRAME_BODY_NED, M.MAV_FRAME_BODY_OFFSET_NED):
             # Body axes turned by the heading only (forward, right, down), as both autopilots do.
             yaw_ned = enu_euler_to_ned(state.euler_rad)[2]
             c, s = math.cos(yaw_ned), math.sin(yaw_ned)
             turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-            pos, vel, acc = (None if v is None else turn @ v for v in (pos, vel, acc))
+            ned = np.array([turn @ v for v in ned])
+        enu = ned_to_enu(ned)
+        pos, vel, acc = enu[0], enu[1], enu[2]
         relative = frame != M.MAV_FRAME_LOCAL_NED
         target = Target(
-            pos_m=None if pos is None else (state.pos_m if relative else self.home_enu_m) + ned_to_enu(pos),
-            vel_mps=None if vel is None else ned_to_enu(vel),
-            acc_mps2=None if acc is None else ned_to_enu(acc),
+            pos_m=(state.pos_m if relative else self.home_enu_m) + pos if use.position else None,
+            vel_mps=vel if use.velocity else None,
+            acc_mps2=acc if use.acceleration else None,
             yaw_rad=(math.pi / 2 - msg.yaw) if use.yaw else None,
             yaw_rate_radps=-msg.yaw_rate if use.yaw_rate else None)
         if not ap.offer_target(target):
@@ -293,10 +395,15 @@ class VehicleEndpoint:
             self.autopilot.say(M.MAV_SEVERITY_WARNING, text)
         self.flush_events()
 
+    @property
+    def param_encoding(self) -> ParamEncoding:
+        """How integers ride in PARAM_VALUE's float: PX4 bytewise, ArduPilot C cast (see AUTOPILOT_VERSION)."""
+        return ParamEncoding.BYTEWISE if self.autopilot.family == "px4" else ParamEncoding.C_CAST
+
     def _param_value(self, name: str) -> mavlink.MAVLink_message:
         table = self.autopilot.params
-        return M.MAVLink_param_value_message(encode_param_id(name), table[name], table.spec(name).param_type,
-                                             len(table), table.index(name))
+        return param_value_message(name, table[name], param_type=table.spec(name).param_type, index=table.index(name),
+                                   count=len(table), encoding=self.param_encoding)
 
     def _on_param_request_list(self, msg: mavlink.MAVLink_message) -> None:
         for name in self.autopilot.params.names():
@@ -316,7 +423,9 @@ class VehicleEndpoint:
         name = decode_param_id(msg.param_id)
         table = self.autopilot.params
         try:
-            table.set(name, float(msg.param_value), validate=self.validate_param)
+            value = decode_param_value(msg.param_value, table.spec(name).param_type, self.param_encoding) \
+                if name in table else float(msg.param_value)
+            table.set(name, value, validate=self.validate_param)
         except ParamRejected as exc:
             self.autopilot.say(M.MAV_SEVERITY_WARNING, f"Param rejected: {exc}")
             self.flush_events()
@@ -353,6 +462,25 @@ class VehicleEndpoint:
     def _on_timesync(self, msg: mavlink.MAVLink_message) -> None:
         if msg.tc1 == 0:
             self.link.send(M.MAVLink_timesync_message(int(self.clock() * 1e9), msg.ts1))
+
+    def _on_ping(self, msg: mavlink.MAVLink_message) -> None:
+        # A ping request (target 0/0) is answered with the same time and sequence, addressed back.
+        if msg.target_system == 0 and msg.target_component == 0:
+            self.link.send(M.MAVLink_ping_message(msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent()))
+
+    def _on_ftp(self, msg: mavlink.MAVLink_message) -> None:
+        # No file system: sessions close fine, everything else is "file not found" (MAVLink FTP),
+        # so MAVProxy and QGroundControl fall back to the parameter protocol at once.
+        request = bytes(msg.payload)
+        seq = int.from_bytes(request[0:2], "little")
+        session, opcode = request[2], request[3]
+        closing = opcode in (M.MAV_FTP_OPCODE_TERMINATESESSION, M.MAV_FTP_OPCODE_RESETSESSION)
+        reply_opcode = M.MAV_FTP_OPCODE_ACK if closing else M.MAV_FTP_OPCODE_NAK
+        data = b"" if closing else bytes([M.MAV_FTP_ERR_FILENOTFOUND])
+        header = ((seq + 1) & 0xFFFF).to_bytes(2, "little") + bytes([session, reply_opcode, len(data), opcode, 0, 0])
+        payload = header + bytes(4) + data
+        self.link.send(M.MAVLink_file_transfer_protocol_message(0, msg.get_srcSystem(), msg.get_srcComponent(),
+                                                                list(payload.ljust(251, b"\x00"))))
 
     def _on_mission_request_list(self, msg: mavlink.MAVLink_message) -> None:
         # No missions here; answering keeps ground stations from waiting for one.
@@ -410,46 +538,38 @@ class VehicleEndpoint:
                                             int(self._current_a(s) * 100), remaining, 0, 0, 0, 0, 0, 0)
 
     def _attitude(self, t: float, s: PhysicalState) -> mavlink.MAVLink_message:
-        roll, pitch, yaw = enu_euler_to_ned(s.euler_rad)
-        return M.MAVLink_attitude_message(int(t * 1000), roll, pitch, yaw, float(s.rates_radps[0]),
-                                          -float(s.rates_radps[1]), -float(s.rates_radps[2]))
+        return M.MAVLink_attitude_message(round(t * 1000), *s.fleet.attitude[s.index])
 
     def _local_position(self, t: float, s: PhysicalState) -> mavlink.MAVLink_message:
-        n, e, d = enu_to_ned(s.pos_m - self.home_enu_m)
-        vn, ve, vd = enu_to_ned(s.vel_mps)
-        return M.MAVLink_local_position_ned_message(int(t * 1000), n, e, d, vn, ve, vd)
+        return M.MAVLink_local_position_ned_message(round(t * 1000), *s.fleet.local_ned[s.index])
 
     def _geodetic(self, s: PhysicalState) -> tuple[int, int, float]:
-        lat, lon, alt = enu_to_geodetic(s.pos_m, self.fleet_origin)
-        return int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)), float(alt)
-
-    def _heading_cdeg(self, s: PhysicalState) -> int:
-        return int(round(math.degrees(enu_euler_to_ned(s.euler_rad)[2]) * 100)) % 36000
+        lat, lon, alt = s.fleet.geodetic
+        return lat[s.index], lon[s.index], alt[s.index]
 
     def _global_position(self, t: float, s: PhysicalState) -> mavlink.MAVLink_message:
         lat, lon, alt = self._geodetic(s)
-        vn, ve, vd = enu_to_ned(s.vel_mps)
+        _, _, _, vn, ve, vd = s.fleet.local_ned[s.index]
         return M.MAVLink_global_position_int_message(
-            int(t * 1000), lat, lon, int(alt * 1000), int((alt - self.home.alt_m) * 1000),
-            int(vn * 100), int(ve * 100), int(vd * 100), self._heading_cdeg(s))
+            round(t * 1000), lat, lon, int(alt * 1000), int((alt - self.home.alt_m) * 1000),
+            int(vn * 100), int(ve * 100), int(vd * 100), s.fleet.heading_cdeg[s.index])
 
     def _gps_raw(self, t: float, s: PhysicalState) -> mavlink.MAVLink_message:
         lat, lon, alt = self._geodetic(s)
-        ground_speed = float(np.hypot(s.vel_mps[0], s.vel_mps[1]))
-        cog = int(round(math.degrees(math.atan2(s.vel_mps[0], s.vel_mps[1])) * 100)) % 36000
-        return M.MAVLink_gps_raw_int_message(int(t * 1e6), M.GPS_FIX_TYPE_3D_FIX, lat, lon, int(alt * 1000),
-                                             80, 120, int(ground_speed * 100), cog, 12)
+        speed, cog = s.fleet.ground
+        return M.MAVLink_gps_raw_int_message(round(t * 1e6), M.GPS_FIX_TYPE_3D_FIX, lat, lon, int(alt * 1000),
+                                             80, 120, int(speed[s.index] * 100), cog[s.index], 12)
 
     def _home_position(self, t: float, s: PhysicalState) -> mavlink.MAVLink_message:
         h = self.home
         return M.MAVLink_home_position_message(int(round(h.lat_deg * 1e7)), int(round(h.lon_deg * 1e7)),
                                                int(h.alt_m * 1000), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
-                                               0.0, 0.0, 0.0, int(t * 1e6))
+                                               0.0, 0.0, 0.0, round(t * 1e6))
 
     def _origin(self, t: float, s: PhysicalState) -> mavlink.MAVLink_message:
         h = self.home
         return M.MAVLink_gps_global_origin_message(int(round(h.lat_deg * 1e7)), int(round(h.lon_deg * 1e7)),
-                                                   int(h.alt_m * 1000), int(t * 1e6))
+                                                   int(h.alt_m * 1000), round(t * 1e6))
 
     def _extended_sys_state(self, t: float, s: PhysicalState) -> mavlink.MAVLink_message:
         return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, int(self.autopilot.landed_state))
@@ -462,7 +582,7 @@ class VehicleEndpoint:
                                                 int(self._current_a(s) * 100), int(self.consumed_mah), -1, remaining)
 
     def _system_time(self, t: float, s: PhysicalState) -> mavlink.MAVLink_message:
-        return M.MAVLink_system_time_message(int((UNIX_EPOCH_OFFSET_S + t) * 1e6), int(t * 1000))
+        return M.MAVLink_system_time_message(int((UNIX_EPOCH_OFFSET_S + t) * 1e6), round(t * 1000))
 
     def _position_target(self, t: float, s: PhysicalState) -> mavlink.MAVLink_message:
         ref = self.reference
@@ -473,18 +593,19 @@ class VehicleEndpoint:
                                                  | M.POSITION_TARGET_TYPEMASK_Y_IGNORE
                                                  | M.POSITION_TARGET_TYPEMASK_Z_IGNORE)
         mask |= M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE if ref.track_yaw else M.POSITION_TARGET_TYPEMASK_YAW_IGNORE
-        return M.MAVLink_position_target_local_ned_message(int(t * 1000), M.MAV_FRAME_LOCAL_NED, mask, n, e, d,
+        return M.MAVLink_position_target_local_ned_message(round(t * 1000), M.MAV_FRAME_LOCAL_NED, mask, n, e, d,
                                                            vn, ve, vd, an, ae, ad, math.pi / 2 - ref.yaw_rad,
                                                            -ref.yaw_rate_radps)
 
     def _vfr_hud(self, t: float, s: PhysicalState) -> mavlink.MAVLink_message:
-        speed = float(np.hypot(s.vel_mps[0], s.vel_mps[1]))
+        speed = s.fleet.ground[0][s.index]
         throttle = int(min(100.0, 100.0 * s.thrust_n / (2 * 9.81)))
         _, _, alt = self._geodetic(s)
-        return M.MAVLink_vfr_hud_message(speed, speed, self._heading_cdeg(s) // 100, throttle, alt,
-                                         float(s.vel_mps[2]))
+        _, _, _, _, _, vd = s.fleet.local_ned[s.index]
+        return M.MAVLink_vfr_hud_message(speed, speed, s.fleet.heading_cdeg[s.index] // 100, throttle, alt, -vd)
 
     def _autopilot_version(self, t: float, s: PhysicalState) -> mavlink.MAVLink_message:
         version = (1 << 24) | (15 << 16) | (0 << 8) | 255 if self.autopilot.family == "px4" else (4 << 24) | (5 << 16)
-        return M.MAVLink_autopilot_version_message(CAPABILITIES, version, 0, 0, 0, b"formati\x00", b"\x00" * 8,
+        capabilities = CAPABILITIES | PARAM_CAPABILITIES[self.autopilot.family]
+        return M.MAVLink_autopilot_version_message(capabilities, version, 0, 0, 0, b"formati\x00", b"\x00" * 8,
                                                    b"\x00" * 8, 0, 0, 0x1000 + self.sysid, [0] * 18)

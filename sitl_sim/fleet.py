@@ -4,7 +4,13 @@ Every tick (``loop_hz`` of sim time) each autopilot updates on the vehicles' sta
 fleet physics advances one tick in one compiled call, and every endpoint sends what is due.
 Packets are handled between ticks as they arrive. Sim time runs ``speedup`` times wall time;
 if the machine cannot keep up, sim time slows down (it never skips) and the real-time factor
-is reported.
+is reported. :meth:`SitlFleet.summary` gives the run in one line: real-time factor, packets
+sent, and the setpoint rate each vehicle received on its own clock.
+
+Speed: the tick is per-vehicle Python only where the state machines need it (the autopilots
+at the loop rate, 50 Hz); the physics of the whole fleet is one compiled call, and the
+telemetry of all vehicles is converted once per tick from the fleet's arrays
+(:class:`sitl_sim.endpoint.FleetTelemetry`).
 """
 from __future__ import annotations
 
@@ -17,11 +23,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from protocol.frames import GeoPoint
-from protocol.link import Link, open_link
+from protocol.link import Link, LinkOpenError, open_link
 from protocol.dialect import mavlink
 from sitl_sim.autopilot import ParamRejected, VehicleView, make_autopilot
 from sitl_sim.control import BacksteppingGains, Reference
-from sitl_sim.endpoint import PhysicalState, VehicleEndpoint
+from sitl_sim.endpoint import FleetTelemetry, VehicleEndpoint
+from sitl_sim.links import LinkGroup
 from sitl_sim.sim import MIN_STEPS_PER_FASTEST_TIME_CONSTANT, QuadrotorFleet, hover_state
 
 logger = logging.getLogger(__name__)
@@ -29,10 +36,38 @@ logger = logging.getLogger(__name__)
 DEFAULT_LOOP_HZ = 50.0
 RTF_REPORT_BELOW = 0.95
 RTF_WINDOW_S = 5.0
+MIN_SLEEP_S = 0.001
+SETPOINT_MESSAGE_IDS = frozenset({mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,
+                                  mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT})
 
 
 class FleetError(RuntimeError):
     """The fleet cannot start (a port in use, a bad configuration); the message says which."""
+
+
+class SetpointStream:
+    """The setpoints one vehicle received, on its own clock (sim time): count, span, longest gap."""
+
+    __slots__ = ("count", "first_s", "last_s", "longest_gap_s")
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.first_s = self.last_s = math.nan
+        self.longest_gap_s = 0.0
+
+    def add(self, t_s: float) -> None:
+        if self.count:
+            self.longest_gap_s = max(self.longest_gap_s, t_s - self.last_s)
+        else:
+            self.first_s = t_s
+        self.count += 1
+        self.last_s = t_s
+
+    @property
+    def rate_hz(self) -> float | None:
+        """Mean rate from the first setpoint to the last (None before two)."""
+        span = self.last_s - self.first_s
+        return (self.count - 1) / span if self.count > 1 and span > 0 else None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -44,20 +79,25 @@ class FleetConfig:
     autopilots: tuple[str, ...]
     bind_host: str = "127.0.0.1"
     base_port: int = 14540
+    tcp_base_port: int | None = None
     sysid_base: int = 1
     outs: tuple[str, ...] = ()
     speedup: float = 1.0
     physics_hz: float = 400.0
     loop_hz: float = DEFAULT_LOOP_HZ
+    streams_hz: dict[int, float] | None = None  # message id -> rate sent unasked; None: the family's defaults
 
     def __post_init__(self) -> None:
         n = len(self.initial_positions_m)
         if len(self.autopilots) != n:
             raise FleetError(f"--autopilot lists {len(self.autopilots)} autopilots for {n} vehicles")
-        if not 1 <= self.sysid_base and self.sysid_base + n - 1 <= 254:
+        if not (1 <= self.sysid_base and self.sysid_base + n - 1 <= 254):
             raise FleetError(f"system ids {self.sysid_base}..{self.sysid_base + n - 1} must lie in 1..254")
-        if not 0 < self.base_port and self.base_port + n - 1 <= 65535:
+        if not (0 < self.base_port and self.base_port + n - 1 <= 65535):
             raise FleetError(f"ports {self.base_port}..{self.base_port + n - 1} must lie in 1..65535")
+        tcp = self.tcp_base_port
+        if tcp is not None and not (0 < tcp and tcp + n - 1 <= 65535):
+            raise FleetError(f"TCP ports {tcp}..{tcp + n - 1} must lie in 1..65535")
         if not (math.isfinite(self.speedup) and self.speedup > 0):
             raise FleetError(f"--speedup must be positive, got {self.speedup}")
         if self.physics_hz < self.loop_hz:
@@ -65,24 +105,30 @@ class FleetConfig:
 
 
 class SitlFleet:
-    """The vehicles, their physics and their MAVLink endpoints."""
+    """The vehicles, their physics and their MAVLink endpoints.
+
+    ``setpoints[i]`` counts the SET_POSITION_TARGET_* vehicle i received (:class:`SetpointStream`).
+    """
 
     def __init__(self, config: FleetConfig) -> None:
         self.config = config
         pos = np.asarray(config.initial_positions_m, float).reshape(-1, 3)
         self.sim = QuadrotorFleet(hover_state(pos), physics_hz=config.physics_hz)
-        n = self.sim.count
         self.dt_s = 1.0 / config.loop_hz
         self.autopilots = [make_autopilot(family, system_id=config.sysid_base + i, home_enu_m=pos[i])
                            for i, family in enumerate(config.autopilots)]
-        for ap in self.autopilots:
+        for i, ap in enumerate(self.autopilots):
             ap.set_tick(self.dt_s)
+            self._sync_gains(i)
+            ap.params.on_change(lambda name, value, i=i: self._param_changed(i, name))
         self.endpoints: list[VehicleEndpoint] = []
         self.links: list[Link] = []
-        self._states: list[PhysicalState] = []
-        self._ref = Reference(pos_m=pos.copy())
+        self._home_enu_m = pos.copy()
+        self.setpoints = [SetpointStream() for _ in self.autopilots]
         self.real_time_factor = 1.0
-        self._gains_cache: list[tuple[float, ...]] = [()] * n
+        self.lowest_real_time_factor: float | None = None
+        self.run_wall_s = 0.0
+        self.run_sim_s = 0.0
         self._refresh_states()
 
     @property
@@ -93,23 +139,35 @@ class SitlFleet:
         """Bind every vehicle's UDP port (and TCP port if asked); FleetError names a busy one."""
         cfg = self.config
         for i, ap in enumerate(self.autopilots):
-            url = f"udpin:{cfg.bind_host}:{cfg.base_port + i}"
-            endpoint: VehicleEndpoint | None = None
-            try:
-                link = await open_link(url, source_system=ap.system_id,
-                                       source_component=mavlink.MAV_COMP_ID_AUTOPILOT1,
-                                       on_message=lambda msg, i=i: self.endpoints[i].on_message(msg),
-                                       clock=time.monotonic, name=f"vehicle {ap.system_id}")
-            except OSError as exc:
-                await self.close()
-                raise FleetError(f"cannot bind {url} for vehicle {ap.system_id}: {exc.strerror or exc}") from exc
+            urls = [f"udpin:{cfg.bind_host}:{cfg.base_port + i}"]
+            if cfg.tcp_base_port is not None:
+                urls.append(f"tcpin:{cfg.bind_host}:{cfg.tcp_base_port + i}")
+            links: list[Link] = []
+            for url in urls:
+                try:
+                    links.append(await open_link(url, source_system=ap.system_id,
+                                                 source_component=mavlink.MAV_COMP_ID_AUTOPILOT1,
+                                                 on_message=lambda msg, i=i: self._on_message(i, msg),
+                                                 clock=time.monotonic, name=f"vehicle {ap.system_id}"))
+                except LinkOpenError as exc:
+                    self.links.extend(links)
+                    await self.close()
+                    raise FleetError(f"cannot bind {url} for vehicle {ap.system_id}: {exc}") from exc
             for out in cfg.outs:
-                link.add_destination(*_host_port(out))
-            self.links.append(link)
+                links[0].add_destination(*_host_port(out))
+            self.links.extend(links)
+            link = links[0] if len(links) == 1 else LinkGroup(links)
             endpoint = VehicleEndpoint(autopilot=ap, link=link, fleet_origin=cfg.origin,
-                                       clock=lambda: self.sim.t_s, read_state=lambda i=i: self._states[i])
+                                       clock=lambda: self.sim.t_s, read_state=lambda i=i: self._telemetry.row(i),
+                                       default_intervals_s=None if cfg.streams_hz is None else
+                                       {msg_id: 1.0 / hz for msg_id, hz in cfg.streams_hz.items()})
             endpoint.validate_param = self._param_validator(i)
             self.endpoints.append(endpoint)
+
+    def _on_message(self, index: int, msg: mavlink.MAVLink_message) -> None:
+        if msg.get_msgId() in SETPOINT_MESSAGE_IDS:
+            self.setpoints[index].add(self.sim.t_s)
+        self.endpoints[index].on_message(msg)
 
     def _param_validator(self, index: int):
         def validate(name: str, value: float) -> None:
@@ -124,56 +182,56 @@ class SitlFleet:
                 raise ParamRejected(f"{name}: needs physics at {minimum:.0f} Hz")
         return validate
 
+    def _param_changed(self, index: int, name: str) -> None:
+        if name.startswith("BS_LAMBDA") or name == self.autopilots[index].tilt_param:
+            self._sync_gains(index)
+
     def _sync_gains(self, index: int) -> None:
         ap = self.autopilots[index]
-        lambdas = tuple(ap.params[f"BS_LAMBDA{k}"] for k in range(1, 13)) + (ap.params[ap.tilt_param],)
-        if lambdas == self._gains_cache[index]:
-            return
-        self._gains_cache[index] = lambdas
-        tilt_rad = math.radians(lambdas[12] * (0.01 if ap.tilt_param == "ANGLE_MAX" else 1.0))
-        self.sim.set_gains(index, BacksteppingGains(lambdas=lambdas[:12], tilt_limit_rad=tilt_rad))
+        lambdas = tuple(ap.params[f"BS_LAMBDA{k}"] for k in range(1, 13))
+        tilt_rad = math.radians(ap.params[ap.tilt_param] * (0.01 if ap.tilt_param == "ANGLE_MAX" else 1.0))
+        self.sim.set_gains(index, BacksteppingGains(lambdas=lambdas, tilt_limit_rad=tilt_rad))
 
     def _refresh_states(self) -> None:
+        """Snapshot the fleet after the physics advance; endpoints and autopilots read this until the next."""
         sim = self.sim
         thrust = sim.params.thrust_factor_ns2 * (sim.rotor_speeds_radps ** 2).sum(axis=1)
-        on_ground = sim.on_ground
-        self._states = [PhysicalState(pos_m=sim.state[i, 0:3].copy(), vel_mps=sim.state[i, 6:9].copy(),
-                                      euler_rad=sim.state[i, 3:6].copy(), rates_radps=sim.state[i, 9:12].copy(),
-                                      thrust_n=float(thrust[i]), on_ground=bool(on_ground[i]))
-                        for i in range(sim.count)]
+        self._telemetry = FleetTelemetry(state=sim.state.copy(), thrust_n=thrust, home_enu_m=self._home_enu_m,
+                                         origin=self.config.origin)
 
     def tick(self) -> None:
         """One loop period of sim time: autopilots, physics, telemetry."""
         now = self.sim.t_s
-        ref = self._ref
+        snapshot = self._telemetry
+        pos, vel = snapshot.state[:, 0:3], snapshot.state[:, 6:9]
+        yaw = snapshot.state[:, 5].tolist()
+        rows = []
         for i, ap in enumerate(self.autopilots):
-            s = self._states[i]
-            row, motors = ap.update(now, VehicleView(pos_m=s.pos_m, vel_mps=s.vel_mps, yaw_rad=float(s.euler_rad[2]),
-                                                     on_ground=s.on_ground))
-            self._sync_gains(i)
-            ref.pos_m[i] = row.pos_m
-            ref.vel_mps[i] = row.vel_mps
-            ref.acc_mps2[i] = row.acc_mps2
-            ref.track_pos[i] = row.track_pos
-            ref.yaw_rad[i] = row.yaw_rad
-            ref.yaw_rate_radps[i] = row.yaw_rate_radps
-            ref.track_yaw[i] = row.track_yaw
+            row, motors = ap.update(now, VehicleView(pos_m=pos[i], vel_mps=vel[i], yaw_rad=yaw[i],
+                                                     on_ground=snapshot.on_ground[i]))
             self.sim.motors_on[i] = motors
-            if self.endpoints:
-                self.endpoints[i].reference = row
-        self.sim.reference = ref
+            rows.append(row)
+        self.sim.reference = Reference(
+            pos_m=[r.pos_m for r in rows], vel_mps=[r.vel_mps for r in rows], acc_mps2=[r.acc_mps2 for r in rows],
+            track_pos=[r.track_pos for r in rows], yaw_rad=[r.yaw_rad for r in rows],
+            yaw_rate_radps=[r.yaw_rate_radps for r in rows], track_yaw=[r.track_yaw for r in rows])
+        for endpoint, row in zip(self.endpoints, rows):
+            endpoint.reference = row
         self.sim.advance(self.dt_s)
         self._refresh_states()
         now = self.sim.t_s
+        snapshot = self._telemetry
         for i, endpoint in enumerate(self.endpoints):
-            endpoint.account_battery(now, self._states[i])
-            endpoint.send_due(now, self._states[i])
+            state = snapshot.row(i)
+            endpoint.account_battery(now, state)
+            endpoint.send_due(now, state)
 
     async def run(self, stop: asyncio.Event) -> None:
         """Tick until ``stop`` is set, pacing sim time to ``speedup`` × wall time."""
         loop = asyncio.get_running_loop()
         speedup = self.config.speedup
         wall0, sim0 = loop.time(), self.sim.t_s
+        start_wall, start_sim = wall0, sim0
         window_wall, window_sim = wall0, sim0
         while not stop.is_set():
             self.tick()
@@ -184,11 +242,34 @@ class SitlFleet:
                 wall0, sim0 = wall_now, self.sim.t_s
             if wall_now - window_wall >= RTF_WINDOW_S:
                 self.real_time_factor = (self.sim.t_s - window_sim) / (wall_now - window_wall) / speedup
+                lowest = self.lowest_real_time_factor
+                self.lowest_real_time_factor = self.real_time_factor if lowest is None else min(lowest,
+                                                                                                self.real_time_factor)
                 if self.real_time_factor < RTF_REPORT_BELOW:
                     logger.warning("sitl-fleet is behind: real-time factor %.2f at --speedup %g",
                                    self.real_time_factor, speedup)
                 window_wall, window_sim = wall_now, self.sim.t_s
-            await asyncio.sleep(max(delay, 0.0))
+            self.run_wall_s, self.run_sim_s = wall_now - start_wall, self.sim.t_s - start_sim
+            # The selector sleeps whole milliseconds: a shorter sleep would stretch every tick to
+            # 1 ms of wall time (a tick is 0.5 ms at --speedup 40), so run ahead by that much instead.
+            await asyncio.sleep(delay if delay >= MIN_SLEEP_S else 0.0)
+
+    def summary(self) -> str:
+        """One line on the run so far: real-time factor, and the setpoint rate the vehicles received."""
+        rtf = self.run_sim_s / self.run_wall_s / self.config.speedup if self.run_wall_s > 0 else math.nan
+        lowest = f", lowest {RTF_WINDOW_S:g} s window {self.lowest_real_time_factor:.3f}" \
+            if self.lowest_real_time_factor is not None else ""
+        line = (f"{self.run_sim_s:.1f} s of sim time in {self.run_wall_s:.1f} s wall, real-time factor "
+                f"{rtf:.3f} at --speedup {self.config.speedup:g}{lowest}")
+        if self.run_sim_s > 0:
+            sent = sum(link.stats.tx_packets for link in self.links)
+            line += f"; sent {sent / len(self.autopilots) / self.run_sim_s:.1f} packets/s per vehicle"
+        streams = [s for s in self.setpoints if s.rate_hz is not None]
+        if streams:
+            rates = [s.rate_hz for s in streams]
+            line += (f"; setpoints to {len(streams)}/{len(self.setpoints)} vehicles at {min(rates):.2f}-"
+                     f"{max(rates):.2f} Hz of sim time, longest gap {max(s.longest_gap_s for s in streams):.2f} s")
+        return line
 
     async def close(self) -> None:
         for link in self.links:

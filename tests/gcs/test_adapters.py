@@ -1,8 +1,10 @@
 """Vehicles and adapters against an in-process SITL fleet over real UDP sockets.
 
 The fleet (``sitl_sim.fleet.SitlFleet``) runs in the test's event loop, sped up, so each
-sequence (PX4 OFFBOARD climb, ArduCopter GUIDED takeoff, landing, refusals) takes well under
-a second of wall time.
+sequence (PX4 OFFBOARD climb or AUTO.TAKEOFF, ArduCopter GUIDED takeoff, landing, refusals,
+retries) takes well under a second of wall time. Where a real autopilot behaves in a way our
+SITL does not by itself (no GPS fix yet, a lost ACK, MAV_RESULT_IN_PROGRESS), the test
+changes what one simulated vehicle sends or answers.
 """
 from __future__ import annotations
 
@@ -15,13 +17,17 @@ from typing import Any
 import numpy as np
 import pytest
 
-from gcs.adapters import (ArduCopterAdapter, CommandRefused, FlightSettings, Px4Adapter, UnsupportedAutopilot,
+from gcs.adapters import (OFFBOARD_ATTEMPTS, ArduCopterAdapter, CommandRefused, FlightSettings, Px4Adapter,
+                          UnsupportedAutopilot,
                           adapter_for, climb_source)
-from gcs.demo import free_udp_base
-from gcs.vehicles import SETPOINT_TYPE_MASK, DuplicateSystemId, Fleet, NoHeartbeat, Vehicle
+from gcs.vehicles import (SETPOINT_FRAME, SETPOINT_TYPE_MASK, DuplicateSystemId, Fleet, NoHeartbeat, Vehicle,
+                          VehicleError, VehicleTimeout)
 from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint, TypeMask, enu_to_geodetic
+from protocol.link import open_link
+from protocol.modes import px4_custom_mode
 from sitl_sim.fleet import FleetConfig, SitlFleet
+from tests.fleet_process import free_udp_base
 
 ORIGIN = GeoPoint(lat_deg=53.567, lon_deg=10.106, alt_m=10.0)
 SPEEDUP = 20.0
@@ -71,6 +77,7 @@ def test_take_off_hold_and_land(family, adapter_class, external_mode):
                 assert all(type(a) is adapter_class for a in adapters)
                 for a in adapters:
                     await a.prepare()
+                assert [a.firmware_version for a in adapters] == [(1, 15, 0) if family == "px4" else (4, 5, 0)] * 2
                 # Each vehicle's local origin is its own home, yet both land in one fleet frame.
                 pos, _ = fleet.state()
                 np.testing.assert_allclose(pos, [[0.0, 0.0, 0.0], [30.0, -20.0, 0.0]], atol=0.05)
@@ -261,3 +268,295 @@ def test_unsupported_autopilot_or_frame_is_refused():
     vehicle.autopilot, vehicle.mav_type = M.MAV_AUTOPILOT_PX4, M.MAV_TYPE_QUADROTOR
     with pytest.raises(UnsupportedAutopilot, match="below 2 Hz"):
         adapter_for(vehicle, FlightSettings(setpoint_rate_hz=2.0))
+
+
+# ----- the families' sequences, after their documentation -----
+
+def test_px4_auto_takeoff_then_offboard():
+    async def body() -> None:
+        async with sitl(("px4",), [[0.0, 0.0, 0.0]]) as sim:
+            async with await connect(sim) as fleet:
+                vehicle = fleet[0]
+                modes: list[str] = []
+                adapter = adapter_for(vehicle, FlightSettings(px4_takeoff="auto"))
+                vehicle.guard = None
+                await adapter.prepare()
+                watch = vehicle.when(lambda v: modes.append(adapter.mode) or False, timeout_s=math.inf, what="modes")
+                await adapter.take_off(Z_D_M)
+                _forget_wait(watch)
+                assert [m for i, m in enumerate(modes) if i == 0 or modes[i - 1] != m][-3:] == [
+                    "AUTO.TAKEOFF", "AUTO.LOITER", "OFFBOARD"]
+                assert abs(vehicle.pos_m[2] - Z_D_M) <= adapter.settings.altitude_tolerance_m
+                assert vehicle.guard is not None  # engaged
+                await adapter.land()
+                assert not vehicle.armed
+    run(body())
+
+
+def _forget_wait(future: asyncio.Future[None]) -> None:
+    future.cancel()
+
+
+def test_px4_offboard_rejection_is_retried_while_streaming():
+    async def body() -> None:
+        async with sitl(("px4",), [[0.0, 0.0, 0.0]]) as sim:
+            autopilot = sim.autopilots[0]
+            refusals = []
+            real = autopilot.mode_change_problem
+
+            def slow_commander(mode: str) -> str | None:
+                if mode == "OFFBOARD" and len(refusals) < OFFBOARD_ATTEMPTS - 1:
+                    refusals.append(autopilot._now_s)
+                    return "Offboard denied: no setpoint stream"
+                return real(mode)
+
+            autopilot.mode_change_problem = slow_commander
+            async with await connect(sim) as fleet:
+                adapter = adapter_for(fleet[0])
+                await adapter.prepare()
+                await adapter.take_off(Z_D_M)
+                assert len(refusals) == OFFBOARD_ATTEMPTS - 1 and adapter.mode == "OFFBOARD"
+                await adapter.land()
+    run(body())
+
+
+class _Rewriting:
+    """Stands in for a simulated vehicle's link and lets ``rewrite`` change or drop what it sends."""
+
+    def __init__(self, sim: SitlFleet, index: int, rewrite: Callable[[Any], Any]) -> None:
+        endpoint = sim.endpoints[index]
+        self.link = endpoint.link
+        self.rewrite = rewrite
+        endpoint.link = self
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.link, name)
+
+    def send(self, msg: Any) -> None:
+        msg = self.rewrite(msg)
+        if msg is not None:
+            self.link.send(msg)
+
+
+class _VehicleWithoutFix(_Rewriting):
+    """Before ``fix_at_s`` (sim time) the vehicle has no 3D fix and no EKF origin, as ArduPilot
+    after boot: GPS_RAW_INT says NO_FIX, GPS_GLOBAL_ORIGIN is not sent, and ArduPilot's pre-arm
+    check text goes out instead."""
+
+    def __init__(self, sim: SitlFleet, index: int, fix_at_s: float) -> None:
+        super().__init__(sim, index, self._before_the_fix)
+        self.sim = sim
+        self.fix_at_s = fix_at_s
+
+    def _before_the_fix(self, msg: Any) -> Any:
+        if self.sim.now_s < self.fix_at_s:
+            kind = msg.get_type()
+            if kind == "GPS_GLOBAL_ORIGIN":
+                return None
+            if kind == "GPS_RAW_INT":
+                msg.fix_type = M.GPS_FIX_TYPE_NO_FIX
+                self.link.send(M.MAVLink_statustext_message(M.MAV_SEVERITY_CRITICAL, b"PreArm: Need 3D Fix"))
+        return msg
+
+
+def _version(flight_sw_version: int | None = None, capabilities: int | None = None) -> Callable[[Any], Any]:
+    """A rewrite that changes AUTOPILOT_VERSION's firmware version or capabilities."""
+    def rewrite(msg: Any) -> Any:
+        if msg.get_type() == "AUTOPILOT_VERSION":
+            if flight_sw_version is not None:
+                msg.flight_sw_version = flight_sw_version
+            if capabilities is not None:
+                msg.capabilities = capabilities
+        return msg
+    return rewrite
+
+
+def test_an_ardupilot_older_than_4_gets_its_data_streams_requested():
+    async def body() -> None:
+        async with sitl(("ardupilot",), [[0.0, 0.0, 0.0]]) as sim:
+            _Rewriting(sim, 0, _version(flight_sw_version=(3 << 24) | (6 << 16) | (12 << 8)))
+            intervals = []
+            handle = sim.endpoints[0].on_message
+            sim.endpoints[0].on_message = lambda msg: (
+                intervals.append(msg) if msg.get_type() == "COMMAND_LONG"
+                and msg.command == M.MAV_CMD_SET_MESSAGE_INTERVAL else None) or handle(msg)
+            async with await connect(sim) as fleet:
+                adapter = adapter_for(fleet[0])
+                await adapter.prepare()
+                assert adapter.firmware_version == (3, 6, 12)
+                assert intervals == [] and sim.autopilots[0].params["SR0_POSITION"] == 40
+    run(body())
+
+
+def test_a_vehicle_that_takes_no_local_setpoints_is_refused():
+    async def body() -> None:
+        async with sitl(("px4",), [[0.0, 0.0, 0.0]]) as sim:
+            _Rewriting(sim, 0, _version(capabilities=M.MAV_PROTOCOL_CAPABILITY_MAVLINK2))
+            async with await connect(sim) as fleet:
+                with pytest.raises(UnsupportedAutopilot, match="takes no SET_POSITION_TARGET_LOCAL_NED"):
+                    await adapter_for(fleet[0]).prepare()
+    run(body())
+
+
+def test_ardupilot_waits_for_the_ekf_origin_and_a_3d_fix_before_arming(caplog):
+    async def body() -> None:
+        async with sitl(("ardupilot",), [[0.0, 0.0, 0.0]]) as sim:
+            no_fix = _VehicleWithoutFix(sim, 0, fix_at_s=sim.now_s + 8.0)
+            armed_at = []
+            real_arm = sim.autopilots[0].arm
+            sim.autopilots[0].arm = lambda arm, *, force: armed_at.append(sim.now_s) or real_arm(arm, force=force)
+            async with await connect(sim) as fleet:
+                adapter = adapter_for(fleet[0])
+                await adapter.prepare()
+                assert fleet[0].gps_fix_type >= M.GPS_FIX_TYPE_3D_FIX and fleet[0].gps_origin is not None
+                await adapter.take_off(Z_D_M)
+                assert armed_at and armed_at[0] >= no_fix.fix_at_s
+                await adapter.land()
+    with caplog.at_level("WARNING", logger="gcs.adapters"):
+        run(body())
+    assert any("PreArm: Need 3D Fix" in record.getMessage() for record in caplog.records)
+
+
+def test_ardupilot_without_a_fix_names_its_pre_arm_checks():
+    async def body() -> None:
+        async with sitl(("ardupilot",), [[0.0, 0.0, 0.0]]) as sim:
+            _VehicleWithoutFix(sim, 0, fix_at_s=math.inf)
+            async with await connect(sim) as fleet:
+                adapter = adapter_for(fleet[0], FlightSettings(preflight_timeout_s=3.0))
+                with pytest.raises(VehicleTimeout, match=r"EKF origin .* not reached within 3 s .*"
+                                                         r"pre-arm checks: PreArm: Need 3D Fix$"):
+                    await adapter.prepare()
+    run(body())
+
+
+def test_ardupilot_refusal_shows_what_the_vehicle_said():
+    async def body() -> None:
+        async with sitl(("ardupilot",), [[0.0, 0.0, 0.0]]) as sim:
+            async with await connect(sim) as fleet:
+                adapter = adapter_for(fleet[0])
+                await adapter.prepare()
+                await adapter.set_mode("LAND")
+                with pytest.raises(CommandRefused, match=r"arming refused: MAV_RESULT_FAILED; "
+                                                         r"vehicle says: 'Arm: Mode not armable'$"):
+                    await adapter.arm()
+    run(body())
+
+
+def test_commands_are_resent_with_confirmation_and_in_progress_is_waited_through():
+    async def body() -> None:
+        async with sitl(("ardupilot",), [[0.0, 0.0, 0.0]]) as sim:
+            endpoint = sim.endpoints[0]
+            handle = endpoint.on_message
+            arms: list[int] = []
+            takeoffs: list[int] = []
+            loop = asyncio.get_running_loop()
+
+            def lossy_and_slow(msg: Any) -> None:
+                if msg.get_type() == "COMMAND_LONG" and msg.command == M.MAV_CMD_COMPONENT_ARM_DISARM:
+                    arms.append(msg.confirmation)
+                    if len(arms) == 1:
+                        return  # the first one is lost
+                if msg.get_type() == "COMMAND_LONG" and msg.command == M.MAV_CMD_NAV_TAKEOFF:
+                    takeoffs.append(msg.confirmation)
+                    # In progress now, done after longer than the per-attempt ACK timeout (1 s).
+                    endpoint.link.send(M.MAVLink_command_ack_message(msg.command, M.MAV_RESULT_IN_PROGRESS, 10, 0,
+                                                                     msg.get_srcSystem(), msg.get_srcComponent()))
+                    loop.call_later(1.5, handle, msg)
+                    return
+                handle(msg)
+
+            endpoint.on_message = lossy_and_slow
+            sim.autopilots[0].params.set("DISARM_DELAY", 60)  # the 1.5 s wall above are 30 s of sim time
+            async with await connect(sim) as fleet:
+                adapter = adapter_for(fleet[0])
+                await adapter.prepare()
+                await adapter.take_off(Z_D_M)
+                assert arms == [0, 1]
+                assert takeoffs == [0]  # never resent while in progress
+    run(body())
+
+
+def test_the_gcs_system_id_is_configurable_and_may_not_be_a_vehicles():
+    async def body() -> None:
+        async with sitl(("px4",), [[0.0, 0.0, 0.0]]) as sim:
+            heard: list[int] = []
+            sim.endpoints[0].on_message = (lambda msg, handle=sim.endpoints[0].on_message:
+                                           heard.append(msg.get_srcSystem()) or handle(msg))
+            async with await connect(sim, gcs_system_id=200) as fleet:
+                await fleet[0].link.wait_for(lambda m: m.get_type() == "HEARTBEAT", 2.0)
+            assert set(heard) == {200}
+            with pytest.raises(DuplicateSystemId, match=r"has system id 1, the ground station's own.*--gcs-sysid"):
+                await connect(sim, gcs_system_id=1)
+    run(body())
+
+
+def test_a_link_with_only_a_gcs_heartbeat_has_no_autopilot():
+    async def body() -> None:
+        port = free_udp_base(1)
+        other_gcs = await open_link(f"udpin:127.0.0.1:{port}", source_system=7, source_component=190)
+        beat = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE, 3)
+        answering = other_gcs.subscribe(lambda m: m.get_type() == "HEARTBEAT")
+
+        async def answer() -> None:
+            while True:
+                await answering.get(timeout_s=10.0)
+                other_gcs.send(beat)
+
+        task = asyncio.get_running_loop().create_task(answer())
+        url = f"udpout:127.0.0.1:{port}"
+        try:
+            with pytest.raises(NoHeartbeat, match=f"^no autopilot on {url}: only heard MAV_TYPE_GCS "
+                                                  r"\(system 7, component 190\) within 1.5 s$"):
+                await Fleet.connect([url], fleet_origin=ORIGIN, heartbeat_timeout_s=1.5)
+        finally:
+            task.cancel()
+            await other_gcs.aclose()
+    run(body())
+
+
+def test_an_ardupilot_vehicle_is_placed_from_its_ekf_origin_never_from_home():
+    vehicle, _ = _bound_vehicle()
+    vehicle.autopilot = M.MAV_AUTOPILOT_ARDUPILOTMEGA
+    adapter_for(vehicle)
+    lat, lon, alt = enu_to_geodetic(np.array([20.0, 30.0, 1.0]), ORIGIN)
+    home = M.MAVLink_home_position_message(int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)),
+                                           int(round(float(alt) * 1000)), 0.0, 0.0, 0.0, [1, 0, 0, 0], 0, 0, 0, 0)
+    vehicle._on_message(_received(home, 3))
+    assert vehicle.origin_enu_m is None  # ArduPilot's local frame is the EKF origin's, not home's
+    vehicle._on_message(_received(_origin_message((-5.0, 7.0, 0.5)), 3))
+    vehicle._on_message(_received(M.MAVLink_local_position_ned_message(1000, 2.0, 1.0, -3.0, 0, 0, 0), 3))
+    np.testing.assert_allclose(vehicle.pos_m, [-4.0, 9.0, 3.5], atol=0.01)
+
+
+def test_a_vehicle_that_leaves_external_control_is_released():
+    vehicle, recorder = _bound_vehicle()
+    adapter = adapter_for(vehicle)
+    offboard = px4_custom_mode("OFFBOARD")
+    armed = M.MAV_MODE_FLAG_SAFETY_ARMED | M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    vehicle._on_message(_received(_heartbeat(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, offboard, armed), 3))
+    vehicle._on_message(_received(_origin_message((0.0, 0.0, 0.0)), 3))
+    adapter.engage()
+    fleet = Fleet([vehicle])
+    setpoint = (np.array([[1.0, 2.0, 10.0]]), np.zeros((1, 3)), np.zeros((1, 3)))
+    fleet.send_setpoints(*setpoint)
+    assert len(recorder.sent) == 1 and vehicle.released is None
+    vehicle._on_message(_received(_heartbeat(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4,
+                                             px4_custom_mode("POSCTL"), armed), 3))
+    assert vehicle.released == "left OFFBOARD (now POSCTL)"
+    fleet.send_setpoints(*setpoint)
+    assert len(recorder.sent) == 1  # nothing more
+    run(adapter.land())  # a released vehicle is the pilot's: no landing command
+    assert len(recorder.sent) == 1
+
+
+def test_each_family_takes_the_setpoint_frame_the_gcs_sends():
+    assert Px4Adapter.local_frames == {M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_NED}  # PX4 "Offboard Mode"
+    assert SETPOINT_FRAME in Px4Adapter.local_frames and SETPOINT_FRAME in ArduCopterAdapter.local_frames
+
+
+def test_the_leader_is_found_by_system_id():
+    vehicles = [_bound_vehicle(system)[0] for system in (4, 9, 2)]
+    fleet = Fleet(vehicles)
+    assert fleet.index_of(9) == 1
+    with pytest.raises(VehicleError, match="no vehicle has system id 5; the fleet has 4, 9, 2"):
+        fleet.index_of(5)

@@ -8,6 +8,7 @@ import sys
 import pytest
 
 from gcs.cli import main
+from gcs.scenario import list_scenarios
 
 
 def test_scenarios_lists_names_and_descriptions(capsys):
@@ -15,7 +16,7 @@ def test_scenarios_lists_names_and_descriptions(capsys):
     out = capsys.readouterr().out
     assert "paper-seven-continuous" in out
     assert "7-robot swarm" in out
-    assert len(out.splitlines()) == 6
+    assert len(out.splitlines()) == len(list_scenarios())
 
 
 def test_simulate_writes_metrics(tmp_path, capsys):

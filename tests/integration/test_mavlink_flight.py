@@ -24,7 +24,7 @@ from tests.integration.conftest import reap, run_gcs, start_sitl
 
 pytestmark = pytest.mark.slow  # loopback flights: tens of seconds each
 
-SPEEDUP = "20"
+SPEEDUP = "10"  # at 20 a loaded machine can starve the GCS past the 1 s offboard-loss failsafe
 SWARM = "paper-three-continuous"
 SWARM_DURATION_S = 300.0
 GCS_TIMEOUT_S = 120.0

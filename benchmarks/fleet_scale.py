@@ -1,0 +1,109 @@
+"""Fleet scale: one ``sitl-fleet`` and one ``gcs run`` flying a generated grid formation.
+
+``python -m benchmarks.fleet_scale [--counts 10 50 100 250 500] [--duration 60]``.
+
+For each N: write ``gcs scenario grid --count N`` to a file, start ``sitl-fleet --scenario``
+on it (physics at 400 Hz, real time), fly it with ``gcs run`` (setpoints at 20 Hz to every
+vehicle for ``--duration`` s of formation, plus take-off and landing), stop the fleet, and
+report
+
+* the real-time factor over the whole run and its lowest 5 s window (the fleet's summary);
+* the setpoint rate every vehicle received, from its first setpoint to its last, on its own
+  clock, and the longest gap (the fleet's summary);
+* CPU seconds per vehicle per simulated second of each process (from /proc and ``wait4``,
+  without the ground station's start-up imports) and the fleet's peak resident memory.
+
+MAVLink system ids are 8 bits, so one fleet and one ground station serve at most 254
+vehicles: past 250 the run is split into shards of at most 250, each its own ``sitl-fleet``
+and ``gcs run`` flying its own grid, all at once on this machine.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+from benchmarks import pair
+from benchmarks.common import Table, run_cli
+from gcs.scenario import grid_scenario_toml
+
+COUNTS = (10, 50, 100, 250, 500)
+# The telemetry of the targets: what the vehicles send before the GCS asks for more.
+TARGET_STREAMS = ("HEARTBEAT=1", "SYS_STATUS=1", "ATTITUDE=5", "LOCAL_POSITION_NED=20")
+SHARD_SIZE = 250
+
+
+def run_fleet(count: int, *, duration_s: float, autopilot: str = "px4", streams: Sequence[str] = TARGET_STREAMS,
+              gcs_startup_cpu_s: float = 0.0) -> list[pair.PairResult]:
+    """Fly ``count`` vehicles in real time (in shards of at most 250, all at once); one result per shard."""
+    shards = math.ceil(count / SHARD_SIZE)
+    sizes = [count // shards + (1 if k < count % shards else 0) for k in range(shards)]
+    with tempfile.TemporaryDirectory(prefix="fleet-scale-") as tmp:
+        running = []
+        for k, size in enumerate(sizes):
+            scenario = Path(tmp) / f"grid-{size}-{k}.toml"
+            scenario.write_text(grid_scenario_toml(count=size, duration_s=duration_s), encoding="utf-8")
+            running.append(pair.start(Path(tmp), f"shard{k}", scenario, size, speedup=1.0, autopilot=autopilot,
+                                      streams=streams))
+        return [pair.finish(p, timeout_s=3 * (duration_s + 200.0), gcs_startup_cpu_s=gcs_startup_cpu_s)
+                for p in running]
+
+
+def measure(counts: Sequence[int] = COUNTS, duration_s: float = 60.0, autopilot: str = "px4",
+            streams: Sequence[str] = TARGET_STREAMS) -> Table:
+    table = Table(f"Fleet scale: sitl-fleet + gcs run, {autopilot}, real time, {duration_s:g} s of formation",
+                  ["N", "shards", "real-time factor", "lowest 5 s", "packets sent/vehicle/s",
+                   "setpoints/vehicle (lowest)", "longest gap", "fleet CPU-s/vehicle/sim-s",
+                   "gcs CPU-s/vehicle/sim-s", "fleet peak RSS"])
+    startup = pair.startup_cpu_s()
+    load = os.getloadavg()[0]
+    for count in counts:
+        shards = run_fleet(count, duration_s=duration_s, autopilot=autopilot, streams=streams,
+                           gcs_startup_cpu_s=startup)
+        sim = min(s.sim_s for s in shards)
+        rates = [s.setpoint_hz for s in shards]
+        gaps = [s.longest_gap_s for s in shards]
+        failed = [s for s in shards if s.gcs_exit != 0 or s.fed < s.vehicles]
+        lows = [s.lowest_window_rtf for s in shards if s.lowest_window_rtf is not None]
+        table.rows.append([
+            str(count), str(len(shards)), f"{min(s.rtf for s in shards):.3f}",
+            f"{min(lows):.3f}" if lows else "—",
+            f"{max(s.sent_per_vehicle_hz or 0.0 for s in shards):.1f}",
+            "—" if None in rates else f"{min(rates):.2f} Hz",
+            "—" if None in gaps else f"{max(gaps):.2f} s",
+            f"{sum(s.fleet_cpu_s for s in shards) / (count * sim):.5f}",
+            f"{sum(s.gcs_cpu_s for s in shards) / (count * sim):.5f}",
+            f"{max(s.fleet_rss_mb for s in shards):.0f} MB"])
+        for s in failed:
+            table.notes.append(f"N = {count}: a shard's gcs run exited {s.gcs_exit} with {s.fed}/{s.vehicles} "
+                               f"vehicles fed: …{s.gcs_tail}")
+        print(f"N = {count}: " + " | ".join(table.rows[-1][2:]), file=sys.stderr, flush=True)
+    table.notes.append(f"load average before / after: {load:.1f} / {os.getloadavg()[0]:.1f} on "
+                       f"{os.cpu_count()} cores (other work on the machine lowers the real-time factor)")
+    table.notes.append(f"vehicles stream {', '.join(streams) or 'their autopilot defaults'} Hz unasked; "
+                       "gcs run raises LOCAL_POSITION_NED to twice its 20 Hz setpoint rate")
+    table.notes.append("real-time factor: sim time / wall time of the fleet, whole run (start-up, take-off, "
+                       "formation, landing); setpoint rate: per vehicle from its first setpoint to its last, on its "
+                       "own clock; CPU per vehicle per simulated second, the ground station's start-up imports "
+                       f"({startup:.1f} CPU-s) left out")
+    return table
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    def arguments(parser: argparse.ArgumentParser) -> None:
+        parser.add_argument("--counts", type=int, nargs="+", default=list(COUNTS))
+        parser.add_argument("--duration", type=float, default=60.0, help="formation time, s (default 60)")
+        parser.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4")
+        parser.add_argument("--default-streams", action="store_true",
+                            help="the autopilot's own default streams instead of " + " ".join(TARGET_STREAMS))
+    return run_cli(__doc__.splitlines()[0], arguments,
+                   lambda a: [measure(a.counts, a.duration, a.autopilot, () if a.default_streams else TARGET_STREAMS)],
+                   argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,128 @@
+"""One ``sitl-fleet`` and one ``gcs run`` on a scenario file, as separate processes on loopback.
+
+What :mod:`benchmarks.fleet_scale` and :mod:`benchmarks.speedup` measure with: start the fleet
+and wait until it serves, fly the scenario, stop the fleet, and read back the fleet's summary
+line, the ground station's metrics, and both processes' CPU time (/proc and ``wait4``).
+"""
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from benchmarks.common import cpu_seconds, free_udp_base, peak_rss_mb
+
+READY_TIMEOUT_S = 120.0
+_SUMMARY = re.compile(r"(?P<sim>[\d.]+) s of sim time in (?P<wall>[\d.]+) s wall, real-time factor (?P<rtf>[\d.]+)"
+                      r" at --speedup [\d.e+]+"
+                      r"(?:, lowest 5 s window (?P<low>[\d.]+))?"
+                      r"(?:; sent (?P<tx>[\d.]+) packets/s per vehicle)?"
+                      r"(?:; setpoints to (?P<fed>\d+)/(?P<n>\d+) vehicles at (?P<lo>[\d.]+)-(?P<hi>[\d.]+) Hz"
+                      r" of sim time, longest gap (?P<gap>[\d.]+) s)?$")
+
+
+@dataclass
+class PairResult:
+    """One flight: the fleet's summary figures, both processes' costs, the ground station's outcome."""
+
+    vehicles: int
+    sim_s: float
+    wall_s: float
+    rtf: float
+    lowest_window_rtf: float | None
+    sent_per_vehicle_hz: float | None
+    setpoint_hz: float | None
+    longest_gap_s: float | None
+    fed: int
+    fleet_cpu_s: float
+    gcs_cpu_s: float
+    fleet_rss_mb: float
+    gcs_wall_s: float
+    gcs_exit: int
+    gcs_tail: str
+    metrics: dict[str, Any] | None
+
+
+@dataclass
+class RunningPair:
+    count: int
+    fleet: subprocess.Popen
+    gcs: subprocess.Popen
+    fleet_err: Path
+    gcs_out: Path
+    metrics_json: Path
+    fleet_cpu0: float
+    gcs_start: float
+
+
+def wait_cpu(proc: subprocess.Popen, timeout_s: float) -> tuple[int, float]:
+    """Reap ``proc`` (killing it after ``timeout_s``); its exit code and CPU seconds."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+        if pid:
+            proc.returncode = os.waitstatus_to_exitcode(status)
+            return proc.returncode, usage.ru_utime + usage.ru_stime
+        if time.monotonic() > deadline:
+            proc.kill()
+        time.sleep(0.1)
+
+
+def startup_cpu_s() -> float:
+    """CPU seconds ``python -m gcs`` spends importing, before it talks to anyone."""
+    return wait_cpu(subprocess.Popen([sys.executable, "-m", "gcs", "scenarios"], stdout=subprocess.DEVNULL), 60.0)[1]
+
+
+def start(workdir: Path, tag: str, scenario: Path, count: int, *, speedup: float, autopilot: str = "px4",
+          streams: Sequence[str] = (), fleet_args: Sequence[str] = (), gcs_args: Sequence[str] = ()) -> RunningPair:
+    """Start the fleet for ``scenario`` (``count`` vehicles), wait until it serves, then start ``gcs run``."""
+    base = free_udp_base(count)
+    out, err = workdir / f"{tag}-fleet.out", workdir / f"{tag}-fleet.err"
+    fleet = subprocess.Popen([sys.executable, "-m", "sitl_sim", "--scenario", str(scenario), "--base-port", str(base),
+                              "--speedup", f"{speedup:g}", "--autopilot", autopilot, *fleet_args,
+                              *(arg for stream in streams for arg in ("--stream", stream))],
+                             stdout=out.open("w"), stderr=err.open("w"))
+    deadline = time.monotonic() + READY_TIMEOUT_S
+    while f"sitl-fleet: {count} vehicles" not in out.read_text():
+        if fleet.poll() is not None or time.monotonic() > deadline:
+            fleet.kill()
+            raise RuntimeError(f"sitl-fleet did not start: {err.read_text()[-500:]}")
+        time.sleep(0.1)
+    fleet_cpu0 = cpu_seconds(fleet.pid)
+    gcs_out, metrics = workdir / f"{tag}-gcs.out", workdir / f"{tag}-metrics.json"
+    gcs = subprocess.Popen([sys.executable, "-m", "gcs", "run", str(scenario), "--base-port", str(base),
+                            "--no-dashboard", "--heartbeat-timeout", "60", "--metrics-json", str(metrics), *gcs_args],
+                           stdout=gcs_out.open("w"), stderr=subprocess.STDOUT)
+    return RunningPair(count, fleet, gcs, err, gcs_out, metrics, fleet_cpu0, time.monotonic())
+
+
+def finish(pair: RunningPair, *, timeout_s: float, gcs_startup_cpu_s: float = 0.0) -> PairResult:
+    """Wait for the flight to end, stop the fleet, and collect the figures."""
+    gcs_exit, gcs_cpu = wait_cpu(pair.gcs, timeout_s)
+    gcs_wall = time.monotonic() - pair.gcs_start
+    fleet_cpu = cpu_seconds(pair.fleet.pid) - pair.fleet_cpu0
+    rss = peak_rss_mb(pair.fleet.pid)
+    pair.fleet.send_signal(signal.SIGTERM)
+    wait_cpu(pair.fleet, 30.0)
+    text = pair.fleet_err.read_text()
+    summary = next((line for line in reversed(text.splitlines()) if "s of sim time" in line), "")
+    m = _SUMMARY.search(summary)
+    if m is None:
+        raise RuntimeError(f"no sitl-fleet summary in {pair.fleet_err}: {text[-500:]}")
+    metrics = json.loads(pair.metrics_json.read_text()) if pair.metrics_json.exists() else None
+    return PairResult(vehicles=pair.count, sim_s=float(m["sim"]), wall_s=float(m["wall"]), rtf=float(m["rtf"]),
+                      lowest_window_rtf=float(m["low"]) if m["low"] else None,
+                      sent_per_vehicle_hz=float(m["tx"]) if m["tx"] else None,
+                      setpoint_hz=float(m["lo"]) if m["lo"] else None,
+                      longest_gap_s=float(m["gap"]) if m["gap"] else None, fed=int(m["fed"] or 0),
+                      fleet_cpu_s=fleet_cpu, gcs_cpu_s=max(0.0, gcs_cpu - gcs_startup_cpu_s), fleet_rss_mb=rss,
+                      gcs_wall_s=gcs_wall, gcs_exit=gcs_exit,
+                      gcs_tail=" ".join(pair.gcs_out.read_text().split())[-300:], metrics=metrics)

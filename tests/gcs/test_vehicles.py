@@ -1,0 +1,57 @@
+"""gcs.vehicles without sockets: the setpoint-rate report a falling-behind ground station gives."""
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from gcs.vehicles import Vehicle
+from protocol.frames import GeoPoint
+
+
+class _Link:
+    def __init__(self) -> None:
+        self.sent = []
+
+    def send(self, msg) -> None:
+        self.sent.append(msg)
+
+
+def _vehicle(timeout_s: float | None) -> Vehicle:
+    vehicle = Vehicle("udpout:127.0.0.1:14540", fleet_origin=GeoPoint(53.567, 10.106, 10.0))
+    vehicle.link = _Link()
+    vehicle.system_id, vehicle.component_id = 7, 1
+    vehicle.setpoint_timeout_s = timeout_s
+    return vehicle
+
+
+def _send_at(vehicle: Vehicle, times_s: list[float]) -> None:
+    for t in times_s:
+        vehicle.time_s = t
+        vehicle.send_local_setpoint(np.zeros((3, 3)))
+
+
+def test_a_steady_stream_reports_nothing_and_tracks_the_longest_gap(caplog):
+    vehicle = _vehicle(1.0)
+    with caplog.at_level(logging.WARNING, logger="gcs.vehicles"):
+        _send_at(vehicle, [k * 0.05 for k in range(100)])
+    assert not caplog.records
+    assert abs(vehicle.longest_setpoint_gap_s - 0.05) < 1e-9
+    assert vehicle.setpoints_sent == 100
+
+
+def test_gaps_near_then_past_the_timeout_are_reported_once_each(caplog):
+    vehicle = _vehicle(1.0)
+    with caplog.at_level(logging.WARNING, logger="gcs.vehicles"):
+        _send_at(vehicle, [0.0, 0.05, 0.7, 0.75, 1.4, 1.45, 2.7, 2.75, 5.0])
+    messages = [r.getMessage() for r in caplog.records]
+    assert len(messages) == 2
+    assert "system 7" in messages[0] and "0.65 s" in messages[0] and "close to its 1 s" in messages[0]
+    assert "1.25 s" in messages[1] and "beyond its 1 s" in messages[1]
+
+
+def test_without_a_known_timeout_only_the_gap_is_kept(caplog):
+    vehicle = _vehicle(None)
+    with caplog.at_level(logging.WARNING, logger="gcs.vehicles"):
+        _send_at(vehicle, [0.0, 3.0])
+    assert not caplog.records and vehicle.longest_setpoint_gap_s == 3.0

@@ -1,0 +1,75 @@
+"""The fleet loop without sockets: telemetry built for all vehicles at once, setpoint accounting, CLI."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from protocol.dialect import mavlink as M
+from protocol.frames import GeoPoint, enu_to_geodetic, enu_to_ned
+from sitl_sim.cli import build_parser
+from sitl_sim.endpoint import FleetTelemetry, enu_euler_to_ned
+from sitl_sim.fleet import SetpointStream
+
+ORIGIN = GeoPoint(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0)
+
+
+def test_fleet_telemetry_equals_the_per_vehicle_conversions():
+    rng = np.random.default_rng(3)
+    n = 40
+    state = rng.normal(0.0, 1.0, (n, 12)) * [50, 50, 10, 0.3, 0.3, 3, 5, 5, 2, 1, 1, 1]
+    home = rng.uniform(-100, 100, (n, 3))
+    tel = FleetTelemetry(state=state, thrust_n=rng.uniform(0, 20, n), home_enu_m=home, origin=ORIGIN)
+    for i in range(n):
+        s = tel.row(i)
+        n_, e, d, vn, ve, vd = tel.local_ned[i]
+        np.testing.assert_allclose([n_, e, d], enu_to_ned(s.pos_m - home[i]), rtol=0, atol=1e-12)
+        np.testing.assert_allclose([vn, ve, vd], enu_to_ned(s.vel_mps), rtol=0, atol=1e-12)
+        roll, pitch, yaw, p, q, r = tel.attitude[i]
+        phi, theta, psi = s.euler_rad
+        wrapped = (math.pi / 2 - psi + math.pi) % (2 * math.pi) - math.pi  # NED yaw from north, clockwise
+        assert (roll, pitch) == (phi, -theta) and yaw == pytest.approx(wrapped, abs=1e-12)
+        assert tuple(map(float, enu_euler_to_ned(s.euler_rad))) == (roll, pitch, yaw)
+        assert (p, q, r) == (s.rates_radps[0], -s.rates_radps[1], -s.rates_radps[2])
+        assert tel.heading_cdeg[i] == int(round(math.degrees(yaw) * 100)) % 36000
+        lat, lon, alt = enu_to_geodetic(s.pos_m, ORIGIN)
+        assert abs(tel.geodetic[0][i] - round(float(lat) * 1e7)) <= 1
+        assert abs(tel.geodetic[1][i] - round(float(lon) * 1e7)) <= 1
+        assert tel.geodetic[2][i] == pytest.approx(float(alt), abs=1e-6)
+        speed, cog = tel.ground
+        assert speed[i] == pytest.approx(math.hypot(s.vel_mps[0], s.vel_mps[1]))
+        assert tel.on_ground[i] == bool(state[i, 2] <= 0.0)
+
+
+def test_physical_state_rows_are_copies():
+    state = np.zeros((2, 12))
+    tel = FleetTelemetry(state=state, thrust_n=np.zeros(2), home_enu_m=np.zeros((2, 3)), origin=ORIGIN)
+    tel.row(1).pos_m[:] = 5.0
+    assert not state.any()
+
+
+def test_setpoint_stream_rate_and_longest_gap():
+    stream = SetpointStream()
+    assert stream.rate_hz is None
+    for t in [0.0, 0.05, 0.1, 0.4, 0.45]:
+        stream.add(t)
+    assert stream.count == 5
+    assert stream.rate_hz == pytest.approx(4 / 0.45)
+    assert stream.longest_gap_s == pytest.approx(0.3)
+
+
+def test_stream_and_shard_options():
+    args = build_parser().parse_args(["--scenario", "paper-seven", "--shard", "1/2", "--stream", "heartbeat=1",
+                                      "--stream", "LOCAL_POSITION_NED=20"])
+    assert args.shard == (1, 2)
+    assert dict(args.stream) == {M.MAVLINK_MSG_ID_HEARTBEAT: 1.0, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 20.0}
+
+
+@pytest.mark.parametrize("argv", [["--stream", "NOT_A_MESSAGE=1"], ["--stream", "ATTITUDE=0"],
+                                  ["--stream", "ATTITUDE"], ["--shard", "2/2"], ["--shard", "a/b"]])
+def test_bad_stream_and_shard_options_are_one_line_errors(argv, capsys):
+    with pytest.raises(SystemExit) as info:
+        build_parser().parse_args(argv)
+    assert info.value.code == 2
+    assert capsys.readouterr().err.count("\n") == 1
