@@ -12,13 +12,13 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
-import math
 import signal
 import socket
 import sys
 import tempfile
 from typing import IO
 
+from gcs.cli_args import positive_float
 from gcs.fleet_view import FlightStatus
 from gcs.flight_log import FlightLog
 from gcs.run import (
@@ -219,23 +219,13 @@ async def fly_demo(scenario: Scenario, scenario_arg: str, *, speedup: float, aut
             loop.remove_signal_handler(sig)
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return value
-
-
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     """Register ``gcs demo``."""
     parser = subparsers.add_parser("demo", help="fly a scenario against a sped-up sitl-fleet in about a minute",
                                    description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenario", default=DEFAULT_SCENARIO,
                         help=f"packaged scenario name or path of a .toml file (default {DEFAULT_SCENARIO})")
-    parser.add_argument("--speedup", type=_positive_float, metavar="S",
+    parser.add_argument("--speedup", type=positive_float, metavar="S",
                         help=f"sim time / wall time (default: the flight in about {DEMO_WALL_TIME_S:g} s)")
     parser.add_argument("--autopilot", choices=AUTOPILOTS, default=DEFAULT_AUTOPILOT,
                         help=f"autopilot personality of the simulated vehicles (default {DEFAULT_AUTOPILOT})")

@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from gcs import plots, report
+from gcs.cli_args import positive_float
 from gcs.adapters import AutopilotAdapter, adapter_for
 from gcs.dashboard import Dashboard
 from gcs.fleet_view import FlightStatus
@@ -257,16 +258,6 @@ async def replay(path: Path, scenario: Scenario, *, dashboard: bool = False, spe
                         damage=damage[0] if damage else None)
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return value
-
-
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     """Register ``gcs replay``."""
     parser = subparsers.add_parser("replay", help="recompute a flight's dashboard or metrics from its .tlog",
@@ -275,7 +266,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--metrics-json", type=Path, metavar="PATH",
                         help="write the recomputed metrics to this JSON file (no dashboard)")
     parser.add_argument("--scenario", help="packaged scenario name or .toml path (default: the one the log names)")
-    parser.add_argument("--speed", type=_positive_float, default=1.0,
+    parser.add_argument("--speed", type=positive_float, default=1.0,
                         help="dashboard: play this many times faster than recorded (default 1)")
     parser.add_argument("--no-dashboard", action="store_true", help="no dashboard, replay as fast as possible")
     parser.add_argument("--plot", type=Path, metavar="DIR", help="write the paper's figures (PNG) to this directory")

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from gcs import plots
+from gcs.cli_args import positive_float
 from gcs.flight_analysis import (DEFAULT_HOLD_S, DEFAULT_REACH_M, DEFAULT_STEADY_WINDOW_S, AnalysisError,
                                  FlightSummary, Track, end_difference_m, summarise)
 from gcs.metrics import DEFAULT_ALTITUDE_CAPTURE_M, DEFAULT_SETTLE_BAND_M
@@ -1208,28 +1209,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT_DIR, metavar="DIR",
                         help=f"write DIR/{DOC_NAME} and DIR/{FIGURES_DIR}/ (default {DEFAULT_OUT_DIR}/)")
     parser.add_argument("--no-mavlink", action="store_true", help="skip the MAVLink loopback flights")
-    parser.add_argument("--mavlink-duration", type=_positive_float, metavar="S",
+    parser.add_argument("--mavlink-duration", type=positive_float, metavar="S",
                         help="fly at most S s of formation over MAVLink (default: the full scenario)")
-    parser.add_argument("--speedup", type=_positive_float, metavar="X",
+    parser.add_argument("--speedup", type=positive_float, metavar="X",
                         help=f"sitl-fleet speed-up (default {MAVLINK_SPEEDUP_BUDGET:g}/vehicles, at most "
                              f"{MAX_MAVLINK_SPEEDUP:g})")
     parser.add_argument("--model", choices=MODELS, default="quadrotor", help="model of the offline cases")
-    parser.add_argument("--duration-cap", type=_positive_float, metavar="S",
+    parser.add_argument("--duration-cap", type=positive_float, metavar="S",
                         help="fly every case at most S s (default: each scenario's duration)")
     parser.add_argument("--no-sweeps", action="store_true", help="skip the sensitivity sweeps")
-    parser.add_argument("--sweep-duration", type=_positive_float, metavar="S",
+    parser.add_argument("--sweep-duration", type=positive_float, metavar="S",
                         help="fly each sweep run S s (default: each scenario's duration)")
     parser.add_argument("--no-figures", action="store_true", help="do not draw the figures")
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return value
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:

@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any, Protocol, TypeVar
 
 from gcs import plots, report
+from gcs.cli_args import positive_float
 from gcs.adapters import PX4_TAKEOFF_METHODS, AutopilotAdapter, FlightSettings, adapter_for
 from gcs.controller import DEFAULT_RATE_HZ, FormationController
 from gcs.dashboard import Dashboard, StatusLines
@@ -389,16 +390,6 @@ def write_metrics(path: Path, metrics: dict[str, Any]) -> None:
     path.write_text(json.dumps(metrics, indent=1) + "\n", encoding="utf-8")
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return value
-
-
 def _port(text: str) -> int:
     try:
         value = int(text)
@@ -421,7 +412,7 @@ def _sysid(text: str) -> int:
 
 def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
     """The options ``gcs run`` and ``gcs demo`` share."""
-    parser.add_argument("--duration", type=_positive_float, metavar="S",
+    parser.add_argument("--duration", type=positive_float, metavar="S",
                         help="formation time to fly, s (default: the scenario's)")
     parser.add_argument("--metrics-json", type=Path, metavar="PATH", help="write the metrics to this JSON file")
     parser.add_argument("--no-dashboard", action="store_true",
@@ -430,7 +421,7 @@ def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
                         help="record every MAVLink packet sent and received to this .tlog (for gcs replay, "
                              "mavlogdump.py, MAVExplorer)")
     parser.add_argument("--plot", type=Path, metavar="DIR", help="write the paper's figures (PNG) to this directory")
-    parser.add_argument("--rate-hz", type=_positive_float, default=DEFAULT_RATE_HZ,
+    parser.add_argument("--rate-hz", type=positive_float, default=DEFAULT_RATE_HZ,
                         help=f"formation and setpoint rate, Hz of vehicle time (default {DEFAULT_RATE_HZ:g})")
 
 
@@ -447,7 +438,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help=f"UDP port of vehicle 0 for the default links (default {DEFAULT_BASE_PORT})")
     parser.add_argument("--sysid-base", type=_sysid, default=DEFAULT_SYSID_BASE,
                         help=f"system id of vehicle 0 for the default links (default {DEFAULT_SYSID_BASE})")
-    parser.add_argument("--heartbeat-timeout", type=_positive_float, default=DEFAULT_HEARTBEAT_TIMEOUT_S,
+    parser.add_argument("--heartbeat-timeout", type=positive_float, default=DEFAULT_HEARTBEAT_TIMEOUT_S,
                         metavar="S", help=f"wait this long for each autopilot (default {DEFAULT_HEARTBEAT_TIMEOUT_S:g} s)")
     parser.add_argument("--gcs-sysid", type=_sysid, default=GCS_SYSTEM_ID, metavar="SYSID",
                         help=f"the ground station's own system id (default {GCS_SYSTEM_ID})")

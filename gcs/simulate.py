@@ -33,6 +33,7 @@ import numpy as np
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
 from gcs import plots, report
+from gcs.cli_args import positive_float
 from gcs.controller import DEFAULT_RATE_HZ, FormationController
 from gcs.metrics import MetricsRecorder, scenario_fields
 from gcs.reference import Setpoints
@@ -203,27 +204,17 @@ def progress_bar(duration_s: float) -> Iterator[Callable[[float], None]]:
         yield update
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return value
-
-
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     """Register ``gcs simulate``."""
     parser = subparsers.add_parser("simulate", help="fly a scenario offline (no MAVLink), as fast as possible",
                                    description=__doc__.split("\n\n")[0])
     parser.add_argument("scenario", help="packaged scenario name or path of a .toml file")
-    parser.add_argument("--duration", type=_positive_float, metavar="S", help="seconds to fly (default: scenario's)")
+    parser.add_argument("--duration", type=positive_float, metavar="S", help="seconds to fly (default: scenario's)")
     parser.add_argument("--model", choices=MODELS, default=DEFAULT_MODEL, help=f"vehicle model (default {DEFAULT_MODEL})")
     parser.add_argument("--metrics-json", type=Path, metavar="PATH", help="write the metrics to this JSON file")
-    parser.add_argument("--rate-hz", type=_positive_float, default=DEFAULT_RATE_HZ,
+    parser.add_argument("--rate-hz", type=positive_float, default=DEFAULT_RATE_HZ,
                         help=f"control rate (default {DEFAULT_RATE_HZ:g})")
-    parser.add_argument("--physics-hz", type=_positive_float, default=DEFAULT_PHYSICS_HZ,
+    parser.add_argument("--physics-hz", type=positive_float, default=DEFAULT_PHYSICS_HZ,
                         help=f"quadrotor physics and control rate (default {DEFAULT_PHYSICS_HZ:g})")
     parser.add_argument("--plot", type=Path, metavar="DIR", help="write the paper's figures (PNG) to this directory")
     parser.set_defaults(handler=_run)

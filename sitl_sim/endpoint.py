@@ -19,8 +19,7 @@ from protocol.dialect import mavlink
 from protocol.frames import GeoPoint, enu_to_geodetic, enu_to_ned, geodetic_to_enu, ned_to_enu, used_fields
 from protocol.link import Link
 from protocol.params import ParamEncoding, decode_param_id, decode_param_value, param_value_message
-from sitl_sim.autopilot import (ACCEPTED, DENIED, FORCE_MAGIC, UNSUPPORTED, Autopilot, ReferenceRow, Target,
-                                VehicleView)
+from sitl_sim.autopilot import ACCEPTED, DENIED, FORCE_MAGIC, UNSUPPORTED, Autopilot, ReferenceRow, Target
 from sitl_sim.links import LinkGroup
 from sitl_sim.parameters import ParamRejected
 
