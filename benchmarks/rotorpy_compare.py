@@ -13,6 +13,7 @@ RotorPy's batched, torch-based ``BatchedMultirotor`` is left out: it needs torch
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import time
 from importlib import metadata
 from collections.abc import Sequence
@@ -57,9 +58,7 @@ def rotorpy_vehicle_s_per_cpu_s(count: int, sim_s: float) -> float:
 def measure(sim_s: float = 1.0) -> Table:
     table = Table("Against RotorPy: simulated vehicle-seconds per CPU-second (400 Hz steps)",
                   ["N", "ours", "RotorPy", "ours / RotorPy"])
-    try:
-        import rotorpy  # noqa: F401
-    except ImportError:
+    if importlib.util.find_spec("rotorpy") is None:
         table.notes.append("RotorPy is not installed (pip install rotorpy): no comparison")
         return table
     for count in COUNTS:

@@ -24,8 +24,8 @@ from benchmarks.fleet_scale import TARGET_STREAMS
 from gcs.scenario import SCENARIO_PACKAGE, load_scenario
 
 SCENARIO = "paper-seven-continuous"
-METRICS = (("leader_target_distance_final_m", "leader-target end"), ("min_pair_distance_m", "closest pair"),
-           ("min_obstacle_distance_m", "closest obstacle"), ("formation_settled_time_s", "settled at"))
+METRICS = (("leader_target_distance_final_m", "leader-target end (m)"), ("min_pair_distance_m", "closest pair (m)"),
+           ("min_obstacle_distance_m", "closest obstacle (m)"), ("formation_settled_time_s", "settled at (s)"))
 
 
 def trajectory_gap_m(a: dict, b: dict) -> float:
