@@ -13,7 +13,7 @@ from protocol.modes import px4_custom_mode
 from protocol.params import fetch_all_params, set_param
 from tests.fleet_process import GcsClient, sim_sleep, sitl_fleet
 
-SPEEDUP = 10
+SPEEDUP = 5  # setpoint streams paced by wall-clock sleeps: keep gaps far from the 1 s failsafe under load
 PX4_COUNT = 6
 POS_ONLY = position_target_type_mask(position=True, velocity=False, acceleration=False, yaw=False, yaw_rate=False)
 VEL_ONLY = position_target_type_mask(position=False, velocity=True, acceleration=False, yaw=False, yaw_rate=False)
