@@ -4,7 +4,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import socket
 import statistics
 import time
 from collections.abc import Callable, Sequence
@@ -77,30 +76,6 @@ def peak_rss_mb(pid: int) -> float:
             if line.startswith("VmHWM:"):
                 return int(line.split()[1]) / 1024
     raise OSError(f"no VmHWM for process {pid}")
-
-
-def free_udp_base(count: int, host: str = "127.0.0.1") -> int:
-    """A port P with P..P+count-1 free for UDP on ``host`` (probed by binding)."""
-    for _ in range(50):
-        sockets = []
-        try:
-            first = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            sockets.append(first)
-            first.bind((host, 0))
-            base = first.getsockname()[1]
-            if base + count > 65535:
-                continue
-            for port in range(base + 1, base + count):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                sockets.append(s)
-                s.bind((host, port))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in sockets:
-                s.close()
-    raise RuntimeError(f"no {count} consecutive free UDP ports on {host}")
 
 
 def timed(fn: Callable[[], object]) -> float:

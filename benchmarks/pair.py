@@ -18,7 +18,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import cpu_seconds, free_udp_base, peak_rss_mb
+from benchmarks.common import cpu_seconds, peak_rss_mb
+from gcs.demo import free_udp_base
 
 READY_TIMEOUT_S = 120.0
 _SUMMARY = re.compile(r"(?P<sim>[\d.]+) s of sim time in (?P<wall>[\d.]+) s wall, real-time factor (?P<rtf>[\d.]+)"

@@ -3,35 +3,15 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import random
-import socket
 import subprocess
 import sys
 from collections import defaultdict
 
+from gcs.demo import free_udp_base
 from protocol.dialect import mavlink
 from protocol.link import Link, open_link
 
 GCS_SYSID = 255
-
-
-def free_udp_base(count: int, attempts: int = 50) -> int:
-    """A base port with ``count`` consecutive free UDP ports on 127.0.0.1."""
-    for _ in range(attempts):
-        base = random.randrange(20000, 60000 - count)
-        sockets = []
-        try:
-            for port in range(base, base + count):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                sockets.append(s)
-                s.bind(("127.0.0.1", port))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in sockets:
-                s.close()
-    raise RuntimeError("no free UDP port range found")
 
 
 @contextlib.contextmanager
