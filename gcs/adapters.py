@@ -73,6 +73,13 @@ DEFAULT_CLIMB_SPEED_MPS = 1.5  # PX4's MPC_TKO_SPEED default
 DEFAULT_ALTITUDE_TOLERANCE_M = 0.2
 DEFAULT_VERTICAL_SPEED_TOLERANCE_MPS = 0.1
 DEFAULT_PREFLIGHT_TIMEOUT_S = 120.0  # ArduPilot SITL sets its EKF origin some 30 s after boot
+# How long to wait for each ACK, in vehicle time: at --speedup 10 a lost ACK must not cost 10 s
+# of the vehicle's time (PX4 disarms 10 s after arming without a takeoff, COM_DISARM_PRFLT).
+COMMAND_ACK_TIMEOUT_S = 1.0
+# Resends of a command without an ACK. Under 20 % loss each way a command and its ACK both get
+# through with p = 0.64, so 9 attempts all fail with p = 1e-4 (4 would with p = 0.02); a vehicle
+# that never answers costs 9 s of its time instead of 4.
+DEFAULT_COMMAND_RETRIES = 8
 PX4_TAKEOFF_METHODS = ("offboard", "auto")
 OFFBOARD_PRESTREAM_S = 1.5  # PX4 user guide (v1.16): the stream for more than a second before OFFBOARD
 OFFBOARD_ATTEMPTS = 4
@@ -128,6 +135,7 @@ class FlightSettings:
         vertical_speed_tolerance_mps: ... and moving vertically slower than this, m/s.
         preflight_timeout_s: vehicle time to wait for the EKF origin and a 3D fix, s.
         px4_takeoff: "offboard" (climb in OFFBOARD) or "auto" (AUTO.TAKEOFF, then OFFBOARD).
+        command_retries: resends of a command that got no ACK, each after 1 s of vehicle time.
     """
 
     setpoint_rate_hz: float = DEFAULT_SETPOINT_RATE_HZ
@@ -136,8 +144,12 @@ class FlightSettings:
     vertical_speed_tolerance_mps: float = DEFAULT_VERTICAL_SPEED_TOLERANCE_MPS
     preflight_timeout_s: float = DEFAULT_PREFLIGHT_TIMEOUT_S
     px4_takeoff: str = "offboard"
+    command_retries: int = DEFAULT_COMMAND_RETRIES
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.command_retries, int) and self.command_retries >= 0):
+            raise ValueError(f"FlightSettings.command_retries must be a whole number >= 0, got "
+                             f"{self.command_retries!r}")
         for name in ("setpoint_rate_hz", "climb_speed_mps", "altitude_tolerance_m", "vertical_speed_tolerance_mps",
                      "preflight_timeout_s"):
             value = getattr(self, name)
@@ -268,7 +280,8 @@ class AutopilotAdapter(abc.ABC):
         assert v.link is not None and v.system_id is not None and v.component_id is not None
         try:
             version = await request_message(v.link, target_system=v.system_id, target_component=v.component_id,
-                                            message_id=mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+                                            message_id=mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                                            retries=self.settings.command_retries)
         except CommandError as exc:
             logger.info("%s: no AUTOPILOT_VERSION (%s); assuming a current %s", v.name, exc, self.family)
             return
@@ -343,7 +356,8 @@ class AutopilotAdapter(abc.ABC):
                                     REFUSAL_TEXT_WAIT_S)
         try:
             result = await send_command(v.link, target_system=v.system_id, target_component=v.component_id,
-                                        command=command, params=params)
+                                        command=command, params=params, retries=self.settings.command_retries,
+                                        timeout_s=v.wall_timeout_s(COMMAND_ACK_TIMEOUT_S))
         except CommandTimeout as exc:
             _forget(explained)
             raise VehicleTimeout(f"{v.name}: {what}: {exc}") from None

@@ -69,13 +69,15 @@ class FormationController:
         self.reference.reset(pos, vel_mps)
         self._t0_s = float(t0_s)
 
-    def tick(self, t_s: float, pos_m: np.ndarray, vel_mps: np.ndarray, active: np.ndarray) -> Setpoints:
+    def tick(self, t_s: float, pos_m: np.ndarray, vel_mps: np.ndarray, active: np.ndarray, *,
+             leader: int | None = None) -> Setpoints:
         """One control period from the measured state at clock reading ``t_s``.
 
         Args:
             t_s: clock reading of this tick, s (formation time t = t_s − t0_s).
             pos_m, vel_mps: measured positions and velocities (N, 3), fleet frame, m and m/s.
             active: (N,) bool; inactive vehicles get no force and their references are held.
+            leader: index of the leader at this tick (default the scenario's; a new one after a failover).
 
         Returns:
             The setpoints (N, 3 each, fleet frame) for the end of the tick.
@@ -83,7 +85,7 @@ class FormationController:
         t = self.formation_time_s(t_s)
         scenario = self.scenario
         obstacles = scenario.obstacles
-        force = formation_forces(pos_m, vel_mps, leader=scenario.leader, active=active,
+        force = formation_forces(pos_m, vel_mps, leader=scenario.leader if leader is None else leader, active=active,
                                  target_pos_m=scenario.target.position_m(t),
                                  target_vel_mps=scenario.target.velocity_mps(t),
                                  obstacle_pos_m=obstacles.position_m(t),

@@ -6,6 +6,10 @@ time, flies it with ``gcs run``'s flight in this process, and stops the subproce
 out, whatever happens (SIGTERM, then SIGKILL if it does not exit). The subprocess gets its
 own session, so a Ctrl-C in the terminal reaches only the ground station, which lands the
 vehicles before the simulator is stopped.
+
+With ``--signing-key`` both sides sign: the subprocess gets the key in a temporary file
+readable only by us (not on its command line, where any user could read it), deleted as
+soon as the fleet is up.
 """
 from __future__ import annotations
 
@@ -80,32 +84,44 @@ def free_udp_base(count: int, *, host: str = "127.0.0.1") -> int:
 class SitlFleetProcess:
     """A running ``sitl-fleet`` subprocess; use :meth:`start` and always :meth:`stop`."""
 
-    def __init__(self, process: asyncio.subprocess.Process, stderr: IO[bytes], base_port: int) -> None:
+    def __init__(self, process: asyncio.subprocess.Process, stderr: IO[bytes], base_port: int,
+                 key_file: IO[bytes] | None = None) -> None:
         self.process = process
         self.base_port = base_port
         self._stderr = stderr
+        self._key_file = key_file
         self._drain: asyncio.Task[None] | None = None
 
     @classmethod
     async def start(cls, scenario: str, *, speedup: float, autopilot: str, count: int,
-                    sysid_base: int = DEFAULT_SYSID_BASE) -> SitlFleetProcess:
-        """Start the fleet for ``scenario`` (name or path) and wait until it serves every vehicle.
+                    sysid_base: int = DEFAULT_SYSID_BASE, signing_key: bytes | None = None) -> SitlFleetProcess:
+        """Start the fleet for ``scenario`` (name or path) and wait until it serves every vehicle;
+        with ``signing_key`` (32 bytes) its vehicles sign (``sitl-fleet --signing-key``).
 
         Raises:
             SitlFailed: it exited or stayed silent for ``SITL_STARTUP_TIMEOUT_S``.
         """
         base = free_udp_base(count)
         stderr = tempfile.TemporaryFile()
+        signing: list[str] = []
+        key_file = None
+        if signing_key is not None:
+            key_file = tempfile.NamedTemporaryFile(prefix="sitl-key-", suffix=".hex")  # mode 0600
+            key_file.write(signing_key.hex().encode())
+            key_file.flush()
+            signing = ["--signing-key", key_file.name]
         try:
             process = await asyncio.create_subprocess_exec(
                 sys.executable, "-m", "sitl_sim", "--scenario", scenario, "--speedup", f"{speedup:g}",
-                "--autopilot", autopilot, "--base-port", str(base), "--sysid-base", str(sysid_base),
+                "--autopilot", autopilot, "--base-port", str(base), "--sysid-base", str(sysid_base), *signing,
                 stdin=asyncio.subprocess.DEVNULL, stdout=asyncio.subprocess.PIPE, stderr=stderr,
                 start_new_session=True)
         except OSError as exc:
             stderr.close()
+            if key_file is not None:
+                key_file.close()
             raise SitlFailed(f"cannot start {sys.executable} -m sitl_sim: {exc.strerror or exc}") from None
-        fleet = cls(process, stderr, base)
+        fleet = cls(process, stderr, base, key_file)
         try:
             await asyncio.wait_for(fleet._wait_ready(), SITL_STARTUP_TIMEOUT_S)
         except TimeoutError:
@@ -126,12 +142,18 @@ class SitlFleetProcess:
                 raise SitlFailed(f"sitl-fleet exited with code {code} while starting{self.stderr_tail()}")
             if line.startswith(b"sitl-fleet:"):
                 break
+        self._forget_key()  # read at start-up: the fleet is serving
         self._drain = asyncio.get_running_loop().create_task(self._drain_stdout())
 
     async def _drain_stdout(self) -> None:
         assert self.process.stdout is not None
         while await self.process.stdout.read(65536):
             pass
+
+    def _forget_key(self) -> None:
+        if self._key_file is not None:
+            self._key_file.close()  # deletes it
+            self._key_file = None
 
     def stderr_tail(self) -> str:
         """``: <last lines of its stderr>``, or nothing."""
@@ -157,14 +179,15 @@ class SitlFleetProcess:
                 await process.wait()
         if self._drain is not None:
             self._drain.cancel()
+        self._forget_key()
         self._stderr.close()
 
 
 async def fly_demo(scenario: Scenario, scenario_arg: str, *, speedup: float, autopilot: str,
                    duration_s: float | None, rate_hz: float, display: Display | None = None,
-                   log: FlightLog | None = None) -> RunResult:
+                   log: FlightLog | None = None, signing_key: bytes | None = None) -> RunResult:
     """Start the fleet, fly the scenario against it (``display`` showing it, ``log`` recording
-    it), stop the fleet.
+    it), stop the fleet. ``signing_key``: both sides sign with it.
 
     SIGINT/SIGTERM: before the flight they stop the start-up; during it the vehicles land.
 
@@ -193,13 +216,14 @@ async def fly_demo(scenario: Scenario, scenario_arg: str, *, speedup: float, aut
         nonlocal flight, stopping
         try:
             sitl = await SitlFleetProcess.start(scenario_arg, speedup=speedup, autopilot=autopilot,
-                                                count=scenario.vehicle_count)
+                                                count=scenario.vehicle_count, signing_key=signing_key)
         except SitlFailed as exc:
             raise FlightFailed(str(exc), metrics=None) from None
         try:
             config = RunConfig(urls=default_urls(scenario.vehicle_count, base_port=sitl.base_port),
                                expected_system_ids=tuple(DEFAULT_SYSID_BASE + i for i in range(scenario.vehicle_count)),
-                               duration_s=duration_s, rate_hz=rate_hz, heartbeat_timeout_s=SITL_HEARTBEAT_TIMEOUT_S)
+                               duration_s=duration_s, rate_hz=rate_hz, heartbeat_timeout_s=SITL_HEARTBEAT_TIMEOUT_S,
+                               signing_key=signing_key)
             flight = FormationFlight(scenario, config, status=status, log=log)
             try:
                 return await flight.fly()
@@ -243,7 +267,8 @@ def _demo(args: argparse.Namespace) -> int:
 
     def fly(display: Display | None, log: FlightLog | None) -> RunResult:
         return asyncio.run(fly_demo(scenario, args.scenario, speedup=speedup, autopilot=args.autopilot,
-                                    duration_s=args.duration, rate_hz=args.rate_hz, display=display, log=log))
+                                    duration_s=args.duration, rate_hz=args.rate_hz, display=display, log=log,
+                                    signing_key=args.signing_key))
 
     try:
         return fly_and_report("gcs demo", scenario, fly, args)

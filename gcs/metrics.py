@@ -96,6 +96,12 @@ class MetricsRecorder:
         self._next_trajectory_t = -math.inf
         self._last_pair = np.empty(0)
         self._last: _Sample | None = None
+        self._leader: int | None = None
+        self.events: list[dict[str, Any]] = []
+
+    def note_event(self, event: dict[str, Any]) -> None:
+        """Keep a change in the fleet (a vehicle lost or rejoined, a new leader) for the result."""
+        self.events.append(event)
 
     def count_setpoints(self, n: int = 1) -> None:
         """Count ``n`` setpoints sent to vehicles."""
@@ -153,6 +159,7 @@ class MetricsRecorder:
         if tilt_rad is not None and any_live:
             tilt = np.asarray(tilt_rad, dtype=float)
             self._max_tilt = max(self._max_tilt, float(tilt.max() if all_live else tilt[live].max()))
+        self._leader = leader
         to_target = pos[leader] - target
         self._leader_target_m = math.sqrt(float(to_target @ to_target)) if live[leader] else math.nan
 
@@ -238,4 +245,6 @@ class MetricsRecorder:
             "telemetry_received": self.telemetry_received,
             "trajectory_interval_s": self.trajectory_interval_s,
             "trajectory": [_trajectory_entry(sample) for sample in samples],
+            "leader_final": self._leader,
+            "events": list(self.events),
         }

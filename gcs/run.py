@@ -20,32 +20,41 @@ Watching: on a terminal the rich dashboard (:mod:`gcs.dashboard`), else a status
 every few seconds; ``--no-dashboard``: neither. ``--tlog PATH`` records every packet of
 every link and the formation's ticks (:mod:`gcs.flight_log`), for ``gcs replay`` and
 pymavlink's tools; ``--plot DIR`` draws the paper's figures from the metrics (:mod:`gcs.plots`).
+
+Signing: ``--signing-key`` (64 hex digits, a key file or a passphrase, as ``sitl-fleet``
+takes it) signs everything the ground station sends and accepts only signed packets from
+the vehicles (see :mod:`gcs.vehicles` for why not even an unsigned HEARTBEAT).
 """
 from __future__ import annotations
 
 import argparse
 import asyncio
 import json
+import logging
 import math
 import signal
 import sys
 import time
 from collections.abc import Awaitable, Callable, Coroutine, Iterable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol, TypeVar
 
+import numpy as np
+
 from gcs import plots, report
-from gcs.cli_args import positive_float
-from gcs.adapters import PX4_TAKEOFF_METHODS, AutopilotAdapter, FlightSettings, adapter_for
+from gcs.cli_args import positive_float, signing_key
+from gcs.adapters import (DEFAULT_COMMAND_RETRIES, PX4_TAKEOFF_METHODS, AutopilotAdapter, FlightSettings,
+                          adapter_for)
 from gcs.controller import DEFAULT_RATE_HZ, FormationController
 from gcs.dashboard import Dashboard, StatusLines
 from gcs.fleet_view import FlightStatus
 from gcs.flight_log import FlightLog
+from gcs.health import DEFAULT_LOST_AFTER_S, FleetHealth
 from gcs.metrics import MetricsRecorder, scenario_fields
 from gcs.sampling import FormationSampler
 from gcs.scenario import Scenario, ScenarioError, load_scenario
-from gcs.vehicles import DEFAULT_HEARTBEAT_TIMEOUT_S, GCS_SYSTEM_ID, Fleet, VehicleError
+from gcs.vehicles import DEFAULT_HEARTBEAT_TIMEOUT_S, GCS_SYSTEM_ID, Fleet, Vehicle, VehicleError
 from protocol.connection import parse_connection
 from protocol.frames import GeoPoint
 from protocol.link import LinkError
@@ -56,11 +65,15 @@ DEFAULT_SYSID_BASE = 1
 DEFAULT_HOST = "127.0.0.1"
 # time_boot_ms has 1 ms resolution: a report within this of a tick's due time counts for it.
 TICK_TOLERANCE_S = 0.0015
+# A tick waits this long (vehicle time) past its due time for the leader's report, then goes on
+# with the other vehicles' clocks: longer than the skew of their clocks, shorter than a failsafe.
+LEADER_GRACE_S = 0.1
 EXIT_FAILED = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 
 T = TypeVar("T")
+logger = logging.getLogger(__name__)
 
 
 class FlightFailed(RuntimeError):
@@ -82,8 +95,11 @@ class RunConfig:
         rate_hz: formation tick and setpoint rate, Hz of vehicle time.
         heartbeat_timeout_s: wall time to wait for each autopilot's first heartbeat.
         gcs_system_id: the ground station's own system id.
+        signing_key: sign every link with this 32-byte key (None: unsigned); left out of the repr.
         leader_system_id: the vehicle that leads (None: the scenario's leader).
         px4_takeoff: how PX4 vehicles take off, see :class:`gcs.adapters.FlightSettings`.
+        lost_after_s: a vehicle unheard this long (vehicle time) is lost, see :mod:`gcs.health`.
+        command_retries: resends of a command that got no ACK.
     """
 
     urls: tuple[str, ...]
@@ -92,15 +108,18 @@ class RunConfig:
     rate_hz: float = DEFAULT_RATE_HZ
     heartbeat_timeout_s: float = DEFAULT_HEARTBEAT_TIMEOUT_S
     gcs_system_id: int = GCS_SYSTEM_ID
+    signing_key: bytes | None = field(default=None, repr=False)
     leader_system_id: int | None = None
     px4_takeoff: str = "offboard"
+    lost_after_s: float = DEFAULT_LOST_AFTER_S
+    command_retries: int = DEFAULT_COMMAND_RETRIES
 
     def __post_init__(self) -> None:
         if not self.urls:
             raise ValueError("RunConfig.urls: at least one vehicle is needed")
         for url in self.urls:
             parse_connection(url)
-        for name in ("rate_hz", "heartbeat_timeout_s") + (("duration_s",) if self.duration_s is not None else ()):
+        for name in ("rate_hz", "heartbeat_timeout_s", "lost_after_s") + (("duration_s",) if self.duration_s is not None else ()):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"RunConfig.{name} must be a positive number, got {value!r}")
@@ -144,7 +163,8 @@ class FormationFlight:
                              f"but {len(config.urls)} links were given")
         self.scenario = scenario
         self.config = config
-        self.settings = FlightSettings(setpoint_rate_hz=config.rate_hz, px4_takeoff=config.px4_takeoff)
+        self.settings = FlightSettings(setpoint_rate_hz=config.rate_hz, px4_takeoff=config.px4_takeoff,
+                                       command_retries=config.command_retries)
         self.status = status if status is not None else FlightStatus(scenario)
         self.status.altitude_tolerance_m = self.settings.altitude_tolerance_m
         self.log = log
@@ -154,6 +174,7 @@ class FormationFlight:
         self._phase_task: asyncio.Task[Any] | None = None
         self._landing = False
         self._interrupts = 0
+        self.health: FleetHealth | None = None
 
     def interrupt(self) -> None:
         """Stop: the first call ends the flight and lands every vehicle, a second one abandons the landing."""
@@ -178,7 +199,7 @@ class FormationFlight:
                 self.config.urls, fleet_origin=GeoPoint(origin.lat_deg, origin.lon_deg, origin.alt_m),
                 expected_system_ids=self.config.expected_system_ids,
                 heartbeat_timeout_s=self.config.heartbeat_timeout_s, gcs_system_id=self.config.gcs_system_id,
-                packet_tap=self.log.tap if self.log is not None else None))
+                packet_tap=self.log.tap if self.log is not None else None, signing_key=self.config.signing_key))
         except (VehicleError, LinkError) as exc:
             raise FlightFailed(str(exc), metrics=None) from None
         except asyncio.CancelledError:
@@ -273,7 +294,9 @@ class FormationFlight:
         t0 = leader.local_position.time_s
         pos, vel = fleet.state()
         controller.start(0.0, pos, vel)
-        sampler = FormationSampler(scenario, fleet, adapters, recorder, rate_hz=rate_hz)
+        sampler = FormationSampler(scenario, fleet, adapters, recorder, rate_hz=rate_hz,
+                                   lost_after_s=self.config.lost_after_s)
+        health = self.health = sampler.health
         log = self.log
         if log is not None:
             log.note_start(rate_hz=rate_hz, system_ids=[v.system_id for v in fleet if v.system_id is not None],
@@ -282,23 +305,44 @@ class FormationFlight:
         try:
             for k in range(ticks + 1):
                 due = t0 + k * dt - TICK_TOLERANCE_S
-                if leader.local_position.time_s < due:
-                    await leader.when(lambda v, due=due: v.local_position.time_s >= due, timeout_s=math.inf,
-                                      what="the leader's next position report")
+                await self._tick_due(fleet, health, due)
                 sample = self.status.tick = sampler.sample(k)
+                for event in sample.events:
+                    logger.warning("%s", event)
                 if log is not None:
-                    log.note_tick(k, time_s=leader.local_position.time_s)
+                    log.note_tick(k, time_s=max(health.leader_clock_s(), due))
                 if k == ticks:
                     completed = True
                     break
-                setpoints = controller.tick(sample.t_s, sample.pos_m, sample.vel_mps, sample.active)
+                setpoints = controller.tick(sample.t_s, sample.pos_m, sample.vel_mps, sample.active,
+                                            leader=sample.leader)
                 fleet.send_setpoints(setpoints.pos_m, setpoints.vel_mps, setpoints.acc_mps2)
                 recorder.count_setpoints(n)
         finally:
             if log is not None:
                 log.note_end(completed=completed)
 
+    @staticmethod
+    async def _tick_due(fleet: Fleet, health: FleetHealth, due_s: float) -> None:
+        """Wait until the tick due at ``due_s`` (fleet clock): the leader's report of that time, or,
+        if the leader is late by :data:`LEADER_GRACE_S` (lost, or its reports lost on the way), any
+        vehicle's; so the formation never stalls on one silent vehicle."""
+        late_s = due_s + LEADER_GRACE_S
+
+        def due(vehicle: Vehicle | None) -> bool:
+            if health.leader_clock_s() >= due_s:
+                return True
+            return vehicle is not None and health.clock_of(vehicle) >= late_s
+
+        await fleet.when(due, what="the next position report")
+
     async def _land_all(self, adapters: list[AutopilotAdapter]) -> list[str]:
+        health = self.health
+        if health is not None:
+            for i in np.flatnonzero(health.lost):
+                vehicle = adapters[i].vehicle
+                if vehicle.released is None:
+                    vehicle.release(f"lost: nothing heard for {health.age_s(int(i)):.1f} s")
         results = await asyncio.gather(*(a.land() for a in adapters), return_exceptions=True)
         errors = []
         for result in results:
@@ -400,6 +444,12 @@ def _port(text: str) -> int:
     return value
 
 
+def _count(text: str) -> int:
+    if not text.isdigit():
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}")
+    return int(text)
+
+
 def _sysid(text: str) -> int:
     try:
         value = int(text)
@@ -423,6 +473,10 @@ def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plot", type=Path, metavar="DIR", help="write the paper's figures (PNG) to this directory")
     parser.add_argument("--rate-hz", type=positive_float, default=DEFAULT_RATE_HZ,
                         help=f"formation and setpoint rate, Hz of vehicle time (default {DEFAULT_RATE_HZ:g})")
+    parser.add_argument("--signing-key", type=signing_key, metavar="KEY",
+                        help="MAVLink 2 signing: 64 hex digits, a file holding them (keeps the key out of the process "
+                             "list) or a passphrase (SHA-256, as MAVProxy); sign everything sent, accept only signed "
+                             "packets")
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -444,6 +498,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help=f"the ground station's own system id (default {GCS_SYSTEM_ID})")
     parser.add_argument("--leader", type=_sysid, metavar="SYSID",
                         help="system id of the leader (default: the scenario's)")
+    parser.add_argument("--lost-after", type=positive_float, default=DEFAULT_LOST_AFTER_S, metavar="S",
+                        help="a vehicle unheard this long (vehicle time) is lost: out of the formation until it is "
+                             f"heard again; a lost leader hands the lead on (default {DEFAULT_LOST_AFTER_S:g} s)")
+    parser.add_argument("--command-retries", type=_count, default=DEFAULT_COMMAND_RETRIES, metavar="N",
+                        help=f"resend a command this many times without an ACK (default {DEFAULT_COMMAND_RETRIES})")
     parser.add_argument("--px4-takeoff", choices=PX4_TAKEOFF_METHODS, default="offboard",
                         help="PX4: climb in OFFBOARD, or AUTO.TAKEOFF then OFFBOARD (default offboard)")
     parser.set_defaults(handler=_run)
@@ -463,8 +522,10 @@ def _run(args: argparse.Namespace) -> int:
         if expected is not None and expected[-1] > 254:
             raise ValueError(f"--sysid-base {args.sysid_base}: system ids up to {expected[-1]} exceed 254")
         config = RunConfig(urls=urls, expected_system_ids=expected, duration_s=args.duration,
+                           signing_key=args.signing_key,
                            rate_hz=args.rate_hz, heartbeat_timeout_s=args.heartbeat_timeout,
-                           gcs_system_id=args.gcs_sysid, leader_system_id=args.leader, px4_takeoff=args.px4_takeoff)
+                           gcs_system_id=args.gcs_sysid, leader_system_id=args.leader, px4_takeoff=args.px4_takeoff,
+                           lost_after_s=args.lost_after, command_retries=args.command_retries)
     except (ScenarioError, ValueError) as exc:
         print(f"gcs run: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

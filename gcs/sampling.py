@@ -4,7 +4,8 @@ At tick k (formation time t = k/rate_hz) the sample takes every vehicle's latest
 fleet frame, decides which vehicles are active and records the metrics sample. A vehicle is
 active while its position is younger than ``STALE_AFTER_S`` of formation time (counted in
 ticks since its last new LOCAL_POSITION_NED) and it is armed in its external mode (OFFBOARD /
-GUIDED). The replay feeds recorded telemetry into the same vehicles and calls the same
+GUIDED) and it is not lost (:mod:`gcs.health`: no heartbeat or position for the lost-vehicle
+timeout); the leader is the one :class:`gcs.health.FleetHealth` elects. The replay feeds recorded telemetry into the same vehicles and calls the same
 sample at the same points of the packet stream, so it reproduces the live metrics.
 """
 from __future__ import annotations
@@ -16,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gcs.adapters import AutopilotAdapter
+from gcs.health import DEFAULT_LOST_AFTER_S, FleetHealth, HealthEvent
 from gcs.metrics import MetricsRecorder
 from gcs.scenario import Scenario
 from gcs.vehicles import Fleet
@@ -26,7 +28,8 @@ STALE_AFTER_S = 1.0
 @dataclass(frozen=True)
 class TickSample:
     """One tick's fleet state: formation time (s), positions and velocities (N, 3; fleet frame,
-    m and m/s), which vehicles are active (N,), target (3,) and obstacle positions (M, 3), m."""
+    m and m/s), which vehicles are active (N,), target (3,) and obstacle positions (M, 3), m,
+    the leader's index and what changed in the fleet's health at this tick."""
 
     t_s: float
     pos_m: np.ndarray
@@ -34,6 +37,8 @@ class TickSample:
     active: np.ndarray
     target_m: np.ndarray
     obstacles_m: np.ndarray
+    leader: int
+    events: tuple[HealthEvent, ...] = ()
 
 
 class FormationSampler:
@@ -47,10 +52,11 @@ class FormationSampler:
         adapters: their autopilot adapters (who is in the external mode).
         recorder: receives one sample per tick.
         rate_hz: formation tick rate, Hz of vehicle time.
+        lost_after_s: a vehicle silent this long (fleet time) is lost, see :mod:`gcs.health`.
     """
 
     def __init__(self, scenario: Scenario, fleet: Fleet, adapters: Sequence[AutopilotAdapter],
-                 recorder: MetricsRecorder, *, rate_hz: float) -> None:
+                 recorder: MetricsRecorder, *, rate_hz: float, lost_after_s: float = DEFAULT_LOST_AFTER_S) -> None:
         self.scenario = scenario
         self.fleet = fleet
         self.adapters = list(adapters)
@@ -62,6 +68,14 @@ class FormationSampler:
         self._fresh_at = [0] * n
         self._active = np.ones(n, dtype=bool)
         self._tilt = np.zeros(n)
+        self.health = FleetHealth(list(fleet), leader=scenario.leader, lost_after_s=lost_after_s,
+                                  eligible=self._flying)
+        self.health.start()
+
+    def _flying(self, i: int) -> bool:
+        """Vehicle i flies under the ground station: armed in its external mode, not released."""
+        vehicle = self.fleet[i]
+        return vehicle.armed and self.adapters[i].in_external_mode and vehicle.released is None
 
     def sample(self, k: int) -> TickSample:
         """Sample tick ``k`` from the vehicles' latest state and record it."""
@@ -69,16 +83,22 @@ class FormationSampler:
         pos, vel = self.fleet.state()
         recorder = self.recorder
         active, tilt, updates, fresh_at = self._active, self._tilt, self._updates, self._fresh_at
+        health = self.health
+        events = health.update(t)
+        for event in events:
+            recorder.note_event(event.as_dict())
+        lost = health.lost
         for i, (vehicle, adapter) in enumerate(zip(self.fleet, self.adapters)):
             if vehicle.position_updates != updates[i]:
                 recorder.count_telemetry(vehicle.position_updates - updates[i])
                 updates[i] = vehicle.position_updates
                 fresh_at[i] = k
-            active[i] = k - fresh_at[i] < self._stale_ticks and vehicle.armed and adapter.in_external_mode
+            active[i] = (k - fresh_at[i] < self._stale_ticks and vehicle.armed and adapter.in_external_mode
+                         and not lost[i])
             tilt[i] = vehicle.tilt_rad if vehicle.tilt_rad is not None else 0.0
         target = self.scenario.target.position_m(t)
         obstacles = self.scenario.obstacles.position_m(t)
-        recorder.record(t, pos, target_pos_m=target, leader=self.scenario.leader, active=active, tilt_rad=tilt,
+        recorder.record(t, pos, target_pos_m=target, leader=health.leader, active=active, tilt_rad=tilt,
                         obstacle_pos_m=obstacles)
         return TickSample(t_s=t, pos_m=pos, vel_mps=vel, active=active.copy(), target_m=target,
-                          obstacles_m=obstacles)
+                          obstacles_m=obstacles, leader=health.leader, events=tuple(events))

@@ -23,6 +23,16 @@ Time. Waits that are about the vehicle (a climb, a mode change seen in HEARTBEAT
 measured on the vehicle's own clock, the newest ``time_boot_ms`` it sent, so a simulated
 fleet at any speed-up behaves the same. A wall-clock guard fails every wait when the vehicle
 has been silent for ``silence_timeout_s``.
+
+Signing. With a ``signing_key`` every link signs all it sends (MAVLink 2, link id = the
+link's index, so each link is its own stream) and accepts only correctly signed, fresh
+packets: HEARTBEAT included. A vehicle that has the key signs everything anyway, so an
+unsigned heartbeat could only come from a vehicle without the key or from someone else on
+the network; a forged one could bind a link to an impostor, or (its armed and mode bits)
+release a vehicle mid-flight or hide a real failsafe from the guard. A vehicle without the
+key, or with another one, is therefore never bound; :class:`NoHeartbeat` then says how
+many of its packets were dropped and why. Without a key, a vehicle that signs is bound
+(its packets read fine) with a warning that it will ignore our commands.
 """
 from __future__ import annotations
 
@@ -39,12 +49,14 @@ import numpy as np
 from protocol.dialect import mavlink
 from protocol.frames import GeoPoint, enu_to_ned, geodetic_to_enu, ned_to_enu, position_target_type_mask
 from protocol.link import Link, LinkTimeout, Message, PacketTap, open_link
+from protocol.signing import SigningConfig
 
 logger = logging.getLogger(__name__)
 
 GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER
-GCS_HEARTBEAT_INTERVAL_S = 1.0
+GCS_HEARTBEAT_INTERVAL_S = 1.0  # of each vehicle's own time (wall time while its clock is unknown or stopped)
+GCS_HEARTBEAT_POLL_S = 0.02  # wall; at a 100x speed-up a heartbeat is at most 2 s of vehicle time late
 DEFAULT_HEARTBEAT_TIMEOUT_S = 10.0
 DEFAULT_SILENCE_TIMEOUT_S = 5.0
 # Warn when two setpoints are further apart in vehicle time than this share of the autopilot's
@@ -52,6 +64,8 @@ DEFAULT_SILENCE_TIMEOUT_S = 5.0
 SETPOINT_GAP_WARNING_FRACTION = 0.5
 STATUSTEXT_HISTORY = 32
 _WATCHDOG_PERIOD_S = 0.25
+CLOCK_RATE_WINDOW_S = 1.0  # wall seconds over which the vehicle's clock rate is measured
+MIN_WALL_TIMEOUT_S = 0.1  # a loopback round trip on a busy machine stays well within this
 
 # HEARTBEAT types that are never the vehicle's autopilot, even with ``autopilot`` set.
 NON_VEHICLE_TYPES = frozenset({
@@ -182,9 +196,12 @@ class Vehicle:
         self.battery_remaining_pct: int | None = None
         self.battery_voltage_v: float | None = None
         self.time_s: float | None = None
+        self.heartbeat_time_s: float | None = None  # vehicle time of the latest HEARTBEAT
+        self.on_update: Callable[[Vehicle], None] | None = None  # called with self after every message
         self.statustexts: collections.deque[StatusText] = collections.deque(maxlen=STATUSTEXT_HISTORY)
         self.statustext_count = 0
         self.position_updates = 0
+        self.rejected_messages = 0  # telemetry from the vehicle that cannot be right (NaN, off the globe), ignored
         self.setpoints_sent = 0
         self.setpoint_timeout_s: float | None = None  # the autopilot's setpoint-loss timeout, set by its adapter
         self.longest_setpoint_gap_s = 0.0
@@ -198,6 +215,8 @@ class Vehicle:
         self.released: str | None = None
         self._last_rx_wall_s = time.monotonic()
         self._clock_wall_s = math.inf  # when the vehicle's clock last advanced (wall time)
+        self.clock_rate = 1.0  # vehicle seconds per wall second, measured (a sped-up SITL > 1)
+        self._rate_anchor: tuple[float, float] | None = None  # (wall, vehicle time) the rate counts from
         self._waits: list[_Wait] = []
         self._source: SetpointSource | None = None
         self._source_period_s = math.inf
@@ -207,12 +226,14 @@ class Vehicle:
     @classmethod
     async def open(cls, url: str, *, fleet_origin: GeoPoint, expected_system_id: int | None = None,
                    silence_timeout_s: float = DEFAULT_SILENCE_TIMEOUT_S,
-                   packet_tap: PacketTap | None = None, gcs_system_id: int = GCS_SYSTEM_ID) -> Vehicle:
-        """A vehicle with its link open (GCS ids ``gcs_system_id``/MAV_COMP_ID_MISSIONPLANNER), not yet bound."""
+                   packet_tap: PacketTap | None = None, gcs_system_id: int = GCS_SYSTEM_ID,
+                   signing: SigningConfig | None = None) -> Vehicle:
+        """A vehicle with its link open (GCS ids ``gcs_system_id``/MAV_COMP_ID_MISSIONPLANNER, signed
+        with ``signing`` if given), not yet bound."""
         vehicle = cls(url, fleet_origin=fleet_origin, expected_system_id=expected_system_id,
                       silence_timeout_s=silence_timeout_s)
         vehicle.link = await open_link(url, source_system=gcs_system_id, source_component=GCS_COMPONENT_ID,
-                                       on_message=vehicle._on_message, packet_tap=packet_tap)
+                                       on_message=vehicle._on_message, packet_tap=packet_tap, signing=signing)
         return vehicle
 
     def __repr__(self) -> str:
@@ -256,6 +277,10 @@ class Vehicle:
         self.component_id = heartbeat.get_srcComponent()
         self.autopilot = heartbeat.autopilot
         self.mav_type = heartbeat.type
+        if (self.link is not None and self.link.mav.signing.secret_key is None
+                and heartbeat.get_header().incompat_flags & mavlink.MAVLINK_IFLAG_SIGNED):
+            logger.warning("%s signs its packets (MAVLink 2 signing) and will ignore our unsigned commands; "
+                           "give the ground station its key (--signing-key)", self.name)
         self._on_heartbeat(heartbeat)
         self._watchdog = asyncio.get_running_loop().create_task(self._watch_silence())
 
@@ -285,15 +310,30 @@ class Vehicle:
             handler(self, msg)
         if self._waits:
             self._check_waits()
+        if self.on_update is not None:
+            self.on_update(self)
 
     def _clock(self, time_boot_ms: int) -> float:
         t = time_boot_ms * 1e-3
         if self.time_s is None or t > self.time_s:
             self.time_s = t
-            self._clock_wall_s = self._last_rx_wall_s
+            self._clock_wall_s = wall = self._last_rx_wall_s
+            anchor = self._rate_anchor
+            if anchor is None:
+                self._rate_anchor = (wall, t)
+            elif wall - anchor[0] >= CLOCK_RATE_WINDOW_S:
+                self.clock_rate = (t - anchor[1]) / (wall - anchor[0])
+                self._rate_anchor = (wall, t)
         return t
 
+    def wall_timeout_s(self, vehicle_s: float) -> float:
+        """Wall seconds in which ``vehicle_s`` of this vehicle's time pass (a sped-up SITL runs faster),
+        at least :data:`MIN_WALL_TIMEOUT_S`; for timeouts the link counts in wall time (command ACKs)."""
+        return max(vehicle_s / max(self.clock_rate, 1.0), MIN_WALL_TIMEOUT_S)
+
     def _on_heartbeat(self, msg: Message) -> None:
+        # HEARTBEAT carries no timestamp: it is dated by the newest vehicle time seen so far.
+        self.heartbeat_time_s = self.time_s
         self.base_mode = msg.base_mode
         self.custom_mode = msg.custom_mode
         self.system_status = msg.system_status
@@ -306,7 +346,16 @@ class Vehicle:
         self.gps_fix_type = msg.fix_type
         self.satellites_visible = msg.satellites_visible if msg.satellites_visible != 255 else None
 
+    def _reject(self, msg: Message, why: str) -> None:
+        """Ignore one impossible message (the state keeps what it had) and count it; the first one is logged."""
+        self.rejected_messages += 1
+        log = logger.warning if self.rejected_messages == 1 else logger.debug
+        log("%s: ignoring %s: %s (all such are counted in rejected_messages)", self.name, msg.get_type(), why)
+
     def _on_local_position(self, msg: Message) -> None:
+        if not _finite(msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz):
+            self._reject(msg, "position or velocity not finite")
+            return
         t = self._clock(msg.time_boot_ms)
         self.local_position = LocalPosition(time_s=t, pos_ned_m=np.array([msg.x, msg.y, msg.z]),
                                             vel_ned_mps=np.array([msg.vx, msg.vy, msg.vz]))
@@ -321,20 +370,34 @@ class Vehicle:
             self.send_setpoint(*self._source(t))
 
     def _on_global_position(self, msg: Message) -> None:
+        if _geo_point(msg.lat, msg.lon, msg.alt) is None:
+            self._reject(msg, "position off the globe")
+            return
         self.global_position = GlobalPosition(time_s=self._clock(msg.time_boot_ms), lat_deg=msg.lat * 1e-7,
                                               lon_deg=msg.lon * 1e-7, alt_m=msg.alt * 1e-3,
                                               relative_alt_m=msg.relative_alt * 1e-3)
 
     def _on_attitude(self, msg: Message) -> None:
+        if not _finite(msg.roll, msg.pitch):
+            self._reject(msg, "attitude not finite")
+            return
         self._clock(msg.time_boot_ms)
         self.tilt_rad = math.acos(max(-1.0, min(1.0, math.cos(msg.roll) * math.cos(msg.pitch))))
 
     def _on_gps_origin(self, msg: Message) -> None:
-        self.gps_origin = GeoPoint(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
+        origin = _geo_point(msg.latitude, msg.longitude, msg.altitude)
+        if origin is None:
+            self._reject(msg, "origin off the globe")
+            return
+        self.gps_origin = origin
         self._place_origin()
 
     def _on_home(self, msg: Message) -> None:
-        self.home = GeoPoint(msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
+        home = _geo_point(msg.latitude, msg.longitude, msg.altitude)
+        if home is None or not _finite(msg.x, msg.y, msg.z):
+            self._reject(msg, "home off the globe or its local position not finite")
+            return
+        self.home = home
         self.home_local_ned_m = np.array([msg.x, msg.y, msg.z])
         self._place_origin()
 
@@ -537,10 +600,12 @@ class Fleet:
                       expected_system_ids: Sequence[int | None] | None = None,
                       heartbeat_timeout_s: float = DEFAULT_HEARTBEAT_TIMEOUT_S,
                       silence_timeout_s: float = DEFAULT_SILENCE_TIMEOUT_S,
-                      packet_tap: PacketTap | None = None, gcs_system_id: int = GCS_SYSTEM_ID) -> Fleet:
+                      packet_tap: PacketTap | None = None, gcs_system_id: int = GCS_SYSTEM_ID,
+                      signing_key: bytes | None = None) -> Fleet:
         """Open every link, announce the GCS (as ``gcs_system_id``), and bind each link to its autopilot.
 
-        ``packet_tap`` sees every frame of every link (see :mod:`protocol.link`).
+        ``packet_tap`` sees every frame of every link (see :mod:`protocol.link`). ``signing_key``
+        (32 bytes) signs every link, link ``i`` with link id ``i mod 256`` (see the module docstring).
 
         Raises:
             NoHeartbeat: a link heard no (matching) autopilot within ``heartbeat_timeout_s``.
@@ -552,10 +617,12 @@ class Fleet:
             raise ValueError(f"{len(urls)} links but {len(expected)} expected system ids")
         fleet = cls([])
         try:
-            for url, sysid in zip(urls, expected):
+            for i, (url, sysid) in enumerate(zip(urls, expected)):
+                signing = None if signing_key is None else SigningConfig(key=signing_key, link_id=i % 256)
                 fleet.vehicles.append(await Vehicle.open(url, fleet_origin=fleet_origin, expected_system_id=sysid,
                                                          silence_timeout_s=silence_timeout_s,
-                                                         packet_tap=packet_tap, gcs_system_id=gcs_system_id))
+                                                         packet_tap=packet_tap, gcs_system_id=gcs_system_id,
+                                                         signing=signing))
             await fleet._bind_all(heartbeat_timeout_s)
         except BaseException:
             await fleet.aclose()
@@ -592,12 +659,60 @@ class Fleet:
             self.by_key[(sysid, heartbeat.get_srcComponent())] = vehicle
 
     async def _send_heartbeats(self) -> None:
+        # 1 Hz of each vehicle's own clock (time_boot_ms): an autopilot times its GCS failsafe
+        # (ArduCopter FS_GCS_TIMEOUT) on that clock, so a fleet simulated 20x faster must still hear
+        # one every vehicle second, not every 20. Until a vehicle's clock is known, or while it has
+        # not advanced for an interval of wall time (the vehicle is silent), 1 Hz of wall time.
         heartbeat = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
                                                       mavlink.MAV_STATE_ACTIVE, 3)
+        interval = GCS_HEARTBEAT_INTERVAL_S
+        sent_vehicle_s: list[float | None] = [None] * len(self.vehicles)
+        sent_wall_s = [-math.inf] * len(self.vehicles)
         while True:
+            now = time.monotonic()
+            for i, vehicle in enumerate(self.vehicles):
+                t, last = vehicle.time_s, sent_vehicle_s[i]
+                if t is not None and now - vehicle._clock_wall_s < interval:
+                    due = last is None or not 0.0 <= t - last < interval  # (t < last: the vehicle rebooted)
+                else:
+                    due = now - sent_wall_s[i] >= interval
+                if due:
+                    vehicle.send(heartbeat)
+                    sent_vehicle_s[i], sent_wall_s[i] = t, now
+            await asyncio.sleep(GCS_HEARTBEAT_POLL_S)
+
+    async def when(self, condition: Callable[[Vehicle | None], bool], *, what: str) -> None:
+        """Wait until ``condition(vehicle)`` holds, checked (first with None) and then after every
+        message of any vehicle, with the vehicle that sent it.
+
+        Raises:
+            TelemetryLost: no vehicle at all sent anything for ``silence_timeout_s`` wall seconds.
+        """
+        if condition(None):
+            return
+        future: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+
+        def check(vehicle: Vehicle) -> None:
+            if not future.done() and condition(vehicle):
+                future.set_result(None)
+
+        for vehicle in self.vehicles:
+            vehicle.on_update = check
+        try:
+            while True:
+                silence_s = min(v.silence_timeout_s for v in self.vehicles)
+                try:
+                    await asyncio.wait_for(asyncio.shield(future), timeout=_WATCHDOG_PERIOD_S)
+                    return
+                except TimeoutError:
+                    quiet_s = time.monotonic() - max(v._last_rx_wall_s for v in self.vehicles)
+                    if quiet_s >= silence_s:
+                        raise TelemetryLost(f"no telemetry from any vehicle for {quiet_s:.0f} s while waiting "
+                                            f"for {what}") from None
+        finally:
             for vehicle in self.vehicles:
-                vehicle.send(heartbeat)
-            await asyncio.sleep(GCS_HEARTBEAT_INTERVAL_S)
+                vehicle.on_update = None
+            future.cancel()
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """Latest measured positions and velocities (N, 3), fleet frame, m and m/s."""
@@ -646,7 +761,40 @@ class Fleet:
         await self.aclose()
 
 
+def _finite(*values: float) -> bool:
+    return all(map(math.isfinite, values))
+
+
+def _geo_point(lat_e7: int, lon_e7: int, alt_mm: int) -> GeoPoint | None:
+    """The GeoPoint of MAVLink's integer position (degE7, degE7, mm), None if it is off the globe."""
+    try:
+        return GeoPoint(lat_e7 * 1e-7, lon_e7 * 1e-7, alt_mm * 1e-3)
+    except ValueError:
+        return None
+
+
 def _no_heartbeat(vehicle: Vehicle, timeout_s: float) -> str:
+    message = _missing_autopilot(vehicle, timeout_s)
+    hint = _signing_hint(vehicle.link) if vehicle.link is not None else None
+    return message if hint is None else f"{message}; {hint}"
+
+
+def _signing_hint(link: Link) -> str | None:
+    """Why a signed link heard nothing: its packets dropped for their signature, if any were."""
+    if not link.stats.signing_rejects:
+        return None
+    signing = link.mav.signing
+    # Nothing is accepted unsigned on a GCS link, so every bad signature is also a reject.
+    badly_signed = signing.badsig_count
+    unsigned = max(0, signing.reject_count - badly_signed)
+    if not unsigned:
+        return f"dropped {badly_signed} packets signed with another key: is --signing-key the vehicle's?"
+    if not badly_signed:
+        return f"dropped {unsigned} unsigned packets: does the vehicle sign (sitl-fleet --signing-key)?"
+    return f"dropped {badly_signed} packets signed with another key and {unsigned} unsigned: check --signing-key"
+
+
+def _missing_autopilot(vehicle: Vehicle, timeout_s: float) -> str:
     others = sorted(vehicle.heard_system_ids - {vehicle.expected_system_id})
     if vehicle.expected_system_id is not None and others:
         return (f"no heartbeat from autopilot system {vehicle.expected_system_id} on {vehicle.url} after "

@@ -39,8 +39,20 @@ link decodes (before ``on_message`` sees it) or sends (once per send, whatever t
 destinations); a ``.tlog`` recorder is one. Unset, it costs one attribute test per send and
 per datagram.
 
-Signing: not implemented. ``link.mav`` is the pymavlink object that packs for this link, and
-every parser shares its ``signing`` state, so setting a key there later covers both ways.
+Impairment: :meth:`UdpLink.impair` passes every received datagram and every sent frame
+through a seeded :class:`~protocol.impairment.Impairment` (loss, latency ± jitter,
+duplication, reordering), what ``sitl-fleet --loss ...`` uses. A TCP stream is reliable and
+ordered, so it is never impaired.
+
+Signing (MAVLink 2, :mod:`protocol.signing`): with ``signing`` (a
+:class:`~protocol.signing.SigningConfig`) the link signs every frame it packs and drops
+every received frame that is unsigned, signed with another key or replayed (a timestamp not
+newer than the last of its stream), except the message ids the config allows unsigned.
+Those drops are counted in ``stats.signing_rejects``, not in ``stats.parse_errors``, and
+never delivered, tapped or learnt as peers, on the UDP fast path as in the byte-wise parser
+(pymavlink's ``decode`` checks the signature in both). ``link.mav`` is the codec that packs
+for this link, a :class:`~protocol.signing.SigningMAVLink`; every parser shares its
+``signing`` state (key, timestamps, replay windows). Without a key it is pymavlink's codec.
 """
 from __future__ import annotations
 
@@ -58,7 +70,9 @@ from typing import Any, Literal, TypeAlias, cast
 
 from protocol.connection import ConnectionSpec, parse_connection
 from protocol.dialect import mavlink
+from protocol.impairment import Impairment, ImpairmentConfig
 from protocol.link_stats import LinkStats
+from protocol.signing import SIGNATURE_REJECTED, SigningConfig, SigningMAVLink
 
 logger = logging.getLogger(__name__)
 
@@ -199,6 +213,7 @@ class Link(abc.ABC):
         clock: Callable[[], float],
         name: str,
         packet_tap: PacketTap | None = None,
+        signing: SigningConfig | None = None,
     ) -> None:
         if not 1 <= source_system <= 255:
             raise ValueError(f"source_system must be 1..255, got {source_system}")
@@ -206,7 +221,9 @@ class Link(abc.ABC):
             raise ValueError(f"source_component must be 0..255, got {source_component}")
         self.spec = spec
         self.name = name
-        self.mav = mavlink.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
+        self.mav = SigningMAVLink(None, srcSystem=source_system, srcComponent=source_component)
+        if signing is not None:
+            signing.apply(self.mav)  # before any parser exists: they all share this state
         self.stats = LinkStats(clock)
         self.packet_tap = packet_tap
         self._on_message = on_message
@@ -276,7 +293,7 @@ class Link(abc.ABC):
         logger.debug("link %s: socket error %s", self.name, exc)
 
     def _new_parser(self) -> mavlink.MAVLink:
-        parser = mavlink.MAVLink(None, srcSystem=self.mav.srcSystem, srcComponent=self.mav.srcComponent)
+        parser = SigningMAVLink(None, srcSystem=self.mav.srcSystem, srcComponent=self.mav.srcComponent)
         parser.robust_parsing = True
         parser.signing = self.mav.signing
         return parser
@@ -290,7 +307,10 @@ class Link(abc.ABC):
         for msg in msgs:
             header = msg.get_header()
             if header.msgId < 0:  # MAVLink_bad_data (-1) or MAVLink_unknown (-2)
-                stats.parse_errors += 1
+                if getattr(msg, "reason", None) == SIGNATURE_REJECTED:
+                    stats.signing_rejects += 1
+                else:
+                    stats.parse_errors += 1
                 continue
             stats.record(msg, header)
             if tap is not None:
@@ -386,6 +406,8 @@ class UdpLink(Link, asyncio.DatagramProtocol):
         self._destinations: dict[Address, None] = {}
         self._targets: tuple[Address, ...] = ()
         self._paused = False
+        self.rx_impairment: Impairment | None = None
+        self.tx_impairment: Impairment | None = None
 
     async def _open(self) -> None:
         loop = asyncio.get_running_loop()
@@ -447,9 +469,17 @@ class UdpLink(Link, asyncio.DatagramProtocol):
         self._targets = tuple(dict.fromkeys([*self._peers, *self._destinations]))
 
     def _write(self, buf: bytes) -> None:
+        if self.tx_impairment is not None:
+            self.tx_impairment.process(buf, self._send_datagram)
+        else:
+            self._send_datagram(buf)
+
+    def _send_datagram(self, buf: bytes) -> None:
         transport = self._transport
         stats = self.stats
         assert transport is not None
+        if transport.is_closing():
+            return  # a frame the impairment held back past the close
         if self._paused:
             stats.send_errors += len(self._targets)
             return
@@ -460,10 +490,24 @@ class UdpLink(Link, asyncio.DatagramProtocol):
                 stats.tx_packets += 1
                 stats.tx_bytes += len(buf)
 
+    def impair(self, config: ImpairmentConfig, *, seed: int, time_scale: float = 1.0) -> None:
+        """Pass every datagram received and every frame sent through a seeded :class:`Impairment`
+        (one per direction, seeds ``2·seed`` and ``2·seed + 1``); delays are scaled by ``time_scale``."""
+        self.rx_impairment = Impairment(config, seed=2 * seed, time_scale=time_scale)
+        self.tx_impairment = Impairment(config, seed=2 * seed + 1, time_scale=time_scale)
+
     def datagram_received(self, data: bytes, addr: tuple[Any, ...]) -> None:
         if self._closed:
             return
         self.stats.rx_bytes += len(data)
+        if self.rx_impairment is not None:
+            self.rx_impairment.process(data, functools.partial(self._receive, addr=addr))
+        else:
+            self._receive(data, addr)
+
+    def _receive(self, data: bytes, addr: tuple[Any, ...]) -> None:
+        if self._closed:
+            return  # a datagram the impairment held back past the close
         parser = self._parser
         if _is_one_v2_frame(data):
             # The rule on UDP: decode the frame at once (pymavlink's decode checks CRC and signature),
@@ -612,12 +656,13 @@ async def open_link(
     clock: Callable[[], float] = time.monotonic,
     name: str | None = None,
     packet_tap: PacketTap | None = None,
+    signing: SigningConfig | None = None,
 ) -> Link:
     """Open a link for a connection string (``udpin:``, ``udpout:``, ``udp:``, ``tcp:``, ``tcpin:``).
 
     ``source_system`` / ``source_component`` are the ids this link packs with; ``clock``
     timestamps heartbeats in ``stats``; ``name`` (default: the URL) appears in logs and errors;
-    ``packet_tap`` sees every frame (see the module docstring).
+    ``packet_tap`` sees every frame; ``signing`` signs the link (both in the module docstring).
     Raises ValueError for a bad URL and LinkOpenError when binding or connecting fails.
     """
     spec = parse_connection(url)
@@ -630,6 +675,7 @@ async def open_link(
         clock=clock,
         name=name or url,
         packet_tap=packet_tap,
+        signing=signing,
     )
     await link._open()
     return link

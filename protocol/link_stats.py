@@ -34,6 +34,8 @@ class LinkStats:
     included). ``tx_packets`` / ``tx_bytes`` count what was handed to the OS, once per
     destination (a udpin link with three peers counts three per send). ``parse_errors``
     counts bad CRCs, unknown message ids, garbage runs and truncated frames;
+    ``signing_rejects`` frames a signed link dropped for their signature (missing, wrong key,
+    replayed; see :mod:`protocol.signing`);
     ``send_errors`` socket errors and frames dropped because the send buffer was full;
     ``callback_errors`` exceptions raised by the link's ``on_message`` callback.
 
@@ -50,6 +52,7 @@ class LinkStats:
         "rx_bytes",
         "rx_packets",
         "send_errors",
+        "signing_rejects",
         "sources",
         "tx_bytes",
         "tx_packets",
@@ -63,6 +66,7 @@ class LinkStats:
         self.parse_errors = 0
         self.send_errors = 0
         self.callback_errors = 0
+        self.signing_rejects = 0
         self.sources: dict[SourceKey, SourceStats] = {}
         self.last_heartbeat: dict[SourceKey, tuple[float, mavlink.MAVLink_heartbeat_message]] = {}
         self._clock = clock

@@ -16,6 +16,7 @@ The base_mode helpers reproduce what each autopilot puts in HEARTBEAT.base_mode:
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 from protocol.dialect import mavlink
@@ -113,6 +114,8 @@ def px4_do_set_mode_params(name: str) -> tuple[float, float, float]:
 
 
 def _integral(value: float, what: str) -> int:
+    if not math.isfinite(value):  # int() raises OverflowError on infinity, not ValueError
+        raise ValueError(f"{what} must be a whole number, got {value!r}")
     number = int(value)
     if number != value:
         raise ValueError(f"{what} must be a whole number, got {value!r}")

@@ -15,8 +15,26 @@ Two personalities follow their family's documented behaviour:
   TEMPORARILY_REJECTED, as PX4's commander answers.
 * :class:`ArduCopterAutopilot`: ArduCopter mode numbers. NAV_TAKEOFF only in GUIDED while
   armed and landed, param7 relative to home; position targets accepted once airborne in
-  GUIDED; velocity/acceleration targets stop after GUID_TIMEOUT (3 s). Refused
-  arm/disarm/takeoff: MAV_RESULT_FAILED, as ArduPilot answers.
+  GUIDED; the velocity and acceleration of a target stop after GUID_TIMEOUT (3 s), its
+  position is held. Refused arm/disarm/takeoff: MAV_RESULT_FAILED, as ArduPilot answers.
+  GCS failsafe (ArduCopter events.cpp, failsafe_gcs_check): once a HEARTBEAT from system
+  SYSID_MYGCS has been heard, FS_GCS_TIMEOUT s without one trigger FS_GCS_ENABLE's action
+  ("GCS Failsafe"): disarm if armed on the ground; LAND holds for 4 s, then descends
+  (set_mode_land_with_pause); a vehicle already in LAND keeps landing. When the heartbeat
+  returns the failsafe clears ("GCS Failsafe Cleared") and the mode stays. Deviation: stock
+  ArduCopter defaults FS_GCS_ENABLE to 0 (off); here it is 5 (always land), so a swarm
+  whose ground station dies lands instead of hovering until its batteries are flat.
+
+Setpoint fence (both families): a position target, or a NAV_TAKEOFF altitude, outside the
+family's fence is refused with a STATUSTEXT (at most one a second): ArduCopter FENCE_ENABLE,
+FENCE_RADIUS (horizontal distance from home, m) and FENCE_ALT_MAX (height above home, m), as
+AC_Fence::check_destination_within_fence rejects GUIDED destinations; PX4 GF_MAX_HOR_DIST and
+GF_MAX_VER_DIST (0 = off, as in PX4). Deviation: stock ArduCopter ships FENCE_ENABLE=0 with
+a 300 m radius, PX4 both limits 0; here both are on, 2000 m and 100 m, wide enough for every
+packaged scenario (the paper's swarms fly up to ~500 m from home at z_d = 10 m; a
+``gcs scenario grid`` fleet a few hundred m wide). Velocity-only targets are not checked.
+PX4's data-link-loss failsafe (NAV_DLL_ACT) is off by default in PX4 and not modelled: its
+offboard-loss failsafe covers a dead ground station.
 
 Without an RC link the manual modes (STABILIZE, ALT_HOLD, POSCTL, ...) hold position, as a
 vehicle with centred sticks would.
@@ -40,6 +58,11 @@ MAX_ABS_VELOCITY_MPS = 50.0
 MAX_ABS_ACCELERATION_MPS2 = 50.0
 LANDED_SPEED_MPS = 0.3
 TAKEOFF_DONE_TOLERANCE_M = 0.3
+FENCE_TEXT_INTERVAL_S = 1.0  # a stream of refused setpoints says so once a second, not 20 times
+FAILSAFE_LAND_PAUSE_S = 4.0  # ArduCopter LAND_WITH_DELAY_MS: a failsafe landing holds this long first
+# Setpoint fence defaults of both families, see the module docstring.
+DEFAULT_FENCE_RADIUS_M = 2000.0
+DEFAULT_FENCE_ALT_MAX_M = 100.0
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 DENIED = mavlink.MAV_RESULT_DENIED
@@ -173,6 +196,8 @@ class Autopilot(abc.ABC):
         self._now_s = 0.0
         self._tick_s = 0.02
         self._view: VehicleView | None = None
+        self._land_pause_until_s = -math.inf
+        self._fence_text_s = -math.inf
 
     # ----- the family's rules (overridden) -----
     @abc.abstractmethod
@@ -217,6 +242,24 @@ class Autopilot(abc.ABC):
     def target_problem(self) -> str | None:
         """Why an external target is ignored in the current state (None: it is taken)."""
         return None
+
+    def fence_limits_m(self) -> tuple[float, float]:
+        """(horizontal distance from home, height above home) a target may have, m; inf: no limit."""
+        return math.inf, math.inf
+
+    def fence_problem(self, pos_m: np.ndarray) -> str | None:
+        """Why a position (fleet frame, ENU) lies outside the setpoint fence, or None."""
+        radius_m, alt_max_m = self.fence_limits_m()
+        east, north, up = (float(v) for v in np.asarray(pos_m, float) - self.home_enu_m)
+        if up > alt_max_m:
+            return f"Target outside fence: {up:.0f} m above home > {alt_max_m:g}"
+        distance = math.hypot(east, north)
+        if distance > radius_m:
+            return f"Target outside fence: {distance:.0f} m from home > {radius_m:g}"
+        return None
+
+    def heard_heartbeat(self, system_id: int) -> None:
+        """A HEARTBEAT from another system (a GCS) arrived; families with a GCS failsafe note it."""
 
     @property
     @abc.abstractmethod
@@ -283,6 +326,10 @@ class Autopilot(abc.ABC):
         if not (math.isfinite(altitude) and 0.5 <= altitude <= 1000.0):
             self.say(mavlink.MAV_SEVERITY_WARNING, "Takeoff denied: altitude out of range")
             return DENIED
+        alt_max_m = self.fence_limits_m()[1]
+        if altitude > alt_max_m:
+            self.say(mavlink.MAV_SEVERITY_WARNING, f"Takeoff denied: {altitude:.0f} m above fence {alt_max_m:g} m")
+            return DENIED
         problem = self.check_takeoff()
         if problem is not None:
             self.say(mavlink.MAV_SEVERITY_CRITICAL, problem)
@@ -305,6 +352,14 @@ class Autopilot(abc.ABC):
         if problem is not None:
             self.say(mavlink.MAV_SEVERITY_WARNING, f"Setpoint rejected: {problem}")
             return False
+        if target.pos_m is not None:
+            outside = self.fence_problem(target.pos_m)
+            if outside is not None:
+                # Refused, as a non-finite one: it does not keep an offboard stream alive either.
+                if self._now_s - self._fence_text_s >= FENCE_TEXT_INTERVAL_S:
+                    self._fence_text_s = self._now_s
+                    self.say(mavlink.MAV_SEVERITY_WARNING, outside)
+                return False
         self._last_setpoint_s = self._now_s
         if self.target_problem() is not None:
             return False
@@ -336,6 +391,8 @@ class Autopilot(abc.ABC):
             return row
         if self.behaviour is Behaviour.LAND:
             pos = self._hold_m if self._hold_m is not None else view.pos_m
+            if now_s < self._land_pause_until_s:
+                return ReferenceRow(pos_m=pos.copy(), yaw_rad=self._hold_yaw)
             return ReferenceRow(pos_m=pos.copy(), vel_mps=np.array([0.0, 0.0, -self.land_speed_mps]),
                                 track_pos=np.array([True, True, False]), yaw_rad=self._hold_yaw)
         if self.behaviour is Behaviour.RTL:
@@ -407,6 +464,7 @@ class Autopilot(abc.ABC):
         self.mode = mode
         self.behaviour = self.behaviour_of(mode)
         self._carrot_m = None
+        self._land_pause_until_s = -math.inf
         if view is not None:
             self._hold_m = view.pos_m.copy()
             self._hold_yaw = view.yaw_rad
@@ -482,6 +540,11 @@ class Px4Autopilot(Autopilot):
             ParamSpec("MPC_LAND_SPEED", 0.7, 0.1, 5.0, doc="landing descent speed, m/s"),
             ParamSpec("MPC_XY_CRUISE", 5.0, 0.5, 20.0, doc="RTL horizontal speed, m/s"),
             ParamSpec("RTL_RETURN_ALT", 30.0, 2.0, 500.0, doc="RTL altitude above home, m"),
+            # PX4 defaults both to 0 (off); on here, see the module docstring.
+            ParamSpec("GF_MAX_HOR_DIST", DEFAULT_FENCE_RADIUS_M, 0.0, 10000.0,
+                      doc="setpoint fence: max horizontal distance from home, m (0: off)"),
+            ParamSpec("GF_MAX_VER_DIST", DEFAULT_FENCE_ALT_MAX_M, 0.0, 10000.0,
+                      doc="setpoint fence: max height above home, m (0: off)"),
         ]
 
     def behaviour_of(self, mode: str) -> Behaviour:
@@ -504,6 +567,10 @@ class Px4Autopilot(Autopilot):
 
     def accepts_local_frame(self, frame: int) -> bool:
         return frame in (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_NED)
+
+    def fence_limits_m(self) -> tuple[float, float]:
+        horizontal, vertical = self.params["GF_MAX_HOR_DIST"], self.params["GF_MAX_VER_DIST"]
+        return horizontal if horizontal > 0 else math.inf, vertical if vertical > 0 else math.inf
 
     def refuse_result(self) -> int:
         return TEMPORARILY_REJECTED
@@ -615,6 +682,15 @@ class ArduCopterAutopilot(Autopilot):
                    "SMART_RTL": Behaviour.RTL}
     _ARMABLE = frozenset({"STABILIZE", "ALT_HOLD", "LOITER", "GUIDED", "POSHOLD", "ACRO", "SPORT", "DRIFT",
                           "BRAKE", "AUTO"})
+    # FS_GCS_ENABLE -> the mode its action flies here (ArduCopter defines.h FS_GCS_*): 1 RTL, 2 RTL
+    # (deprecated "continue mission"), 3 SmartRTL or RTL, 4 SmartRTL or land, 5 land, 6 auto
+    # DO_LAND_START or RTL (no mission here: RTL), 7 brake or land. SMART_RTL flies as RTL here.
+    _FS_GCS_MODES = {1: "RTL", 2: "RTL", 3: "SMART_RTL", 4: "SMART_RTL", 5: "LAND", 6: "RTL", 7: "BRAKE"}
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self._gcs_seen_s: float | None = None
+        self.gcs_failsafe = False
 
     @staticmethod
     def parameter_specs() -> list[ParamSpec]:
@@ -630,6 +706,18 @@ class ArduCopterAutopilot(Autopilot):
             ParamSpec("SR0_POSITION", 0.0, 0.0, 50.0, INT32, doc="GLOBAL/LOCAL_POSITION rate, Hz"),
             ParamSpec("SR0_EXTRA1", 0.0, 0.0, 50.0, INT32, doc="ATTITUDE rate, Hz"),
             ParamSpec("SR0_EXTRA3", 0.0, 0.0, 50.0, INT32, doc="SYSTEM_TIME, BATTERY_STATUS rate, Hz"),
+            # Stock ArduCopter defaults FS_GCS_ENABLE to 0; 5 here, see the module docstring.
+            ParamSpec("FS_GCS_ENABLE", 5, 0, 7, INT32,
+                      doc="GCS failsafe: 0 off, 1 RTL, 2 RTL, 3 SmartRTL/RTL, 4 SmartRTL/land, 5 land, 6 RTL, "
+                          "7 brake"),
+            ParamSpec("FS_GCS_TIMEOUT", 5.0, 2.0, 120.0, doc="GCS heartbeat loss before the GCS failsafe, s"),
+            ParamSpec("SYSID_MYGCS", 255, 1, 255, INT32, doc="system id of the GCS whose heartbeat counts"),
+            # Stock ArduCopter: FENCE_ENABLE 0, FENCE_RADIUS 300; see the module docstring.
+            ParamSpec("FENCE_ENABLE", 1, 0, 1, INT32, doc="setpoint fence: 0 off, 1 on"),
+            ParamSpec("FENCE_RADIUS", DEFAULT_FENCE_RADIUS_M, 30.0, 10000.0,
+                      doc="setpoint fence: max horizontal distance from home, m"),
+            ParamSpec("FENCE_ALT_MAX", DEFAULT_FENCE_ALT_MAX_M, 10.0, 1000.0,
+                      doc="setpoint fence: max height above home, m"),
         ]
 
     def behaviour_of(self, mode: str) -> Behaviour:
@@ -648,6 +736,8 @@ class ArduCopterAutopilot(Autopilot):
         return name
 
     def mode_from_command(self, params: tuple[float, ...]) -> str:
+        if not (math.isfinite(params[0]) and math.isfinite(params[1])):
+            raise ValueError(f"DO_SET_MODE param1 and param2 must be numbers, got {params[0]!r}, {params[1]!r}")
         return self.mode_from_set_mode(int(params[0]), int(params[1]))
 
     def accepts_local_frame(self, frame: int) -> bool:
@@ -656,6 +746,16 @@ class ArduCopterAutopilot(Autopilot):
 
     def refuse_result(self) -> int:
         return FAILED
+
+    def fence_limits_m(self) -> tuple[float, float]:
+        if not self.params["FENCE_ENABLE"]:
+            return math.inf, math.inf
+        return self.params["FENCE_RADIUS"], self.params["FENCE_ALT_MAX"]
+
+    def heard_heartbeat(self, system_id: int) -> None:
+        # GCS_MAVLINK::handle_heartbeat: only the system id counts, whatever the sender's MAV_TYPE.
+        if system_id == self.params["SYSID_MYGCS"]:
+            self._gcs_seen_s = self._now_s
 
     def takeoff_altitude_m(self, param7: float, home_alt_amsl_m: float) -> float:
         return self.params["PILOT_TKOFF_ALT"] / 100.0 if math.isnan(param7) else param7
@@ -703,13 +803,41 @@ class ArduCopterAutopilot(Autopilot):
         return self.params["DISARM_DELAY"]
 
     def _failsafes(self, now_s: float, view: VehicleView) -> None:
+        self._gcs_failsafe(now_s)
         t = self.target
-        if t is None or t.pos_m is not None:
+        if t is None or (t.vel_mps is None and t.acc_mps2 is None):
             return
         if now_s - self.target_received_s > self.params["GUID_TIMEOUT"]:
-            # ArduCopter stops a velocity/acceleration target that is not refreshed.
-            self.target = Target(pos_m=view.pos_m.copy())
+            # ArduCopter zeroes the velocity and acceleration of a target that is not refreshed
+            # (ModeGuided: "stop rotating if no updates received within timeout") and holds its position.
+            self.target = Target(pos_m=t.pos_m if t.pos_m is not None else view.pos_m.copy(), yaw_rad=t.yaw_rad)
             self.say(mavlink.MAV_SEVERITY_WARNING, "Guided target timed out: stopping")
+
+    def _gcs_failsafe(self, now_s: float) -> None:
+        """Copter::failsafe_gcs_check and failsafe_gcs_on_event, on sim time."""
+        action = int(self.params["FS_GCS_ENABLE"])
+        if action == 0 or self._gcs_seen_s is None:
+            return
+        lost = now_s - self._gcs_seen_s > self.params["FS_GCS_TIMEOUT"]
+        if not lost:
+            if self.gcs_failsafe:
+                self.gcs_failsafe = False
+                self.say(mavlink.MAV_SEVERITY_WARNING, "GCS Failsafe Cleared")
+            return
+        if self.gcs_failsafe:
+            return
+        self.gcs_failsafe = True
+        if not self.armed or self.behaviour is Behaviour.LAND:
+            self.say(mavlink.MAV_SEVERITY_WARNING, "GCS Failsafe")
+        elif self.landed_state == LandedState.ON_GROUND:
+            self.say(mavlink.MAV_SEVERITY_WARNING, "GCS Failsafe - Disarming")
+            self._disarm("Disarmed")
+        else:
+            self.say(mavlink.MAV_SEVERITY_WARNING, "GCS Failsafe")
+            mode = self._FS_GCS_MODES[action]
+            self._enter(mode)
+            if mode == "LAND":
+                self._land_pause_until_s = now_s + FAILSAFE_LAND_PAUSE_S
 
 
 AUTOPILOTS: dict[str, type[Autopilot]] = {"px4": Px4Autopilot, "ardupilot": ArduCopterAutopilot}

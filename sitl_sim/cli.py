@@ -1,4 +1,9 @@
-"""``sitl-fleet``: serve a fleet of simulated quadrotors as MAVLink autopilots over UDP."""
+"""``sitl-fleet``: serve a fleet of simulated quadrotors as MAVLink autopilots over UDP.
+
+``--signing-key`` turns on MAVLink 2 signing (see :mod:`sitl_sim.fleet`): the vehicles sign
+all they send and obey only signed commands; a ground station without the key can still
+watch them and read their parameters.
+"""
 from __future__ import annotations
 
 import argparse
@@ -15,11 +20,13 @@ import numpy as np
 
 from protocol.dialect import mavlink
 from protocol.frames import GeoPoint
+from protocol.impairment import DEFAULT_REORDER_HOLD_S, ImpairmentConfig
 from protocol.link import Direction
+from protocol.signing import SigningKeyError, parse_signing_key
 from protocol.tlog import TlogError, TlogWriter
 from sitl_sim.autopilot import AUTOPILOTS
 from sitl_sim.endpoint import STREAMED
-from sitl_sim.fleet import DEFAULT_LOOP_HZ, FleetConfig, FleetError, SitlFleet
+from sitl_sim.fleet import DEFAULT_LOOP_HZ, FleetConfig, FleetError, Fault, SitlFleet
 from sitl_sim.links import LinkGroup
 from sitl_sim.sim import DEFAULT_PHYSICS_HZ
 
@@ -77,6 +84,52 @@ def _shard(text: str) -> tuple[int, int]:
     return int(k), int(m)
 
 
+def _probability(text: str) -> float:
+    """0..1, or a percentage such as ``20%``."""
+    try:
+        value = float(text[:-1]) / 100 if text.endswith("%") else float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a probability (0.2 or 20%), got {text!r}") from None
+    if not (math.isfinite(value) and 0.0 <= value <= 1.0):
+        raise argparse.ArgumentTypeError(f"a probability lies in 0..1 (0%..100%), got {text!r}")
+    return value
+
+
+def _milliseconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected milliseconds, got {text!r}") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"expected a non-negative number of milliseconds, got {text!r}")
+    return value
+
+
+def _fault(kind: str):
+    def parse(text: str) -> Fault:
+        sysid, _, when = text.partition("@")
+        after_arming = when.startswith("+")
+        start, _, end = when.removeprefix("+").partition(":")
+        try:
+            if kind == "kill":
+                if end:
+                    raise ValueError
+                return Fault(kind, int(sysid), float(start), after_arming=after_arming)
+            return Fault(kind, int(sysid), float(start), float(end), after_arming=after_arming)
+        except (ValueError, FleetError):
+            form = "SYSID@[+]T" if kind == "kill" else "SYSID@[+]T0:T1 with 0 <= T0 < T1"
+            raise argparse.ArgumentTypeError(f"expected {form} (seconds of sim time; +: after the vehicle's "
+                                             f"first arming), got {text!r}") from None
+    return parse
+
+
+def _signing_key(text: str) -> bytes:
+    try:
+        return parse_signing_key(text)
+    except SigningKeyError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _autopilots(text: str) -> list[str]:
     names = [name.strip() for name in text.split(",")]
     for name in names:
@@ -112,6 +165,31 @@ def build_parser() -> argparse.ArgumentParser:
                              "default streams (repeatable: --stream HEARTBEAT=1 --stream LOCAL_POSITION_NED=20)")
     parser.add_argument("--autopilot", type=_autopilots, default=["px4"],
                         help="px4 or ardupilot, or one per vehicle: px4,ardupilot,px4 (default px4)")
+    parser.add_argument("--signing-key", type=_signing_key, metavar="KEY",
+                        help="MAVLink 2 signing: 64 hex digits, a file holding them (or 32 raw bytes; keeps the key "
+                             "out of the process list), or a passphrase (SHA-256, as MAVProxy). The vehicles sign "
+                             "everything and ignore unsigned, wrongly signed and replayed packets except heartbeats "
+                             "and read-only requests")
+    impair = parser.add_argument_group(
+        "link impairment", "applied to every vehicle's UDP link in both directions, seeded so runs repeat; "
+        "delays are in sim time, so they mean the same at any --speedup")
+    impair.add_argument("--loss", type=_probability, default=0.0, metavar="P", help="drop each packet with "
+                        "probability P (0.2 or 20%%)")
+    impair.add_argument("--latency", type=_milliseconds, default=0.0, metavar="MS", help="delay every packet by MS")
+    impair.add_argument("--jitter", type=_milliseconds, default=0.0, metavar="MS",
+                        help="add a uniform ±MS to the delay")
+    impair.add_argument("--duplicate", type=_probability, default=0.0, metavar="P",
+                        help="send a packet twice with probability P")
+    impair.add_argument("--reorder", type=_probability, default=0.0, metavar="P",
+                        help=f"hold a packet back {DEFAULT_REORDER_HOLD_S * 1e3:g} ms more with probability P, "
+                             "so later ones overtake it")
+    impair.add_argument("--impair-seed", type=int, default=0, metavar="N", help="seed of the impairment (default 0)")
+    faults = parser.add_argument_group("faults", "scheduled failures, in seconds of sim time from the fleet's start, "
+                                       "or with a + from the vehicle's first arming (2@+60: 60 s after it armed)")
+    faults.add_argument("--kill", type=_fault("kill"), action="append", default=[], metavar="SYSID@[+]T",
+                        help="at T the vehicle is gone for good: motors off, radio silent (repeatable)")
+    faults.add_argument("--outage", type=_fault("outage"), action="append", default=[], metavar="SYSID@[+]T0:T1",
+                        help="the vehicle's radio is silent both ways from T0 to T1; it flies on (repeatable)")
     return parser
 
 
@@ -163,7 +241,9 @@ async def _serve(config: FleetConfig, tlog: TlogWriter | None) -> int:
         print(f"vehicle sysid={endpoint.sysid} {endpoint.autopilot.family} "
               f"udp {config.bind_host}:{endpoint.link.local_address[1]} {tcp}"
               f"home {h.lat_deg:.7f},{h.lon_deg:.7f},{h.alt_m:.2f}", flush=True)
-    print(f"sitl-fleet: {len(fleet.endpoints)} vehicles at --speedup {config.speedup:g}; Ctrl-C stops", flush=True)
+    signed = "; MAVLink 2 signing on" if config.signing_key is not None else ""
+    print(f"sitl-fleet: {len(fleet.endpoints)} vehicles at --speedup {config.speedup:g}{signed}; Ctrl-C stops",
+          flush=True)
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -172,6 +252,7 @@ async def _serve(config: FleetConfig, tlog: TlogWriter | None) -> int:
         await fleet.run(stop)
     finally:
         print(f"sitl-fleet: {fleet.summary()}", file=sys.stderr, flush=True)
+        print(f"sitl-fleet: {fleet.input_summary()}", file=sys.stderr, flush=True)
         await fleet.close()
     return 0
 
@@ -186,7 +267,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                              bind_host=args.bind, base_port=args.base_port, tcp_base_port=args.tcp_base_port,
                              sysid_base=args.sysid_base,
                              outs=tuple(args.out), speedup=args.speedup, physics_hz=args.physics_hz,
-                             loop_hz=DEFAULT_LOOP_HZ, streams_hz=dict(args.stream) if args.stream else None)
+                             loop_hz=DEFAULT_LOOP_HZ, streams_hz=dict(args.stream) if args.stream else None,
+                             impairment=ImpairmentConfig(loss=args.loss, latency_s=args.latency / 1e3,
+                                                         jitter_s=args.jitter / 1e3, duplicate=args.duplicate,
+                                                         reorder=args.reorder, seed=args.impair_seed),
+                             faults=tuple(args.kill + args.outage), signing_key=args.signing_key)
         tlog = TlogWriter(args.tlog) if args.tlog is not None else None
         try:
             code = asyncio.run(_serve(config, tlog))

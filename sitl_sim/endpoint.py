@@ -5,6 +5,10 @@ physical state from the fleet (sim time, fleet-frame ENU arrays) and never integ
 anything itself. Frame conversions happen here and only here: MAVLink local frames are NED
 relative to the vehicle's home (= its local origin, as for a freshly booted autopilot), the
 fleet frame is the paper's ENU relative to the fleet origin.
+
+When the fleet signs (``sitl-fleet --signing-key``), the links drop unsigned commands before
+they reach the endpoint; the endpoint only tells the ground station, in one STATUSTEXT every
+:data:`SIGNING_REPORT_INTERVAL_S` at most, how many packets were dropped.
 """
 from __future__ import annotations
 
@@ -77,6 +81,11 @@ PARAM_CAPABILITIES = {
     "ardupilot": M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST,
 }
 GLOBAL_FRAMES = (M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+# At most one STATUSTEXT about packets dropped for their signature per this much sim time
+# (one per packet would flood the link a ground station without the key is reading); the
+# count is looked at every SIGNING_CHECK_INTERVAL_S, not every tick.
+SIGNING_REPORT_INTERVAL_S = 5.0
+SIGNING_CHECK_INTERVAL_S = 0.5
 
 
 class FleetTelemetry:
@@ -205,6 +214,8 @@ class VehicleEndpoint:
         self.read_state = read_state
         self.reference = ReferenceRow(pos_m=self.home_enu_m.copy())
         self.rejected_packets = 0
+        self._signing_rejects_reported = 0
+        self._next_signing_report_s = 0.0
         self.consumed_mah = 0.0
         self._last_battery_s = 0.0
         defaults = default_intervals_s if default_intervals_s is not None else (
@@ -224,6 +235,7 @@ class VehicleEndpoint:
         }
         autopilot.params.on_change(self._param_changed)
         self._handlers: dict[int, Callable[[mavlink.MAVLink_message], None]] = {
+            M.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
             M.MAVLINK_MSG_ID_COMMAND_LONG: self._on_command_long,
             M.MAVLINK_MSG_ID_COMMAND_INT: self._on_command_int,
             M.MAVLINK_MSG_ID_SET_MODE: self._on_set_mode,
@@ -249,6 +261,16 @@ class VehicleEndpoint:
         if target not in (0, self.sysid):
             return
         handler(msg)
+
+    def _on_heartbeat(self, msg: mavlink.MAVLink_message) -> None:
+        # A ground station's heartbeat feeds the GCS failsafe (the autopilot decides whose counts).
+        # With signing on, HEARTBEAT is read unsigned, but only a signed one may hold the failsafe
+        # off: else anyone on the network could keep a vehicle whose GCS is gone from landing.
+        if msg.get_srcSystem() == self.sysid:
+            return
+        if self.link.mav.signing.secret_key is not None and not msg.get_signed():
+            return
+        self.autopilot.heard_heartbeat(msg.get_srcSystem())
 
     def _ack(self, msg: mavlink.MAVLink_message, command: int, result: int) -> None:
         self.link.send(M.MAVLink_command_ack_message(command, result, 0, 0, msg.get_srcSystem(),
@@ -352,7 +374,8 @@ class VehicleEndpoint:
             yaw_ned = enu_euler_to_ned(state.euler_rad)[2]
             c, s = math.cos(yaw_ned), math.sin(yaw_ned)
             turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-            ned = np.array([turn @ v for v in ned])
+            with np.errstate(invalid="ignore", over="ignore"):  # NaN or huge setpoints are refused below
+                ned = np.array([turn @ v for v in ned])
         enu = ned_to_enu(ned)
         pos, vel, acc = enu[0], enu[1], enu[2]
         relative = frame != M.MAV_FRAME_LOCAL_NED
@@ -434,6 +457,8 @@ class VehicleEndpoint:
 
     # Set by the fleet: cross-parameter checks (gains the physics rate can follow).
     validate_param: Callable[[str, float], None] | None = None
+    # Set by the fleet when the vehicle signs: packets its links dropped for their signature so far.
+    count_signing_rejects: Callable[[], int] | None = None
 
     def _param_changed(self, name: str, value: float) -> None:
         for param, msg_ids in ARDUPILOT_STREAM_GROUPS.values():
@@ -499,6 +524,8 @@ class VehicleEndpoint:
 
     def send_due(self, now_s: float, state: PhysicalState) -> None:
         """Send every stream whose interval has elapsed, and pending STATUSTEXTs."""
+        if self.count_signing_rejects is not None and now_s >= self._next_signing_report_s:
+            self._report_signing_rejects(now_s)
         if self.autopilot.events:
             self.flush_events()
         for msg_id, interval in self.intervals_s.items():
@@ -506,6 +533,18 @@ class VehicleEndpoint:
             if now_s >= due:
                 self.link.send(self._builders[msg_id](now_s, state))
                 self._next_due_s[msg_id] = max(due + interval, now_s - interval)
+
+    def _report_signing_rejects(self, now_s: float) -> None:
+        """Say how many unsigned, wrongly signed or replayed packets were dropped since the last report."""
+        assert self.count_signing_rejects is not None
+        total = self.count_signing_rejects()
+        if total > self._signing_rejects_reported:
+            self.autopilot.say(M.MAV_SEVERITY_WARNING, f"Signing: rejected {total - self._signing_rejects_reported} "
+                                                       "unsigned/bad packets")
+            self._signing_rejects_reported = total
+            self._next_signing_report_s = now_s + SIGNING_REPORT_INTERVAL_S
+        else:
+            self._next_signing_report_s = now_s + SIGNING_CHECK_INTERVAL_S
 
     def account_battery(self, now_s: float, state: PhysicalState) -> None:
         """Drain the battery: current proportional to thrust, idle current when armed."""

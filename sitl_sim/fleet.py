@@ -11,6 +11,12 @@ Speed: the tick is per-vehicle Python only where the state machines need it (the
 at the loop rate, 50 Hz); the physics of the whole fleet is one compiled call, and the
 telemetry of all vehicles is converted once per tick from the fleet's arrays
 (:class:`sitl_sim.endpoint.FleetTelemetry`).
+
+Signing: with ``signing_key`` every vehicle signs all it sends (MAVLink 2, link id 0) and
+accepts unsigned only :data:`protocol.signing.READ_ONLY_MESSAGES`, so a ground station
+without the key still sees the vehicles and reads their parameters but cannot command them.
+Unsigned, wrongly signed and replayed packets are dropped and counted per link
+(``stats.signing_rejects``); a vehicle's UDP and TCP links share one replay window.
 """
 from __future__ import annotations
 
@@ -18,13 +24,15 @@ import asyncio
 import logging
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from protocol.frames import GeoPoint
-from protocol.link import Link, LinkOpenError, open_link
+from protocol.impairment import ImpairmentConfig
+from protocol.link import Link, LinkOpenError, UdpLink, open_link
 from protocol.dialect import mavlink
+from protocol.signing import KEY_BYTES, READ_ONLY_MESSAGES, SigningConfig, share_replay_window
 from sitl_sim.autopilot import ParamRejected, VehicleView, make_autopilot
 from sitl_sim.control import BacksteppingGains, Reference
 from sitl_sim.endpoint import FleetTelemetry, VehicleEndpoint
@@ -86,6 +94,9 @@ class FleetConfig:
     physics_hz: float = 400.0
     loop_hz: float = DEFAULT_LOOP_HZ
     streams_hz: dict[int, float] | None = None  # message id -> rate sent unasked; None: the family's defaults
+    impairment: ImpairmentConfig | None = None  # applied to every vehicle's UDP link, both directions
+    faults: tuple[Fault, ...] = ()
+    signing_key: bytes | None = field(default=None, repr=False)  # 32 bytes: sign and check, see the module
 
     def __post_init__(self) -> None:
         n = len(self.initial_positions_m)
@@ -102,6 +113,48 @@ class FleetConfig:
             raise FleetError(f"--speedup must be positive, got {self.speedup}")
         if self.physics_hz < self.loop_hz:
             raise FleetError(f"--physics-hz {self.physics_hz} must be at least the loop rate {self.loop_hz}")
+        if self.signing_key is not None and len(self.signing_key) != KEY_BYTES:
+            raise FleetError(f"the signing key must be {KEY_BYTES} bytes, got {len(self.signing_key)}")
+        for fault in self.faults:
+            if not self.sysid_base <= fault.system_id < self.sysid_base + n:
+                raise FleetError(f"{fault}: no vehicle has system id {fault.system_id} "
+                                 f"(the fleet has {self.sysid_base}..{self.sysid_base + n - 1})")
+
+
+@dataclass(frozen=True)
+class Fault:
+    """A scheduled failure of one vehicle, in sim time.
+
+    ``kill``: from ``start_s`` on, the vehicle is gone, as after a crash or a power loss: motors
+    off, radio silent both ways, for good. ``outage``: its radio is silent both ways from
+    ``start_s`` to ``end_s`` while its autopilot flies on (and runs its own failsafes). Times
+    count from the fleet's start, or with ``after_arming`` from the vehicle's first arming
+    (a ground station takes a varying time to connect; the flight starts at the arming).
+    """
+
+    kind: str  # "kill" or "outage"
+    system_id: int
+    start_s: float
+    end_s: float = math.inf
+    after_arming: bool = False
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("kill", "outage"):
+            raise FleetError(f"unknown fault {self.kind!r}; expected kill or outage")
+        if not (math.isfinite(self.start_s) and 0 <= self.start_s < self.end_s):
+            raise FleetError(f"{self}: the fault needs 0 <= start < end")
+
+    def __str__(self) -> str:
+        span = f"{self.start_s:g}" if self.kind == "kill" else f"{self.start_s:g}:{self.end_s:g}"
+        return f"--{self.kind} {self.system_id}@{'+' if self.after_arming else ''}{span}"
+
+    def silences(self, t_s: float, armed_at_s: float | None) -> bool:
+        """Whether the vehicle's radio is down at sim time ``t_s`` (it first armed at ``armed_at_s``)."""
+        if self.after_arming:
+            if armed_at_s is None:
+                return False
+            t_s -= armed_at_s
+        return self.start_s <= t_s < self.end_s
 
 
 class SitlFleet:
@@ -129,6 +182,12 @@ class SitlFleet:
         self.lowest_real_time_factor: float | None = None
         self.run_wall_s = 0.0
         self.run_sim_s = 0.0
+        first = config.sysid_base
+        self._faults = [[f for f in config.faults if f.system_id == first + i] for i in range(len(self.autopilots))]
+        self._killed = [False] * len(self.autopilots)
+        self._armed_at_s: list[float | None] = [None] * len(self.autopilots)
+        self.radio_up = [True] * len(self.autopilots)
+        self.dropped_in_outage = 0
         self._refresh_states()
 
     @property
@@ -138,6 +197,8 @@ class SitlFleet:
     async def open(self) -> None:
         """Bind every vehicle's UDP port (and TCP port if asked); FleetError names a busy one."""
         cfg = self.config
+        signing = None if cfg.signing_key is None else SigningConfig(key=cfg.signing_key,
+                                                                     allow_unsigned=READ_ONLY_MESSAGES)
         for i, ap in enumerate(self.autopilots):
             urls = [f"udpin:{cfg.bind_host}:{cfg.base_port + i}"]
             if cfg.tcp_base_port is not None:
@@ -148,13 +209,21 @@ class SitlFleet:
                     links.append(await open_link(url, source_system=ap.system_id,
                                                  source_component=mavlink.MAV_COMP_ID_AUTOPILOT1,
                                                  on_message=lambda msg, i=i: self._on_message(i, msg),
-                                                 clock=time.monotonic, name=f"vehicle {ap.system_id}"))
+                                                 clock=time.monotonic, name=f"vehicle {ap.system_id}",
+                                                 signing=signing))
                 except LinkOpenError as exc:
                     self.links.extend(links)
                     await self.close()
                     raise FleetError(f"cannot bind {url} for vehicle {ap.system_id}: {exc}") from exc
             for out in cfg.outs:
                 links[0].add_destination(*_host_port(out))
+            if cfg.impairment is not None and cfg.impairment.active:
+                assert isinstance(links[0], UdpLink)
+                # One seed per vehicle, so vehicles do not lose the same packets in lock-step.
+                links[0].impair(cfg.impairment, seed=cfg.impairment.seed * 256 + ap.system_id,
+                                time_scale=1.0 / cfg.speedup)
+            for other in links[1:]:
+                share_replay_window(links[0].mav, other.mav)  # a frame heard on UDP is a replay on TCP
             self.links.extend(links)
             link = links[0] if len(links) == 1 else LinkGroup(links)
             endpoint = VehicleEndpoint(autopilot=ap, link=link, fleet_origin=cfg.origin,
@@ -162,9 +231,14 @@ class SitlFleet:
                                        default_intervals_s=None if cfg.streams_hz is None else
                                        {msg_id: 1.0 / hz for msg_id, hz in cfg.streams_hz.items()})
             endpoint.validate_param = self._param_validator(i)
+            if signing is not None:
+                endpoint.count_signing_rejects = lambda links=links: sum(one.stats.signing_rejects for one in links)
             self.endpoints.append(endpoint)
 
     def _on_message(self, index: int, msg: mavlink.MAVLink_message) -> None:
+        if not self.radio_up[index]:
+            self.dropped_in_outage += 1
+            return
         if msg.get_msgId() in SETPOINT_MESSAGE_IDS:
             self.setpoints[index].add(self.sim.t_s)
         self.endpoints[index].on_message(msg)
@@ -207,9 +281,11 @@ class SitlFleet:
         yaw = snapshot.state[:, 5].tolist()
         rows = []
         for i, ap in enumerate(self.autopilots):
+            if self._faults[i]:
+                self._apply_faults(i, now)
             row, motors = ap.update(now, VehicleView(pos_m=pos[i], vel_mps=vel[i], yaw_rad=yaw[i],
                                                      on_ground=snapshot.on_ground[i]))
-            self.sim.motors_on[i] = motors
+            self.sim.motors_on[i] = motors and not self._killed[i]
             rows.append(row)
         self.sim.reference = Reference(
             pos_m=[r.pos_m for r in rows], vel_mps=[r.vel_mps for r in rows], acc_mps2=[r.acc_mps2 for r in rows],
@@ -221,10 +297,28 @@ class SitlFleet:
         self._refresh_states()
         now = self.sim.t_s
         snapshot = self._telemetry
+        radio_up = self.radio_up
         for i, endpoint in enumerate(self.endpoints):
             state = snapshot.row(i)
             endpoint.account_battery(now, state)
-            endpoint.send_due(now, state)
+            if radio_up[i]:
+                endpoint.send_due(now, state)
+
+    def _apply_faults(self, index: int, now_s: float) -> None:
+        """Bring vehicle ``index``'s scheduled kill or outage into effect at sim time ``now_s``."""
+        if self._armed_at_s[index] is None and self.autopilots[index].armed:
+            self._armed_at_s[index] = now_s
+        armed_at = self._armed_at_s[index]
+        down = any(f.silences(now_s, armed_at) for f in self._faults[index])
+        if down != (not self.radio_up[index]):
+            logger.warning("vehicle %d: radio %s at %.2f s", self.autopilots[index].system_id,
+                           "down" if down else "up again", now_s)
+        self.radio_up[index] = not down
+        if not self._killed[index] and any(f.kind == "kill" and f.silences(now_s, armed_at)
+                                           for f in self._faults[index]):
+            self._killed[index] = True
+            logger.warning("vehicle %d: killed at %.2f s (motors off, radio silent)",
+                           self.autopilots[index].system_id, now_s)
 
     async def run(self, stop: asyncio.Event) -> None:
         """Tick until ``stop`` is set, pacing sim time to ``speedup`` × wall time."""
@@ -264,12 +358,34 @@ class SitlFleet:
         if self.run_sim_s > 0:
             sent = sum(link.stats.tx_packets for link in self.links)
             line += f"; sent {sent / len(self.autopilots) / self.run_sim_s:.1f} packets/s per vehicle"
+        impaired = [link for link in self.links if getattr(link, "rx_impairment", None) is not None]
+        if impaired:
+            dropped = sum(link.rx_impairment.dropped + link.tx_impairment.dropped for link in impaired)
+            duplicated = sum(link.rx_impairment.duplicated + link.tx_impairment.duplicated for link in impaired)
+            reordered = sum(link.rx_impairment.reordered + link.tx_impairment.reordered for link in impaired)
+            line += f"; impairment dropped {dropped}, duplicated {duplicated}, reordered {reordered} packets"
+        if self.dropped_in_outage:
+            line += f"; {self.dropped_in_outage} packets received during outages ignored"
+        if self.config.signing_key is not None:
+            line += f"; signing rejected {sum(link.stats.signing_rejects for link in self.links)} packets"
         streams = [s for s in self.setpoints if s.rate_hz is not None]
         if streams:
             rates = [s.rate_hz for s in streams]
             line += (f"; setpoints to {len(streams)}/{len(self.setpoints)} vehicles at {min(rates):.2f}-"
                      f"{max(rates):.2f} Hz of sim time, longest gap {max(s.longest_gap_s for s in streams):.2f} s")
         return line
+
+    def input_summary(self) -> str:
+        """One line on what the vehicles received: messages, and what they dropped or refused.
+
+        ``unparsable``: datagrams or stream bytes that held no valid message (garbage, bad CRC,
+        unknown id, truncated); ``handler errors``: exceptions while handling a message (a bug);
+        ``setpoints rejected``: SET_POSITION_TARGET_* refused (frame, values, or state).
+        """
+        stats = [link.stats for link in self.links]
+        return (f"received {sum(s.rx_packets for s in stats)} messages; dropped {sum(s.parse_errors for s in stats)} "
+                f"unparsable, {sum(s.callback_errors for s in stats)} handler errors; "
+                f"{sum(e.rejected_packets for e in self.endpoints)} setpoints rejected")
 
     async def close(self) -> None:
         for link in self.links:

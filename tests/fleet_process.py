@@ -10,6 +10,7 @@ from collections import defaultdict
 from gcs.demo import free_udp_base
 from protocol.dialect import mavlink
 from protocol.link import Link, open_link
+from protocol.signing import SigningConfig
 
 GCS_SYSID = 255
 
@@ -36,33 +37,45 @@ def sitl_fleet(*args: str, count: int):
             proc.wait()
 
 
+GCS_HEARTBEAT = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
+
+
 class GcsClient:
-    """A test ground station on one vehicle's port, logging every message it receives."""
+    """A test ground station on one vehicle's port, logging every message it receives.
+
+    It answers every autopilot HEARTBEAT with its own (unless ``answer_heartbeats`` is False),
+    so it is heard once a second of the vehicle's time at any speed-up (ArduCopter's GCS
+    failsafe counts that time).
+    """
 
     def __init__(self, link: Link, sysid: int) -> None:
         self.link = link
         self.sysid = sysid
         self.log: list = []
+        self.answer_heartbeats = True
         self.by_type: dict[str, list] = defaultdict(list)
 
     @classmethod
-    async def connect(cls, port: int, sysid: int) -> GcsClient:
+    async def connect(cls, port: int, sysid: int, *, signing: SigningConfig | None = None) -> GcsClient:
         client_box: list[GcsClient] = []
 
         def record(msg) -> None:
             client_box[0]._record(msg)
 
         link = await open_link(f"udpout:127.0.0.1:{port}", source_system=GCS_SYSID,
-                               source_component=mavlink.MAV_COMP_ID_MISSIONPLANNER, on_message=record)
+                               source_component=mavlink.MAV_COMP_ID_MISSIONPLANNER, on_message=record,
+                               signing=signing)
         client = cls(link, sysid)
         client_box.append(client)
-        link.send(mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3))
+        link.send(GCS_HEARTBEAT)
         await client.wait("HEARTBEAT", timeout_s=5)
         return client
 
     def _record(self, msg) -> None:
         self.log.append(msg)
         self.by_type[msg.get_type()].append(msg)
+        if self.answer_heartbeats and msg.get_type() == "HEARTBEAT" and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID:
+            self.link.send(GCS_HEARTBEAT)
 
     def latest(self, kind: str):
         return self.by_type[kind][-1] if self.by_type[kind] else None

@@ -1,11 +1,14 @@
-"""gcs.vehicles without sockets: the setpoint-rate report a falling-behind ground station gives."""
+"""gcs.vehicles without sockets: the setpoint-rate report a falling-behind ground station gives, and the
+GCS heartbeat's pace."""
 from __future__ import annotations
 
+import asyncio
 import logging
+import time
 
 import numpy as np
 
-from gcs.vehicles import Vehicle
+from gcs.vehicles import Fleet, Vehicle
 from protocol.frames import GeoPoint
 
 
@@ -55,3 +58,20 @@ def test_without_a_known_timeout_only_the_gap_is_kept(caplog):
     with caplog.at_level(logging.WARNING, logger="gcs.vehicles"):
         _send_at(vehicle, [0.0, 3.0])
     assert not caplog.records and vehicle.longest_setpoint_gap_s == 3.0
+
+
+def test_the_gcs_heartbeat_is_one_hertz_of_each_vehicles_own_clock():
+    async def body() -> tuple[int, int]:
+        fast, silent = _vehicle(None), _vehicle(None)
+        fleet = Fleet([fast, silent])
+        sending = asyncio.get_running_loop().create_task(fleet._send_heartbeats())
+        start = time.monotonic()
+        while (wall := time.monotonic() - start) < 0.5:
+            fast.time_s, fast._clock_wall_s = 20.0 * wall, time.monotonic()  # a fleet at 20x
+            await asyncio.sleep(0.005)
+        sending.cancel()
+        return len(fast.link.sent), len(silent.link.sent)
+
+    fast_beats, silent_beats = asyncio.run(body())
+    assert 7 <= fast_beats <= 11  # 10 s of its time
+    assert silent_beats == 1  # no clock yet: 1 Hz of wall time

@@ -54,3 +54,34 @@ def test_reordering_lets_later_packets_overtake():
 def test_bad_settings_are_refused(kwargs):
     with pytest.raises(ValueError, match=next(iter(kwargs))):
         ImpairmentConfig(**kwargs)
+
+
+async def test_an_impaired_udp_link_loses_and_delays_both_ways() -> None:
+    from protocol.dialect import mavlink
+    from tests.protocol.helpers import heartbeat, link_pool, vehicle_and_gcs
+
+    at_vehicle: list[float] = []
+    at_gcs: list[float] = []
+    loop = asyncio.get_running_loop()
+    async with link_pool() as open_:
+        vehicle, gcs = await vehicle_and_gcs(open_, on_message=lambda m: at_vehicle.append(loop.time()))
+        gcs._on_message = lambda m: at_gcs.append(loop.time())
+        # 40 ms of sim time at speedup 2: 20 ms of wall time each way.
+        vehicle.impair(ImpairmentConfig(loss=0.3, latency_s=0.04, seed=9), seed=1, time_scale=0.5)
+        gcs.send(heartbeat())  # the vehicle learns its peer (unless this one is lost: send a few)
+        await asyncio.sleep(0.1)
+        sent_at = loop.time()
+        for i in range(300):
+            gcs.send(heartbeat())
+            vehicle.send(mavlink.MAVLink_system_time_message(0, 0))
+            if i % 20 == 19:
+                await asyncio.sleep(0.005)  # bursts small enough for the kernel's socket buffers
+        await asyncio.sleep(0.1)
+        assert vehicle.rx_impairment.dropped + len(at_vehicle) == 301
+        assert 0.2 < vehicle.rx_impairment.dropped / 301 < 0.4
+        assert 0.2 < vehicle.tx_impairment.dropped / 300 < 0.4
+        assert len(at_gcs) == 300 - vehicle.tx_impairment.dropped
+        assert min(at_gcs) - sent_at >= 0.018
+        assert min(t for t in at_vehicle if t > sent_at) - sent_at >= 0.018
+        # What the impairment drops never reaches the socket: the peer sees it as sequence loss.
+        assert gcs.stats.rx_packets == len(at_gcs)

@@ -82,3 +82,15 @@ def test_plain_pymavlink_is_locked_out_by_the_forgery():
     forger.signing.timestamp = gcs.signing.timestamp + 10**9
     accepted(vehicle, arm(forger))
     assert not accepted(vehicle, arm(gcs))
+
+
+def test_key_typos_are_errors_not_passphrases(tmp_path):
+    with pytest.raises(SigningKeyError, match="64 digits, this one has 63") as info:
+        parse_signing_key(KEY.hex()[:-1])
+    assert KEY.hex()[:-1] not in str(info.value)  # the key is never repeated
+    for missing in ("/etc/no-such.key", "fleet.key", "~/formation/key"):
+        with pytest.raises(SigningKeyError, match="no such key file"):
+            parse_signing_key(missing)
+    (tmp_path / "fleet.key").write_text(KEY.hex())
+    assert parse_signing_key(str(tmp_path / "fleet.key")) == KEY
+    assert parse_signing_key("deadbeef") == hashlib.sha256(b"deadbeef").digest()  # short hex: a passphrase

@@ -73,3 +73,55 @@ def test_bad_stream_and_shard_options_are_one_line_errors(argv, capsys):
         build_parser().parse_args(argv)
     assert info.value.code == 2
     assert capsys.readouterr().err.count("\n") == 1
+
+
+def test_scheduled_outage_and_kill():
+    import asyncio
+    import socket
+
+    from gcs.demo import free_udp_base
+    from sitl_sim.fleet import FleetConfig, Fault, SitlFleet
+
+    async def body():
+        sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sink.bind(("127.0.0.1", 0))
+        sink.setblocking(False)
+        config = FleetConfig(initial_positions_m=np.array([[0.0, 0, 0], [10.0, 0, 0]]), origin=ORIGIN,
+                             autopilots=("px4", "px4"), base_port=free_udp_base(2),
+                             outs=(f"udp:127.0.0.1:{sink.getsockname()[1]}",),
+                             faults=(Fault("outage", 1, 0.5, 1.0), Fault("kill", 2, 1.0)))
+        fleet = SitlFleet(config)
+        await fleet.open()
+        try:
+            sent = []
+            for _ in range(100):  # 2 s of sim time
+                fleet.tick()
+                sent.append([link.stats.tx_packets for link in fleet.links])
+                await asyncio.sleep(0)
+            ticks = lambda t: round(t * 50) - 1
+            # Vehicle 1 is silent from 0.5 s to 1 s and speaks again after; vehicle 2 stops at 1 s.
+            assert sent[ticks(0.5)][0] == sent[ticks(1.0) - 1][0] < sent[-1][0]
+            assert sent[ticks(1.0)][1] == sent[-1][1] > 0
+            assert fleet.radio_up == [True, False]
+            assert not fleet.sim.motors_on[1]
+        finally:
+            await fleet.close()
+            sink.close()
+    asyncio.run(body())
+
+
+@pytest.mark.parametrize("argv", [["--kill", "3"], ["--kill", "1@-2"], ["--kill", "1@+"], ["--outage", "1@5"], ["--outage", "1@5:4"],
+                                  ["--loss", "1.5"], ["--loss", "x%"], ["--latency", "-3"], ["--jitter", "nan"]])
+def test_bad_impairment_and_fault_options_are_one_line_errors(argv, capsys):
+    with pytest.raises(SystemExit) as info:
+        build_parser().parse_args(argv)
+    assert info.value.code == 2
+    assert capsys.readouterr().err.count("\n") == 1
+
+
+def test_impairment_options():
+    args = build_parser().parse_args(["--loss", "20%", "--latency", "100", "--jitter", "30", "--kill", "2@40",
+                                      "--outage", "3@+10:14.5"])
+    assert args.loss == pytest.approx(0.2) and args.latency == 100 and args.jitter == 30
+    assert [(f.kind, f.system_id, f.start_s, f.end_s, f.after_arming) for f in args.kill + args.outage] == [
+        ("kill", 2, 40.0, math.inf, False), ("outage", 3, 10.0, 14.5, True)]

@@ -9,7 +9,7 @@ import pytest
 
 from protocol.dialect import mavlink as M
 from protocol.frames import position_target_type_mask
-from protocol.modes import px4_custom_mode
+from protocol.modes import copter_mode_number, px4_custom_mode
 from protocol.params import fetch_all_params, set_param
 from tests.fleet_process import GcsClient, sim_sleep, sitl_fleet
 
@@ -27,7 +27,7 @@ def px4_fleet():
 
 @pytest.fixture(scope="module")
 def ardupilot_fleet():
-    with sitl_fleet("--count", "3", "--speedup", str(SPEEDUP), "--autopilot", "ardupilot", count=3) as (proc, base):
+    with sitl_fleet("--count", "5", "--speedup", str(SPEEDUP), "--autopilot", "ardupilot", count=5) as (proc, base):
         yield proc, base
 
 
@@ -245,6 +245,75 @@ def test_garbage_neither_crashes_nor_changes_state(ardupilot_fleet):
             beat = client.latest("HEARTBEAT")
             assert beat.custom_mode == 0 and not beat.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
             assert (await client.command(M.MAV_CMD_DO_SET_MODE, 1, 4)).result == M.MAV_RESULT_ACCEPTED
+        finally:
+            await client.close()
+    run(body())
+
+
+async def guided_at_ten_metres(client: GcsClient) -> None:
+    """ArduCopter: LOCAL_POSITION_NED at 20 Hz, GUIDED, armed, 10 m up."""
+    assert (await client.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+                                 50_000)).result == M.MAV_RESULT_ACCEPTED
+    assert (await client.command(M.MAV_CMD_DO_SET_MODE, 1, copter_mode_number("GUIDED"))).result \
+        == M.MAV_RESULT_ACCEPTED
+    assert (await client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)).result == M.MAV_RESULT_ACCEPTED
+    assert (await client.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 10)).result == M.MAV_RESULT_ACCEPTED
+    await client.wait("LOCAL_POSITION_NED", lambda m: m.z < -9.8, timeout_s=10)
+
+
+def _ned(client: GcsClient) -> np.ndarray:
+    pos = client.latest("LOCAL_POSITION_NED")
+    return np.array([pos.x, pos.y, pos.z])
+
+
+def test_setpoints_outside_the_fence_are_refused_and_the_radius_is_a_parameter(ardupilot_fleet):
+    async def body():
+        client = await connect(ardupilot_fleet[1], 3)
+        try:
+            await guided_at_ten_metres(client)
+            inside = (20.0, 0.0, -10.0)
+            await stream_targets(client, 8.0, POS_ONLY, pos=inside)
+            assert np.linalg.norm(_ned(client) - inside) < 0.5
+            await stream_targets(client, 3.0, POS_ONLY, pos=(2500.0, 0.0, -10.0))  # FENCE_RADIUS is 2000 m
+            assert np.linalg.norm(_ned(client) - inside) < 0.5
+            refusals = [t for t in client.statustexts() if t.startswith("Target outside fence")]
+            assert refusals and refusals[0] == "Target outside fence: 2500 m from home > 2000"
+            assert len(refusals) <= 4  # 30 refused setpoints, said about once a second
+            # A 30 m fence (ArduCopter's smallest): a 35 m target is outside now, a 25 m one inside.
+            assert await set_param(client.link, target_system=client.sysid, target_component=1,
+                                   name="FENCE_RADIUS", value=30.0) == pytest.approx(30.0)
+            assert await set_param(client.link, target_system=client.sysid, target_component=1,
+                                   name="FENCE_RADIUS", value=15.0) == pytest.approx(30.0)  # below its 30 m minimum
+            await stream_targets(client, 2.0, POS_ONLY, pos=(35.0, 0.0, -10.0))
+            assert np.linalg.norm(_ned(client) - inside) < 0.5
+            assert client.statustexts()[-1] == "Target outside fence: 35 m from home > 30"
+            await stream_targets(client, 8.0, POS_ONLY, pos=(20.0, 15.0, -10.0))
+            assert np.linalg.norm(_ned(client) - (20.0, 15.0, -10.0)) < 0.5
+        finally:
+            await client.close()
+    run(body())
+
+
+def test_an_ardupilot_vehicle_that_stops_hearing_its_gcs_lands(ardupilot_fleet):
+    async def body():
+        client = await connect(ardupilot_fleet[1], 4)
+        try:
+            await guided_at_ten_metres(client)
+            held = (5.0, 5.0, -10.0)
+            await stream_targets(client, 6.0, POS_ONLY, pos=held)
+            assert np.linalg.norm(_ned(client) - held) < 0.5
+            client.answer_heartbeats = False  # the last one went out less than a second ago
+            await sim_sleep(client, 3.0)  # FS_GCS_TIMEOUT is 5 s
+            assert client.latest("HEARTBEAT").custom_mode == copter_mode_number("GUIDED")
+            land = copter_mode_number("LAND")
+            await client.wait("HEARTBEAT", lambda m: m.custom_mode == land, timeout_s=5)
+            assert "GCS Failsafe" in client.statustexts()
+            await sim_sleep(client, 2.0)  # a failsafe landing first holds for 4 s
+            assert np.linalg.norm(_ned(client) - held) < 0.5
+            client.answer_heartbeats = True
+            await client.wait("STATUSTEXT", lambda m: m.text == "GCS Failsafe Cleared", timeout_s=5)
+            await client.wait("LOCAL_POSITION_NED", lambda m: m.z > -9.0, timeout_s=10)  # descending
+            assert client.latest("HEARTBEAT").custom_mode == land
         finally:
             await client.close()
     run(body())

@@ -1,0 +1,275 @@
+"""The autopilot state machines without physics or sockets: GCS failsafe, setpoint fence, offboard loss.
+
+A kinematic stand-in for the vehicle follows each reference (position where it is tracked,
+velocity where it is not, at most 5 m/s) on a 50 Hz sim clock, so the timings below are
+the autopilot's own, in sim time.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from protocol.dialect import mavlink as M
+from sitl_sim.autopilot import (ACCEPTED, DENIED, FAILSAFE_LAND_PAUSE_S, Autopilot, LandedState, Target, VehicleView,
+                                make_autopilot)
+
+DT_S = 0.02
+HOME_M = np.array([100.0, -50.0, 0.0])
+GCS = 255
+Z_M = 10.0
+
+
+class Flight:
+    """One autopilot and a point-mass vehicle that goes where the reference says (ENU, m)."""
+
+    def __init__(self, family: str) -> None:
+        self.ap: Autopilot = make_autopilot(family, system_id=1, home_enu_m=HOME_M)
+        self.pos = HOME_M.copy()
+        self.vel = np.zeros(3)
+        self.t = 0.0
+        self.texts: list[str] = []
+        self.step()
+
+    def step(self) -> None:
+        view = VehicleView(pos_m=self.pos.copy(), vel_mps=self.vel.copy(), yaw_rad=0.0,
+                           on_ground=bool(self.pos[2] <= 0.0))
+        ref, motors = self.ap.update(self.t, view)
+        if motors:
+            goal = np.where(ref.track_pos, ref.pos_m, self.pos + ref.vel_mps * DT_S)
+        else:
+            goal = self.pos + np.array([0.0, 0.0, -5.0 * DT_S])
+        move = goal - self.pos
+        norm = float(np.linalg.norm(move))
+        if norm > 5.0 * DT_S:
+            move *= 5.0 * DT_S / norm
+        new = self.pos + move
+        new[2] = max(new[2], 0.0)
+        self.vel = (new - self.pos) / DT_S
+        self.pos = new
+        self.texts += [text for _, text in self.ap.events]
+        self.ap.events.clear()
+        self.t = round(self.t + DT_S, 9)
+
+    def run(self, seconds: float, *, heartbeat_every_s: float | None = None, target: Target | None = None,
+            until=None) -> None:
+        """Fly ``seconds`` of sim time, with GCS heartbeats and a 20 Hz target stream if given."""
+        end = self.t + seconds
+        next_beat = self.t
+        while self.t < end - 1e-9:
+            if heartbeat_every_s is not None and self.t >= next_beat - 1e-9:
+                self.ap.heard_heartbeat(GCS)
+                next_beat += heartbeat_every_s
+            if target is not None and round(self.t / DT_S) % 2 == 0:
+                self.ap.offer_target(target)
+            self.step()
+            if until is not None and until(self):
+                return
+
+    def in_guided_at(self, target_m: np.ndarray) -> None:
+        """ArduCopter: GUIDED, armed, took off, holding a position target, the GCS heard."""
+        ap = self.ap
+        assert ap.set_mode("GUIDED") == ACCEPTED
+        assert ap.arm(True, force=False) == ACCEPTED
+        assert ap.takeoff(Z_M, 0.0) == ACCEPTED
+        self.run(20.0, heartbeat_every_s=1.0, until=lambda f: f.ap.landed_state == LandedState.IN_AIR)
+        self.run(10.0, heartbeat_every_s=1.0, target=Target(pos_m=target_m))
+        assert np.linalg.norm(self.pos - target_m) < 0.1
+
+
+def _airborne(family: str) -> Flight:
+    """A vehicle hovering at Z_M above home under external control (GUIDED or OFFBOARD)."""
+    flight = Flight(family)
+    if family == "ardupilot":
+        flight.in_guided_at(_above_home())
+        return flight
+    target = Target(pos_m=_above_home())
+    assert flight.ap.arm(True, force=False) == ACCEPTED
+    flight.run(1.0, target=target)
+    assert flight.ap.set_mode("OFFBOARD") == ACCEPTED
+    flight.run(10.0, target=target)
+    assert flight.ap.landed_state == LandedState.IN_AIR
+    return flight
+
+
+def _above_home(east: float = 0.0, north: float = 0.0, up: float = Z_M) -> np.ndarray:
+    return HOME_M + np.array([east, north, up])
+
+
+def test_gcs_loss_holds_the_target_for_the_timeout_then_lands_pauses_and_disarms():
+    flight = Flight("ardupilot")
+    target = _above_home(5.0, 5.0)
+    flight.in_guided_at(target)
+    lost_s = flight.t
+    flight.ap.heard_heartbeat(GCS)
+    timeout = flight.ap.params["FS_GCS_TIMEOUT"]
+    flight.run(timeout - 0.1)
+    assert flight.ap.mode == "GUIDED" and not flight.ap.gcs_failsafe
+    flight.run(0.2)
+    assert flight.ap.mode == "LAND" and flight.ap.gcs_failsafe
+    assert "GCS Failsafe" in flight.texts
+    # set_mode_land_with_pause: it holds where it was for 4 s, then descends.
+    flight.run(FAILSAFE_LAND_PAUSE_S - 0.2)
+    assert np.linalg.norm(flight.pos - target) < 0.05
+    flight.run(1.0)
+    assert flight.pos[2] < Z_M - 0.2 and np.linalg.norm(flight.pos[:2] - target[:2]) < 0.05
+    flight.run(60.0, until=lambda f: not f.ap.armed)
+    assert not flight.ap.armed and flight.pos[2] == 0.0 and flight.ap.mode == "LAND"
+    land_s = Z_M / (flight.ap.params["LAND_SPEED"] / 100.0)
+    expected_s = timeout + FAILSAFE_LAND_PAUSE_S + land_s + flight.ap.params["DISARM_DELAY"]
+    assert flight.t - lost_s == pytest.approx(expected_s, abs=0.5)
+
+
+def test_no_failsafe_while_the_gcs_heartbeat_arrives():
+    flight = Flight("ardupilot")
+    flight.in_guided_at(_above_home())
+    flight.run(60.0, heartbeat_every_s=1.0)
+    assert flight.ap.mode == "GUIDED" and flight.ap.armed and not flight.ap.gcs_failsafe
+    assert not any("GCS Failsafe" in text for text in flight.texts)
+
+
+@pytest.mark.parametrize("why", ["FS_GCS_ENABLE=0", "another system", "never heard"])
+def test_no_failsafe_when_disabled_or_our_gcs_never_spoke(why):
+    flight = Flight("ardupilot")
+    if why == "FS_GCS_ENABLE=0":
+        flight.ap.params.set("FS_GCS_ENABLE", 0)
+    flight.ap.set_mode("GUIDED")
+    flight.ap.arm(True, force=False)
+    flight.ap.takeoff(Z_M, 0.0)
+    beat = None if why == "never heard" else 1.0
+    if why == "another system":
+        flight.ap.params.set("SYSID_MYGCS", 254)
+    flight.run(20.0, heartbeat_every_s=beat)
+    flight.run(60.0)
+    assert flight.ap.mode == "GUIDED" and flight.ap.armed and not flight.ap.gcs_failsafe
+
+
+def test_gcs_back_before_the_timeout_changes_nothing_after_it_clears_but_stays_in_land():
+    flight = Flight("ardupilot")
+    flight.in_guided_at(_above_home())
+    flight.run(4.0)  # silent, but less than FS_GCS_TIMEOUT
+    flight.run(10.0, heartbeat_every_s=1.0)
+    assert flight.ap.mode == "GUIDED" and not any("GCS Failsafe" in text for text in flight.texts)
+    flight.run(6.0)
+    assert flight.ap.mode == "LAND"
+    flight.run(3.0, heartbeat_every_s=1.0)
+    assert "GCS Failsafe Cleared" in flight.texts and not flight.ap.gcs_failsafe
+    assert flight.ap.mode == "LAND"
+
+
+def test_gcs_loss_on_the_ground_disarms_and_the_action_follows_fs_gcs_enable():
+    flight = Flight("ardupilot")
+    flight.ap.set_mode("GUIDED")
+    flight.ap.arm(True, force=False)
+    flight.run(1.0, heartbeat_every_s=1.0)
+    flight.run(6.0)
+    assert not flight.ap.armed and "GCS Failsafe - Disarming" in flight.texts
+    rtl = Flight("ardupilot")
+    rtl.ap.params.set("FS_GCS_ENABLE", 1)
+    rtl.in_guided_at(_above_home(30.0))
+    rtl.run(6.0)
+    assert rtl.ap.mode == "RTL"
+
+
+def test_guided_target_velocity_stops_after_guid_timeout_and_its_position_is_held():
+    flight = Flight("ardupilot")
+    flight.in_guided_at(_above_home())
+    # Far enough that the vehicle is still on its way when the target times out.
+    moving = Target(pos_m=_above_home(200.0), vel_mps=np.array([1.0, 0.0, 0.0]))
+    flight.run(1.0, heartbeat_every_s=1.0, target=moving)
+    assert flight.ap.target is not None and flight.ap.target.vel_mps is not None
+    flight.run(flight.ap.params["GUID_TIMEOUT"] + 0.2, heartbeat_every_s=1.0)
+    held = flight.ap.target
+    assert held is not None and held.vel_mps is None and held.acc_mps2 is None
+    np.testing.assert_array_equal(held.pos_m, moving.pos_m)
+    assert "Guided target timed out: stopping" in flight.texts
+
+
+def test_px4_offboard_loss_holds_then_lands_and_disarms_on_its_timeouts():
+    flight = Flight("px4")
+    ap = flight.ap
+    target = Target(pos_m=_above_home(3.0))
+    assert ap.arm(True, force=False) == ACCEPTED
+    flight.run(1.0, target=target)
+    assert ap.set_mode("OFFBOARD") == ACCEPTED
+    flight.run(15.0, target=target)
+    assert np.linalg.norm(flight.pos - target.pos_m) < 0.1
+    lost_s = flight.t
+    flight.run(ap.params["COM_OF_LOSS_T"] + 0.1)
+    assert ap.mode == "AUTO.LOITER"
+    flight.run(ap.params["SIM_OBL_LAND_T"] - 0.2)
+    assert ap.mode == "AUTO.LOITER" and np.linalg.norm(flight.pos - target.pos_m) < 0.05
+    flight.run(0.3)
+    assert ap.mode == "AUTO.LAND"
+    flight.run(60.0, until=lambda f: not f.ap.armed)
+    expected_s = (ap.params["COM_OF_LOSS_T"] + ap.params["SIM_OBL_LAND_T"] + Z_M / ap.params["MPC_LAND_SPEED"]
+                  + ap.params["COM_DISARM_LAND"])
+    assert not ap.armed and flight.t - lost_s == pytest.approx(expected_s, abs=0.5)
+
+
+@pytest.mark.parametrize("family, radius, alt_max", [("ardupilot", "FENCE_RADIUS", "FENCE_ALT_MAX"),
+                                                     ("px4", "GF_MAX_HOR_DIST", "GF_MAX_VER_DIST")])
+def test_targets_outside_the_fence_are_refused_and_said_once_a_second(family, radius, alt_max):
+    flight = _airborne(family)
+    ap = flight.ap
+    r, h = ap.params[radius], ap.params[alt_max]
+    assert (r, h) == (2000.0, 100.0)
+    beat = 1.0 if family == "ardupilot" else None
+    inside = Target(pos_m=_above_home(r * 0.6, r * 0.79, h - 1.0))  # 0.99 r from home
+    assert ap.offer_target(inside) and ap.target is inside
+    outside = Target(pos_m=_above_home(r * 0.6, r * 0.81))
+    for _ in range(3):
+        assert not ap.offer_target(outside)
+        flight.run(0.3, heartbeat_every_s=beat)
+    assert ap.target is inside
+    assert [t for t in flight.texts if "fence" in t] == [
+        f"Target outside fence: {math.hypot(0.6, 0.81) * r:.0f} m from home > {r:g}"]
+    flight.run(0.2, heartbeat_every_s=beat)
+    assert not ap.offer_target(Target(pos_m=_above_home(up=h + 1.0)))
+    flight.step()
+    assert [t for t in flight.texts if "fence" in t][1:] == [
+        f"Target outside fence: {h + 1.0:.0f} m above home > {h:g}"]
+    # A velocity is no destination: not checked.
+    assert ap.offer_target(Target(vel_mps=np.array([1.0, 0.0, 0.0])))
+    ap.params.set(radius, 50.0)
+    assert not ap.offer_target(Target(pos_m=_above_home(60.0)))
+    assert ap.offer_target(Target(pos_m=_above_home(40.0)))
+
+
+@pytest.mark.parametrize("family, off", [("ardupilot", {"FENCE_ENABLE": 0}),
+                                         ("px4", {"GF_MAX_HOR_DIST": 0, "GF_MAX_VER_DIST": 0})])
+def test_the_fence_can_be_switched_off(family, off):
+    ap = _airborne(family).ap
+    assert not ap.offer_target(Target(pos_m=_above_home(9000.0, 0.0, 900.0)))
+    for name, value in off.items():
+        ap.params.set(name, value)
+    assert ap.offer_target(Target(pos_m=_above_home(9000.0, 0.0, 900.0)))
+
+
+@pytest.mark.parametrize("family", ["ardupilot", "px4"])
+def test_takeoff_above_the_fence_altitude_is_denied(family):
+    flight = Flight(family)
+    ap = flight.ap
+    if family == "ardupilot":
+        ap.set_mode("GUIDED")
+    ap.arm(True, force=False)
+    alt_max = ap.fence_limits_m()[1]
+    home_amsl = 0.0 if family == "ardupilot" else 488.0  # PX4's param7 is AMSL
+    assert ap.takeoff(home_amsl + alt_max + 5.0, home_amsl) == DENIED
+    assert any(text.startswith("Takeoff denied") and "fence" in text for _, text in ap.events)
+    assert ap.landed_state == LandedState.ON_GROUND
+    assert ap.takeoff(home_amsl + alt_max - 5.0, home_amsl) == ACCEPTED
+
+
+def test_new_parameters_are_bounded_like_their_autopilots():
+    copter = make_autopilot("ardupilot", system_id=1, home_enu_m=HOME_M).params
+    assert (copter["FS_GCS_ENABLE"], copter["FS_GCS_TIMEOUT"], copter["SYSID_MYGCS"]) == (5, 5.0, 255)
+    assert copter.spec("FS_GCS_ENABLE").param_type == M.MAV_PARAM_TYPE_INT32
+    for name, bad in (("FS_GCS_TIMEOUT", 1.0), ("FS_GCS_ENABLE", 8), ("FENCE_RADIUS", 20.0),
+                      ("FENCE_ALT_MAX", 5.0), ("SYSID_MYGCS", 0)):
+        with pytest.raises(ValueError):
+            copter.set(name, bad)
+    px4 = make_autopilot("px4", system_id=1, home_enu_m=HOME_M).params
+    with pytest.raises(ValueError):
+        px4.set("GF_MAX_HOR_DIST", -1.0)

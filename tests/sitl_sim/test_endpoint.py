@@ -1,0 +1,90 @@
+"""One vehicle endpoint without sockets: GCS heartbeats reach the failsafe, fenced setpoints are counted."""
+from __future__ import annotations
+
+import numpy as np
+
+from protocol.dialect import mavlink as M
+from protocol.frames import GeoPoint, position_target_type_mask
+from sitl_sim.autopilot import make_autopilot
+from sitl_sim.endpoint import FleetTelemetry, VehicleEndpoint
+
+ORIGIN = GeoPoint(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0)
+HOME_M = np.array([30.0, 40.0, 0.0])
+POS_ONLY = position_target_type_mask(position=True, velocity=False, acceleration=False, yaw=False, yaw_rate=False)
+
+
+class _Link:
+    def __init__(self) -> None:
+        self.sent: list = []
+        self.mav = M.MAVLink(None, srcSystem=1, srcComponent=1)
+
+    def send(self, msg) -> None:
+        self.sent.append(msg)
+
+
+def _endpoint(family: str) -> tuple[VehicleEndpoint, _Link]:
+    autopilot = make_autopilot(family, system_id=1, home_enu_m=HOME_M)
+    state = np.zeros((1, 12))
+    state[0, 0:3] = HOME_M + [0.0, 0.0, 10.0]
+    telemetry = FleetTelemetry(state=state, thrust_n=np.zeros(1), home_enu_m=HOME_M[None, :], origin=ORIGIN)
+    link = _Link()
+    endpoint = VehicleEndpoint(autopilot=autopilot, link=link, fleet_origin=ORIGIN, clock=lambda: 0.0,
+                               read_state=lambda: telemetry.row(0))
+    return endpoint, link
+
+
+def _from(msg, system: int, component: int = M.MAV_COMP_ID_MISSIONPLANNER):
+    """``msg`` as received from (system, component): packed and decoded again."""
+    mav = M.MAVLink(None, srcSystem=system, srcComponent=component)
+    return mav.decode(bytearray(msg.pack(mav)))
+
+
+def _gcs_heartbeat():
+    return M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE, 3)
+
+
+def _local_target(north_m: float, east_m: float, down_m: float):
+    return M.MAVLink_set_position_target_local_ned_message(0, 1, 1, M.MAV_FRAME_LOCAL_NED, POS_ONLY, north_m, east_m,
+                                                           down_m, 0, 0, 0, 0, 0, 0, 0, 0)
+
+
+def test_only_the_heartbeat_of_sysid_mygcs_feeds_the_gcs_failsafe():
+    endpoint, _ = _endpoint("ardupilot")
+    ap = endpoint.autopilot
+    endpoint.on_message(_from(_gcs_heartbeat(), 1))  # its own id (an echo) is nobody's GCS
+    endpoint.on_message(_from(_gcs_heartbeat(), 254))
+    assert ap._gcs_seen_s is None
+    endpoint.on_message(_from(_gcs_heartbeat(), 255))
+    assert ap._gcs_seen_s == 0.0
+
+
+def test_with_signing_only_a_signed_heartbeat_holds_the_gcs_failsafe_off():
+    from protocol.signing import READ_ONLY_MESSAGES, enable_signing
+
+    key = bytes(range(32))
+    endpoint, link = _endpoint("ardupilot")
+    enable_signing(link.mav, key, allow_unsigned=READ_ONLY_MESSAGES)
+    ap = endpoint.autopilot
+    endpoint.on_message(_from(_gcs_heartbeat(), 255))  # unsigned: read, but not trusted
+    assert ap._gcs_seen_s is None
+    gcs = M.MAVLink(None, srcSystem=255, srcComponent=M.MAV_COMP_ID_MISSIONPLANNER)
+    enable_signing(gcs, key)
+    signed = link.mav.decode(bytearray(_gcs_heartbeat().pack(gcs)))
+    assert signed.get_signed()
+    endpoint.on_message(signed)
+    assert ap._gcs_seen_s == 0.0
+
+
+def test_a_setpoint_outside_the_fence_is_not_applied_counted_and_said():
+    endpoint, link = _endpoint("px4")
+    ap = endpoint.autopilot
+    endpoint.on_message(_from(_local_target(50.0, 20.0, -10.0), 255))
+    assert endpoint.rejected_packets == 0
+    np.testing.assert_allclose(ap.target.pos_m, HOME_M + [20.0, 50.0, 10.0])
+    for _ in range(5):
+        endpoint.on_message(_from(_local_target(2500.0, 0.0, -10.0), 255))
+    endpoint.on_message(_from(_local_target(0.0, 0.0, -150.0), 255))
+    assert endpoint.rejected_packets == 6
+    np.testing.assert_allclose(ap.target.pos_m, HOME_M + [20.0, 50.0, 10.0])
+    texts = [m.text for m in link.sent if m.get_type() == "STATUSTEXT"]
+    assert texts == ["Target outside fence: 2500 m from home > 2000"]  # one a second of sim time
