@@ -56,7 +56,6 @@ logger = logging.getLogger(__name__)
 GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER
 GCS_HEARTBEAT_INTERVAL_S = 1.0  # of each vehicle's own time (wall time while its clock is unknown or stopped)
-GCS_HEARTBEAT_POLL_S = 0.02  # wall; at a 100x speed-up a heartbeat is at most 2 s of vehicle time late
 DEFAULT_HEARTBEAT_TIMEOUT_S = 10.0
 DEFAULT_SILENCE_TIMEOUT_S = 5.0
 # Warn when two setpoints are further apart in vehicle time than this share of the autopilot's
@@ -216,6 +215,8 @@ class Vehicle:
         self._last_rx_wall_s = time.monotonic()
         self._clock_wall_s = math.inf  # when the vehicle's clock last advanced (wall time)
         self.clock_rate = 1.0  # vehicle seconds per wall second, measured (a sped-up SITL > 1)
+        self.gcs_heartbeat: Message | None = None  # the ground station's, sent each second of vehicle time
+        self._next_gcs_heartbeat_s = -math.inf
         self._rate_anchor: tuple[float, float] | None = None  # (wall, vehicle time) the rate counts from
         self._waits: list[_Wait] = []
         self._source: SetpointSource | None = None
@@ -318,6 +319,10 @@ class Vehicle:
         if self.time_s is None or t > self.time_s:
             self.time_s = t
             self._clock_wall_s = wall = self._last_rx_wall_s
+            if self.gcs_heartbeat is not None and not 0.0 <= self._next_gcs_heartbeat_s - t <= GCS_HEARTBEAT_INTERVAL_S:
+                # Due (or the clock went back: the vehicle rebooted): one per second of its time.
+                self._next_gcs_heartbeat_s = t + GCS_HEARTBEAT_INTERVAL_S
+                self.send(self.gcs_heartbeat)
             anchor = self._rate_anchor
             if anchor is None:
                 self._rate_anchor = (wall, t)
@@ -661,25 +666,19 @@ class Fleet:
     async def _send_heartbeats(self) -> None:
         # 1 Hz of each vehicle's own clock (time_boot_ms): an autopilot times its GCS failsafe
         # (ArduCopter FS_GCS_TIMEOUT) on that clock, so a fleet simulated 20x faster must still hear
-        # one every vehicle second, not every 20. Until a vehicle's clock is known, or while it has
-        # not advanced for an interval of wall time (the vehicle is silent), 1 Hz of wall time.
+        # one every vehicle second, not every 20. Each vehicle sends its own as its clock advances
+        # (Vehicle._clock); this task covers, at 1 Hz of wall time, a vehicle whose clock is not
+        # known yet or has not advanced for a second (silent, or not time-stamping).
         heartbeat = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
                                                       mavlink.MAV_STATE_ACTIVE, 3)
-        interval = GCS_HEARTBEAT_INTERVAL_S
-        sent_vehicle_s: list[float | None] = [None] * len(self.vehicles)
-        sent_wall_s = [-math.inf] * len(self.vehicles)
+        for vehicle in self.vehicles:
+            vehicle.gcs_heartbeat = heartbeat
         while True:
             now = time.monotonic()
-            for i, vehicle in enumerate(self.vehicles):
-                t, last = vehicle.time_s, sent_vehicle_s[i]
-                if t is not None and now - vehicle._clock_wall_s < interval:
-                    due = last is None or not 0.0 <= t - last < interval  # (t < last: the vehicle rebooted)
-                else:
-                    due = now - sent_wall_s[i] >= interval
-                if due:
+            for vehicle in self.vehicles:
+                if vehicle.time_s is None or now - vehicle._clock_wall_s >= GCS_HEARTBEAT_INTERVAL_S:
                     vehicle.send(heartbeat)
-                    sent_vehicle_s[i], sent_wall_s[i] = t, now
-            await asyncio.sleep(GCS_HEARTBEAT_POLL_S)
+            await asyncio.sleep(GCS_HEARTBEAT_INTERVAL_S)
 
     async def when(self, condition: Callable[[Vehicle | None], bool], *, what: str) -> None:
         """Wait until ``condition(vehicle)`` holds, checked (first with None) and then after every

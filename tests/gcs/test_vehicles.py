@@ -67,7 +67,8 @@ def test_the_gcs_heartbeat_is_one_hertz_of_each_vehicles_own_clock():
         sending = asyncio.get_running_loop().create_task(fleet._send_heartbeats())
         start = time.monotonic()
         while (wall := time.monotonic() - start) < 0.5:
-            fast.time_s, fast._clock_wall_s = 20.0 * wall, time.monotonic()  # a fleet at 20x
+            fast._last_rx_wall_s = time.monotonic()
+            fast._clock(int(20_000 * wall))  # a fleet at 20x: its telemetry's time_boot_ms
             await asyncio.sleep(0.005)
         sending.cancel()
         return len(fast.link.sent), len(silent.link.sent)
