@@ -190,7 +190,8 @@ def _columns(snapshot: FleetSnapshot) -> list[_Column]:
     return [
         _Column("sys", 0, [[(r.label, "bold red" if r.leader else "bold")] for r in rows], "right"),
         _Column("autopilot", 12, [[(r.autopilot, "")] for r in rows]),
-        _Column("role", 8, [[("leader", "red")] if r.leader else [("member", "")] for r in rows]),
+        _Column("role", 8, [[("leader", "red")] if r.leader and not r.lost else
+                            [("lost", _BAD)] if r.lost else [("member", "")] for r in rows]),
         _Column("mode", 1, [mode(r) for r in rows]),
         _Column("armed", 6, [[("yes", _OK)] if r.armed else [("no", "dim")] for r in rows]),
         _Column("landed", 11, [[(r.landed, "")] for r in rows]),

@@ -16,10 +16,12 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import shlex
 import signal
 import socket
 import sys
 import tempfile
+from collections.abc import Sequence
 from typing import IO
 
 from gcs.cli_args import positive_float
@@ -94,9 +96,11 @@ class SitlFleetProcess:
 
     @classmethod
     async def start(cls, scenario: str, *, speedup: float, autopilot: str, count: int,
-                    sysid_base: int = DEFAULT_SYSID_BASE, signing_key: bytes | None = None) -> SitlFleetProcess:
+                    sysid_base: int = DEFAULT_SYSID_BASE, signing_key: bytes | None = None,
+                    extra_args: Sequence[str] = ()) -> SitlFleetProcess:
         """Start the fleet for ``scenario`` (name or path) and wait until it serves every vehicle;
-        with ``signing_key`` (32 bytes) its vehicles sign (``sitl-fleet --signing-key``).
+        with ``signing_key`` (32 bytes) its vehicles sign (``sitl-fleet --signing-key``);
+        ``extra_args`` go to ``sitl-fleet`` as they are (``--loss 20%``, ``--kill 1@+60``).
 
         Raises:
             SitlFailed: it exited or stayed silent for ``SITL_STARTUP_TIMEOUT_S``.
@@ -113,7 +117,7 @@ class SitlFleetProcess:
         try:
             process = await asyncio.create_subprocess_exec(
                 sys.executable, "-m", "sitl_sim", "--scenario", scenario, "--speedup", f"{speedup:g}",
-                "--autopilot", autopilot, "--base-port", str(base), "--sysid-base", str(sysid_base), *signing,
+                "--autopilot", autopilot, "--base-port", str(base), "--sysid-base", str(sysid_base), *signing, *extra_args,
                 stdin=asyncio.subprocess.DEVNULL, stdout=asyncio.subprocess.PIPE, stderr=stderr,
                 start_new_session=True)
         except OSError as exc:
@@ -185,9 +189,11 @@ class SitlFleetProcess:
 
 async def fly_demo(scenario: Scenario, scenario_arg: str, *, speedup: float, autopilot: str,
                    duration_s: float | None, rate_hz: float, display: Display | None = None,
-                   log: FlightLog | None = None, signing_key: bytes | None = None) -> RunResult:
+                   log: FlightLog | None = None, signing_key: bytes | None = None,
+                   sitl_args: Sequence[str] = ()) -> RunResult:
     """Start the fleet, fly the scenario against it (``display`` showing it, ``log`` recording
-    it), stop the fleet. ``signing_key``: both sides sign with it.
+    it), stop the fleet. ``signing_key``: both sides sign with it; ``sitl_args``: more
+    ``sitl-fleet`` options (impairment, faults).
 
     SIGINT/SIGTERM: before the flight they stop the start-up; during it the vehicles land.
 
@@ -216,7 +222,8 @@ async def fly_demo(scenario: Scenario, scenario_arg: str, *, speedup: float, aut
         nonlocal flight, stopping
         try:
             sitl = await SitlFleetProcess.start(scenario_arg, speedup=speedup, autopilot=autopilot,
-                                                count=scenario.vehicle_count, signing_key=signing_key)
+                                                count=scenario.vehicle_count, signing_key=signing_key,
+                                                extra_args=sitl_args)
         except SitlFailed as exc:
             raise FlightFailed(str(exc), metrics=None) from None
         try:
@@ -253,8 +260,23 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help=f"sim time / wall time (default: the flight in about {DEMO_WALL_TIME_S:g} s)")
     parser.add_argument("--autopilot", choices=AUTOPILOTS, default=DEFAULT_AUTOPILOT,
                         help=f"autopilot personality of the simulated vehicles (default {DEFAULT_AUTOPILOT})")
+    parser.add_argument("--sitl-args", type=_sitl_args, default=(), metavar="'ARGS'",
+                        help="more options for sitl-fleet, quoted as one: --sitl-args='--loss 20%% --latency 100 "
+                             "--kill 2@+120' (see sitl-fleet --help)")
     add_flight_arguments(parser)
     parser.set_defaults(handler=_demo)
+
+
+def _sitl_args(text: str) -> tuple[str, ...]:
+    try:
+        args = tuple(shlex.split(text))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"cannot split {text!r}: {exc}") from None
+    managed = {"--scenario", "--count", "--speedup", "--autopilot", "--base-port", "--sysid-base", "--signing-key"}
+    for arg in args:
+        if arg.split("=")[0] in managed:
+            raise argparse.ArgumentTypeError(f"{arg.split('=')[0]} is set by gcs demo itself (see gcs demo --help)")
+    return args
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -268,7 +290,7 @@ def _demo(args: argparse.Namespace) -> int:
     def fly(display: Display | None, log: FlightLog | None) -> RunResult:
         return asyncio.run(fly_demo(scenario, args.scenario, speedup=speedup, autopilot=args.autopilot,
                                     duration_s=args.duration, rate_hz=args.rate_hz, display=display, log=log,
-                                    signing_key=args.signing_key))
+                                    signing_key=args.signing_key, sitl_args=args.sitl_args))
 
     try:
         return fly_and_report("gcs demo", scenario, fly, args)

@@ -58,6 +58,7 @@ class FlightStatus:
         recorder: the formation's metrics so far (None before the formation).
         tick: the latest formation tick (None before the formation).
         altitude_tolerance_m: a vehicle within this of z_d counts as arrived, m.
+        lost: which vehicles are lost now (:mod:`gcs.health`; None before the formation).
     """
 
     scenario: Scenario
@@ -68,12 +69,15 @@ class FlightStatus:
     recorder: MetricsRecorder | None = None
     tick: TickSample | None = None
     altitude_tolerance_m: float = DEFAULT_ALTITUDE_TOLERANCE_M
+    lost: Sequence[bool] | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
 class VehicleRow:
     """One vehicle in a snapshot (positions in the fleet frame, m; None: not known yet).
 
+    ``leader``: it leads now (after a failover, the new leader); ``lost``: unheard for the
+    lost-vehicle timeout, out of the formation (:mod:`gcs.health`).
     ``neighbours``: (label, distance m) of the vehicles within r^α; ``heartbeat_age_s`` in
     the observer's clock; ``mode_alert``: an emergency state, released to its pilot (a mode
     switch or failsafe), or not armed in the external mode while the formation flies.
@@ -84,6 +88,7 @@ class VehicleRow:
     system_id: int | None
     autopilot: str
     leader: bool
+    lost: bool
     mode: str
     mode_alert: bool
     armed: bool
@@ -171,7 +176,7 @@ class FleetObserver:
         scenario = status.scenario
         vehicles = list(status.vehicles)
         positions = [_point(v.pos_m) for v in vehicles]  # plain tuples: math.dist beats numpy on 3 numbers
-        leader = scenario.leader if scenario.leader < len(vehicles) else None
+        leader = self._leader(status)
         leader_pos = positions[leader] if leader is not None else None
         rows = tuple(self._row(status, i, positions, leader_pos, now) for i in range(len(vehicles)))
 
@@ -197,6 +202,12 @@ class FleetObserver:
             settled=recorder.settled_over(SETTLE_WINDOW_S) if recorder is not None else None,
             setpoint_rate_hz=setpoint_rate, z_d_m=scenario.z_d_m, altitude_tolerance_m=status.altitude_tolerance_m,
             safety_distance_m=scenario.safety_distance_m, obstacle_clearance_m=scenario.min_obstacle_clearance_m)
+
+    @staticmethod
+    def _leader(status: FlightStatus) -> int | None:
+        """The current leader: the latest tick's (after a failover), else the scenario's."""
+        leader = status.tick.leader if status.tick is not None else status.scenario.leader
+        return leader if leader < len(status.vehicles) else None
 
     def _measure_setpoint_rate(self, vehicles: list[Vehicle], vehicle_time: float | None) -> float | None:
         if not vehicles or vehicle_time is None:
@@ -236,15 +247,17 @@ class FleetObserver:
             loss = 100.0 * stats.loss_fraction((sysid, compid))
         text = vehicle.last_statustext
         active = status.tick.active[i] if status.tick is not None and i < len(status.tick.active) else None
+        leader = i == self._leader(status)
         return VehicleRow(
             index=i, label=_label(vehicle, i), system_id=sysid,
-            autopilot=adapter.family if adapter is not None else "?", leader=i == scenario.leader,
+            autopilot=adapter.family if adapter is not None else "?", leader=leader,
+            lost=status.lost is not None and i < len(status.lost) and bool(status.lost[i]),
             mode=adapter.mode if adapter is not None else "?", mode_alert=mode_alert, armed=vehicle.armed,
             landed=LANDED_NAMES.get(vehicle.landed_state, "?"), active=None if active is None else bool(active),
             pos_m=pos, speed_mps=math.hypot(*vel.tolist()) if vel is not None else None,
             altitude_error_m=pos[2] - scenario.z_d_m if pos is not None else None,
             leader_distance_m=(math.dist(pos, leader_pos)
-                               if pos is not None and leader_pos is not None and i != scenario.leader else None),
+                               if pos is not None and leader_pos is not None and not leader else None),
             neighbours=tuple(sorted(neighbours, key=lambda item: item[1])),
             heartbeat_age_s=heartbeat_age, message_rate_hz=message_rate, loss_pct=loss,
             battery_pct=vehicle.battery_remaining_pct, battery_v=vehicle.battery_voltage_v,
@@ -280,4 +293,7 @@ def status_line(snapshot: FleetSnapshot) -> str:
     inactive = sum(1 for r in rows if r.active is False)
     if inactive:
         parts.append(f"{inactive} inactive")
+    lost = [r.label for r in rows if r.lost]
+    if lost:
+        parts.append(f"lost {','.join(lost)}")
     return "  ".join(parts)

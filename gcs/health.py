@@ -37,8 +37,9 @@ DEFAULT_LOST_AFTER_S = 3.0
 
 @dataclass(frozen=True)
 class HealthEvent:
-    """A change in the fleet at formation time ``t_s``: ``kind`` is "lost", "rejoined" or "leader"
-    (``index`` took the lead); ``index`` is the vehicle's place in the fleet."""
+    """A change in the fleet at formation time ``t_s``: ``kind`` is "lost", "rejoined" (heard
+    again and flying under the ground station), "heard" (heard again, but released or
+    disarmed) or "leader" (``index`` took the lead); ``index`` is the vehicle's place in the fleet."""
 
     t_s: float
     kind: str
@@ -49,7 +50,8 @@ class HealthEvent:
         return {"t_s": self.t_s, "event": self.kind, "vehicle": self.index, "system_id": self.system_id}
 
     def __str__(self) -> str:
-        what = {"lost": "lost", "rejoined": "rejoined the formation", "leader": "leads the formation now"}[self.kind]
+        what = {"lost": "lost", "rejoined": "rejoined the formation", "leader": "leads the formation now",
+                "heard": "heard again, but no longer flying under the ground station"}[self.kind]
         return f"t={self.t_s:.1f} s: vehicle {self.index} (system {self.system_id}) {what}"
 
 
@@ -75,6 +77,8 @@ class FleetHealth:
         self.lost = np.zeros(len(self.vehicles), dtype=bool)
         self.events: list[HealthEvent] = []
         self._index = {id(v): i for i, v in enumerate(self.vehicles)}
+        self._offsets: list[float] = [0.0] * len(self.vehicles)  # offsets_s as Python floats, for the loops
+        self._now_during_update: float | None = None
 
     def start(self) -> None:
         """Take each vehicle's clock offset from the leader's, from their latest position reports."""
@@ -82,6 +86,7 @@ class FleetHealth:
         for i in range(len(self.vehicles)):
             t = self._position_time(i)
             self.offsets_s[i] = leader_time - t if math.isfinite(t) and math.isfinite(leader_time) else 0.0
+        self._offsets = self.offsets_s.tolist()
 
     def _position_time(self, i: int) -> float:
         position = self.vehicles[i].local_position
@@ -90,28 +95,30 @@ class FleetHealth:
     @property
     def now_s(self) -> float:
         """Fleet time: the newest vehicle clock, each shifted onto the leader's at the start, s."""
-        return max((v.time_s + off for v, off in zip(self.vehicles, self.offsets_s) if v.time_s is not None),
+        if self._now_during_update is not None:
+            return self._now_during_update
+        return max((v.time_s + off for v, off in zip(self.vehicles, self._offsets) if v.time_s is not None),
                    default=-math.inf)
 
     def clock_of(self, vehicle: Vehicle) -> float:
         """``vehicle``'s newest time on the fleet clock, s (-inf before any)."""
         t = vehicle.time_s
-        return -math.inf if t is None else t + self.offsets_s[self._index[id(vehicle)]]
+        return -math.inf if t is None else t + self._offsets[self._index[id(vehicle)]]
 
     def leader_clock_s(self) -> float:
         """The current leader's latest position time on the fleet clock, s (-inf before any)."""
-        return self._position_time(self.leader) + self.offsets_s[self.leader]
+        return self._position_time(self.leader) + self._offsets[self.leader]
 
     def age_s(self, i: int) -> float:
         """Fleet time since vehicle i's latest HEARTBEAT or position report, whichever is newer, s."""
         vehicle = self.vehicles[i]
         heard = max(-math.inf if vehicle.heartbeat_time_s is None else vehicle.heartbeat_time_s,
                     self._position_time(i))
-        return self.now_s - (heard + self.offsets_s[i])
+        return self.now_s - (heard + self._offsets[i])
 
     def position_age_s(self, i: int) -> float:
         """Fleet time since vehicle i's latest position report, s."""
-        return self.now_s - (self._position_time(i) + self.offsets_s[i])
+        return self.now_s - (self._position_time(i) + self._offsets[i])
 
     def alive(self, i: int) -> bool:
         """Whether vehicle i was heard (a heartbeat or a position) within ``lost_after_s``."""
@@ -131,15 +138,23 @@ class FleetHealth:
         Returns the events of this update (also appended to :attr:`events`).
         """
         events = []
-        for i in range(len(self.vehicles)):
-            lost = not self.alive(i)
-            if lost != self.lost[i]:
-                self.lost[i] = lost
-                events.append(HealthEvent(t_s, "lost" if lost else "rejoined", i, self.vehicles[i].system_id))
-        if self.leader_failed():
-            candidates = [i for i in range(len(self.vehicles)) if self.can_lead(i)]
-            if candidates:
-                self.leader = min(candidates, key=lambda i: self.vehicles[i].system_id or 0)
-                events.append(HealthEvent(t_s, "leader", self.leader, self.vehicles[self.leader].system_id))
+        # Fleet time is a max over the fleet: take it once for the whole update, not once per
+        # vehicle (that made an update cost N² at hundreds of vehicles).
+        self._now_during_update = self.now_s
+        try:
+            was_lost = self.lost.tolist()
+            for i in range(len(self.vehicles)):
+                lost = not self.alive(i)
+                if lost != was_lost[i]:
+                    self.lost[i] = lost
+                    kind = "lost" if lost else "rejoined" if self._eligible(i) else "heard"
+                    events.append(HealthEvent(t_s, kind, i, self.vehicles[i].system_id))
+            if self.leader_failed():
+                candidates = [i for i in range(len(self.vehicles)) if self.can_lead(i)]
+                if candidates:
+                    self.leader = min(candidates, key=lambda i: self.vehicles[i].system_id or 0)
+                    events.append(HealthEvent(t_s, "leader", self.leader, self.vehicles[self.leader].system_id))
+        finally:
+            self._now_during_update = None
         self.events.extend(events)
         return events

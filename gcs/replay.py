@@ -160,6 +160,7 @@ class FlightReplay:
         scenario = self.scenario = replace(self.scenario, leader=self._order.index(leader_system_id))
         recorder = MetricsRecorder(scenario=scenario.name, vehicles=len(fleet), z_d_m=scenario.z_d_m)
         self._sampler = FormationSampler(scenario, fleet, self._adapters, recorder, rate_hz=rate_hz)
+        self.status.lost = self._sampler.health.lost
         self._rate_hz = rate_hz
         self._in_formation = True
         status = self.status

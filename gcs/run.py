@@ -297,6 +297,7 @@ class FormationFlight:
         sampler = FormationSampler(scenario, fleet, adapters, recorder, rate_hz=rate_hz,
                                    lost_after_s=self.config.lost_after_s)
         health = self.health = sampler.health
+        self.status.lost = health.lost
         log = self.log
         if log is not None:
             log.note_start(rate_hz=rate_hz, system_ids=[v.system_id for v in fleet if v.system_id is not None],

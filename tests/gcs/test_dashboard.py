@@ -24,7 +24,7 @@ MODES = ("OFFBOARD", "OFFBOARD", "AUTO.RTL", "OFFBOARD", "AUTO.LOITER", "OFFBOAR
 
 def _row(i: int, **changes: object) -> VehicleRow:
     fields: dict[str, object] = dict(
-        index=i, label=str(i + 1), system_id=i + 1, autopilot="PX4", leader=i == 0, mode=MODES[i],
+        index=i, label=str(i + 1), system_id=i + 1, autopilot="PX4", leader=i == 0, lost=False, mode=MODES[i],
         mode_alert=MODES[i] != "OFFBOARD", armed=True, landed="air", active=True,
         pos_m=(100.0 + 20.0 * i, 50.0 + 7.0 * i, 10.0), speed_mps=1.5, altitude_error_m=0.1,
         leader_distance_m=None if i == 0 else 20.0 * i, neighbours=((str(i + 2), 20.3),), heartbeat_age_s=0.3,
@@ -111,6 +111,16 @@ def test_a_closest_pair_under_the_safety_distance_is_red():
     snapshot = _snapshot(tuple(_row(i) for i in range(3)))
     closer = FleetSnapshot(**{**snapshot.__dict__, "min_pair_m": 8.25})
     assert "red" in _style_of(render_dashboard(closer, width=200, height=40), "8.2")
+
+
+def test_a_lost_vehicle_and_a_new_leader_are_shown():
+    from gcs.fleet_view import status_line
+
+    rows = (_row(0, leader=False, lost=True, active=False), _row(1, leader=True, leader_distance_m=None), _row(2))
+    snapshot = _snapshot(rows)
+    frame = render_dashboard(snapshot, width=200, height=40)
+    assert "red" in _style_of(frame, "lost")
+    assert "lost 1" in status_line(snapshot)
 
 
 def test_an_empty_fleet_renders():

@@ -100,6 +100,9 @@ def test_a_leader_that_no_longer_flies_under_the_gcs_hands_over():
     assert fly(vehicles, health, 0.0, 1.0) == []
     released.add(0)
     assert fly(vehicles, health, 1.05, 1.1) == [("leader", 2)]
+    # The released old leader (system 1), silent and heard again, is heard, not back in the formation.
+    assert fly(vehicles, health, 1.15, 5.0, silent={1}) == [("lost", 1)]
+    assert fly(vehicles, health, 5.05, 5.1) == [("heard", 1)]
 
 
 def test_no_candidate_keeps_the_leader_and_says_nothing():

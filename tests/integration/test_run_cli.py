@@ -17,6 +17,10 @@ from gcs.scenario import load_scenario
     (["run", "paper-seven", "--sysid-base", "250"], "exceed 254"),
     (["demo", "--scenario", "paper-nine"], "unknown scenario"),
     (["demo", "--speedup", "-3"], "must be a positive number"),
+    (["demo", "--sitl-args=--base-port=9"], "is set by gcs demo itself"),
+    (["demo", "--sitl-args", "--loss 'unclosed"], "cannot split"),
+    (["run", "paper-case1", "--lost-after", "0"], "must be a positive number"),
+    (["run", "paper-case1", "--command-retries", "-1"], "whole number"),
 ])
 def test_bad_input_exits_2_with_one_line(argv, message, capsys):
     with pytest.raises(SystemExit) as info:
