@@ -20,6 +20,13 @@ a mass on a rope. A vehicle that cannot follow (saturated, blocked, slow to take
 does not wind up a runaway reference. In planar mode the leash is measured horizontally, so
 a vehicle still climbing to z_d is not held back.
 
+Feed-forward bound: the acceleration sent is a_ref scaled down to at most
+``max_feedforward_mps2`` (2 g) in norm; the reference itself still integrates the full u/m.
+Near an obstacle or a neighbour the repulsion can ask for far more than a quadrotor tilted
+to 35° can give (g·tan 35° ≈ 6.9 m/s²), and an autopilot refuses a setpoint with an absurd
+acceleration as a whole (ours above 50 m/s²), position and velocity included, just when the
+vehicle most needs to move away.
+
 Planar mode holds p_ref_z = z_d and v_ref_z = a_ref_z = 0 (the swarm cases fly in the
 plane z = z_d). Inactive vehicles are held: their reference stays where it is, at rest.
 
@@ -37,6 +44,7 @@ from numba import njit
 from gcs.potential import DEFAULT_MASS_KG
 
 DEFAULT_LEASH_M = 5.0
+DEFAULT_MAX_FEEDFORWARD_MPS2 = 2.0 * 9.80665
 DEFAULT_Z_D_M = 10.0
 
 
@@ -49,15 +57,17 @@ class ReferenceConfig:
         leash_m: largest allowed ‖p_ref − p_meas‖, m.
         planar: keep the references in the plane z = z_d_m.
         z_d_m: flight altitude of planar mode, m.
+        max_feedforward_mps2: largest norm of the acceleration sent, m/s².
     """
 
     mass_kg: float = DEFAULT_MASS_KG
     leash_m: float = DEFAULT_LEASH_M
     planar: bool = False
     z_d_m: float = DEFAULT_Z_D_M
+    max_feedforward_mps2: float = DEFAULT_MAX_FEEDFORWARD_MPS2
 
     def __post_init__(self) -> None:
-        for name in ("mass_kg", "leash_m"):
+        for name in ("mass_kg", "leash_m", "max_feedforward_mps2"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"ReferenceConfig.{name} must be a positive finite number, got {value!r}")
@@ -133,16 +143,17 @@ class ReferenceIntegrator:
         acc = np.empty((n, 3))
         cfg = self.config
         _step(self._pos, self._vel, np.ascontiguousarray(force), np.ascontiguousarray(meas), live, cfg.mass_kg,
-              float(dt_s), cfg.planar, cfg.z_d_m, cfg.leash_m, acc)
+              float(dt_s), cfg.planar, cfg.z_d_m, cfg.leash_m, cfg.max_feedforward_mps2, acc)
         return Setpoints(pos_m=self._pos.copy(), vel_mps=self._vel.copy(), acc_mps2=acc)
 
 
 @njit(cache=True)
-def _step(pos, vel, force, meas, live, mass, dt, planar, z_d, leash, acc) -> None:
+def _step(pos, vel, force, meas, live, mass, dt, planar, z_d, leash, max_acc, acc) -> None:
     """The tick of :meth:`ReferenceIntegrator.step` in place on ``pos``, ``vel``; fills ``acc``.
 
     Per vehicle: a_ref = u/m (0 if inactive, and z in planar mode), the exact constant-
-    acceleration update, then the leash (see the module docstring).
+    acceleration update, then the leash; ``acc`` gets a_ref bounded to ``max_acc`` in norm
+    (see the module docstring).
     """
     half = 0.5 * dt
     leash2 = leash ** 2
@@ -166,6 +177,12 @@ def _step(pos, vel, force, meas, live, mass, dt, planar, z_d, leash, acc) -> Non
             vel[i, 0] -= outward * ux
             vel[i, 1] -= outward * uy
             vel[i, 2] -= outward * uz
+        norm = math.sqrt(acc[i, 0] ** 2 + acc[i, 1] ** 2 + acc[i, 2] ** 2)
+        if norm > max_acc:
+            scale = max_acc / norm
+            acc[i, 0] *= scale
+            acc[i, 1] *= scale
+            acc[i, 2] *= scale
 
 
 def _load_kernel() -> None:

@@ -24,6 +24,15 @@ def test_constant_force_is_integrated_exactly():
     np.testing.assert_array_equal(sp.acc_mps2, acc)
 
 
+def test_the_acceleration_sent_is_bounded_but_the_reference_follows_the_full_force():
+    integrator = ReferenceIntegrator(ReferenceConfig(mass_kg=1.0, leash_m=1e6, max_feedforward_mps2=20.0))
+    integrator.reset(np.zeros((2, 3)), np.zeros((2, 3)))
+    force = np.array([[300.0, 400.0, 0.0], [3.0, 4.0, 0.0]])  # 500 m/s² (a repulsion at close range), 5 m/s²
+    sp = integrator.step(force, integrator.pos_m, 0.1)
+    np.testing.assert_allclose(sp.acc_mps2, [[12.0, 16.0, 0.0], [3.0, 4.0, 0.0]])
+    np.testing.assert_allclose(sp.vel_mps, force * 0.1)
+
+
 def test_setpoints_are_copies():
     integrator = ReferenceIntegrator()
     integrator.reset(np.zeros((1, 3)), np.zeros((1, 3)))
