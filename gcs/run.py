@@ -43,7 +43,7 @@ from typing import Any, Protocol, TypeVar
 import numpy as np
 
 from gcs import plots, report
-from gcs.cli_args import positive_float, signing_key
+from gcs.cli_args import positive_float
 from gcs.adapters import (DEFAULT_COMMAND_RETRIES, PX4_TAKEOFF_METHODS, AutopilotAdapter, FlightSettings,
                           adapter_for)
 from gcs.controller import DEFAULT_RATE_HZ, FormationController
@@ -58,6 +58,7 @@ from gcs.vehicles import DEFAULT_HEARTBEAT_TIMEOUT_S, GCS_SYSTEM_ID, Fleet, Vehi
 from protocol.connection import parse_connection
 from protocol.frames import GeoPoint
 from protocol.link import LinkError
+from protocol.signing import signing_key_argument
 from protocol.tlog import TlogError
 
 DEFAULT_BASE_PORT = 14540
@@ -474,7 +475,7 @@ def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plot", type=Path, metavar="DIR", help="write the paper's figures (PNG) to this directory")
     parser.add_argument("--rate-hz", type=positive_float, default=DEFAULT_RATE_HZ,
                         help=f"formation and setpoint rate, Hz of vehicle time (default {DEFAULT_RATE_HZ:g})")
-    parser.add_argument("--signing-key", type=signing_key, metavar="KEY",
+    parser.add_argument("--signing-key", type=signing_key_argument, metavar="KEY",
                         help="MAVLink 2 signing: 64 hex digits, a file holding them (keeps the key out of the process "
                              "list) or a passphrase (SHA-256, as MAVProxy); sign everything sent, accept only signed "
                              "packets")

@@ -22,7 +22,7 @@ from protocol.dialect import mavlink
 from protocol.frames import GeoPoint
 from protocol.impairment import DEFAULT_REORDER_HOLD_S, ImpairmentConfig
 from protocol.link import Direction
-from protocol.signing import SigningKeyError, parse_signing_key
+from protocol.signing import signing_key_argument
 from protocol.tlog import TlogError, TlogWriter
 from sitl_sim.autopilot import AUTOPILOTS
 from sitl_sim.endpoint import STREAMED
@@ -123,13 +123,6 @@ def _fault(kind: str):
     return parse
 
 
-def _signing_key(text: str) -> bytes:
-    try:
-        return parse_signing_key(text)
-    except SigningKeyError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-
-
 def _autopilots(text: str) -> list[str]:
     names = [name.strip() for name in text.split(",")]
     for name in names:
@@ -165,7 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "default streams (repeatable: --stream HEARTBEAT=1 --stream LOCAL_POSITION_NED=20)")
     parser.add_argument("--autopilot", type=_autopilots, default=["px4"],
                         help="px4 or ardupilot, or one per vehicle: px4,ardupilot,px4 (default px4)")
-    parser.add_argument("--signing-key", type=_signing_key, metavar="KEY",
+    parser.add_argument("--signing-key", type=signing_key_argument, metavar="KEY",
                         help="MAVLink 2 signing: 64 hex digits, a file holding them (or 32 raw bytes; keeps the key "
                              "out of the process list), or a passphrase (SHA-256, as MAVProxy). The vehicles sign "
                              "everything and ignore unsigned, wrongly signed and replayed packets except heartbeats "

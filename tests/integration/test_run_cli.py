@@ -21,6 +21,9 @@ from gcs.scenario import load_scenario
     (["demo", "--sitl-args", "--loss 'unclosed"], "cannot split"),
     (["run", "paper-case1", "--lost-after", "0"], "must be a positive number"),
     (["run", "paper-case1", "--command-retries", "-1"], "whole number"),
+    (["run", "paper-case1", "--signing-key", "ab" * 31], "a hex signing key has 64 digits, this one has 62"),
+    (["run", "paper-case1", "--signing-key", "/no/such/key"], "no such key file"),
+    (["demo", "--signing-key", ""], "empty signing key"),
 ])
 def test_bad_input_exits_2_with_one_line(argv, message, capsys):
     with pytest.raises(SystemExit) as info:
@@ -30,6 +33,7 @@ def test_bad_input_exits_2_with_one_line(argv, message, capsys):
     assert captured.out == ""
     assert len(captured.err.strip().splitlines()) == 1
     assert message in captured.err
+    assert "ab" * 31 not in captured.err  # a signing key is never echoed
 
 
 def test_demo_flies_a_scenario_in_about_a_minute():

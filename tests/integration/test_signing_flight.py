@@ -5,28 +5,10 @@ import hashlib
 
 import pytest
 
-from gcs.cli import main
-
 SPEEDUP = "10"
 PASSPHRASE = "formation test key"
 KEY_HEX = hashlib.sha256(PASSPHRASE.encode()).hexdigest()  # the same key, as MAVProxy derives it
 GCS_TIMEOUT_S = 120.0
-
-
-@pytest.mark.parametrize("argv, message", [
-    (["run", "paper-case1", "--signing-key", "ab" * 31], "a hex signing key has 64 digits, this one has 62"),
-    (["run", "paper-case1", "--signing-key", "/no/such/key"], "no such key file"),
-    (["demo", "--signing-key", ""], "empty signing key"),
-])
-def test_bad_signing_key_exits_2_with_one_line(argv, message, capsys):
-    with pytest.raises(SystemExit) as info:
-        raise SystemExit(main(argv))
-    assert info.value.code == 2
-    captured = capsys.readouterr()
-    assert captured.out == ""
-    assert len(captured.err.strip().splitlines()) == 1
-    assert message in captured.err
-    assert "ab" * 31 not in captured.err  # the key is never echoed
 
 
 @pytest.mark.slow
