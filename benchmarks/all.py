@@ -37,7 +37,7 @@ def suites(quick: bool) -> dict[str, Callable[[], list[Table]]]:
         "rotorpy_compare": lambda: [rotorpy_compare.measure(sim_s=0.1 if quick else 1.0)],
         "fleet_scale": lambda: [fleet_scale.measure(counts=(10,) if quick else fleet_scale.COUNTS,
                                                     duration_s=10.0 if quick else 60.0)],
-        "speedup": lambda: [speedup.measure(speedups=(40.0,) if quick else (40.0, 20.0, 10.0))],
+        "speedup": lambda: [speedup.measure(runs=("lockstep",) if quick else speedup.RUNS)],
     }
 
 

@@ -85,7 +85,7 @@ def measure(counts: Sequence[int] = COUNTS, duration_s: float = 60.0, autopilot:
     table.notes.append(f"load average before / after: {load:.1f} / {os.getloadavg()[0]:.1f} on "
                        f"{os.cpu_count()} cores (other work on the machine lowers the real-time factor)")
     table.notes.append(f"vehicles stream {', '.join(streams) or 'their autopilot defaults'} Hz unasked; "
-                       "gcs run raises LOCAL_POSITION_NED to twice its 20 Hz setpoint rate")
+                       "gcs run asks for LOCAL_POSITION_NED at its 20 Hz setpoint rate")
     table.notes.append("real-time factor: sim time / wall time of the fleet, whole run (start-up, take-off, "
                        "formation, landing); setpoint rate: per vehicle from its first setpoint to its last, on its "
                        "own clock; CPU per vehicle per simulated second, the ground station's start-up imports "

@@ -22,8 +22,10 @@ from benchmarks.common import cpu_seconds, peak_rss_mb
 from gcs.demo import free_udp_base
 
 READY_TIMEOUT_S = 120.0
-_SUMMARY = re.compile(r"(?P<sim>[\d.]+) s of sim time in (?P<wall>[\d.]+) s wall, real-time factor (?P<rtf>[\d.]+)"
-                      r" at --speedup [\d.e+]+"
+_SUMMARY = re.compile(r"(?P<sim>[\d.]+) s of sim time in (?P<wall>[\d.]+) s wall, "
+                      r"(?:real-time factor (?P<rtf>[\d.]+) at --speedup [\d.e+]+"
+                      r"|lock-step at (?P<ratio>[\d.]+)x \(--speedup [\w.+]+\), waited (?P<waited>[\d.]+) s for "
+                      r"setpoints, (?P<stalls>\d+) stalls)"
                       r"(?:, lowest 5 s window (?P<low>[\d.]+))?"
                       r"(?:; sent (?P<tx>[\d.]+) packets/s per vehicle)?"
                       r"(?:; setpoints to (?P<fed>\d+)/(?P<n>\d+) vehicles at (?P<lo>[\d.]+)-(?P<hi>[\d.]+) Hz"
@@ -50,6 +52,8 @@ class PairResult:
     gcs_exit: int
     gcs_tail: str
     metrics: dict[str, Any] | None
+    lockstep_waited_s: float | None = None  # lock-step: wall time the fleet waited for setpoints
+    lockstep_stalls: int | None = None  # lock-step: vehicles given up on after the wall-time bound
 
 
 @dataclass
@@ -82,13 +86,14 @@ def startup_cpu_s() -> float:
     return wait_cpu(subprocess.Popen([sys.executable, "-m", "gcs", "scenarios"], stdout=subprocess.DEVNULL), 60.0)[1]
 
 
-def start(workdir: Path, tag: str, scenario: Path, count: int, *, speedup: float, autopilot: str = "px4",
+def start(workdir: Path, tag: str, scenario: Path, count: int, *, speedup: float | None, autopilot: str = "px4",
           streams: Sequence[str] = (), fleet_args: Sequence[str] = (), gcs_args: Sequence[str] = ()) -> RunningPair:
     """Start the fleet for ``scenario`` (``count`` vehicles), wait until it serves, then start ``gcs run``."""
     base = free_udp_base(count)
     out, err = workdir / f"{tag}-fleet.out", workdir / f"{tag}-fleet.err"
     fleet = subprocess.Popen([sys.executable, "-m", "sitl_sim", "--scenario", str(scenario), "--base-port", str(base),
-                              "--speedup", f"{speedup:g}", "--autopilot", autopilot, *fleet_args,
+                              *(("--speedup", f"{speedup:g}") if speedup is not None else ()),
+                              "--autopilot", autopilot, *fleet_args,
                               *(arg for stream in streams for arg in ("--stream", stream))],
                              stdout=out.open("w"), stderr=err.open("w"))
     deadline = time.monotonic() + READY_TIMEOUT_S
@@ -119,11 +124,15 @@ def finish(pair: RunningPair, *, timeout_s: float, gcs_startup_cpu_s: float = 0.
     if m is None:
         raise RuntimeError(f"no sitl-fleet summary in {pair.fleet_err}: {text[-500:]}")
     metrics = json.loads(pair.metrics_json.read_text()) if pair.metrics_json.exists() else None
-    return PairResult(vehicles=pair.count, sim_s=float(m["sim"]), wall_s=float(m["wall"]), rtf=float(m["rtf"]),
+    # In lock-step the fleet reports the speed-up it reached; as a real-time factor it is 1 by definition.
+    rtf = float(m["rtf"]) if m["rtf"] else 1.0
+    return PairResult(vehicles=pair.count, sim_s=float(m["sim"]), wall_s=float(m["wall"]), rtf=rtf,
                       lowest_window_rtf=float(m["low"]) if m["low"] else None,
                       sent_per_vehicle_hz=float(m["tx"]) if m["tx"] else None,
                       setpoint_hz=float(m["lo"]) if m["lo"] else None,
                       longest_gap_s=float(m["gap"]) if m["gap"] else None, fed=int(m["fed"] or 0),
                       fleet_cpu_s=fleet_cpu, gcs_cpu_s=max(0.0, gcs_cpu - gcs_startup_cpu_s), fleet_rss_mb=rss,
                       gcs_wall_s=gcs_wall, gcs_exit=gcs_exit,
-                      gcs_tail=" ".join(pair.gcs_out.read_text().split())[-300:], metrics=metrics)
+                      gcs_tail=" ".join(pair.gcs_out.read_text().split())[-300:], metrics=metrics,
+                      lockstep_waited_s=float(m["waited"]) if m["waited"] else None,
+                      lockstep_stalls=int(m["stalls"]) if m["stalls"] else None)

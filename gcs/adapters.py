@@ -161,8 +161,14 @@ class FlightSettings:
 
     @property
     def position_interval_s(self) -> float:
-        """LOCAL_POSITION_NED interval asked for: twice the setpoint rate, so state is fresh each tick."""
-        return 0.5 / self.setpoint_rate_hz
+        """LOCAL_POSITION_NED interval asked for: one report per setpoint tick.
+
+        A formation tick waits for the leader's report of its due time (:mod:`gcs.run`); a
+        vehicle that reports on the tick grid (``sitl-fleet`` does: its 40 Hz loop holds a
+        20 Hz stream exactly) gives every tick a fresh state at half the traffic of a doubled
+        rate, which is what lets one ground station feed hundreds of vehicles.
+        """
+        return 1.0 / self.setpoint_rate_hz
 
 
 DEFAULT_SETTINGS = FlightSettings()

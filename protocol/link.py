@@ -469,6 +469,8 @@ class UdpLink(Link, asyncio.DatagramProtocol):
         self._targets = tuple(dict.fromkeys([*self._peers, *self._destinations]))
 
     def _write(self, buf: bytes) -> None:
+        if not self._targets:
+            return  # nobody to send to yet (a udpin link before its first peer)
         if self.tx_impairment is not None:
             self.tx_impairment.process(buf, self._send_datagram)
         else:

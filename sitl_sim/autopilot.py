@@ -108,11 +108,12 @@ class Target:
             if value is None:
                 continue
             # Python floats: numpy's reductions on 3-vectors cost tens of µs per setpoint.
-            components = np.asarray(value, dtype=float).ravel().tolist()
+            components = value.tolist() if type(value) is np.ndarray else np.asarray(value, float).ravel().tolist()
+            if all(abs(c) <= limit for c in components):  # False for NaN too: one pass for the common case
+                continue
             if not all(map(math.isfinite, components)):
                 return f"{name} not finite"
-            if max(map(abs, components), default=0.0) > limit:
-                return f"{name} beyond {limit:g}"
+            return f"{name} beyond {limit:g}"
         for name, scalar, limit in (("yaw", self.yaw_rad, 4 * math.pi), ("yaw rate", self.yaw_rate_radps, 20.0)):
             if scalar is not None and not (math.isfinite(scalar) and abs(scalar) <= limit):
                 return f"{name} out of range"
@@ -250,7 +251,7 @@ class Autopilot(abc.ABC):
     def fence_problem(self, pos_m: np.ndarray) -> str | None:
         """Why a position (fleet frame, ENU) lies outside the setpoint fence, or None."""
         radius_m, alt_max_m = self.fence_limits_m()
-        east, north, up = (float(v) for v in np.asarray(pos_m, float) - self.home_enu_m)
+        east, north, up = np.subtract(pos_m, self.home_enu_m).tolist()
         if up > alt_max_m:
             return f"Target outside fence: {up:.0f} m above home > {alt_max_m:g}"
         distance = math.hypot(east, north)

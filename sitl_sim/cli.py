@@ -28,6 +28,7 @@ from sitl_sim.autopilot import AUTOPILOTS
 from sitl_sim.endpoint import STREAMED
 from sitl_sim.fleet import DEFAULT_LOOP_HZ, FleetConfig, FleetError, Fault, SitlFleet
 from sitl_sim.links import LinkGroup
+from sitl_sim.lockstep import DEFAULT_LEAD_S, DEFAULT_TIMEOUT_S
 from sitl_sim.sim import DEFAULT_PHYSICS_HZ
 
 # PX4 SITL's default home (Zürich), used when neither --home nor a scenario gives one.
@@ -60,6 +61,16 @@ def _positive(kind: type) -> object:
             raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
         return value
     return parse
+
+
+def _non_negative_seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"expected a number of seconds >= 0, got {text!r}")
+    return value
 
 
 def _stream(text: str) -> tuple[int, float]:
@@ -148,7 +159,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--home", type=_home, help="fleet origin LAT,LON,ALT (deg, deg, m AMSL)")
     parser.add_argument("--out", action="append", default=[], metavar="udp:HOST:PORT",
                         help="also stream every vehicle to this address (repeatable)")
-    parser.add_argument("--speedup", type=_positive(float), default=1.0, help="sim time / wall time (default 1)")
+    parser.add_argument("--speedup", type=_positive(float), help="sim time / wall time (default 1; with --lockstep "
+                                                                   "an upper bound, default none)")
+    parser.add_argument("--lockstep", action="store_true",
+                        help="run sim time as fast as the CPU allows, but never more than --lockstep-lead ahead of "
+                             "the setpoints of the vehicles a ground station controls (OFFBOARD / GUIDED); "
+                             "see sitl_sim.lockstep")
+    parser.add_argument("--lockstep-lead", type=_non_negative_seconds, default=DEFAULT_LEAD_S, metavar="S",
+                        help=f"how far past the arrival of a controlled vehicle's newest setpoint a tick may "
+                             f"start, s of sim time (default {DEFAULT_LEAD_S:g}: one tick of the 40 Hz loop)")
+    parser.add_argument("--lockstep-timeout", type=_positive(float), default=DEFAULT_TIMEOUT_S, metavar="S",
+                        help=f"wall time a silent ground station holds the fleet before sim time goes on without "
+                             f"it, so the failsafes run (default {DEFAULT_TIMEOUT_S:g} s)")
     parser.add_argument("--physics-hz", type=_positive(float), default=DEFAULT_PHYSICS_HZ,
                         help=f"physics and control rate (default {DEFAULT_PHYSICS_HZ:g})")
     parser.add_argument("--tlog", type=Path, metavar="PATH",
@@ -235,7 +257,8 @@ async def _serve(config: FleetConfig, tlog: TlogWriter | None) -> int:
               f"udp {config.bind_host}:{endpoint.link.local_address[1]} {tcp}"
               f"home {h.lat_deg:.7f},{h.lon_deg:.7f},{h.alt_m:.2f}", flush=True)
     signed = "; MAVLink 2 signing on" if config.signing_key is not None else ""
-    print(f"sitl-fleet: {len(fleet.endpoints)} vehicles at --speedup {config.speedup:g}{signed}; Ctrl-C stops",
+    pace = f"in lock-step (--speedup {config.speedup:g})" if config.lockstep else f"at --speedup {config.speedup:g}"
+    print(f"sitl-fleet: {len(fleet.endpoints)} vehicles {pace}{signed}; Ctrl-C stops",
           flush=True)
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
@@ -259,7 +282,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         config = FleetConfig(initial_positions_m=positions, origin=origin, autopilots=tuple(autopilots),
                              bind_host=args.bind, base_port=args.base_port, tcp_base_port=args.tcp_base_port,
                              sysid_base=args.sysid_base,
-                             outs=tuple(args.out), speedup=args.speedup, physics_hz=args.physics_hz,
+                             outs=tuple(args.out),
+                             speedup=args.speedup or (math.inf if args.lockstep else 1.0),
+                             lockstep=args.lockstep, lockstep_lead_s=args.lockstep_lead,
+                             lockstep_timeout_s=args.lockstep_timeout, physics_hz=args.physics_hz,
                              loop_hz=DEFAULT_LOOP_HZ, streams_hz=dict(args.stream) if args.stream else None,
                              impairment=ImpairmentConfig(loss=args.loss, latency_s=args.latency / 1e3,
                                                          jitter_s=args.jitter / 1e3, duplicate=args.duplicate,

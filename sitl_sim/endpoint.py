@@ -86,6 +86,17 @@ GLOBAL_FRAMES = (M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
 # count is looked at every SIGNING_CHECK_INTERVAL_S, not every tick.
 SIGNING_REPORT_INTERVAL_S = 5.0
 SIGNING_CHECK_INTERVAL_S = 0.5
+DUE_TOLERANCE_S = 1e-6
+
+
+def _aligned_due(now_s: float, interval_s: float) -> float:
+    """The first multiple of ``interval_s`` of sim time at or after ``now_s``.
+
+    A stream keeps its phase on the sim clock, whenever it was asked for: every vehicle then
+    reports at the same instants, so a ground station ticking on one vehicle's reports finds
+    every other vehicle's report of the same time.
+    """
+    return math.ceil(now_s / interval_s - DUE_TOLERANCE_S) * interval_s
 
 
 class FleetTelemetry:
@@ -344,7 +355,8 @@ class VehicleEndpoint:
                 self.intervals_s[msg_id] = default
         else:
             self.intervals_s[msg_id] = max(interval_us * 1e-6, 0.001)
-        self._next_due_s[msg_id] = self.clock()
+        if msg_id in self.intervals_s:
+            self._next_due_s[msg_id] = _aligned_due(self.clock(), self.intervals_s[msg_id])
         return ACCEPTED
 
     def _on_set_mode(self, msg: mavlink.MAVLink_message) -> None:
@@ -364,23 +376,29 @@ class VehicleEndpoint:
         if not ap.accepts_local_frame(msg.coordinate_frame):
             self._reject(f"Setpoint frame {msg.coordinate_frame} unsupported")
             return
-        state = self.read_state()
         use = used_fields(msg.type_mask)
-        # One (3, 3) array for position, velocity and acceleration: one conversion, not three.
-        ned = np.array((msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, msg.afx, msg.afy, msg.afz), float).reshape(3, 3)
         frame = msg.coordinate_frame
         if frame in (M.MAV_FRAME_BODY_NED, M.MAV_FRAME_BODY_OFFSET_NED):
+            state = self.read_state()
+            ned = np.array((msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, msg.afx, msg.afy, msg.afz),
+                           float).reshape(3, 3)
             # Body axes turned by the heading only (forward, right, down), as both autopilots do.
             yaw_ned = enu_euler_to_ned(state.euler_rad)[2]
             c, s = math.cos(yaw_ned), math.sin(yaw_ned)
             turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
             with np.errstate(invalid="ignore", over="ignore"):  # NaN or huge setpoints are refused below
                 ned = np.array([turn @ v for v in ned])
-        enu = ned_to_enu(ned)
-        pos, vel, acc = enu[0], enu[1], enu[2]
-        relative = frame != M.MAV_FRAME_LOCAL_NED
+            pos, vel, acc = ned_to_enu(ned)
+            base = state.pos_m
+        else:
+            # Local NED, swapped to ENU as Python floats: a numpy frame conversion of the (3, 3)
+            # block costs more than the rest of the setpoint (thousands a second in a big fleet).
+            pos = np.array((msg.y, msg.x, -msg.z)) if use.position else None
+            vel = np.array((msg.vy, msg.vx, -msg.vz)) if use.velocity else None
+            acc = np.array((msg.afy, msg.afx, -msg.afz)) if use.acceleration else None
+            base = self.read_state().pos_m if frame == M.MAV_FRAME_LOCAL_OFFSET_NED else self.home_enu_m
         target = Target(
-            pos_m=(state.pos_m if relative else self.home_enu_m) + pos if use.position else None,
+            pos_m=base + pos if use.position else None,
             vel_mps=vel if use.velocity else None,
             acc_mps2=acc if use.acceleration else None,
             yaw_rad=(math.pi / 2 - msg.yaw) if use.yaw else None,
@@ -470,7 +488,7 @@ class VehicleEndpoint:
         for msg_id in msg_ids:
             if rate_hz > 0:
                 self.intervals_s[msg_id] = 1.0 / rate_hz
-                self._next_due_s[msg_id] = now
+                self._next_due_s[msg_id] = _aligned_due(now, 1.0 / rate_hz)
             else:
                 self.intervals_s.pop(msg_id, None)
 
@@ -530,7 +548,8 @@ class VehicleEndpoint:
             self.flush_events()
         for msg_id, interval in self.intervals_s.items():
             due = self._next_due_s.get(msg_id, 0.0)
-            if now_s >= due:
+            # Sim time is a sum of physics steps: a stream due on a tick may read a rounding error late.
+            if now_s >= due - DUE_TOLERANCE_S:
                 self.link.send(self._builders[msg_id](now_s, state))
                 self._next_due_s[msg_id] = max(due + interval, now_s - interval)
 

@@ -4,11 +4,14 @@ Every tick (``loop_hz`` of sim time) each autopilot updates on the vehicles' sta
 fleet physics advances one tick in one compiled call, and every endpoint sends what is due.
 Packets are handled between ticks as they arrive. Sim time runs ``speedup`` times wall time;
 if the machine cannot keep up, sim time slows down (it never skips) and the real-time factor
-is reported. :meth:`SitlFleet.summary` gives the run in one line: real-time factor, packets
-sent, and the setpoint rate each vehicle received on its own clock.
+is reported. With ``lockstep`` sim time instead runs as fast as the CPU allows (``speedup``
+then only bounds it) but never further ahead of the ground station than its setpoints allow
+(:mod:`sitl_sim.lockstep`). :meth:`SitlFleet.summary` gives the run in one line: real-time
+factor, packets sent, and the setpoint rate each vehicle received on its own clock. Streams
+run on whole ticks, so no message comes faster than the loop rate.
 
 Speed: the tick is per-vehicle Python only where the state machines need it (the autopilots
-at the loop rate, 50 Hz); the physics of the whole fleet is one compiled call, and the
+at the loop rate, 40 Hz); the physics of the whole fleet is one compiled call, and the
 telemetry of all vehicles is converted once per tick from the fleet's arrays
 (:class:`sitl_sim.endpoint.FleetTelemetry`).
 
@@ -33,15 +36,18 @@ from protocol.impairment import ImpairmentConfig
 from protocol.link import Link, LinkOpenError, UdpLink, open_link
 from protocol.dialect import mavlink
 from protocol.signing import KEY_BYTES, READ_ONLY_MESSAGES, SigningConfig, share_replay_window
-from sitl_sim.autopilot import ParamRejected, VehicleView, make_autopilot
+from sitl_sim.autopilot import Behaviour, ParamRejected, VehicleView, make_autopilot
 from sitl_sim.control import BacksteppingGains, Reference
 from sitl_sim.endpoint import FleetTelemetry, VehicleEndpoint
 from sitl_sim.links import LinkGroup
+from sitl_sim.lockstep import DEFAULT_LEAD_S, DEFAULT_TIMEOUT_S, LockstepGate
 from sitl_sim.sim import MIN_STEPS_PER_FASTEST_TIME_CONSTANT, QuadrotorFleet, hover_state
 
 logger = logging.getLogger(__name__)
 
-DEFAULT_LOOP_HZ = 50.0
+# The autopilots' loop: 40 Hz holds the 20 Hz streams and setpoints of a ground station (and
+# 10, 5, 4, 2 and 1 Hz) on whole ticks, so every report lands exactly on the GCS's tick grid.
+DEFAULT_LOOP_HZ = 40.0
 RTF_REPORT_BELOW = 0.95
 RTF_WINDOW_S = 5.0
 MIN_SLEEP_S = 0.001
@@ -97,6 +103,9 @@ class FleetConfig:
     impairment: ImpairmentConfig | None = None  # applied to every vehicle's UDP link, both directions
     faults: tuple[Fault, ...] = ()
     signing_key: bytes | None = field(default=None, repr=False)  # 32 bytes: sign and check, see the module
+    lockstep: bool = False  # never run ahead of the GCS's setpoints, see sitl_sim.lockstep
+    lockstep_lead_s: float = DEFAULT_LEAD_S  # how far past a gated vehicle's last setpoint a tick may start, s
+    lockstep_timeout_s: float = DEFAULT_TIMEOUT_S  # wall time a silent GCS holds the fleet before it goes on
 
     def __post_init__(self) -> None:
         n = len(self.initial_positions_m)
@@ -109,8 +118,16 @@ class FleetConfig:
         tcp = self.tcp_base_port
         if tcp is not None and not (0 < tcp and tcp + n - 1 <= 65535):
             raise FleetError(f"TCP ports {tcp}..{tcp + n - 1} must lie in 1..65535")
-        if not (math.isfinite(self.speedup) and self.speedup > 0):
+        if not ((math.isfinite(self.speedup) or self.lockstep) and self.speedup > 0):
             raise FleetError(f"--speedup must be positive, got {self.speedup}")
+        if self.lockstep and not (math.isfinite(self.lockstep_lead_s) and self.lockstep_lead_s >= 0
+                                  and math.isfinite(self.lockstep_timeout_s) and self.lockstep_timeout_s > 0):
+            raise FleetError(f"--lockstep-lead must be >= 0 and --lockstep-timeout > 0 seconds, got "
+                             f"{self.lockstep_lead_s:g} and {self.lockstep_timeout_s:g}")
+        imp = self.impairment
+        if self.lockstep and imp is not None and (imp.latency_s or imp.jitter_s or imp.reorder):
+            raise FleetError("--latency, --jitter and --reorder need a paced fleet: in lock-step sim time has no "
+                             "fixed relation to wall time (--loss and --duplicate work)")
         if self.physics_hz < self.loop_hz:
             raise FleetError(f"--physics-hz {self.physics_hz} must be at least the loop rate {self.loop_hz}")
         if self.signing_key is not None and len(self.signing_key) != KEY_BYTES:
@@ -188,6 +205,9 @@ class SitlFleet:
         self._armed_at_s: list[float | None] = [None] * len(self.autopilots)
         self.radio_up = [True] * len(self.autopilots)
         self.dropped_in_outage = 0
+        self.gate = LockstepGate(len(self.autopilots), lead_s=config.lockstep_lead_s,
+                                 timeout_s=config.lockstep_timeout_s) if config.lockstep else None
+        self._setpoint_waiter: asyncio.Future[None] | None = None
         self._refresh_states()
 
     @property
@@ -221,7 +241,7 @@ class SitlFleet:
                 assert isinstance(links[0], UdpLink)
                 # One seed per vehicle, so vehicles do not lose the same packets in lock-step.
                 links[0].impair(cfg.impairment, seed=cfg.impairment.seed * 256 + ap.system_id,
-                                time_scale=1.0 / cfg.speedup)
+                                time_scale=1.0 / cfg.speedup if math.isfinite(cfg.speedup) else 1.0)
             for other in links[1:]:
                 share_replay_window(links[0].mav, other.mav)  # a frame heard on UDP is a replay on TCP
             self.links.extend(links)
@@ -241,6 +261,11 @@ class SitlFleet:
             return
         if msg.get_msgId() in SETPOINT_MESSAGE_IDS:
             self.setpoints[index].add(self.sim.t_s)
+            if self.gate is not None:
+                self.gate.note_setpoint(index, self.sim.t_s)
+                waiter = self._setpoint_waiter
+                if waiter is not None and not waiter.done():
+                    waiter.set_result(None)
         self.endpoints[index].on_message(msg)
 
     def _param_validator(self, index: int):
@@ -320,26 +345,72 @@ class SitlFleet:
             logger.warning("vehicle %d: killed at %.2f s (motors off, radio silent)",
                            self.autopilots[index].system_id, now_s)
 
+    def _gated(self) -> list[bool]:
+        """Which vehicles a ground station controls (lock-step waits only for them); the others'
+        setpoint times are forgotten, so one that comes back counts from its next setpoint."""
+        gate = self.gate
+        assert gate is not None
+        gated = []
+        for i, ap in enumerate(self.autopilots):
+            controlled = ap.armed and ap.behaviour is Behaviour.EXTERNAL and self.radio_up[i] and not self._killed[i]
+            if not controlled and gate.setpoint_s[i] != -math.inf:
+                gate.forget(i)
+            gated.append(controlled)
+        return gated
+
+    async def _wait_for_setpoints(self, stop: asyncio.Event) -> None:
+        """Lock-step: hold the next tick until the gate opens, stalling who holds it past its timeout."""
+        gate = self.gate
+        assert gate is not None
+        now = self.sim.t_s
+        gated = self._gated()
+        holding = gate.holding(now, gated)
+        if not holding:
+            return
+        loop = asyncio.get_running_loop()
+        start = loop.time()
+        deadline = start + gate.timeout_s
+        while holding and not stop.is_set():
+            remaining = deadline - loop.time()
+            if remaining <= 0:
+                gate.stall(holding)
+                logger.info("lock-step: no setpoint for %d vehicles within %g s of wall time at %.2f s; going on",
+                            len(holding), gate.timeout_s, now)
+                break
+            # One future for the next setpoint, not an Event and a task per wait: this runs 20 times a sim second.
+            waiter = self._setpoint_waiter = loop.create_future()
+            timer = loop.call_later(remaining, lambda: waiter.done() or waiter.set_result(None))
+            try:
+                await waiter
+            finally:
+                timer.cancel()
+                self._setpoint_waiter = None
+            holding = gate.holding(now, gated)
+        gate.waited_wall_s += loop.time() - start
+
     async def run(self, stop: asyncio.Event) -> None:
-        """Tick until ``stop`` is set, pacing sim time to ``speedup`` × wall time."""
+        """Tick until ``stop`` is set, pacing sim time to ``speedup`` × wall time (lock-step: at most that)."""
         loop = asyncio.get_running_loop()
         speedup = self.config.speedup
+        lockstep = self.gate is not None
         wall0, sim0 = loop.time(), self.sim.t_s
         start_wall, start_sim = wall0, sim0
         window_wall, window_sim = wall0, sim0
         while not stop.is_set():
+            if lockstep:
+                await self._wait_for_setpoints(stop)
             self.tick()
             wall_now = loop.time()
             delay = wall0 + (self.sim.t_s - sim0) / speedup - wall_now
-            if delay < -1.0:
-                # Far behind: re-anchor instead of bursting to catch up.
+            if delay < -1.0 or (lockstep and delay < 0.0):
+                # Far behind (or, in lock-step, behind after a wait): re-anchor instead of bursting to catch up.
                 wall0, sim0 = wall_now, self.sim.t_s
             if wall_now - window_wall >= RTF_WINDOW_S:
                 self.real_time_factor = (self.sim.t_s - window_sim) / (wall_now - window_wall) / speedup
                 lowest = self.lowest_real_time_factor
                 self.lowest_real_time_factor = self.real_time_factor if lowest is None else min(lowest,
                                                                                                 self.real_time_factor)
-                if self.real_time_factor < RTF_REPORT_BELOW:
+                if self.real_time_factor < RTF_REPORT_BELOW and not lockstep:
                     logger.warning("sitl-fleet is behind: real-time factor %.2f at --speedup %g",
                                    self.real_time_factor, speedup)
                 window_wall, window_sim = wall_now, self.sim.t_s
@@ -350,11 +421,18 @@ class SitlFleet:
 
     def summary(self) -> str:
         """One line on the run so far: real-time factor, and the setpoint rate the vehicles received."""
-        rtf = self.run_sim_s / self.run_wall_s / self.config.speedup if self.run_wall_s > 0 else math.nan
-        lowest = f", lowest {RTF_WINDOW_S:g} s window {self.lowest_real_time_factor:.3f}" \
-            if self.lowest_real_time_factor is not None else ""
-        line = (f"{self.run_sim_s:.1f} s of sim time in {self.run_wall_s:.1f} s wall, real-time factor "
-                f"{rtf:.3f} at --speedup {self.config.speedup:g}{lowest}")
+        if self.gate is not None:
+            # In lock-step the speed-up is what the run achieved (sim time / wall time), --speedup a bound.
+            ratio = self.run_sim_s / self.run_wall_s if self.run_wall_s > 0 else math.nan
+            line = (f"{self.run_sim_s:.1f} s of sim time in {self.run_wall_s:.1f} s wall, lock-step at "
+                    f"{ratio:.2f}x (--speedup {self.config.speedup:g}), waited {self.gate.waited_wall_s:.1f} s "
+                    f"for setpoints, {self.gate.stalls} stalls")
+        else:
+            rtf = self.run_sim_s / self.run_wall_s / self.config.speedup if self.run_wall_s > 0 else math.nan
+            lowest = f", lowest {RTF_WINDOW_S:g} s window {self.lowest_real_time_factor:.3f}" \
+                if self.lowest_real_time_factor is not None else ""
+            line = (f"{self.run_sim_s:.1f} s of sim time in {self.run_wall_s:.1f} s wall, real-time factor "
+                    f"{rtf:.3f} at --speedup {self.config.speedup:g}{lowest}")
         if self.run_sim_s > 0:
             sent = sum(link.stats.tx_packets for link in self.links)
             line += f"; sent {sent / len(self.autopilots) / self.run_sim_s:.1f} packets/s per vehicle"

@@ -114,7 +114,7 @@ def test_ardupilot_falls_back_to_request_data_stream():
                 adapter = adapter_for(fleet[0])
                 await adapter.prepare()
                 assert fleet[0].local_position is not None and fleet[0].pos_m is not None
-                assert sim.autopilots[0].params["SR0_POSITION"] == 40
+                assert sim.autopilots[0].params["SR0_POSITION"] == 20
     run(body())
 
 
@@ -384,7 +384,7 @@ def test_an_ardupilot_older_than_4_gets_its_data_streams_requested():
                 adapter = adapter_for(fleet[0])
                 await adapter.prepare()
                 assert adapter.firmware_version == (3, 6, 12)
-                assert intervals == [] and sim.autopilots[0].params["SR0_POSITION"] == 40
+                assert intervals == [] and sim.autopilots[0].params["SR0_POSITION"] == 20
     run(body())
 
 

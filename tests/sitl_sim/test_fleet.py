@@ -94,11 +94,11 @@ def test_scheduled_outage_and_kill():
         await fleet.open()
         try:
             sent = []
-            for _ in range(100):  # 2 s of sim time
+            for _ in range(round(2.0 / fleet.dt_s)):  # 2 s of sim time
                 fleet.tick()
                 sent.append([link.stats.tx_packets for link in fleet.links])
                 await asyncio.sleep(0)
-            ticks = lambda t: round(t * 50) - 1
+            ticks = lambda t: round(t / fleet.dt_s) - 1
             # Vehicle 1 is silent from 0.5 s to 1 s and speaks again after; vehicle 2 stops at 1 s.
             assert sent[ticks(0.5)][0] == sent[ticks(1.0) - 1][0] < sent[-1][0]
             assert sent[ticks(1.0)][1] == sent[-1][1] > 0
@@ -117,6 +117,13 @@ def test_bad_impairment_and_fault_options_are_one_line_errors(argv, capsys):
         build_parser().parse_args(argv)
     assert info.value.code == 2
     assert capsys.readouterr().err.count("\n") == 1
+
+
+def test_lockstep_refuses_delays_it_cannot_mean(capsys):
+    from sitl_sim.cli import main
+
+    assert main(["--count", "1", "--lockstep", "--latency", "50"]) == 2
+    assert "need a paced fleet" in capsys.readouterr().err
 
 
 def test_impairment_options():

@@ -123,7 +123,7 @@ async def _fuzz_in_process(count: int, seed: int) -> None:
             "handler_errors": 0, "rejected": sum(t.addressed(SETPOINT_IDS) for t in totals)}, fleet.input_summary()
         # Still a working vehicle: the streams come at their rates, and it answers and arms.
         streamed = [Counter(c) for c in sent]
-        for _ in range(50):  # 1 s of sim time
+        for _ in range(round(1.0 / fleet.dt_s)):  # 1 s of sim time
             fleet.tick()
         beats = [c[M.MAVLINK_MSG_ID_HEARTBEAT] - streamed[i][M.MAVLINK_MSG_ID_HEARTBEAT] for i, c in enumerate(sent)]
         positions_sent = sent[0][M.MAVLINK_MSG_ID_LOCAL_POSITION_NED] - streamed[0][M.MAVLINK_MSG_ID_LOCAL_POSITION_NED]

@@ -121,7 +121,7 @@ def test_set_message_interval_changes_the_rate(px4_fleet):
     async def body():
         client = await connect(px4_fleet[1], 3)
         try:
-            ack = await client.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 20_000)
+            ack = await client.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 25_000)
             assert ack.result == M.MAV_RESULT_ACCEPTED
             await sim_sleep(client, 0.5)
             first = len(client.by_type["ATTITUDE"])
@@ -129,7 +129,7 @@ def test_set_message_interval_changes_the_rate(px4_fleet):
             await sim_sleep(client, 4.0)
             count = len(client.by_type["ATTITUDE"]) - first
             span_s = (client.latest("ATTITUDE").time_boot_ms - t0) / 1000
-            assert count / span_s == pytest.approx(50.0, rel=0.1)
+            assert count / span_s == pytest.approx(40.0, rel=0.1)
             assert (await client.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, 99999, 1000)).result == M.MAV_RESULT_DENIED
         finally:
             await client.close()

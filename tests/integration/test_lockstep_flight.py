@@ -1,0 +1,50 @@
+"""Lock-step over loopback: ``sitl-fleet --lockstep`` and ``gcs run`` fly the paced flight, faster.
+
+The reference is the same scenario with the fleet paced at 10 times real time (what the
+speed-up benchmark calls its reference); the lock-step flight must keep to it within the
+tolerance of the offline-vs-MAVLink agreement (tests/integration/test_mavlink_flight.py).
+"""
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+from tests.integration.conftest import start_sitl, run_gcs
+
+pytestmark = pytest.mark.slow  # two loopback flights
+
+SCENARIO = "paper-three-continuous"
+DURATION_S = 120.0
+GCS_TIMEOUT_S = 120.0
+STREAMS = ("--stream", "HEARTBEAT=1", "--stream", "SYS_STATUS=1", "--stream", "ATTITUDE=5",
+           "--stream", "LOCAL_POSITION_NED=20")
+
+
+def _fly(processes, tmp_path, *fleet_args: str) -> tuple[dict, str]:
+    sitl = start_sitl(processes, tmp_path, "--scenario", SCENARIO, *STREAMS, *fleet_args, count=3)
+    flight = run_gcs(processes, tmp_path, "run", SCENARIO, "--base-port", str(sitl.base_port), "--duration",
+                     f"{DURATION_S:g}", "--no-dashboard", timeout_s=GCS_TIMEOUT_S,
+                     metrics_name=f"metrics-{sitl.base_port}.json")
+    assert flight.returncode == 0, flight.stderr
+    sitl.process.terminate()
+    sitl.process.wait(30)
+    summary = (tmp_path / f"sitl-{sitl.base_port}.err").read_text()
+    assert flight.metrics is not None
+    return flight.metrics, summary
+
+
+def test_lockstep_flight_matches_the_paced_one(processes, tmp_path):
+    paced, _ = _fly(processes, tmp_path, "--speedup", "10")
+    locked, summary = _fly(processes, tmp_path, "--lockstep")
+    ratio = float(re.search(r"lock-step at ([\d.]+)x", summary).group(1))
+    assert ratio > 10.0, summary  # faster than the paced reference, free run before the GCS included
+    assert locked["sim_time_s"] == pytest.approx(DURATION_S)
+    assert locked["setpoints_sent"] == paced["setpoints_sent"] == 3 * round(DURATION_S * 20)
+    gap_m = np.linalg.norm(np.array(locked["trajectory"][-1]["pos_m"]) - np.array(paced["trajectory"][-1]["pos_m"]),
+                           axis=1)
+    assert gap_m.max() < 2.0, gap_m
+    for key in ("min_pair_distance_m", "min_obstacle_distance_m"):
+        assert locked[key] == pytest.approx(paced[key], abs=0.5), key
+    assert not locked["released"] and not paced["released"]  # no failsafe took a vehicle from the GCS
