@@ -63,14 +63,17 @@ def _positive(kind: type) -> object:
     return parse
 
 
-def _non_negative_seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"expected a number of seconds >= 0, got {text!r}")
-    return value
+def _non_negative(unit: str):
+    """argparse type: a finite number >= 0 of ``unit`` (seconds, milliseconds)."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number of {unit}, got {text!r}") from None
+        if not (math.isfinite(value) and value >= 0):
+            raise argparse.ArgumentTypeError(f"expected a number of {unit} >= 0, got {text!r}")
+        return value
+    return parse
 
 
 def _stream(text: str) -> tuple[int, float]:
@@ -103,16 +106,6 @@ def _probability(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a probability (0.2 or 20%), got {text!r}") from None
     if not (math.isfinite(value) and 0.0 <= value <= 1.0):
         raise argparse.ArgumentTypeError(f"a probability lies in 0..1 (0%..100%), got {text!r}")
-    return value
-
-
-def _milliseconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected milliseconds, got {text!r}") from None
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"expected a non-negative number of milliseconds, got {text!r}")
     return value
 
 
@@ -165,7 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="run sim time as fast as the CPU allows, but never more than --lockstep-lead ahead of "
                              "the setpoints of the vehicles a ground station controls (OFFBOARD / GUIDED); "
                              "see sitl_sim.lockstep")
-    parser.add_argument("--lockstep-lead", type=_non_negative_seconds, default=DEFAULT_LEAD_S, metavar="S",
+    parser.add_argument("--lockstep-lead", type=_non_negative("seconds"), default=DEFAULT_LEAD_S, metavar="S",
                         help=f"how far past the arrival of a controlled vehicle's newest setpoint a tick may "
                              f"start, s of sim time (default {DEFAULT_LEAD_S:g}: one tick of the 40 Hz loop)")
     parser.add_argument("--lockstep-timeout", type=_positive(float), default=DEFAULT_TIMEOUT_S, metavar="S",
@@ -190,8 +183,9 @@ def build_parser() -> argparse.ArgumentParser:
         "delays are in sim time, so they mean the same at any --speedup")
     impair.add_argument("--loss", type=_probability, default=0.0, metavar="P", help="drop each packet with "
                         "probability P (0.2 or 20%%)")
-    impair.add_argument("--latency", type=_milliseconds, default=0.0, metavar="MS", help="delay every packet by MS")
-    impair.add_argument("--jitter", type=_milliseconds, default=0.0, metavar="MS",
+    impair.add_argument("--latency", type=_non_negative("milliseconds"), default=0.0, metavar="MS",
+                        help="delay every packet by MS")
+    impair.add_argument("--jitter", type=_non_negative("milliseconds"), default=0.0, metavar="MS",
                         help="add a uniform ±MS to the delay")
     impair.add_argument("--duplicate", type=_probability, default=0.0, metavar="P",
                         help="send a packet twice with probability P")
