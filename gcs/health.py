@@ -73,20 +73,16 @@ class FleetHealth:
         self.leader = leader
         self.lost_after_s = lost_after_s
         self._eligible = eligible or (lambda i: True)
-        self.offsets_s = np.zeros(len(self.vehicles))
+        self.offsets_s = [0.0] * len(self.vehicles)  # added to each vehicle's clock to read the leader's, s
         self.lost = np.zeros(len(self.vehicles), dtype=bool)
         self.events: list[HealthEvent] = []
         self._index = {id(v): i for i, v in enumerate(self.vehicles)}
-        self._offsets: list[float] = [0.0] * len(self.vehicles)  # offsets_s as Python floats, for the loops
-        self._now_during_update: float | None = None
 
     def start(self) -> None:
         """Take each vehicle's clock offset from the leader's, from their latest position reports."""
         leader_time = self._position_time(self.leader)
-        for i in range(len(self.vehicles)):
-            t = self._position_time(i)
-            self.offsets_s[i] = leader_time - t if math.isfinite(t) and math.isfinite(leader_time) else 0.0
-        self._offsets = self.offsets_s.tolist()
+        self.offsets_s = [leader_time - t if math.isfinite(t) and math.isfinite(leader_time) else 0.0
+                          for t in map(self._position_time, range(len(self.vehicles)))]
 
     def _position_time(self, i: int) -> float:
         position = self.vehicles[i].local_position
@@ -95,42 +91,43 @@ class FleetHealth:
     @property
     def now_s(self) -> float:
         """Fleet time: the newest vehicle clock, each shifted onto the leader's at the start, s."""
-        if self._now_during_update is not None:
-            return self._now_during_update
-        return max((v.time_s + off for v, off in zip(self.vehicles, self._offsets) if v.time_s is not None),
+        return max((v.time_s + off for v, off in zip(self.vehicles, self.offsets_s) if v.time_s is not None),
                    default=-math.inf)
 
     def clock_of(self, vehicle: Vehicle) -> float:
         """``vehicle``'s newest time on the fleet clock, s (-inf before any)."""
         t = vehicle.time_s
-        return -math.inf if t is None else t + self._offsets[self._index[id(vehicle)]]
+        return -math.inf if t is None else t + self.offsets_s[self._index[id(vehicle)]]
 
     def leader_clock_s(self) -> float:
         """The current leader's latest position time on the fleet clock, s (-inf before any)."""
-        return self._position_time(self.leader) + self._offsets[self.leader]
+        return self._position_time(self.leader) + self.offsets_s[self.leader]
 
-    def age_s(self, i: int) -> float:
+    # Each check below takes fleet time ``now_s`` (default: now): an update over the whole fleet
+    # takes it once, as it is a max over the fleet (once per vehicle made an update cost N²).
+    def age_s(self, i: int, now_s: float | None = None) -> float:
         """Fleet time since vehicle i's latest HEARTBEAT or position report, whichever is newer, s."""
         vehicle = self.vehicles[i]
         heard = max(-math.inf if vehicle.heartbeat_time_s is None else vehicle.heartbeat_time_s,
                     self._position_time(i))
-        return self.now_s - (heard + self._offsets[i])
+        return (self.now_s if now_s is None else now_s) - (heard + self.offsets_s[i])
 
-    def position_age_s(self, i: int) -> float:
+    def position_age_s(self, i: int, now_s: float | None = None) -> float:
         """Fleet time since vehicle i's latest position report, s."""
-        return self.now_s - (self._position_time(i) + self._offsets[i])
+        return (self.now_s if now_s is None else now_s) - (self._position_time(i) + self.offsets_s[i])
 
-    def alive(self, i: int) -> bool:
+    def alive(self, i: int, now_s: float | None = None) -> bool:
         """Whether vehicle i was heard (a heartbeat or a position) within ``lost_after_s``."""
-        return self.age_s(i) < self.lost_after_s
+        return self.age_s(i, now_s) < self.lost_after_s
 
-    def can_lead(self, i: int) -> bool:
+    def can_lead(self, i: int, now_s: float | None = None) -> bool:
         """Alive, with positions younger than ``lost_after_s``, and flying under the ground station."""
-        return self.position_age_s(i) < self.lost_after_s and self.alive(i) and self._eligible(i)
+        return (self.position_age_s(i, now_s) < self.lost_after_s and self.alive(i, now_s)
+                and self._eligible(i))
 
-    def leader_failed(self) -> bool:
+    def leader_failed(self, now_s: float | None = None) -> bool:
         """Whether the current leader is lost or may no longer lead."""
-        return not self.can_lead(self.leader)
+        return not self.can_lead(self.leader, now_s)
 
     def update(self, t_s: float) -> list[HealthEvent]:
         """Mark lost and rejoined vehicles and fail the lead over if needed, at formation time ``t_s``.
@@ -138,23 +135,18 @@ class FleetHealth:
         Returns the events of this update (also appended to :attr:`events`).
         """
         events = []
-        # Fleet time is a max over the fleet: take it once for the whole update, not once per
-        # vehicle (that made an update cost N² at hundreds of vehicles).
-        self._now_during_update = self.now_s
-        try:
-            was_lost = self.lost.tolist()
-            for i in range(len(self.vehicles)):
-                lost = not self.alive(i)
-                if lost != was_lost[i]:
-                    self.lost[i] = lost
-                    kind = "lost" if lost else "rejoined" if self._eligible(i) else "heard"
-                    events.append(HealthEvent(t_s, kind, i, self.vehicles[i].system_id))
-            if self.leader_failed():
-                candidates = [i for i in range(len(self.vehicles)) if self.can_lead(i)]
-                if candidates:
-                    self.leader = min(candidates, key=lambda i: self.vehicles[i].system_id or 0)
-                    events.append(HealthEvent(t_s, "leader", self.leader, self.vehicles[self.leader].system_id))
-        finally:
-            self._now_during_update = None
+        now = self.now_s
+        was_lost = self.lost.tolist()
+        for i in range(len(self.vehicles)):
+            lost = not self.alive(i, now)
+            if lost != was_lost[i]:
+                self.lost[i] = lost
+                kind = "lost" if lost else "rejoined" if self._eligible(i) else "heard"
+                events.append(HealthEvent(t_s, kind, i, self.vehicles[i].system_id))
+        if self.leader_failed(now):
+            candidates = [i for i in range(len(self.vehicles)) if self.can_lead(i, now)]
+            if candidates:
+                self.leader = min(candidates, key=lambda i: self.vehicles[i].system_id or 0)
+                events.append(HealthEvent(t_s, "leader", self.leader, self.vehicles[self.leader].system_id))
         self.events.extend(events)
         return events

@@ -697,9 +697,9 @@ class Fleet:
 
         for vehicle in self.vehicles:
             vehicle.on_update = check
+        silence_s = min(v.silence_timeout_s for v in self.vehicles)
         try:
             while True:
-                silence_s = min(v.silence_timeout_s for v in self.vehicles)
                 try:
                     await asyncio.wait_for(asyncio.shield(future), timeout=_WATCHDOG_PERIOD_S)
                     return

@@ -436,12 +436,12 @@ class SitlFleet:
         if self.run_sim_s > 0:
             sent = sum(link.stats.tx_packets for link in self.links)
             line += f"; sent {sent / len(self.autopilots) / self.run_sim_s:.1f} packets/s per vehicle"
-        impaired = [link for link in self.links if getattr(link, "rx_impairment", None) is not None]
-        if impaired:
-            dropped = sum(link.rx_impairment.dropped + link.tx_impairment.dropped for link in impaired)
-            duplicated = sum(link.rx_impairment.duplicated + link.tx_impairment.duplicated for link in impaired)
-            reordered = sum(link.rx_impairment.reordered + link.tx_impairment.reordered for link in impaired)
-            line += f"; impairment dropped {dropped}, duplicated {duplicated}, reordered {reordered} packets"
+        impairments = [imp for link in self.links if isinstance(link, UdpLink)
+                       for imp in (link.rx_impairment, link.tx_impairment) if imp is not None]
+        if impairments:
+            line += (f"; impairment dropped {sum(i.dropped for i in impairments)}, duplicated "
+                     f"{sum(i.duplicated for i in impairments)}, reordered {sum(i.reordered for i in impairments)} "
+                     "packets")
         if self.dropped_in_outage:
             line += f"; {self.dropped_in_outage} packets received during outages ignored"
         if self.config.signing_key is not None:

@@ -51,7 +51,7 @@ def fleet(n=4, leader=0, **kwargs):
 
 def test_clock_offsets_put_every_vehicle_on_the_leaders_clock():
     vehicles, health = fleet(leader=1)
-    assert health.offsets_s.tolist() == pytest.approx([100.0, 0.0, -100.0, -200.0])
+    assert health.offsets_s == pytest.approx([100.0, 0.0, -100.0, -200.0])
     fly(vehicles, health, 0.0, 2.0)
     assert health.now_s == pytest.approx(102.0)
     assert [health.age_s(i) for i in range(4)] == pytest.approx([0.0] * 4, abs=1e-9)
