@@ -86,6 +86,8 @@ def test_the_fleet_waits_for_its_ground_station_then_goes_on_without_it():
         fleet = SitlFleet(config)
         await fleet.open()
         ap = fleet.autopilots[0]
+        stop = asyncio.Event()
+        runner = None
         try:
             fleet._on_message(0, _setpoint())
             ap.set_mode("OFFBOARD")
@@ -93,12 +95,12 @@ def test_the_fleet_waits_for_its_ground_station_then_goes_on_without_it():
             fleet.tick()
             assert ap.behaviour is Behaviour.EXTERNAL and ap.armed
             fleet._on_message(0, _setpoint())  # now under control: counted from here
-            stop = asyncio.Event()
             loop = asyncio.get_running_loop()
             wall0, sim0 = loop.time(), fleet.now_s
             runner = loop.create_task(fleet.run(stop))
             await asyncio.sleep(0.1)
             assert fleet.now_s - sim0 <= 2 * TICK_S + 1e-9  # held one tick past the setpoint
+            last_setpoint_s = fleet.now_s  # the fleet is held, so this is the setpoint's sim time
             fleet._on_message(0, _setpoint())
             await asyncio.sleep(0.05)
             assert fleet.now_s - sim0 > 2 * TICK_S  # released by the setpoint ...
@@ -109,9 +111,11 @@ def test_the_fleet_waits_for_its_ground_station_then_goes_on_without_it():
                 assert loop.time() - wall0 < 5.0, "the fleet froze"
                 await asyncio.sleep(0.01)
             assert fleet.gate.stalls == 1
-            assert ap.mode != "OFFBOARD" and fleet.now_s > held_at + 1.0  # COM_OF_LOSS_T of sim time
-            stop.set()
-            await runner
+            # the failsafe came COM_OF_LOSS_T of sim time after the last setpoint
+            assert fleet.now_s - last_setpoint_s >= ap.params["COM_OF_LOSS_T"] - 1e-9
         finally:
+            stop.set()
+            if runner is not None:
+                await runner
             await fleet.close()
     asyncio.run(body())
