@@ -139,7 +139,8 @@ class FlightReplay:
         elif note.kind == "start":
             self._start(note.rate_hz, note.system_ids[0])
         elif note.kind == "tick" and self._sampler is not None and self._in_formation:
-            self.status.tick = self._sampler.sample(note.tick)
+            sample = self.status.tick = self._sampler.sample(note.tick)
+            self._sampler.record(sample)
         elif note.kind in ("done", "stopped"):
             self._in_formation = False
             self.status.phase = "after the formation"

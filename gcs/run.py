@@ -314,11 +314,14 @@ class FormationFlight:
                 if log is not None:
                     log.note_tick(k, time_s=max(health.leader_clock_s(), due))
                 if k == ticks:
+                    sampler.record(sample)
                     completed = True
                     break
                 setpoints = controller.tick(sample.t_s, sample.pos_m, sample.vel_mps, sample.active,
                                             leader=sample.leader)
                 fleet.send_setpoints(setpoints.pos_m, setpoints.vel_mps, setpoints.acc_mps2)
+                # Metrics after the setpoints: in lock-step the fleet waits for them, not for this.
+                sampler.record(sample)
                 recorder.count_setpoints(n)
         finally:
             if log is not None:

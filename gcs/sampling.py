@@ -1,7 +1,9 @@
 """The fleet sample of one formation tick, shared by ``gcs run`` and ``gcs replay``.
 
 At tick k (formation time t = k/rate_hz) the sample takes every vehicle's latest state in the
-fleet frame, decides which vehicles are active and records the metrics sample. A vehicle is
+fleet frame and decides which vehicles are active; :meth:`FormationSampler.record` then adds it
+to the metrics (``gcs run`` does that after the tick's setpoints are out, off the path from a
+position report to its answer). A vehicle is
 active while its position is younger than ``STALE_AFTER_S`` of formation time (counted in
 ticks since its last new LOCAL_POSITION_NED) and it is armed in its external mode (OFFBOARD /
 GUIDED) and it is not lost (:mod:`gcs.health`: no heartbeat or position for the lost-vehicle
@@ -29,7 +31,8 @@ STALE_AFTER_S = 1.0
 class TickSample:
     """One tick's fleet state: formation time (s), positions and velocities (N, 3; fleet frame,
     m and m/s), which vehicles are active (N,), target (3,) and obstacle positions (M, 3), m,
-    the leader's index and what changed in the fleet's health at this tick."""
+    the leader's index, each vehicle's tilt (N,), rad (0 if not reported yet) and what changed
+    in the fleet's health at this tick."""
 
     t_s: float
     pos_m: np.ndarray
@@ -38,6 +41,7 @@ class TickSample:
     target_m: np.ndarray
     obstacles_m: np.ndarray
     leader: int
+    tilt_rad: np.ndarray
     events: tuple[HealthEvent, ...] = ()
 
 
@@ -78,7 +82,7 @@ class FormationSampler:
         return vehicle.armed and self.adapters[i].in_external_mode and vehicle.released is None
 
     def sample(self, k: int) -> TickSample:
-        """Sample tick ``k`` from the vehicles' latest state and record it."""
+        """Sample tick ``k`` from the vehicles' latest state (health events go to the recorder now)."""
         t = k * self.dt_s
         pos, vel = self.fleet.state()
         recorder = self.recorder
@@ -96,9 +100,11 @@ class FormationSampler:
             active[i] = (k - fresh_at[i] < self._stale_ticks and vehicle.armed and adapter.in_external_mode
                          and not lost[i])
             tilt[i] = vehicle.tilt_rad if vehicle.tilt_rad is not None else 0.0
-        target = self.scenario.target.position_m(t)
-        obstacles = self.scenario.obstacles.position_m(t)
-        recorder.record(t, pos, target_pos_m=target, leader=health.leader, active=active, tilt_rad=tilt,
-                        obstacle_pos_m=obstacles)
-        return TickSample(t_s=t, pos_m=pos, vel_mps=vel, active=active.copy(), target_m=target,
-                          obstacles_m=obstacles, leader=health.leader, events=tuple(events))
+        return TickSample(t_s=t, pos_m=pos, vel_mps=vel, active=active.copy(),
+                          target_m=self.scenario.target.position_m(t), obstacles_m=self.scenario.obstacles.position_m(t),
+                          leader=health.leader, tilt_rad=tilt.copy(), events=tuple(events))
+
+    def record(self, sample: TickSample) -> None:
+        """Add a sample to the metrics."""
+        self.recorder.record(sample.t_s, sample.pos_m, target_pos_m=sample.target_m, leader=sample.leader,
+                             active=sample.active, tilt_rad=sample.tilt_rad, obstacle_pos_m=sample.obstacles_m)

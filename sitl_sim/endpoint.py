@@ -234,6 +234,7 @@ class VehicleEndpoint:
         self._defaults = dict(defaults)
         self.intervals_s: dict[int, float] = dict(defaults)
         self._next_due_s: dict[int, float] = {msg_id: 0.0 for msg_id in self.intervals_s}
+        self._next_any_due_s = 0.0  # the earliest of _next_due_s; -inf after a rate change
         self._builders: dict[int, Callable[[float, PhysicalState], mavlink.MAVLink_message]] = {
             M.MAVLINK_MSG_ID_HEARTBEAT: self._heartbeat, M.MAVLINK_MSG_ID_SYS_STATUS: self._sys_status,
             M.MAVLINK_MSG_ID_ATTITUDE: self._attitude, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self._local_position,
@@ -357,6 +358,7 @@ class VehicleEndpoint:
             self.intervals_s[msg_id] = max(interval_us * 1e-6, 0.001)
         if msg_id in self.intervals_s:
             self._next_due_s[msg_id] = _aligned_due(self.clock(), self.intervals_s[msg_id])
+        self._next_any_due_s = -math.inf
         return ACCEPTED
 
     def _on_set_mode(self, msg: mavlink.MAVLink_message) -> None:
@@ -491,6 +493,7 @@ class VehicleEndpoint:
                 self._next_due_s[msg_id] = _aligned_due(now, 1.0 / rate_hz)
             else:
                 self.intervals_s.pop(msg_id, None)
+        self._next_any_due_s = -math.inf
 
     def _on_request_data_stream(self, msg: mavlink.MAVLink_message) -> None:
         # ArduPilot's legacy stream request; PX4 ignores it.
@@ -546,12 +549,18 @@ class VehicleEndpoint:
             self._report_signing_rejects(now_s)
         if self.autopilot.events:
             self.flush_events()
+        # Sim time is a sum of physics steps: a stream due on a tick may read a rounding error late.
+        if now_s < self._next_any_due_s - DUE_TOLERANCE_S:
+            return  # nothing due (at 40 Hz and 20 Hz streams, every other tick)
+        next_due = self._next_due_s
+        earliest = math.inf
         for msg_id, interval in self.intervals_s.items():
-            due = self._next_due_s.get(msg_id, 0.0)
-            # Sim time is a sum of physics steps: a stream due on a tick may read a rounding error late.
+            due = next_due.get(msg_id, 0.0)
             if now_s >= due - DUE_TOLERANCE_S:
                 self.link.send(self._builders[msg_id](now_s, state))
-                self._next_due_s[msg_id] = max(due + interval, now_s - interval)
+                due = next_due[msg_id] = max(due + interval, now_s - interval)
+            earliest = min(earliest, due)
+        self._next_any_due_s = earliest
 
     def _report_signing_rejects(self, now_s: float) -> None:
         """Say how many unsigned, wrongly signed or replayed packets were dropped since the last report."""
