@@ -16,6 +16,7 @@ builders so that no magic type_mask integers appear elsewhere.
 from __future__ import annotations
 
 import enum
+import functools
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -198,6 +199,7 @@ def position_target_type_mask(
     return int(mask)
 
 
+@functools.lru_cache(maxsize=1024)  # a few masks per ground station, thousands of setpoints a second
 def used_fields(type_mask: int) -> UsedFields:
     """The groups a received type_mask uses.
 

@@ -109,7 +109,10 @@ class Target:
                 continue
             # Python floats: numpy's reductions on 3-vectors cost tens of µs per setpoint.
             components = value.tolist() if type(value) is np.ndarray else np.asarray(value, float).ravel().tolist()
-            if all(abs(c) <= limit for c in components):  # False for NaN too: one pass for the common case
+            # Each |c| is at most the sum, which is NaN or inf if any c is: one cheap test for the common case.
+            if sum(map(abs, components)) <= limit:
+                continue
+            if all(abs(c) <= limit for c in components):  # False for NaN too
                 continue
             if not all(map(math.isfinite, components)):
                 return f"{name} not finite"
@@ -179,6 +182,7 @@ class Autopilot(abc.ABC):
     def __init__(self, *, system_id: int, home_enu_m: np.ndarray, params: ParameterTable) -> None:
         self.system_id = system_id
         self.home_enu_m = np.asarray(home_enu_m, float).copy()
+        self._home_enu_list = self.home_enu_m.tolist()
         self.params = params
         self.armed = False
         self.mode = self.boot_mode
@@ -251,7 +255,8 @@ class Autopilot(abc.ABC):
     def fence_problem(self, pos_m: np.ndarray) -> str | None:
         """Why a position (fleet frame, ENU) lies outside the setpoint fence, or None."""
         radius_m, alt_max_m = self.fence_limits_m()
-        east, north, up = np.subtract(pos_m, self.home_enu_m).tolist()
+        (east, north, up), (home_e, home_n, home_u) = pos_m.tolist(), self._home_enu_list
+        east, north, up = east - home_e, north - home_n, up - home_u
         if up > alt_max_m:
             return f"Target outside fence: {up:.0f} m above home > {alt_max_m:g}"
         distance = math.hypot(east, north)

@@ -36,15 +36,18 @@ def _fly(processes, tmp_path, *fleet_args: str) -> tuple[dict, str]:
 
 
 def test_lockstep_flight_matches_the_paced_one(processes, tmp_path):
+    """The default lead (one tick) and the 50 ms lead the speed-up benchmark's fastest run uses."""
     paced, _ = _fly(processes, tmp_path, "--speedup", "10")
-    locked, summary = _fly(processes, tmp_path, "--lockstep")
-    ratio = float(re.search(r"lock-step at ([\d.]+)x", summary).group(1))
-    assert ratio > 10.0, summary  # faster than the paced reference, free run before the GCS included
-    assert locked["sim_time_s"] == pytest.approx(DURATION_S)
-    assert locked["setpoints_sent"] == paced["setpoints_sent"] == 3 * round(DURATION_S * 20)
-    gap_m = np.linalg.norm(np.array(locked["trajectory"][-1]["pos_m"]) - np.array(paced["trajectory"][-1]["pos_m"]),
-                           axis=1)
-    assert gap_m.max() < 2.0, gap_m
-    for key in ("min_pair_distance_m", "min_obstacle_distance_m"):
-        assert locked[key] == pytest.approx(paced[key], abs=0.5), key
-    assert not locked["released"] and not paced["released"]  # no failsafe took a vehicle from the GCS
+    for lead in ("0.025", "0.05"):
+        locked, summary = _fly(processes, tmp_path, "--lockstep", "--lockstep-lead", lead)
+        ratio = float(re.search(r"lock-step at ([\d.]+)x", summary).group(1))
+        assert ratio > 10.0, summary  # faster than the paced reference, free run before the GCS included
+        assert locked["sim_time_s"] == pytest.approx(DURATION_S)
+        assert locked["setpoints_sent"] == paced["setpoints_sent"] == 3 * round(DURATION_S * 20)
+        gap_m = np.linalg.norm(np.array(locked["trajectory"][-1]["pos_m"])
+                               - np.array(paced["trajectory"][-1]["pos_m"]), axis=1)
+        assert gap_m.max() < 2.0, (lead, gap_m)
+        for key in ("min_pair_distance_m", "min_obstacle_distance_m"):
+            assert locked[key] == pytest.approx(paced[key], abs=0.5), (lead, key)
+        assert not locked["released"]  # no failsafe took a vehicle from the GCS
+    assert not paced["released"]
