@@ -87,6 +87,12 @@ GLOBAL_FRAMES = (M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
 SIGNING_REPORT_INTERVAL_S = 5.0
 SIGNING_CHECK_INTERVAL_S = 0.5
 DUE_TOLERANCE_S = 1e-6
+# The order of a tick's messages: the HEARTBEAT first (a ground station learns who speaks from it
+# and drops what comes before), then the position reports, since an asyncio ground station (ours)
+# reads one datagram per socket per pass of its event loop: a report queued behind an ATTITUDE
+# would reach its control tick late.
+_SEND_RANK = {M.MAVLINK_MSG_ID_HEARTBEAT: 0, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1,
+              M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1}
 
 
 def _aligned_due(now_s: float, interval_s: float) -> float:
@@ -235,6 +241,7 @@ class VehicleEndpoint:
         self.intervals_s: dict[int, float] = dict(defaults)
         self._next_due_s: dict[int, float] = {msg_id: 0.0 for msg_id in self.intervals_s}
         self._next_any_due_s = 0.0  # the earliest of _next_due_s; -inf after a rate change
+        self._stream_order: list[tuple[int, float]] | None = None  # intervals_s in _SEND_RANK order
         self._builders: dict[int, Callable[[float, PhysicalState], mavlink.MAVLink_message]] = {
             M.MAVLINK_MSG_ID_HEARTBEAT: self._heartbeat, M.MAVLINK_MSG_ID_SYS_STATUS: self._sys_status,
             M.MAVLINK_MSG_ID_ATTITUDE: self._attitude, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self._local_position,
@@ -359,6 +366,7 @@ class VehicleEndpoint:
         if msg_id in self.intervals_s:
             self._next_due_s[msg_id] = _aligned_due(self.clock(), self.intervals_s[msg_id])
         self._next_any_due_s = -math.inf
+        self._stream_order = None
         return ACCEPTED
 
     def _on_set_mode(self, msg: mavlink.MAVLink_message) -> None:
@@ -494,6 +502,7 @@ class VehicleEndpoint:
             else:
                 self.intervals_s.pop(msg_id, None)
         self._next_any_due_s = -math.inf
+        self._stream_order = None
 
     def _on_request_data_stream(self, msg: mavlink.MAVLink_message) -> None:
         # ArduPilot's legacy stream request; PX4 ignores it.
@@ -554,7 +563,10 @@ class VehicleEndpoint:
             return  # nothing due (at 40 Hz and 20 Hz streams, every other tick)
         next_due = self._next_due_s
         earliest = math.inf
-        for msg_id, interval in self.intervals_s.items():
+        order = self._stream_order
+        if order is None:
+            order = self._stream_order = sorted(self.intervals_s.items(), key=lambda item: _SEND_RANK.get(item[0], 2))
+        for msg_id, interval in order:
             due = next_due.get(msg_id, 0.0)
             if now_s >= due - DUE_TOLERANCE_S:
                 self.link.send(self._builders[msg_id](now_s, state))

@@ -12,12 +12,18 @@ station before each tick that would take a vehicle too far past the setpoints it
   chance to read the reports of time T.
 * The tick that starts at sim time ``now`` runs only when every *gated* vehicle's setpoint
   time is at least ``now - lead_s``. With the default lead of one 40 Hz tick (25 ms), the
-  setpoints answering the reports of time T are in before the tick at T + 25 ms runs,
-  whatever either process's speed: the 0 to 25 ms reaction of a fleet paced at real time,
-  with the tick at T overlapping the ground station's work. (The setpoint's own
-  ``time_boot_ms`` is not used: a ground station that ticks on one vehicle's report may send
-  the others setpoints before it has read theirs, stamped one period older, and many do not
-  stamp at all.)
+  setpoints answering the reports of time T (sent at the end of the tick to T) are in before
+  the tick from T runs: the reaction of a fleet paced at real time whose ground station
+  answers within a tick, whatever either process's speed. The two processes take turns.
+* A lead of two ticks (50 ms, one period of a 20 Hz ground station) lets the tick from T run
+  while the ground station computes its answer to the reports of T, which then acts from the
+  tick from T + 25 ms or T + 50 ms, whichever the fleet reaches first after it arrives: the
+  two processes overlap (1000 s of paper-seven-continuous in 28 s instead of 33 s, on two
+  cores), at the price of a reaction 25 to 50 ms later than a paced fleet's and runs that
+  differ slightly with the machine's timing (0.2 to 0.4 m after 1000 s).
+* (The setpoint's own ``time_boot_ms`` is not used: a ground station that ticks on one
+  vehicle's report may send the others setpoints before it has read theirs, stamped one
+  period older, and many do not stamp at all.)
 * Gated are only the vehicles under a ground station's control: armed, in their external
   mode (OFFBOARD / GUIDED), radio up, and sent a setpoint since they entered that mode. A
   vehicle without a ground station, or in any other mode, never holds the fleet.
