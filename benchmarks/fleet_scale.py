@@ -43,14 +43,27 @@ def run_fleet(count: int, *, duration_s: float, autopilot: str = "px4", streams:
     shards = math.ceil(count / SHARD_SIZE)
     sizes = [count // shards + (1 if k < count % shards else 0) for k in range(shards)]
     with tempfile.TemporaryDirectory(prefix="fleet-scale-") as tmp:
-        running = []
-        for k, size in enumerate(sizes):
-            scenario = Path(tmp) / f"grid-{size}-{k}.toml"
-            scenario.write_text(grid_scenario_toml(count=size, duration_s=duration_s), encoding="utf-8")
-            running.append(pair.start(Path(tmp), f"shard{k}", scenario, size, speedup=1.0, autopilot=autopilot,
-                                      streams=streams))
-        return [pair.finish(p, timeout_s=3 * (duration_s + 200.0), gcs_startup_cpu_s=gcs_startup_cpu_s)
-                for p in running]
+        fleets: list[pair.StartedFleet] = []
+        running: list[pair.RunningPair] = []
+        try:
+            # Every fleet binds its ports before any ground station opens its sockets: those take
+            # ephemeral ports, the range where free_udp_base finds the next shard's.
+            scenarios = []
+            for k, size in enumerate(sizes):
+                scenario = Path(tmp) / f"grid-{size}-{k}.toml"
+                scenario.write_text(grid_scenario_toml(count=size, duration_s=duration_s), encoding="utf-8")
+                scenarios.append(scenario)
+                fleets.append(pair.start_fleet(Path(tmp), f"shard{k}", scenario, size, speedup=1.0,
+                                               autopilot=autopilot, streams=streams))
+            for k, (scenario, started) in enumerate(zip(scenarios, fleets)):
+                running.append(pair.start_gcs(Path(tmp), f"shard{k}", scenario, started))
+            return [pair.finish(p, timeout_s=3 * (duration_s + 200.0), gcs_startup_cpu_s=gcs_startup_cpu_s)
+                    for p in running]
+        finally:
+            for process in [f.fleet for f in fleets] + [p.gcs for p in running]:
+                if process.poll() is None:
+                    process.kill()
+                    process.wait()
 
 
 def measure(counts: Sequence[int] = COUNTS, duration_s: float = 60.0, autopilot: str = "px4",

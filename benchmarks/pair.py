@@ -86,9 +86,18 @@ def startup_cpu_s() -> float:
     return wait_cpu(subprocess.Popen([sys.executable, "-m", "gcs", "scenarios"], stdout=subprocess.DEVNULL), 60.0)[1]
 
 
-def start(workdir: Path, tag: str, scenario: Path, count: int, *, speedup: float | None, autopilot: str = "px4",
-          streams: Sequence[str] = (), fleet_args: Sequence[str] = (), gcs_args: Sequence[str] = ()) -> RunningPair:
-    """Start the fleet for ``scenario`` (``count`` vehicles), wait until it serves, then start ``gcs run``."""
+@dataclass
+class StartedFleet:
+    count: int
+    fleet: subprocess.Popen
+    base_port: int
+    fleet_err: Path
+    fleet_cpu0: float
+
+
+def start_fleet(workdir: Path, tag: str, scenario: Path, count: int, *, speedup: float | None,
+                autopilot: str = "px4", streams: Sequence[str] = (), fleet_args: Sequence[str] = ()) -> StartedFleet:
+    """Start the fleet for ``scenario`` (``count`` vehicles) and wait until it has bound its ports."""
     base = free_udp_base(count)
     out, err = workdir / f"{tag}-fleet.out", workdir / f"{tag}-fleet.err"
     fleet = subprocess.Popen([sys.executable, "-m", "sitl_sim", "--scenario", str(scenario), "--base-port", str(base),
@@ -102,12 +111,26 @@ def start(workdir: Path, tag: str, scenario: Path, count: int, *, speedup: float
             fleet.kill()
             raise RuntimeError(f"sitl-fleet did not start: {err.read_text()[-500:]}")
         time.sleep(0.1)
-    fleet_cpu0 = cpu_seconds(fleet.pid)
+    return StartedFleet(count, fleet, base, err, cpu_seconds(fleet.pid))
+
+
+def start_gcs(workdir: Path, tag: str, scenario: Path, started: StartedFleet, *,
+              gcs_args: Sequence[str] = ()) -> RunningPair:
+    """Start ``gcs run`` on a started fleet."""
     gcs_out, metrics = workdir / f"{tag}-gcs.out", workdir / f"{tag}-metrics.json"
-    gcs = subprocess.Popen([sys.executable, "-m", "gcs", "run", str(scenario), "--base-port", str(base),
+    gcs = subprocess.Popen([sys.executable, "-m", "gcs", "run", str(scenario), "--base-port", str(started.base_port),
                             "--no-dashboard", "--heartbeat-timeout", "60", "--metrics-json", str(metrics), *gcs_args],
                            stdout=gcs_out.open("w"), stderr=subprocess.STDOUT)
-    return RunningPair(count, fleet, gcs, err, gcs_out, metrics, fleet_cpu0, time.monotonic())
+    return RunningPair(started.count, started.fleet, gcs, started.fleet_err, gcs_out, metrics, started.fleet_cpu0,
+                       time.monotonic())
+
+
+def start(workdir: Path, tag: str, scenario: Path, count: int, *, speedup: float | None, autopilot: str = "px4",
+          streams: Sequence[str] = (), fleet_args: Sequence[str] = (), gcs_args: Sequence[str] = ()) -> RunningPair:
+    """Start the fleet for ``scenario`` (``count`` vehicles), wait until it serves, then start ``gcs run``."""
+    started = start_fleet(workdir, tag, scenario, count, speedup=speedup, autopilot=autopilot, streams=streams,
+                          fleet_args=fleet_args)
+    return start_gcs(workdir, tag, scenario, started, gcs_args=gcs_args)
 
 
 def finish(pair: RunningPair, *, timeout_s: float, gcs_startup_cpu_s: float = 0.0) -> PairResult:
