@@ -37,7 +37,6 @@ from functools import lru_cache
 
 import numpy as np
 from numba import njit
-from scipy.spatial import cKDTree
 
 from gcs.potential import (FieldParams, leader_far_field, leader_force_one, neighbour_force_one, obstacle_force_one,
                            target_force_one)
@@ -98,6 +97,7 @@ def neighbour_pairs(pos_m: np.ndarray, eligible: np.ndarray, radius_m: float, *,
         use_kdtree = k >= KDTREE_MIN_VEHICLES
     if not use_kdtree:
         return _dense_pairs(pos, candidates, float(radius_m))
+    from scipy.spatial import cKDTree  # here: only fleets of KDTREE_MIN_VEHICLES need it, 0.1 s of import
     sub = pos[candidates]
     local = cKDTree(sub).query_pairs(radius_m * (1.0 + _KDTREE_RADIUS_MARGIN), output_type="ndarray")
     local = np.sort(local.astype(np.intp), axis=1)

@@ -16,11 +16,26 @@ per-call overhead (~µs per ``np.where``) would otherwise dominate a formation t
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, fields
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numba import njit, vectorize
+
+def _lazy_ufunc(signatures: list[str], scalar: Callable[..., float]) -> Callable[..., np.ndarray]:
+    """``scalar`` as a numba ufunc over arrays, built (or loaded from numba's cache) on first call:
+    the control loop uses only the scalar kernels (``*_one``), and loading four ufuncs at import
+    cost every ``gcs`` command 0.4 s of start-up."""
+    ufunc = None
+
+    def call(*args: Any) -> np.ndarray:
+        nonlocal ufunc
+        if ufunc is None:
+            ufunc = vectorize(signatures, cache=True)(scalar)
+        return ufunc(*args)
+    return call
+
 
 FarField = Literal["printed", "continuous", "linear"]
 FAR_FIELD_READINGS: tuple[str, ...] = ("printed", "continuous", "linear")
@@ -131,7 +146,7 @@ def _target_force(d: float, k_lt: float, r_tau: float) -> float:
 
 
 target_force_one = njit(cache=True)(_target_force)
-_target_force_ufunc = vectorize(["float64(float64, float64, float64)"], cache=True)(_target_force)
+_target_force_ufunc = _lazy_ufunc(["float64(float64, float64, float64)"], _target_force)
 
 
 def target_force(d_m: np.ndarray | float, params: FieldParams) -> np.ndarray:
@@ -155,7 +170,7 @@ def _obstacle_force(d: float, k_o: float, r_beta: float, k_delta: float) -> floa
 
 
 obstacle_force_one = njit(cache=True)(_obstacle_force)
-_obstacle_force_ufunc = vectorize(["float64(float64, float64, float64, float64)"], cache=True)(_obstacle_force)
+_obstacle_force_ufunc = _lazy_ufunc(["float64(float64, float64, float64, float64)"], _obstacle_force)
 
 
 def obstacle_force(d_m: np.ndarray | float, params: FieldParams) -> np.ndarray:
@@ -193,8 +208,8 @@ def _neighbour_force(d: float, r0: float, ra: float, k1: float, k2: float, k3: f
 
 
 neighbour_force_one = njit(cache=True)(_neighbour_force)
-_neighbour_force_ufunc = vectorize(["float64(float64, float64, float64, float64, float64, float64)"],
-                                   cache=True)(_neighbour_force)
+_neighbour_force_ufunc = _lazy_ufunc(["float64(float64, float64, float64, float64, float64, float64)"],
+                                     _neighbour_force)
 
 
 def neighbour_force(d_m: np.ndarray | float, params: FieldParams) -> np.ndarray:
@@ -236,8 +251,8 @@ def _leader_force(d: float, r0: float, ra: float, k1: float, k2: float, k3: floa
 
 
 leader_force_one = njit(cache=True)(_leader_force)
-_leader_force_ufunc = vectorize(["float64(float64, float64, float64, float64, float64, float64, float64, float64)"],
-                                cache=True)(_leader_force)
+_leader_force_ufunc = _lazy_ufunc(["float64(float64, float64, float64, float64, float64, float64, float64, float64)"],
+                                  _leader_force)
 
 
 def leader_far_field(params: FieldParams) -> tuple[float, float]:

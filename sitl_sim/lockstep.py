@@ -19,8 +19,9 @@ station before each tick that would take a vehicle too far past the setpoints it
   while the ground station computes its answer to the reports of T, which then acts from the
   tick from T + 25 ms or T + 50 ms, whichever the fleet reaches first after it arrives: the
   two processes overlap (1000 s of paper-seven-continuous in 28 s instead of 33 s, on two
-  cores), at the price of a reaction 25 to 50 ms later than a paced fleet's and runs that
-  differ slightly with the machine's timing (0.2 to 0.4 m after 1000 s).
+  cores), at the price of a reaction 25 to 50 ms later than a paced fleet's, and of runs
+  that differ with the machine's timing: the formation is sensitive to that delay (0.2 to
+  1.1 m after 1000 s, and one run in four settled at 836 s instead of 291 s).
 * (The setpoint's own ``time_boot_ms`` is not used: a ground station that ticks on one
   vehicle's report may send the others setpoints before it has read theirs, stamped one
   period older, and many do not stamp at all.)
