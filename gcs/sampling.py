@@ -3,12 +3,13 @@
 At tick k (formation time t = k/rate_hz) the sample takes every vehicle's latest state in the
 fleet frame and decides which vehicles are active; :meth:`FormationSampler.record` then adds it
 to the metrics (``gcs run`` does that after the tick's setpoints are out, off the path from a
-position report to its answer). A vehicle is
-active while its position is younger than ``STALE_AFTER_S`` of formation time (counted in
-ticks since its last new LOCAL_POSITION_NED) and it is armed in its external mode (OFFBOARD /
-GUIDED) and it is not lost (:mod:`gcs.health`: no heartbeat or position for the lost-vehicle
-timeout); the leader is the one :class:`gcs.health.FleetHealth` elects. The replay feeds recorded telemetry into the same vehicles and calls the same
-sample at the same points of the packet stream, so it reproduces the live metrics.
+position report to its answer). A vehicle is active while its position is younger than
+``STALE_AFTER_S`` of formation time (counted in ticks since its last new LOCAL_POSITION_NED)
+and it is armed in its external mode (OFFBOARD / GUIDED) and it is not lost (:mod:`gcs.health`:
+no heartbeat or position for the lost-vehicle timeout); the leader is the one
+:class:`gcs.health.FleetHealth` elects. The replay feeds recorded telemetry into the same
+vehicles and calls the same sample at the same points of the packet stream, so it reproduces
+the live metrics.
 """
 from __future__ import annotations
 
@@ -100,9 +101,10 @@ class FormationSampler:
             active[i] = (k - fresh_at[i] < self._stale_ticks and vehicle.armed and adapter.in_external_mode
                          and not lost[i])
             tilt[i] = vehicle.tilt_rad if vehicle.tilt_rad is not None else 0.0
-        return TickSample(t_s=t, pos_m=pos, vel_mps=vel, active=active.copy(),
-                          target_m=self.scenario.target.position_m(t), obstacles_m=self.scenario.obstacles.position_m(t),
-                          leader=health.leader, tilt_rad=tilt.copy(), events=tuple(events))
+        scenario = self.scenario
+        return TickSample(t_s=t, pos_m=pos, vel_mps=vel, active=active.copy(), target_m=scenario.target.position_m(t),
+                          obstacles_m=scenario.obstacles.position_m(t), leader=health.leader, tilt_rad=tilt.copy(),
+                          events=tuple(events))
 
     def record(self, sample: TickSample) -> None:
         """Add a sample to the metrics."""

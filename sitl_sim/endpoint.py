@@ -565,7 +565,8 @@ class VehicleEndpoint:
         earliest = math.inf
         order = self._stream_order
         if order is None:
-            order = self._stream_order = sorted(self.intervals_s.items(), key=lambda item: _SEND_RANK.get(item[0], 2))
+            order = self._stream_order = sorted(self.intervals_s.items(),
+                                                key=lambda item: _SEND_RANK.get(item[0], 2))
         for msg_id, interval in order:
             due = next_due.get(msg_id, 0.0)
             if now_s >= due - DUE_TOLERANCE_S:
