@@ -182,7 +182,6 @@ class Autopilot(abc.ABC):
     def __init__(self, *, system_id: int, home_enu_m: np.ndarray, params: ParameterTable) -> None:
         self.system_id = system_id
         self.home_enu_m = np.asarray(home_enu_m, float).copy()
-        self._home_enu_list = self.home_enu_m.tolist()
         self.params = params
         self.armed = False
         self.mode = self.boot_mode
@@ -255,7 +254,7 @@ class Autopilot(abc.ABC):
     def fence_problem(self, pos_m: np.ndarray) -> str | None:
         """Why a position (fleet frame, ENU) lies outside the setpoint fence, or None."""
         radius_m, alt_max_m = self.fence_limits_m()
-        (east, north, up), (home_e, home_n, home_u) = pos_m.tolist(), self._home_enu_list
+        (east, north, up), (home_e, home_n, home_u) = pos_m.tolist(), self.home_enu_m.tolist()
         east, north, up = east - home_e, north - home_n, up - home_u
         if up > alt_max_m:
             return f"Target outside fence: {up:.0f} m above home > {alt_max_m:g}"
