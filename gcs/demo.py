@@ -127,7 +127,8 @@ class SitlFleetProcess:
             raise SitlFailed(f"cannot start {sys.executable} -m sitl_sim: {exc.strerror or exc}") from None
         fleet = cls(process, stderr, base, key_file)
         try:
-            await asyncio.wait_for(fleet._wait_ready(), SITL_STARTUP_TIMEOUT_S)
+            async with asyncio.timeout(SITL_STARTUP_TIMEOUT_S):  # not wait_for: it can drop a cancellation in 3.11
+                await fleet._wait_ready()
         except TimeoutError:
             await fleet.stop()
             raise SitlFailed(f"sitl-fleet did not report ready within {SITL_STARTUP_TIMEOUT_S:g} s") from None
@@ -176,7 +177,8 @@ class SitlFleetProcess:
             with contextlib.suppress(ProcessLookupError):
                 process.terminate()
             try:
-                await asyncio.wait_for(asyncio.shield(process.wait()), SITL_STOP_TIMEOUT_S)
+                async with asyncio.timeout(SITL_STOP_TIMEOUT_S):
+                    await asyncio.shield(process.wait())
             except TimeoutError:
                 with contextlib.suppress(ProcessLookupError):
                     process.kill()

@@ -699,15 +699,13 @@ class Fleet:
             vehicle.on_update = check
         silence_s = min(v.silence_timeout_s for v in self.vehicles)
         try:
-            while True:
-                try:
-                    await asyncio.wait_for(asyncio.shield(future), timeout=_WATCHDOG_PERIOD_S)
-                    return
-                except TimeoutError:
-                    quiet_s = time.monotonic() - max(v._last_rx_wall_s for v in self.vehicles)
-                    if quiet_s >= silence_s:
-                        raise TelemetryLost(f"no telemetry from any vehicle for {quiet_s:.0f} s while waiting "
-                                            f"for {what}") from None
+            # asyncio.wait, not wait_for: Python 3.11's wait_for drops a cancellation (SIGINT's) that
+            # arrives in the loop pass the future completes in, and this wait runs every tick.
+            while not (await asyncio.wait((future,), timeout=_WATCHDOG_PERIOD_S))[0]:
+                quiet_s = time.monotonic() - max(v._last_rx_wall_s for v in self.vehicles)
+                if quiet_s >= silence_s:
+                    raise TelemetryLost(f"no telemetry from any vehicle for {quiet_s:.0f} s while waiting "
+                                        f"for {what}")
         finally:
             for vehicle in self.vehicles:
                 vehicle.on_update = None

@@ -76,3 +76,25 @@ def test_the_gcs_heartbeat_is_one_hertz_of_each_vehicles_own_clock():
     fast_beats, silent_beats = asyncio.run(body())
     assert 7 <= fast_beats <= 11  # 10 s of its time
     assert silent_beats == 1  # no clock yet: 1 Hz of wall time
+
+
+def test_a_cancel_in_the_pass_that_completes_the_wait_still_cancels_it():
+    """SIGINT cancels the formation while it waits for a tick's report; if that report arrives in the
+    same loop pass, the wait must still end in CancelledError (Python 3.11's wait_for would return)."""
+    async def body() -> str:
+        vehicle = _vehicle(None)
+        fleet = Fleet([vehicle])
+        reported = False
+        waiting = asyncio.get_running_loop().create_task(fleet.when(lambda v: reported, what="a report"))
+        await asyncio.sleep(0.01)
+        reported = True
+        assert vehicle.on_update is not None
+        vehicle.on_update(vehicle)  # the report ...
+        waiting.cancel()  # ... and the interrupt, one pass
+        try:
+            await waiting
+        except asyncio.CancelledError:
+            return "cancelled"
+        return "returned"
+
+    assert asyncio.run(body()) == "cancelled"
