@@ -193,6 +193,7 @@ class Autopilot(abc.ABC):
         self._hold_m: np.ndarray | None = None
         self._hold_yaw = 0.0
         self._carrot_m: np.ndarray | None = None
+        self._target_row: tuple[Target, float, ReferenceRow] | None = None  # (target, hold yaw, its row)
         self._takeoff_alt_m = 0.0
         self._landed_since_s: float | None = None
         self._has_flown = False
@@ -416,6 +417,11 @@ class Autopilot(abc.ABC):
     def _target_reference(self, view: VehicleView) -> ReferenceRow:
         t = self.target
         assert t is not None
+        # The same target gives the same row (the fleet rewrites a vehicle's reference only when
+        # its row changes), unless the row holds the vehicle's present position.
+        cached = self._target_row
+        if cached is not None and cached[0] is t and cached[1] == self._hold_yaw:
+            return cached[2]
         # The target's arrays go into the row as they are: neither is ever written (this runs
         # for every vehicle on every tick, so copies count).
         track = _TRACK_ALL if t.pos_m is not None else _TRACK_NONE
@@ -423,11 +429,14 @@ class Autopilot(abc.ABC):
         vel = t.vel_mps if t.vel_mps is not None else _ZERO_3
         acc = t.acc_mps2 if t.acc_mps2 is not None else _ZERO_3
         if t.yaw_rad is not None:
-            return ReferenceRow(pos_m=pos, vel_mps=vel, acc_mps2=acc, track_pos=track, yaw_rad=t.yaw_rad)
-        if t.yaw_rate_radps is not None:
-            return ReferenceRow(pos_m=pos, vel_mps=vel, acc_mps2=acc, track_pos=track,
-                                yaw_rate_radps=t.yaw_rate_radps, track_yaw=False)
-        return ReferenceRow(pos_m=pos, vel_mps=vel, acc_mps2=acc, track_pos=track, yaw_rad=self._hold_yaw)
+            row = ReferenceRow(pos_m=pos, vel_mps=vel, acc_mps2=acc, track_pos=track, yaw_rad=t.yaw_rad)
+        elif t.yaw_rate_radps is not None:
+            row = ReferenceRow(pos_m=pos, vel_mps=vel, acc_mps2=acc, track_pos=track,
+                               yaw_rate_radps=t.yaw_rate_radps, track_yaw=False)
+        else:
+            row = ReferenceRow(pos_m=pos, vel_mps=vel, acc_mps2=acc, track_pos=track, yaw_rad=self._hold_yaw)
+        self._target_row = (t, self._hold_yaw, row) if t.pos_m is not None else None
+        return row
 
     def _hold_xy_at(self, alt_above_home_m: float) -> np.ndarray:
         base = self._hold_m if self._hold_m is not None else self.home_enu_m

@@ -90,9 +90,11 @@ DUE_TOLERANCE_S = 1e-6
 # The order of a tick's messages: the HEARTBEAT first (a ground station learns who speaks from it
 # and drops what comes before), then the position reports, since an asyncio ground station (ours)
 # reads one datagram per socket per pass of its event loop: a report queued behind an ATTITUDE
-# would reach its control tick late.
+# would reach its control tick late. Ranks up to REPORT_RANK are what ``send_due(reports_only=True)``
+# sends, so that the fleet can send every vehicle's reports before anyone's other streams.
 _SEND_RANK = {M.MAVLINK_MSG_ID_HEARTBEAT: 0, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1,
               M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1}
+REPORT_RANK = 1
 
 
 def _aligned_due(now_s: float, interval_s: float) -> float:
@@ -552,9 +554,11 @@ class VehicleEndpoint:
     def _send_now(self, msg_id: int) -> None:
         self.link.send(self._builders[msg_id](self.clock(), self.read_state()))
 
-    def send_due(self, now_s: float, state: PhysicalState) -> None:
-        """Send every stream whose interval has elapsed, and pending STATUSTEXTs."""
-        if self.count_signing_rejects is not None and now_s >= self._next_signing_report_s:
+    def send_due(self, now_s: float, state: PhysicalState, *, reports_only: bool = False) -> None:
+        """Send pending STATUSTEXTs, then every stream whose interval has elapsed; with
+        ``reports_only``, only the HEARTBEAT and position reports (a later call sends the rest).
+        The STATUSTEXTs go first so that a mode change's reason comes before the HEARTBEAT showing it."""
+        if not reports_only and self.count_signing_rejects is not None and now_s >= self._next_signing_report_s:
             self._report_signing_rejects(now_s)
         if self.autopilot.events:
             self.flush_events()
@@ -566,8 +570,10 @@ class VehicleEndpoint:
         order = self._stream_order
         if order is None:
             order = self._stream_order = sorted(self.intervals_s.items(),
-                                                key=lambda item: _SEND_RANK.get(item[0], 2))
+                                                key=lambda item: _SEND_RANK.get(item[0], REPORT_RANK + 1))
         for msg_id, interval in order:
+            if reports_only and _SEND_RANK.get(msg_id, REPORT_RANK + 1) > REPORT_RANK:
+                return  # the rest is still due, so _next_any_due_s lets the full call through
             due = next_due.get(msg_id, 0.0)
             if now_s >= due - DUE_TOLERANCE_S:
                 self.link.send(self._builders[msg_id](now_s, state))

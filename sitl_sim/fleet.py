@@ -36,8 +36,8 @@ from protocol.impairment import ImpairmentConfig
 from protocol.link import Link, LinkOpenError, UdpLink, open_link
 from protocol.dialect import mavlink
 from protocol.signing import KEY_BYTES, READ_ONLY_MESSAGES, SigningConfig, share_replay_window
-from sitl_sim.autopilot import Behaviour, ParamRejected, VehicleView, make_autopilot
-from sitl_sim.control import BacksteppingGains, Reference
+from sitl_sim.autopilot import Behaviour, ParamRejected, ReferenceRow, VehicleView, make_autopilot
+from sitl_sim.control import BacksteppingGains
 from sitl_sim.endpoint import FleetTelemetry, VehicleEndpoint
 from sitl_sim.links import LinkGroup
 from sitl_sim.lockstep import DEFAULT_LEAD_S, DEFAULT_TIMEOUT_S, LockstepGate
@@ -208,6 +208,7 @@ class SitlFleet:
         self.gate = LockstepGate(len(self.autopilots), lead_s=config.lockstep_lead_s,
                                  timeout_s=config.lockstep_timeout_s) if config.lockstep else None
         self._setpoint_waiter: asyncio.Future[None] | None = None
+        self._rows: list[ReferenceRow | None] = [None] * len(self.autopilots)  # what sim.reference holds
         self._refresh_states()
 
     @property
@@ -304,29 +305,33 @@ class SitlFleet:
         snapshot = self._telemetry
         pos, vel = snapshot.state[:, 0:3], snapshot.state[:, 6:9]
         yaw = snapshot.state[:, 5].tolist()
-        rows = []
+        ref = self.sim.reference
+        rows = self._rows
         for i, ap in enumerate(self.autopilots):
             if self._faults[i]:
                 self._apply_faults(i, now)
             row, motors = ap.update(now, VehicleView(pos_m=pos[i], vel_mps=vel[i], yaw_rad=yaw[i],
                                                      on_ground=snapshot.on_ground[i]))
             self.sim.motors_on[i] = motors and not self._killed[i]
-            rows.append(row)
-        self.sim.reference = Reference(
-            pos_m=[r.pos_m for r in rows], vel_mps=[r.vel_mps for r in rows], acc_mps2=[r.acc_mps2 for r in rows],
-            track_pos=[r.track_pos for r in rows], yaw_rad=[r.yaw_rad for r in rows],
-            yaw_rate_radps=[r.yaw_rate_radps for r in rows], track_yaw=[r.track_yaw for r in rows])
-        for endpoint, row in zip(self.endpoints, rows):
-            endpoint.reference = row
+            if row is not rows[i]:  # in OFFBOARD/GUIDED, once per setpoint
+                rows[i] = self.endpoints[i].reference = row
+                ref.pos_m[i], ref.vel_mps[i], ref.acc_mps2[i] = row.pos_m, row.vel_mps, row.acc_mps2
+                ref.track_pos[i], ref.track_yaw[i] = row.track_pos, row.track_yaw
+                ref.yaw_rad[i], ref.yaw_rate_radps[i] = row.yaw_rad, row.yaw_rate_radps
         self.sim.advance(self.dt_s)
         self._refresh_states()
         now = self.sim.t_s
         snapshot = self._telemetry
         radio_up = self.radio_up
-        for i, endpoint in enumerate(self.endpoints):
-            state = snapshot.row(i)
+        states = [snapshot.row(i) for i in range(len(self.endpoints))]
+        # Every vehicle's position report before anyone's other streams: the ground station's
+        # control tick waits for the reports, and the rest is sent while it computes.
+        for endpoint, state, up in zip(self.endpoints, states, radio_up):
+            if up:
+                endpoint.send_due(now, state, reports_only=True)
+        for endpoint, state, up in zip(self.endpoints, states, radio_up):
             endpoint.account_battery(now, state)
-            if radio_up[i]:
+            if up:
                 endpoint.send_due(now, state)
 
     def _apply_faults(self, index: int, now_s: float) -> None:

@@ -1,6 +1,8 @@
-"""The fleet loop without sockets: telemetry built for all vehicles at once, setpoint accounting, CLI."""
+"""The fleet loop without a ground station: telemetry built for all vehicles at once, the order a tick sends
+it in, setpoint accounting, CLI."""
 from __future__ import annotations
 
+import asyncio
 import math
 
 import numpy as np
@@ -10,7 +12,7 @@ from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint, enu_to_geodetic, enu_to_ned
 from sitl_sim.cli import build_parser
 from sitl_sim.endpoint import FleetTelemetry, enu_euler_to_ned
-from sitl_sim.fleet import SetpointStream
+from sitl_sim.fleet import FleetConfig, SetpointStream, SitlFleet
 
 ORIGIN = GeoPoint(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0)
 
@@ -40,6 +42,42 @@ def test_fleet_telemetry_equals_the_per_vehicle_conversions():
         speed, cog = tel.ground
         assert speed[i] == pytest.approx(math.hypot(s.vel_mps[0], s.vel_mps[1]))
         assert tel.on_ground[i] == bool(state[i, 2] <= 0.0)
+
+
+def test_a_tick_sends_every_vehicles_position_report_before_anyones_other_streams():
+    """The ground station's control tick waits for the reports, so they go out first; each vehicle's
+    HEARTBEAT before its report (who it is), and a STATUSTEXT before the HEARTBEAT showing its mode."""
+    async def body() -> list[tuple[int, str]]:
+        from gcs.demo import free_udp_base
+        streams = {M.MAVLINK_MSG_ID_HEARTBEAT: 20.0, M.MAVLINK_MSG_ID_ATTITUDE: 20.0,
+                   M.MAVLINK_MSG_ID_SYS_STATUS: 20.0, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 20.0}
+        fleet = SitlFleet(FleetConfig(initial_positions_m=np.array([[0.0, 0, 0], [30, 0, 0], [60, 0, 0]]),
+                                      origin=ORIGIN, autopilots=("px4",) * 3, base_port=free_udp_base(3),
+                                      streams_hz=streams))
+        await fleet.open()
+        sent: list[tuple[int, str]] = []
+        try:
+            for endpoint in fleet.endpoints:
+                endpoint.link.send = lambda msg, sysid=endpoint.sysid: sent.append((sysid, msg.get_type()))
+            fleet.tick()
+            sent.clear()
+            fleet.tick()  # 40 Hz ticks, 20 Hz streams: this one sends, the next one does not
+            fleet.tick()
+            fleet.autopilots[1].say(M.MAV_SEVERITY_INFO, "something happened")
+            fleet.tick()
+        finally:
+            await fleet.close()
+        return sent
+
+    sent = asyncio.run(body())
+    report = ["HEARTBEAT", "LOCAL_POSITION_NED"]
+    rest = ["SYS_STATUS", "ATTITUDE"]
+    first = [(sysid, name) for sysid in (1, 2, 3) for name in report]
+    then = [(sysid, name) for sysid in (1, 2, 3) for name in rest]
+    assert sent[:6] == first and sorted(sent[6:12]) == sorted(then)  # the tick with nothing to say
+    third = sent[12:]
+    assert third[:7] == first[:2] + [(2, "STATUSTEXT")] + first[2:]
+    assert sorted(third[7:]) == sorted(then)
 
 
 def test_physical_state_rows_are_copies():
