@@ -99,9 +99,17 @@ class FleetHealth:
         t = vehicle.time_s
         return -math.inf if t is None else t + self.offsets_s[self._index[id(vehicle)]]
 
+    def index(self, vehicle: Vehicle) -> int:
+        """``vehicle``'s place in the fleet."""
+        return self._index[id(vehicle)]
+
+    def position_clock_s(self, i: int) -> float:
+        """Vehicle i's latest position time on the fleet clock, s (-inf before any)."""
+        return self._position_time(i) + self.offsets_s[i]
+
     def leader_clock_s(self) -> float:
         """The current leader's latest position time on the fleet clock, s (-inf before any)."""
-        return self._position_time(self.leader) + self.offsets_s[self.leader]
+        return self.position_clock_s(self.leader)
 
     # Each check below takes fleet time ``now_s`` (default: now): an update over the whole fleet
     # takes it once, as it is a max over the fleet (once per vehicle made an update cost N²).

@@ -66,9 +66,13 @@ DEFAULT_SYSID_BASE = 1
 DEFAULT_HOST = "127.0.0.1"
 # time_boot_ms has 1 ms resolution: a report within this of a tick's due time counts for it.
 TICK_TOLERANCE_S = 0.0015
-# A tick waits this long (vehicle time) past its due time for the leader's report, then goes on
-# with the other vehicles' clocks: longer than the skew of their clocks, shorter than a failsafe.
-LEADER_GRACE_S = 0.1
+# A tick waits for the reports of its time from every vehicle that was on time at the last tick,
+# but for at most REPORT_GRACE_S of wall time after the first of them: a vehicle's burst of
+# reports takes a fraction of that on loopback, and a lost report costs no more than that.
+REPORT_GRACE_S = 0.001
+# Nor past a vehicle's clock this far (vehicle time) beyond its due time: that tick's reports are
+# not coming. Longer than the skew of the vehicles' clocks, shorter than a failsafe.
+LATE_GRACE_S = 0.1
 EXIT_FAILED = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
@@ -307,7 +311,7 @@ class FormationFlight:
         try:
             for k in range(ticks + 1):
                 due = t0 + k * dt - TICK_TOLERANCE_S
-                await self._tick_due(fleet, health, due)
+                await self._tick_due(fleet, health, due, due - dt)
                 sample = self.status.tick = sampler.sample(k)
                 for event in sample.events:
                     logger.warning("%s", event)
@@ -328,18 +332,34 @@ class FormationFlight:
                 log.note_end(completed=completed)
 
     @staticmethod
-    async def _tick_due(fleet: Fleet, health: FleetHealth, due_s: float) -> None:
-        """Wait until the tick due at ``due_s`` (fleet clock): the leader's report of that time, or,
-        if the leader is late by :data:`LEADER_GRACE_S` (lost, or its reports lost on the way), any
-        vehicle's; so the formation never stalls on one silent vehicle."""
-        late_s = due_s + LEADER_GRACE_S
+    async def _tick_due(fleet: Fleet, health: FleetHealth, due_s: float, previous_s: float) -> None:
+        """Wait for the reports of the tick due at ``due_s`` (fleet clock; the last one was due at
+        ``previous_s``): from every vehicle that reported the last tick's time and is neither lost
+        nor released, so that no vehicle's position is one period old at the tick, but no more than
+        :data:`REPORT_GRACE_S` of wall time after the first of them came (a report lost on the way,
+        a vehicle gone silent: it is not waited for again until it has caught up), nor once a
+        vehicle's clock is :data:`LATE_GRACE_S` past ``due_s``. The formation never stalls on one
+        silent vehicle, the leader included."""
+        loop = asyncio.get_running_loop()
+        late_s = due_s + LATE_GRACE_S
+        waiting = {i for i, v in enumerate(fleet)
+                   if v.released is None and not health.lost[i] and previous_s <= health.position_clock_s(i) < due_s}
+        first_s = loop.time() if any(health.position_clock_s(i) >= due_s for i in range(len(fleet))) else None
 
         def due(vehicle: Vehicle | None) -> bool:
-            if health.leader_clock_s() >= due_s:
-                return True
-            return vehicle is not None and health.clock_of(vehicle) >= late_s
+            nonlocal first_s
+            if vehicle is not None:
+                i = health.index(vehicle)
+                if health.position_clock_s(i) >= due_s:
+                    waiting.discard(i)
+                    if first_s is None:
+                        first_s = loop.time()
+                if health.clock_of(vehicle) >= late_s:
+                    return True
+            return first_s is not None and not waiting
 
-        await fleet.when(due, what="the next position report")
+        await fleet.when(due, what="the next position report",
+                         give_up_at=lambda: None if first_s is None else first_s + REPORT_GRACE_S)
 
     async def _land_all(self, adapters: list[AutopilotAdapter]) -> list[str]:
         health = self.health

@@ -680,21 +680,40 @@ class Fleet:
                     vehicle.send(heartbeat)
             await asyncio.sleep(GCS_HEARTBEAT_INTERVAL_S)
 
-    async def when(self, condition: Callable[[Vehicle | None], bool], *, what: str) -> None:
+    async def when(self, condition: Callable[[Vehicle | None], bool], *, what: str,
+                   give_up_at: Callable[[], float | None] | None = None) -> None:
         """Wait until ``condition(vehicle)`` holds, checked (first with None) and then after every
-        message of any vehicle, with the vehicle that sent it.
+        message of any vehicle, with the vehicle that sent it. ``give_up_at`` is asked after each
+        check that fails, until it names a time on the event loop's clock: the wait ends then,
+        whether the condition holds or not.
 
         Raises:
             TelemetryLost: no vehicle at all sent anything for ``silence_timeout_s`` wall seconds.
         """
         if condition(None):
             return
-        future: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        loop = asyncio.get_running_loop()
+        future: asyncio.Future[None] = loop.create_future()
+        timer: asyncio.TimerHandle | None = None
 
-        def check(vehicle: Vehicle) -> None:
-            if not future.done() and condition(vehicle):
+        def end() -> None:
+            if not future.done():
                 future.set_result(None)
 
+        def arm_timer() -> None:
+            nonlocal timer
+            if timer is None and give_up_at is not None and (at := give_up_at()) is not None:
+                timer = loop.call_at(at, end)
+
+        def check(vehicle: Vehicle) -> None:
+            if future.done():
+                return
+            if condition(vehicle):
+                future.set_result(None)
+            else:
+                arm_timer()
+
+        arm_timer()
         for vehicle in self.vehicles:
             vehicle.on_update = check
         silence_s = min(v.silence_timeout_s for v in self.vehicles)
@@ -710,6 +729,8 @@ class Fleet:
             for vehicle in self.vehicles:
                 vehicle.on_update = None
             future.cancel()
+            if timer is not None:
+                timer.cancel()
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """Latest measured positions and velocities (N, 3), fleet frame, m and m/s."""

@@ -208,6 +208,7 @@ class SitlFleet:
         self.gate = LockstepGate(len(self.autopilots), lead_s=config.lockstep_lead_s,
                                  timeout_s=config.lockstep_timeout_s) if config.lockstep else None
         self._setpoint_waiter: asyncio.Future[None] | None = None
+        self._holding: set[int] = set()  # the vehicles the waiter waits for
         self._rows: list[ReferenceRow | None] = [None] * len(self.autopilots)  # what sim.reference holds
         self._refresh_states()
 
@@ -265,7 +266,10 @@ class SitlFleet:
             if self.gate is not None:
                 self.gate.note_setpoint(index, self.sim.t_s)
                 waiter = self._setpoint_waiter
-                if waiter is not None and not waiter.done():
+                holding = self._holding
+                holding.discard(index)
+                # Wake the fleet only when the last vehicle holding it has its setpoint, not on each.
+                if waiter is not None and not holding and not waiter.done():
                     waiter.set_result(None)
         self.endpoints[index].on_message(msg)
 
@@ -382,14 +386,17 @@ class SitlFleet:
                 logger.info("lock-step: no setpoint for %d vehicles within %g s of wall time at %.2f s; going on",
                             len(holding), gate.timeout_s, now)
                 break
-            # One future for the next setpoint, not an Event and a task per wait: this runs 20 times a sim second.
+            # One future for the setpoints of all who hold the tick, not an Event and a task per wait:
+            # this runs 20 times a sim second.
             waiter = self._setpoint_waiter = loop.create_future()
+            self._holding = set(holding)
             timer = loop.call_later(remaining, lambda: waiter.done() or waiter.set_result(None))
             try:
                 await waiter
             finally:
                 timer.cancel()
                 self._setpoint_waiter = None
+                self._holding = set()
             holding = gate.holding(now, gated)
         gate.waited_wall_s += loop.time() - start
 
