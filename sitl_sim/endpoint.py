@@ -95,6 +95,7 @@ DUE_TOLERANCE_S = 1e-6
 _SEND_RANK = {M.MAVLINK_MSG_ID_HEARTBEAT: 0, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1,
               M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1}
 REPORT_RANK = 1
+_POSITION_REPORT_IDS = frozenset((M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT))
 
 
 def _aligned_due(now_s: float, interval_s: float) -> float:
@@ -233,6 +234,7 @@ class VehicleEndpoint:
         self.read_state = read_state
         self.reference = ReferenceRow(pos_m=self.home_enu_m.copy())
         self.rejected_packets = 0
+        self.position_report_s: float | None = None  # sim time of the last LOCAL_POSITION_NED/GLOBAL_POSITION_INT sent
         self._signing_rejects_reported = 0
         self._next_signing_report_s = 0.0
         self.consumed_mah = 0.0
@@ -578,6 +580,8 @@ class VehicleEndpoint:
             if now_s >= due - DUE_TOLERANCE_S:
                 self.link.send(self._builders[msg_id](now_s, state))
                 due = next_due[msg_id] = max(due + interval, now_s - interval)
+                if msg_id in _POSITION_REPORT_IDS:
+                    self.position_report_s = now_s
             earliest = min(earliest, due)
         self._next_any_due_s = earliest
 

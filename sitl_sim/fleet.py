@@ -264,7 +264,7 @@ class SitlFleet:
         if msg.get_msgId() in SETPOINT_MESSAGE_IDS:
             self.setpoints[index].add(self.sim.t_s)
             if self.gate is not None:
-                self.gate.note_setpoint(index, self.sim.t_s)
+                self.gate.note_setpoint(index, self._answered_s(index))
                 waiter = self._setpoint_waiter
                 holding = self._holding
                 holding.discard(index)
@@ -272,6 +272,13 @@ class SitlFleet:
                 if waiter is not None and not holding and not waiter.done():
                     waiter.set_result(None)
         self.endpoints[index].on_message(msg)
+
+    def _answered_s(self, index: int) -> float:
+        """Lock-step: the sim time a setpoint arriving now counts for, see :mod:`sitl_sim.lockstep`: the
+        vehicle's last position report if it went out in the last tick, else now."""
+        now = self.sim.t_s
+        report_s = self.endpoints[index].position_report_s
+        return report_s if report_s is not None and report_s >= now - self.dt_s - 1e-9 else now
 
     def _param_validator(self, index: int):
         def validate(name: str, value: float) -> None:

@@ -6,22 +6,24 @@ a moment, and the vehicles' offboard-loss failsafes trip on a GCS that is merely
 lock-step, as with PX4 SITL in lock-step with Gazebo, the fleet instead waits for the ground
 station before each tick that would take a vehicle too far past the setpoints it was sent:
 
-* A vehicle's *setpoint time* is the sim time at which its newest SET_POSITION_TARGET_*
-  arrived. The fleet handles packets only between ticks, after each tick has sent its
-  telemetry, so a setpoint that arrived at T was sent by a ground station that had the
-  chance to read the reports of time T.
+* A vehicle's *setpoint time* is the sim time of the position report (LOCAL_POSITION_NED or
+  GLOBAL_POSITION_INT) its newest SET_POSITION_TARGET_* answers: the last report the vehicle
+  sent, if it went out in the last tick, else the sim time at which the setpoint arrived. The
+  fleet handles packets only between ticks, after each tick has sent its telemetry, so a
+  setpoint that arrives then was sent by a ground station that had the chance to read that
+  report.
 * The tick that starts at sim time ``now`` runs only when every *gated* vehicle's setpoint
-  time is at least ``now - lead_s``. With the default lead of one 40 Hz tick (25 ms), the
-  setpoints answering the reports of time T (sent at the end of the tick to T) are in before
-  the tick from T runs: the reaction of a fleet paced at real time whose ground station
-  answers within a tick, whatever either process's speed. The two processes take turns.
-* A lead of two ticks (50 ms, one period of a 20 Hz ground station) lets the tick from T run
-  while the ground station computes its answer to the reports of T, which then acts from the
-  tick from T + 25 ms or T + 50 ms, whichever the fleet reaches first after it arrives: the
-  two processes overlap (1000 s of paper-seven-continuous in 28 s instead of 33 s, on two
-  cores), at the price of a reaction 25 to 50 ms later than a paced fleet's, and of runs
-  that differ with the machine's timing: the formation is sensitive to that delay (0.2 to
-  1.1 m after 1000 s, and one run in four settled at 836 s instead of 291 s).
+  time is at least ``now - lead_s``. With the default lead of one 40 Hz tick (25 ms), a ground
+  station that answers every 20 Hz report holds the fleet right after each report: its
+  answers to the reports of time T act from the tick at T, as on a paced fleet whose ground
+  station answers within a tick, whatever either process's speed, and the two processes take
+  turns. (Counting a setpoint from its arrival instead let a flight settle, by start-up
+  timing, into a rhythm in which the fleet ran one more tick before each answer: 25 ms later,
+  though faster.)
+* A lead of two ticks (50 ms, one period of a 20 Hz ground station) lets the fleet run the
+  tick after a report while the ground station computes its answer, which then acts from
+  T + 25 ms (or from T, if it arrives before the fleet has started that tick): faster, at the
+  price of a reaction one tick later than a paced fleet's.
 * (The setpoint's own ``time_boot_ms`` is not used: a ground station that ticks on one
   vehicle's report may send the others setpoints before it has read theirs, stamped one
   period older, and many do not stamp at all.)

@@ -119,3 +119,44 @@ def test_the_fleet_waits_for_its_ground_station_then_goes_on_without_it():
                 await runner
             await fleet.close()
     asyncio.run(body())
+
+
+def test_a_setpoint_counts_for_the_position_report_it_answers():
+    """The answers to the reports of time T act from T: a setpoint that arrives a tick after a position
+    report counts for that report, so the fleet waits at the next report for its answer instead of
+    running a tick past it; with no report in the last tick a setpoint counts from its arrival."""
+    async def body() -> None:
+        from gcs.demo import free_udp_base
+        streams = {M.MAVLINK_MSG_ID_HEARTBEAT: 1.0, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 20.0}
+        fleet = SitlFleet(FleetConfig(initial_positions_m=np.zeros((1, 3)), origin=ORIGIN, autopilots=("px4",),
+                                      base_port=free_udp_base(1), speedup=float("inf"), lockstep=True,
+                                      streams_hz=streams))
+        await fleet.open()
+        try:
+            ap, endpoint, gate = fleet.autopilots[0], fleet.endpoints[0], fleet.gate
+            fleet._on_message(0, _setpoint())
+            ap.set_mode("OFFBOARD")
+            ap.arm(True, force=False)
+            for _ in range(3):  # past the first tick, which sends every stream
+                fleet.tick()
+            while endpoint.position_report_s != fleet.now_s:  # 20 Hz reports on 40 Hz ticks
+                fleet.tick()
+            report_s = fleet.now_s
+            fleet._on_message(0, _setpoint())
+            assert gate.setpoint_s[0] == report_s
+            fleet.tick()
+            assert endpoint.position_report_s == report_s  # no report on this tick
+            fleet._on_message(0, _setpoint())  # late, but still the answer to report_s
+            assert gate.setpoint_s[0] == report_s
+            fleet.tick()
+            assert endpoint.position_report_s == fleet.now_s == pytest.approx(report_s + 2 * TICK_S)
+            assert gate.holding(fleet.now_s, fleet._gated()) == [0]  # waits for the answer to this report
+            endpoint.on_message(M.MAVLink_command_long_message(  # position reports off
+                1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, -1, 0, 0, 0, 0, 0))
+            fleet.tick()
+            fleet.tick()
+            fleet._on_message(0, _setpoint())
+            assert gate.setpoint_s[0] == fleet.now_s
+        finally:
+            await fleet.close()
+    asyncio.run(body())
