@@ -23,7 +23,9 @@ station before each tick that would take a vehicle too far past the setpoints it
 * A lead of two ticks (50 ms, one period of a 20 Hz ground station) lets the fleet run the
   tick after a report while the ground station computes its answer, which then acts from
   T + 25 ms (or from T, if it arrives before the fleet has started that tick): faster, at the
-  price of a reaction one tick later than a paced fleet's.
+  price of a reaction one tick later than a paced fleet's. (paper-seven-continuous over
+  1000 s: both leads within 0.4 m of a paced 10x flight, with its closest pair and settling
+  time.)
 * (The setpoint's own ``time_boot_ms`` is not used: a ground station that ticks on one
   vehicle's report may send the others setpoints before it has read theirs, stamped one
   period older, and many do not stamp at all.)
