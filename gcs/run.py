@@ -51,6 +51,7 @@ from gcs.dashboard import Dashboard, StatusLines
 from gcs.fleet_view import FlightStatus
 from gcs.flight_log import FlightLog
 from gcs.health import DEFAULT_LOST_AFTER_S, FleetHealth
+from gcs.lag import AnswerLag
 from gcs.metrics import MetricsRecorder, scenario_fields
 from gcs.sampling import FormationSampler
 from gcs.scenario import Scenario, ScenarioError, load_scenario
@@ -307,6 +308,7 @@ class FormationFlight:
         if log is not None:
             log.note_start(rate_hz=rate_hz, system_ids=[v.system_id for v in fleet if v.system_id is not None],
                            leader_system_id=leader.system_id or 0)
+        lag = AnswerLag(dt)
         completed = False
         try:
             for k in range(ticks + 1):
@@ -324,6 +326,9 @@ class FormationFlight:
                 setpoints = controller.tick(sample.t_s, sample.pos_m, sample.vel_mps, sample.active,
                                             leader=sample.leader)
                 fleet.send_setpoints(setpoints.pos_m, setpoints.vel_mps, setpoints.acc_mps2)
+                said = lag.note(due + TICK_TOLERANCE_S, health.leader_clock_s())
+                if said is not None:
+                    logger.warning("%s", said)
                 # Metrics after the setpoints: in lock-step the fleet waits for them, not for this.
                 sampler.record(sample)
                 recorder.count_setpoints(n)
