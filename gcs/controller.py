@@ -92,3 +92,18 @@ class FormationController:
                                  obstacle_vel_mps=obstacles.velocity_mps(t),
                                  params=scenario.field, planar=scenario.planar)
         return self.reference.step(force, pos_m, self.dt_s, active=active)
+
+
+def warm_up(scenario: Scenario, *, rate_hz: float = DEFAULT_RATE_HZ) -> None:
+    """Run one tick of the law and the references from the scenario's start positions, and forget it.
+
+    The first call of each numba kernel compiles it, or loads it from numba's cache: seconds on a
+    fresh install. That must not fall inside a flight, where a vehicle's setpoint timeout is a
+    second of vehicle time (PX4 COM_OF_LOSS_T), a fraction of that in wall time on a sped-up
+    fleet: on a fresh clone the first ``gcs demo`` lost every vehicle to its offboard failsafe.
+    """
+    controller = FormationController(scenario, rate_hz=rate_hz)
+    pos = np.array(scenario.initial_positions_m, dtype=float)  # writable, as a flight's: numba compiles per layout
+    rest = np.zeros_like(pos)
+    controller.start(0.0, pos, rest)
+    controller.tick(0.0, pos, rest, np.ones(len(pos), dtype=bool))

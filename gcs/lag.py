@@ -8,7 +8,9 @@ delay: paper-seven-continuous on a fleet paced at 40x, whose ground station fall
 like this, ends with pairs 0.1 m apart where a paced 10x flight keeps 13.2 m. So the run
 says so when it falls behind, judged over windows of :data:`WINDOW_TICKS` ticks, and when it
 has caught up for :data:`CATCH_UP_WINDOWS` windows in a row (a run on the edge would
-otherwise say both every few seconds). No I/O: :class:`AnswerLag` returns the message.
+otherwise say both every few seconds). The first window is not judged: at the start the
+ground station catches up with vehicles that flew on while it set the formation up (at 16.7x,
+the demo's pace, its first 30 ticks or so). No I/O: :class:`AnswerLag` returns the message.
 """
 from __future__ import annotations
 
@@ -30,6 +32,7 @@ class AnswerLag:
         self.worst_s = 0.0
         self.behind = False
         self._on_time_windows = 0
+        self._windows = 0
         self._window_late = 0
         self._window_ticks = 0
         self._window_worst_s = 0.0
@@ -49,6 +52,9 @@ class AnswerLag:
         late, worst = self._window_late, self._window_worst_s
         self._window_late = self._window_ticks = 0
         self._window_worst_s = 0.0
+        self._windows += 1
+        if self._windows == 1:
+            return None
         if late >= LATE_FRACTION * WINDOW_TICKS:
             self._on_time_windows = 0
             if self.behind:

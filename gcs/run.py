@@ -46,7 +46,7 @@ from gcs import plots, report
 from gcs.cli_args import positive_float
 from gcs.adapters import (DEFAULT_COMMAND_RETRIES, PX4_TAKEOFF_METHODS, AutopilotAdapter, FlightSettings,
                           adapter_for)
-from gcs.controller import DEFAULT_RATE_HZ, FormationController
+from gcs.controller import DEFAULT_RATE_HZ, FormationController, warm_up
 from gcs.dashboard import Dashboard, StatusLines
 from gcs.fleet_view import FlightStatus
 from gcs.flight_log import FlightLog
@@ -197,6 +197,7 @@ class FormationFlight:
         wall0 = time.perf_counter()
         status = self.status
         status.phase = "connecting"
+        warm_up(self.scenario, rate_hz=self.config.rate_hz)  # compile before any vehicle waits on us
         if self.log is not None:
             self.log.note_scenario(self.scenario.name)
         origin = self.scenario.origin

@@ -83,3 +83,33 @@ def test_tick_before_start_and_bad_input_raise():
         controller.start(0.0, np.zeros((2, 3)), np.zeros((2, 3)))
     with pytest.raises(ValueError, match="rate_hz"):
         FormationController(scenario, rate_hz=0.0)
+
+
+WARM_UP_CHECK = """
+import numba, numpy as np
+from gcs import formation, potential, reference
+from gcs.controller import FormationController, warm_up
+from gcs.scenario import load_scenario
+kernels = [d for m in (formation, potential, reference) for d in vars(m).values()
+           if isinstance(d, numba.core.registry.CPUDispatcher)]
+compiled = lambda: {k.__name__: tuple(k.signatures) for k in kernels if k.signatures}
+before = compiled()
+scenario = load_scenario("paper-seven-continuous")
+warm_up(scenario)
+after_warm_up = compiled()
+flight = FormationController(scenario)
+pos = scenario.initial_positions_m + [3.0, -2.0, 10.0]
+flight.start(0.0, pos, np.ones_like(pos))
+flight.tick(0.05, pos, np.ones_like(pos), np.ones(len(pos), dtype=bool), leader=1)
+print(len(kernels), len(before), len(after_warm_up), compiled() == after_warm_up)
+"""
+
+
+def test_warm_up_compiles_everything_a_flights_first_tick_needs():
+    """gcs run warms up before connecting: a kernel compiled in the first formation tick would stall
+    the setpoints for seconds on a fresh install, past every vehicle's setpoint timeout."""
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, "-c", WARM_UP_CHECK], capture_output=True, text=True, timeout=300, check=True)
+    kernels, before, after_warm_up, unchanged = out.stdout.split()
+    assert int(after_warm_up) > int(before) and unchanged == "True", out.stdout

@@ -19,20 +19,34 @@ def _window(lag: AnswerLag, start_tick: int, late_every: int | None, lag_s: floa
     return said
 
 
-def test_on_time_answers_say_nothing():
+def _started() -> AnswerLag:
+    """Past the first window, which is the start-up and not judged."""
     lag = AnswerLag(PERIOD_S)
+    assert _window(lag, -WINDOW_TICKS, None) == []
+    return lag
+
+
+def test_on_time_answers_say_nothing():
+    lag = _started()
     assert _window(lag, 0, None) == [] and _window(lag, WINDOW_TICKS, None) == []
     assert lag.late_ticks == 0 and not lag.behind
 
 
-def test_a_few_late_ticks_are_counted_but_not_said():
+def test_a_late_start_is_counted_but_not_said():
     lag = AnswerLag(PERIOD_S)
+    assert _window(lag, 0, 1) == []
+    assert lag.late_ticks == WINDOW_TICKS and not lag.behind
+    assert _window(lag, WINDOW_TICKS, None) == []
+
+
+def test_a_few_late_ticks_are_counted_but_not_said():
+    lag = _started()
     assert _window(lag, 0, 12) == []  # every 12th tick late
     assert lag.late_ticks == 9 < LATE_FRACTION * WINDOW_TICKS and not lag.behind
 
 
 def test_falling_behind_is_said_once_and_catching_up_after_a_run_of_on_time_windows():
-    lag = AnswerLag(PERIOD_S)
+    lag = _started()
     [behind] = _window(lag, 0, 2, lag_s=2 * PERIOD_S)
     assert "behind the vehicles: 50 of the last 100 ticks" in behind and "up to 100 ms" in behind
     assert lag.behind and lag.worst_s == pytest.approx(2 * PERIOD_S)
