@@ -159,10 +159,10 @@ def build_parser() -> argparse.ArgumentParser:
                              "the setpoints of the vehicles a ground station controls (OFFBOARD / GUIDED); "
                              "see sitl_sim.lockstep")
     parser.add_argument("--lockstep-lead", type=_non_negative("seconds"), default=DEFAULT_LEAD_S, metavar="S",
-                        help=f"how far past the arrival of a controlled vehicle's newest setpoint a tick may "
-                             f"start, s of sim time (default {DEFAULT_LEAD_S:g}: one tick of the 40 Hz loop, the "
-                             f"reaction of a paced fleet; 0.05 overlaps the fleet's ticks with a 20 Hz ground "
-                             f"station's work, faster, each setpoint acting 25-50 ms late)")
+                        help=f"how far past a controlled vehicle's setpoint time (the position report its newest "
+                             f"setpoint answers) a tick may start, s of sim time (default {DEFAULT_LEAD_S:g}: one "
+                             f"tick of the 40 Hz loop, the reaction of a paced fleet; 0.05 overlaps the fleet's "
+                             f"ticks with a 20 Hz ground station's work, faster, each answer acting one tick later)")
     parser.add_argument("--lockstep-timeout", type=_positive(float), default=DEFAULT_TIMEOUT_S, metavar="S",
                         help=f"wall time a silent ground station holds the fleet before sim time goes on without "
                              f"it, so the failsafes run (default {DEFAULT_TIMEOUT_S:g} s)")
