@@ -95,7 +95,7 @@ DUE_TOLERANCE_S = 1e-6
 _SEND_RANK = {M.MAVLINK_MSG_ID_HEARTBEAT: 0, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1,
               M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1}
 REPORT_RANK = 1
-_POSITION_REPORT_IDS = frozenset((M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT))
+_POSITION_REPORT_IDS = frozenset(m for m, rank in _SEND_RANK.items() if rank == REPORT_RANK)  # LPN, GPI
 
 
 def _aligned_due(now_s: float, interval_s: float) -> float:

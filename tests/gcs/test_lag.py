@@ -1,4 +1,4 @@
-"""The ground station's answer lag: said once when it falls behind the vehicles, once when it catches up."""
+"""The ground station's answer lag: said once when it falls behind the vehicles, once when it has caught up."""
 from __future__ import annotations
 
 import pytest
