@@ -532,9 +532,11 @@ class Vehicle:
         self.send_local_setpoint(enu_to_ned(np.stack((np.asarray(pos_m, dtype=float) - self.origin_enu_m,
                                                       vel_mps, acc_mps2))))
 
-    def send_local_setpoint(self, setpoint_ned: np.ndarray) -> None:
-        """SET_POSITION_TARGET_LOCAL_NED of rows (position m, velocity m/s, acceleration m/s²) in local NED."""
-        (n, e, d), (vn, ve, vd), (an, ae, ad) = setpoint_ned.tolist()
+    def send_local_setpoint(self, setpoint_ned: np.ndarray | Sequence[Sequence[float]]) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED of rows (position m, velocity m/s, acceleration m/s²) in local NED,
+        a (3, 3) array or three rows of Python floats."""
+        rows = setpoint_ned.tolist() if isinstance(setpoint_ned, np.ndarray) else setpoint_ned
+        (n, e, d), (vn, ve, vd), (an, ae, ad) = rows
         time_boot_ms = int(round((self.time_s or 0.0) * 1000)) & 0xFFFFFFFF
         self.send(mavlink.MAVLink_set_position_target_local_ned_message(
             time_boot_ms, self.system_id, self.component_id, SETPOINT_FRAME, SETPOINT_TYPE_MASK,
@@ -734,17 +736,15 @@ class Fleet:
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """Latest measured positions and velocities (N, 3), fleet frame, m and m/s."""
-        n = len(self.vehicles)
-        ned = np.empty((n, 2, 3))
-        origin = np.empty((n, 3))
-        for i, vehicle in enumerate(self.vehicles):
-            if vehicle.local_position is None or vehicle.origin_enu_m is None:
+        rows = []
+        for vehicle in self.vehicles:
+            position = vehicle.local_position
+            if position is None or vehicle.origin_enu_m is None:
                 raise VehicleError(f"{vehicle.name}: no position in the fleet frame yet")
-            ned[i, 0] = vehicle.local_position.pos_ned_m
-            ned[i, 1] = vehicle.local_position.vel_ned_mps
-            origin[i] = vehicle.origin_enu_m
-        enu = ned_to_enu(ned)
-        return origin + enu[:, 0], enu[:, 1]
+            rows += (position.pos_ned_m, position.vel_ned_mps, vehicle.origin_enu_m)
+        # One array of every vehicle's (position, velocity, origin) rows: three numpy calls, not three per vehicle.
+        ned_pos, ned_vel, origin = np.array(rows).reshape(-1, 3, 3).transpose(1, 0, 2)
+        return origin + ned_to_enu(ned_pos), ned_to_enu(ned_vel)
 
     def send_setpoints(self, pos_m: np.ndarray, vel_mps: np.ndarray, acc_mps2: np.ndarray) -> None:
         """Send every vehicle its row of the fleet-frame setpoints (N, 3 each), in its own local frame.
@@ -752,10 +752,12 @@ class Fleet:
         Released vehicles get nothing.
         """
         origin = np.array([vehicle.origin_enu_m for vehicle in self.vehicles], dtype=float)
-        ned = enu_to_ned(np.stack((pos_m - origin, vel_mps, acc_mps2), axis=1))
-        for vehicle, row in zip(self.vehicles, ned):
+        # One conversion for the fleet, to Python floats (what the messages take): this runs between
+        # the last position report of a tick and the first setpoint that answers it.
+        ned = enu_to_ned(np.stack((pos_m - origin, vel_mps, acc_mps2), axis=1)).tolist()
+        for vehicle, rows in zip(self.vehicles, ned):
             if vehicle.released is None:
-                vehicle.send_local_setpoint(row)
+                vehicle.send_local_setpoint(rows)
 
     def index_of(self, system_id: int) -> int:
         """Position in the fleet of the vehicle with ``system_id``; VehicleError if there is none."""

@@ -12,6 +12,7 @@ they reach the endpoint; the endpoint only tells the ground station, in one STAT
 """
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from collections.abc import Callable
@@ -37,6 +38,7 @@ BATTERY_CAPACITY_MAH = 5000.0
 BATTERY_HOVER_CURRENT_A = 15.0
 BATTERY_IDLE_CURRENT_A = 0.5
 CELL_FULL_V, CELL_EMPTY_V, CELLS = 4.2, 3.5, 4
+HOVER_THRUST_N = 9.81 * 1.0  # the model's weight (1 kg): thrust at which the hover current flows
 UNIX_EPOCH_OFFSET_S = 1_767_225_600.0  # 2026-01-01T00:00:00Z: SYSTEM_TIME is sim time from there
 
 STREAMED = (M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_ATTITUDE,
@@ -96,6 +98,19 @@ _SEND_RANK = {M.MAVLINK_MSG_ID_HEARTBEAT: 0, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED
               M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1}
 REPORT_RANK = 1
 _POSITION_REPORT_IDS = frozenset(m for m, rank in _SEND_RANK.items() if rank == REPORT_RANK)  # LPN, GPI
+# The model state's columns (e, n, u at 0-2, ve, vn, vu at 6-8) in NED order, and the signs that turn them NED.
+_LOCAL_NED_COLUMNS = np.array([1, 0, 2, 7, 6, 8])
+_LOCAL_NED_SIGNS = np.array([1.0, 1.0, -1.0, 1.0, 1.0, -1.0])
+
+
+@functools.lru_cache(maxsize=16)
+def _home_ned_offset(home_enu_bytes: bytes) -> np.ndarray:
+    """(N, 6) from the bytes of the (N, 3) homes (fleet frame ENU): each home in NED and zero velocity,
+    what :attr:`FleetTelemetry.local_ned` subtracts (the homes never move, so this is made once)."""
+    home = np.frombuffer(home_enu_bytes).reshape(-1, 3)
+    offset = np.hstack((enu_to_ned(home), np.zeros_like(home)))
+    offset.setflags(write=False)
+    return offset
 
 
 def _aligned_due(now_s: float, interval_s: float) -> float:
@@ -138,8 +153,9 @@ class FleetTelemetry:
     @cached_property
     def local_ned(self) -> list[list[float]]:
         """Per vehicle (n, e, d, vn, ve, vd): LOCAL_POSITION_NED relative to its home, m and m/s."""
-        s = self.state
-        return np.hstack((enu_to_ned(s[:, 0:3] - self.home_enu_m), enu_to_ned(s[:, 6:9]))).tolist()
+        # One gather and one multiply-add: this runs before every tick's position reports, on their path.
+        offset = _home_ned_offset(np.ascontiguousarray(self.home_enu_m, dtype=float).tobytes())
+        return (self.state[:, _LOCAL_NED_COLUMNS] * _LOCAL_NED_SIGNS - offset).tolist()
 
     @cached_property
     def _euler_ned_rad(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -206,6 +222,13 @@ class PhysicalState:
         return self.fleet.on_ground[self.index]
 
 
+def battery_current_a(thrust_n: np.ndarray | float, armed: np.ndarray | bool) -> np.ndarray:
+    """Battery current, A: the idle current plus a share of the hover current proportional to the
+    rotor thrust (N) while armed, none disarmed; one vehicle's floats or a fleet's (N,) arrays."""
+    return np.where(armed, BATTERY_IDLE_CURRENT_A + BATTERY_HOVER_CURRENT_A * np.asarray(thrust_n) / HOVER_THRUST_N,
+                    0.0)
+
+
 def enu_euler_to_ned(euler_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Paper Euler angles (..., 3) to MAVLink ATTITUDE roll, pitch, yaw (NED, yaw from north, CW).
 
@@ -222,7 +245,8 @@ class VehicleEndpoint:
 
     def __init__(self, *, autopilot: Autopilot, link: Link | LinkGroup, fleet_origin: GeoPoint,
                  clock: Callable[[], float], read_state: Callable[[], PhysicalState],
-                 default_intervals_s: dict[int, float] | None = None) -> None:
+                 default_intervals_s: dict[int, float] | None = None,
+                 read_consumed_mah: Callable[[], float] | None = None) -> None:
         self.autopilot = autopilot
         self.link = link
         self.sysid = autopilot.system_id
@@ -237,8 +261,7 @@ class VehicleEndpoint:
         self.position_report_s: float | None = None  # sim time of the last LOCAL_POSITION_NED/GLOBAL_POSITION_INT sent
         self._signing_rejects_reported = 0
         self._next_signing_report_s = 0.0
-        self.consumed_mah = 0.0
-        self._last_battery_s = 0.0
+        self.read_consumed_mah = read_consumed_mah
         defaults = default_intervals_s if default_intervals_s is not None else (
             PX4_DEFAULT_INTERVALS_S if autopilot.family == "px4" else ARDUPILOT_DEFAULT_INTERVALS_S)
         self._defaults = dict(defaults)
@@ -597,17 +620,13 @@ class VehicleEndpoint:
         else:
             self._next_signing_report_s = now_s + SIGNING_CHECK_INTERVAL_S
 
-    def account_battery(self, now_s: float, state: PhysicalState) -> None:
-        """Drain the battery: current proportional to thrust, idle current when armed."""
-        dt = now_s - self._last_battery_s
-        self._last_battery_s = now_s
-        self.consumed_mah += self._current_a(state) * dt / 3.6
+    @property
+    def consumed_mah(self) -> float:
+        """Charge drawn so far, mAh (the fleet integrates :func:`battery_current_a` every tick)."""
+        return 0.0 if self.read_consumed_mah is None else self.read_consumed_mah()
 
     def _current_a(self, state: PhysicalState) -> float:
-        if not self.autopilot.armed:
-            return 0.0
-        hover = 9.81 * 1.0
-        return BATTERY_IDLE_CURRENT_A + BATTERY_HOVER_CURRENT_A * state.thrust_n / hover
+        return float(battery_current_a(state.thrust_n, self.autopilot.armed))
 
     def _battery(self) -> tuple[float, int]:
         remaining = max(0.0, 1.0 - self.consumed_mah / BATTERY_CAPACITY_MAH)

@@ -38,7 +38,7 @@ from protocol.dialect import mavlink
 from protocol.signing import KEY_BYTES, READ_ONLY_MESSAGES, SigningConfig, share_replay_window
 from sitl_sim.autopilot import Behaviour, ParamRejected, ReferenceRow, VehicleView, make_autopilot
 from sitl_sim.control import BacksteppingGains
-from sitl_sim.endpoint import FleetTelemetry, VehicleEndpoint
+from sitl_sim.endpoint import FleetTelemetry, VehicleEndpoint, battery_current_a
 from sitl_sim.links import LinkGroup
 from sitl_sim.lockstep import DEFAULT_LEAD_S, DEFAULT_TIMEOUT_S, LockstepGate
 from sitl_sim.sim import MIN_STEPS_PER_FASTEST_TIME_CONSTANT, QuadrotorFleet, hover_state
@@ -210,6 +210,7 @@ class SitlFleet:
         self._setpoint_waiter: asyncio.Future[None] | None = None
         self._holding: set[int] = set()  # the vehicles the waiter waits for
         self._rows: list[ReferenceRow | None] = [None] * len(self.autopilots)  # what sim.reference holds
+        self.consumed_mah = np.zeros(len(self.autopilots))  # each battery's charge drawn, mAh
         self._refresh_states()
 
     @property
@@ -251,7 +252,8 @@ class SitlFleet:
             endpoint = VehicleEndpoint(autopilot=ap, link=link, fleet_origin=cfg.origin,
                                        clock=lambda: self.sim.t_s, read_state=lambda i=i: self._telemetry.row(i),
                                        default_intervals_s=None if cfg.streams_hz is None else
-                                       {msg_id: 1.0 / hz for msg_id, hz in cfg.streams_hz.items()})
+                                       {msg_id: 1.0 / hz for msg_id, hz in cfg.streams_hz.items()},
+                                       read_consumed_mah=lambda i=i: float(self.consumed_mah[i]))
             endpoint.validate_param = self._param_validator(i)
             if signing is not None:
                 endpoint.count_signing_rejects = lambda links=links: sum(one.stats.signing_rejects for one in links)
@@ -306,7 +308,7 @@ class SitlFleet:
     def _refresh_states(self) -> None:
         """Snapshot the fleet after the physics advance; endpoints and autopilots read this until the next."""
         sim = self.sim
-        thrust = sim.params.thrust_factor_ns2 * (sim.rotor_speeds_radps ** 2).sum(axis=1)
+        self._thrust_n = thrust = sim.params.thrust_factor_ns2 * (sim.rotor_speeds_radps ** 2).sum(axis=1)
         self._telemetry = FleetTelemetry(state=sim.state.copy(), thrust_n=thrust, home_enu_m=self._home_enu_m,
                                          origin=self.config.origin)
 
@@ -318,12 +320,14 @@ class SitlFleet:
         yaw = snapshot.state[:, 5].tolist()
         ref = self.sim.reference
         rows = self._rows
+        armed = []
         for i, ap in enumerate(self.autopilots):
             if self._faults[i]:
                 self._apply_faults(i, now)
             row, motors = ap.update(now, VehicleView(pos_m=pos[i], vel_mps=vel[i], yaw_rad=yaw[i],
                                                      on_ground=snapshot.on_ground[i]))
             self.sim.motors_on[i] = motors and not self._killed[i]
+            armed.append(ap.armed)
             if row is not rows[i]:  # in OFFBOARD/GUIDED, once per setpoint
                 rows[i] = self.endpoints[i].reference = row
                 ref.pos_m[i], ref.vel_mps[i], ref.acc_mps2[i] = row.pos_m, row.vel_mps, row.acc_mps2
@@ -331,6 +335,8 @@ class SitlFleet:
                 ref.yaw_rad[i], ref.yaw_rate_radps[i] = row.yaw_rad, row.yaw_rate_radps
         self.sim.advance(self.dt_s)
         self._refresh_states()
+        # The batteries drain on the thrust and the arming after the tick, all in one array operation.
+        self.consumed_mah += battery_current_a(self._thrust_n, armed) * (self.dt_s / 3.6)
         now = self.sim.t_s
         snapshot = self._telemetry
         radio_up = self.radio_up
@@ -341,7 +347,6 @@ class SitlFleet:
             if up:
                 endpoint.send_due(now, state, reports_only=True)
         for endpoint, state, up in zip(self.endpoints, states, radio_up):
-            endpoint.account_battery(now, state)
             if up:
                 endpoint.send_due(now, state)
 

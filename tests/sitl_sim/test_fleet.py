@@ -170,3 +170,29 @@ def test_impairment_options():
     assert args.loss == pytest.approx(0.2) and args.latency == 100 and args.jitter == 30
     assert [(f.kind, f.system_id, f.start_s, f.end_s, f.after_arming) for f in args.kill + args.outage] == [
         ("kill", 2, 40.0, math.inf, False), ("outage", 3, 10.0, 14.5, True)]
+
+
+def test_an_armed_vehicle_drains_its_battery_and_a_disarmed_one_does_not():
+    """The fleet integrates every battery's current (idle plus hover current in proportion to thrust)
+    on each tick; SYS_STATUS and BATTERY_STATUS report what was drawn."""
+    async def body() -> tuple[list[float], list[tuple[int, int]]]:
+        from gcs.demo import free_udp_base
+        fleet = SitlFleet(FleetConfig(initial_positions_m=np.array([[0.0, 0, 0], [30, 0, 0]]), origin=ORIGIN,
+                                      autopilots=("px4",) * 2, base_port=free_udp_base(2)))
+        await fleet.open()
+        try:
+            assert fleet.autopilots[0].arm(True, force=True) == M.MAV_RESULT_ACCEPTED
+            assert fleet.autopilots[0].takeoff(float("nan"), fleet.endpoints[0].home.alt_m) == M.MAV_RESULT_ACCEPTED
+            for _ in range(int(20.0 * fleet.config.loop_hz)):
+                fleet.tick()
+            status = [fleet.endpoints[i]._sys_status(fleet.now_s, fleet._telemetry.row(i)) for i in (0, 1)]
+            return fleet.consumed_mah.tolist(), [(s.current_battery, s.battery_remaining) for s in status]
+        finally:
+            await fleet.close()
+
+    consumed, status = asyncio.run(body())
+    # 20 s at about the hover current, 15.5 A: some 86 mAh of 5000.
+    assert 60.0 < consumed[0] < 110.0 and consumed[1] == 0.0
+    (current_0, remaining_0), (current_1, remaining_1) = status
+    assert current_0 > 1000 and remaining_0 == 98  # cA, %
+    assert current_1 == 0 and remaining_1 == 100
