@@ -32,7 +32,8 @@ def suites(quick: bool) -> dict[str, Callable[[], list[Table]]]:
     return {
         "physics": lambda: [physics.measure(repeats=1 if quick else 5, sim_seconds=0.5 if quick else 2.0)],
         "formation": lambda: [formation.measure(repeats=1 if quick else 7)],
-        "mavlink": lambda: [mavlink.measure(number=1000 if quick else 20000, round_trips=100 if quick else 2000)],
+        "mavlink": lambda: [mavlink.measure(number=1000 if quick else 20000, round_trips=100 if quick else 2000,
+                                            floor_periods=200 if quick else 5000)],
         "offline": lambda: [offline.measure(repeats=1 if quick else 3)],
         "rotorpy_compare": lambda: [rotorpy_compare.measure(sim_s=0.1 if quick else 1.0)],
         "fleet_scale": lambda: [fleet_scale.measure(counts=(10,) if quick else fleet_scale.COUNTS,

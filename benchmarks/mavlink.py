@@ -1,23 +1,36 @@
-"""MAVLink costs: pack and parse per message (pymavlink), and a UDP round trip through two links.
+"""MAVLink costs: pack and parse per message (pymavlink), a UDP round trip through two links, and
+the exchange floor of a lock-step flight.
 
 ``python -m benchmarks.mavlink``. Pack: ``Link.send``'s pymavlink ``msg.pack``; parse: the
 links' parser (robust parsing, MAVLink 2) on one frame; round trip: a test GCS link sends a
 COMMAND_LONG over loopback to a ``udpin`` link that answers it with a COMMAND_ACK from its
 ``on_message``, as the SITL does, measured until the ACK is decoded (both links in one
 event loop, so one process pays for both ends).
+
+Exchange floor: what one period of ``sitl-fleet --lockstep`` + ``gcs run`` costs in messages
+alone. Two processes, each with one :mod:`protocol.link` link per vehicle as the real ones
+have: the "ground station" sends every vehicle a SET_POSITION_TARGET_LOCAL_NED, the "fleet"
+answers when it has all of them with every vehicle's LOCAL_POSITION_NED, and so on, with no
+physics, autopilot or formation law in between. Its period, times 20 Hz × 1000 s, is the
+wall time below which no paper-seven-continuous run on this design and machine can go. It is
+measured twice: with both processes sleeping between datagrams, and with both polling
+(``--busy-poll``, :mod:`protocol.busy_poll`), which shows what waking a sleeping core costs.
 """
 from __future__ import annotations
 
 import argparse
 import asyncio
+import multiprocessing
 import statistics
 import time
 import timeit
 from collections.abc import Sequence
 
 from benchmarks.common import Table, run_cli
+from gcs.demo import free_udp_base
+from protocol import busy_poll
 from protocol.dialect import mavlink as M
-from protocol.link import open_link
+from protocol.link import Link, open_link
 
 MESSAGES = {
     "HEARTBEAT": M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, 217, 393216, 4, 3),
@@ -66,7 +79,84 @@ async def round_trip_us(count: int) -> float:
     return statistics.median(times[count // 10:]) * 1e6
 
 
-def measure(number: int = 20000, round_trips: int = 2000) -> Table:
+def _setpoint(k: int, system_id: int) -> M.MAVLink_message:
+    return M.MAVLink_set_position_target_local_ned_message(k, system_id, 1, M.MAV_FRAME_LOCAL_NED, 3520, 12.5, -3.25,
+                                                           -10.0, 0.5, 0.25, -0.1, 0.01, 0.02, 0.0, 0.0, 0.0)
+
+
+async def _answering_fleet(base_port: int, vehicles: int, ready) -> None:
+    """The fleet's end of the exchange floor: one udpin link per vehicle; all setpoints in, all reports out."""
+    links: list[Link] = []
+    got = [0]
+
+    def on_setpoint(msg: M.MAVLink_message) -> None:
+        got[0] += 1
+        if got[0] == vehicles:
+            got[0] = 0
+            for link in links:
+                link.send(M.MAVLink_local_position_ned_message(msg.time_boot_ms, 12.5, -3.25, -10.0, 0.5, 0.25, -0.1))
+
+    for i in range(vehicles):
+        links.append(await open_link(f"udpin:127.0.0.1:{base_port + i}", source_system=1 + i, source_component=1,
+                                     on_message=on_setpoint))
+    ready.set()
+    await asyncio.sleep(3600.0)  # until the parent terminates this process
+
+
+def _run_answering_fleet(base_port: int, vehicles: int, ready, poll: bool) -> None:
+    busy_poll.run(_answering_fleet(base_port, vehicles, ready), busy_poll=poll)
+
+
+async def _exchange_periods_s(base_port: int, vehicles: int, periods: int) -> list[float]:
+    loop = asyncio.get_running_loop()
+    links: list[Link] = []
+    got = [0]
+    period_done: asyncio.Future[None] = loop.create_future()
+
+    def on_report(msg: M.MAVLink_message) -> None:
+        got[0] += 1
+        if got[0] == vehicles and not period_done.done():
+            period_done.set_result(None)
+
+    for i in range(vehicles):
+        links.append(await open_link(f"udpout:127.0.0.1:{base_port + i}", source_system=255, source_component=190,
+                                     on_message=on_report))
+    times = []
+    try:
+        for k in range(periods):
+            got[0] = 0
+            period_done = loop.create_future()
+            start = time.perf_counter()
+            for i, link in enumerate(links):
+                link.send(_setpoint(k, 1 + i))
+            await asyncio.wait_for(period_done, timeout=5.0)
+            times.append(time.perf_counter() - start)
+    finally:
+        for link in links:
+            await link.aclose()
+    return times
+
+
+def exchange_floor_us(vehicles: int = 7, periods: int = 5000, *, poll: bool = False) -> float:
+    """Median µs of one lock-step period's messages alone: ``vehicles`` setpoints out, as many reports back,
+    between this process and a child process, both polling their sockets if ``poll`` (see the module
+    docstring)."""
+    base_port = free_udp_base(vehicles)
+    context = multiprocessing.get_context("spawn")
+    ready = context.Event()
+    child = context.Process(target=_run_answering_fleet, args=(base_port, vehicles, ready, poll), daemon=True)
+    child.start()
+    try:
+        if not ready.wait(60.0):
+            raise RuntimeError("the answering process did not bind its ports within 60 s")
+        times = busy_poll.run(_exchange_periods_s(base_port, vehicles, periods), busy_poll=poll)
+    finally:
+        child.terminate()
+        child.join(5.0)
+    return statistics.median(times[periods // 10:]) * 1e6
+
+
+def measure(number: int = 20000, round_trips: int = 2000, floor_periods: int = 5000) -> Table:
     table = Table("MAVLink 2 with pymavlink, per message", ["message", "bytes", "pack", "parse"])
     for name, msg in MESSAGES.items():
         pack, parse = pack_parse_us(msg, number)
@@ -75,6 +165,12 @@ def measure(number: int = 20000, round_trips: int = 2000) -> Table:
     rtt = asyncio.run(round_trip_us(round_trips))
     table.notes.append(f"UDP round trip (COMMAND_LONG → COMMAND_ACK through two asyncio links on 127.0.0.1): "
                        f"{rtt:.0f} µs median of {round_trips}")
+    for poll, how in ((False, "sleeping between datagrams"), (True, "both --busy-poll")):
+        floor = exchange_floor_us(7, floor_periods, poll=poll)
+        table.notes.append(f"lock-step exchange floor, {how} (7 setpoints out, 7 LOCAL_POSITION_NED back, one link "
+                           f"per vehicle, two processes, nothing else): {floor:.0f} µs per period median of "
+                           f"{floor_periods}, {floor * 1e-6 * 20 * 1000:.1f} s for paper-seven-continuous's 1000 s "
+                           "at 20 Hz")
     return table
 
 
@@ -82,7 +178,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     def arguments(parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--number", type=int, default=20000, help="calls per timing repeat")
         parser.add_argument("--round-trips", type=int, default=2000)
-    return run_cli(__doc__.splitlines()[0], arguments, lambda a: [measure(a.number, a.round_trips)], argv)
+        parser.add_argument("--floor-periods", type=int, default=5000, help="periods of the exchange floor")
+    return run_cli(__doc__.splitlines()[0], arguments,
+                   lambda a: [measure(a.number, a.round_trips, a.floor_periods)], argv)
 
 
 if __name__ == "__main__":

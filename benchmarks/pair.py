@@ -22,6 +22,7 @@ from benchmarks.common import cpu_seconds, peak_rss_mb
 from gcs.demo import free_udp_base
 
 READY_TIMEOUT_S = 120.0
+_FORMATION = re.compile(r"s of formation in ([\d.]+) s wall time")  # gcs run's summary title
 _SUMMARY = re.compile(r"(?P<sim>[\d.]+) s of sim time in (?P<wall>[\d.]+) s wall, "
                       r"(?:real-time factor (?P<rtf>[\d.]+) at --speedup [\d.e+]+"
                       r"|lock-step at (?P<ratio>[\d.]+)x \(--speedup [\w.+]+\), waited (?P<waited>[\d.]+) s for "
@@ -54,6 +55,7 @@ class PairResult:
     metrics: dict[str, Any] | None
     lockstep_waited_s: float | None = None  # lock-step: wall time the fleet waited for setpoints
     lockstep_stalls: int | None = None  # lock-step: vehicles given up on after the wall-time bound
+    formation_wall_s: float | None = None  # wall time of the formation alone, as gcs run reports it
 
 
 @dataclass
@@ -147,6 +149,7 @@ def finish(pair: RunningPair, *, timeout_s: float, gcs_startup_cpu_s: float = 0.
     if m is None:
         raise RuntimeError(f"no sitl-fleet summary in {pair.fleet_err}: {text[-500:]}")
     metrics = json.loads(pair.metrics_json.read_text()) if pair.metrics_json.exists() else None
+    gcs_text = pair.gcs_out.read_text()
     # In lock-step the fleet reports the speed-up it reached; as a real-time factor it is 1 by definition.
     rtf = float(m["rtf"]) if m["rtf"] else 1.0
     return PairResult(vehicles=pair.count, sim_s=float(m["sim"]), wall_s=float(m["wall"]), rtf=rtf,
@@ -156,6 +159,7 @@ def finish(pair: RunningPair, *, timeout_s: float, gcs_startup_cpu_s: float = 0.
                       longest_gap_s=float(m["gap"]) if m["gap"] else None, fed=int(m["fed"] or 0),
                       fleet_cpu_s=fleet_cpu, gcs_cpu_s=max(0.0, gcs_cpu - gcs_startup_cpu_s), fleet_rss_mb=rss,
                       gcs_wall_s=gcs_wall, gcs_exit=gcs_exit,
-                      gcs_tail=" ".join(pair.gcs_out.read_text().split())[-300:], metrics=metrics,
+                      gcs_tail=" ".join(gcs_text.split())[-300:], metrics=metrics,
+                      formation_wall_s=float(formation[1]) if (formation := _FORMATION.search(gcs_text)) else None,
                       lockstep_waited_s=float(m["waited"]) if m["waited"] else None,
                       lockstep_stalls=int(m["stalls"]) if m["stalls"] else None)

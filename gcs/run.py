@@ -56,6 +56,8 @@ from gcs.metrics import MetricsRecorder, scenario_fields
 from gcs.sampling import FormationSampler
 from gcs.scenario import Scenario, ScenarioError, load_scenario
 from gcs.vehicles import DEFAULT_HEARTBEAT_TIMEOUT_S, GCS_SYSTEM_ID, Fleet, Vehicle, VehicleError
+from protocol import busy_poll
+from protocol.busy_poll import DEFAULT_SPIN_S
 from protocol.connection import parse_connection
 from protocol.frames import GeoPoint
 from protocol.link import LinkError
@@ -106,6 +108,7 @@ class RunConfig:
         px4_takeoff: how PX4 vehicles take off, see :class:`gcs.adapters.FlightSettings`.
         lost_after_s: a vehicle unheard this long (vehicle time) is lost, see :mod:`gcs.health`.
         command_retries: resends of a command that got no ACK.
+        busy_poll: poll the links instead of sleeping while waiting, see :mod:`protocol.busy_poll`.
     """
 
     urls: tuple[str, ...]
@@ -119,6 +122,7 @@ class RunConfig:
     px4_takeoff: str = "offboard"
     lost_after_s: float = DEFAULT_LOST_AFTER_S
     command_retries: int = DEFAULT_COMMAND_RETRIES
+    busy_poll: bool = False
 
     def __post_init__(self) -> None:
         if not self.urls:
@@ -448,7 +452,7 @@ def run_flight(scenario: Scenario, config: RunConfig, *, display: Display | None
             for sig in signals:
                 loop.remove_signal_handler(sig)
 
-    return asyncio.run(main())
+    return busy_poll.run(main(), busy_poll=config.busy_poll)
 
 
 def run_title(result: RunResult) -> str:
@@ -536,6 +540,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help=f"resend a command this many times without an ACK (default {DEFAULT_COMMAND_RETRIES})")
     parser.add_argument("--px4-takeoff", choices=PX4_TAKEOFF_METHODS, default="offboard",
                         help="PX4: climb in OFFBOARD, or AUTO.TAKEOFF then OFFBOARD (default offboard)")
+    parser.add_argument("--busy-poll", action="store_true",
+                        help=f"poll the links for up to {DEFAULT_SPIN_S * 1000:g} ms before sleeping in each wait (a core "
+                             "kept busy): the "
+                             "lowest latency to a sitl-fleet --lockstep --busy-poll on the same machine")
     parser.set_defaults(handler=_run)
 
 
@@ -556,7 +564,8 @@ def _run(args: argparse.Namespace) -> int:
                            signing_key=args.signing_key,
                            rate_hz=args.rate_hz, heartbeat_timeout_s=args.heartbeat_timeout,
                            gcs_system_id=args.gcs_sysid, leader_system_id=args.leader, px4_takeoff=args.px4_takeoff,
-                           lost_after_s=args.lost_after, command_retries=args.command_retries)
+                           lost_after_s=args.lost_after, command_retries=args.command_retries,
+                           busy_poll=args.busy_poll)
     except (ScenarioError, ValueError) as exc:
         print(f"gcs run: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

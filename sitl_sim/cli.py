@@ -18,6 +18,8 @@ from typing import NoReturn
 
 import numpy as np
 
+from protocol import busy_poll
+from protocol.busy_poll import DEFAULT_SPIN_S
 from protocol.dialect import mavlink
 from protocol.frames import GeoPoint
 from protocol.impairment import DEFAULT_REORDER_HOLD_S, ImpairmentConfig
@@ -166,6 +168,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--lockstep-timeout", type=_positive(float), default=DEFAULT_TIMEOUT_S, metavar="S",
                         help=f"wall time a silent ground station holds the fleet before sim time goes on without "
                              f"it, so the failsafes run (default {DEFAULT_TIMEOUT_S:g} s)")
+    parser.add_argument("--busy-poll", action="store_true",
+                        help=f"poll the sockets for up to {DEFAULT_SPIN_S * 1000:g} ms before sleeping in each wait (a "
+                             "core kept busy): with "
+                             "--lockstep and a gcs run --busy-poll on the same machine, the two answer each other "
+                             "at once instead of waking a sleeping core")
     parser.add_argument("--physics-hz", type=_positive(float), default=DEFAULT_PHYSICS_HZ,
                         help=f"physics and control rate (default {DEFAULT_PHYSICS_HZ:g})")
     parser.add_argument("--tlog", type=Path, metavar="PATH",
@@ -289,7 +296,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                              faults=tuple(args.kill + args.outage), signing_key=args.signing_key)
         tlog = TlogWriter(args.tlog) if args.tlog is not None else None
         try:
-            code = asyncio.run(_serve(config, tlog))
+            code = busy_poll.run(_serve(config, tlog), busy_poll=args.busy_poll)
         finally:
             if tlog is not None:
                 tlog.close()

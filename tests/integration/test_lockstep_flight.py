@@ -22,10 +22,10 @@ STREAMS = ("--stream", "HEARTBEAT=1", "--stream", "SYS_STATUS=1", "--stream", "A
            "--stream", "LOCAL_POSITION_NED=20")
 
 
-def _fly(processes, tmp_path, *fleet_args: str) -> tuple[dict, str]:
+def _fly(processes, tmp_path, *fleet_args: str, gcs_args: tuple[str, ...] = ()) -> tuple[dict, str]:
     sitl = start_sitl(processes, tmp_path, "--scenario", SCENARIO, *STREAMS, *fleet_args, count=3)
     flight = run_gcs(processes, tmp_path, "run", SCENARIO, "--base-port", str(sitl.base_port), "--duration",
-                     f"{DURATION_S:g}", "--no-dashboard", timeout_s=GCS_TIMEOUT_S,
+                     f"{DURATION_S:g}", "--no-dashboard", *gcs_args, timeout_s=GCS_TIMEOUT_S,
                      metrics_name=f"metrics-{sitl.base_port}.json")
     assert flight.returncode == 0, flight.stderr
     sitl.process.terminate()
@@ -36,18 +36,19 @@ def _fly(processes, tmp_path, *fleet_args: str) -> tuple[dict, str]:
 
 
 def test_lockstep_flight_matches_the_paced_one(processes, tmp_path):
-    """The default lead (one tick) and the 50 ms lead the speed-up benchmark's fastest run uses."""
+    """The default lead (one tick), the 50 ms lead, and the default lead with both processes polling
+    their sockets (``--busy-poll``), as the speed-up benchmark's fastest runs do."""
     paced, _ = _fly(processes, tmp_path, "--speedup", "10")
-    for lead in ("0.025", "0.05"):
-        locked, summary = _fly(processes, tmp_path, "--lockstep", "--lockstep-lead", lead)
+    for lead, poll in (("0.025", ()), ("0.05", ()), ("0.025", ("--busy-poll",))):
+        locked, summary = _fly(processes, tmp_path, "--lockstep", "--lockstep-lead", lead, *poll, gcs_args=poll)
         ratio = float(re.search(r"lock-step at ([\d.]+)x", summary).group(1))
         assert ratio > 10.0, summary  # faster than the paced reference, free run before the GCS included
         assert locked["sim_time_s"] == pytest.approx(DURATION_S)
         assert locked["setpoints_sent"] == paced["setpoints_sent"] == 3 * round(DURATION_S * 20)
         gap_m = np.linalg.norm(np.array(locked["trajectory"][-1]["pos_m"])
                                - np.array(paced["trajectory"][-1]["pos_m"]), axis=1)
-        assert gap_m.max() < 2.0, (lead, gap_m)
+        assert gap_m.max() < 2.0, (lead, poll, gap_m)
         for key in ("min_pair_distance_m", "min_obstacle_distance_m"):
-            assert locked[key] == pytest.approx(paced[key], abs=0.5), (lead, key)
+            assert locked[key] == pytest.approx(paced[key], abs=0.5), (lead, poll, key)
         assert not locked["released"]  # no failsafe took a vehicle from the GCS
     assert not paced["released"]
