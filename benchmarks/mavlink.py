@@ -25,6 +25,7 @@ import statistics
 import time
 import timeit
 from collections.abc import Sequence
+from multiprocessing.synchronize import Event
 
 from benchmarks.common import Table, run_cli
 from gcs.demo import free_udp_base
@@ -84,7 +85,7 @@ def _setpoint(k: int, system_id: int) -> M.MAVLink_message:
                                                            -10.0, 0.5, 0.25, -0.1, 0.01, 0.02, 0.0, 0.0, 0.0)
 
 
-async def _answering_fleet(base_port: int, vehicles: int, ready) -> None:
+async def _answering_fleet(base_port: int, vehicles: int, ready: Event) -> None:
     """The fleet's end of the exchange floor: one udpin link per vehicle; all setpoints in, all reports out."""
     links: list[Link] = []
     got = [0]
@@ -103,7 +104,7 @@ async def _answering_fleet(base_port: int, vehicles: int, ready) -> None:
     await asyncio.sleep(3600.0)  # until the parent terminates this process
 
 
-def _run_answering_fleet(base_port: int, vehicles: int, ready, poll: bool) -> None:
+def _run_answering_fleet(base_port: int, vehicles: int, ready: Event, poll: bool) -> None:
     busy_poll.run(_answering_fleet(base_port, vehicles, ready), busy_poll=poll)
 
 

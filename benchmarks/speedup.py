@@ -84,8 +84,8 @@ def measure(runs: Sequence[str] = RUNS, scenario: str = SCENARIO, autopilot: str
         gap = trajectory_gap_m(m, reference) if m and reference and run is not results[-1] else math.nan
         pace = "—" if run.lockstep_stalls is not None else f"{run.rtf:.3f}"
         formation = "—" if run.formation_wall_s is None else f"{run.formation_wall_s:.1f} s"
-        table.rows.append([run_label(name), formation, f"{run.gcs_wall_s:.1f} s", f"{m.get('sim_time_s', math.nan):.0f} s",
-                           pace,
+        table.rows.append([run_label(name), formation, f"{run.gcs_wall_s:.1f} s",
+                           f"{m.get('sim_time_s', math.nan):.0f} s", pace,
                            *("—" if m.get(key) is None else f"{m[key]:.2f}" for key, _ in METRICS),
                            "reference" if run is results[-1] else f"{gap:.2f} m"])
         if run.lockstep_stalls is not None:
@@ -106,8 +106,8 @@ def measure(runs: Sequence[str] = RUNS, scenario: str = SCENARIO, autopilot: str
 def main(argv: Sequence[str] | None = None) -> int:
     def arguments(parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--runs", nargs="+", default=list(RUNS), metavar="RUN",
-                            help="SPEEDUP, lockstep or lockstep:LEAD_S, each with an optional +poll; the last is the reference "
-                                 f"(default {' '.join(RUNS)})")
+                            help="SPEEDUP, lockstep or lockstep:LEAD_S, each with an optional +poll; the last is "
+                                 f"the reference (default {' '.join(RUNS)})")
         parser.add_argument("--scenario", default=SCENARIO)
         parser.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4")
     return run_cli(__doc__.splitlines()[0], arguments, lambda a: [measure(a.runs, a.scenario, a.autopilot)], argv)

@@ -541,9 +541,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--px4-takeoff", choices=PX4_TAKEOFF_METHODS, default="offboard",
                         help="PX4: climb in OFFBOARD, or AUTO.TAKEOFF then OFFBOARD (default offboard)")
     parser.add_argument("--busy-poll", action="store_true",
-                        help=f"poll the links for up to {DEFAULT_SPIN_S * 1000:g} ms before sleeping in each wait (a core "
-                             "kept busy): the "
-                             "lowest latency to a sitl-fleet --lockstep --busy-poll on the same machine")
+                        help=f"poll the links for up to {DEFAULT_SPIN_S * 1000:g} ms before sleeping in each wait "
+                             "(a core kept busy): the lowest latency to a sitl-fleet --lockstep --busy-poll on the "
+                             "same machine")
     parser.set_defaults(handler=_run)
 
 

@@ -4,11 +4,12 @@
 under a millisecond, for the other's datagrams. A process that sleeps in ``epoll_wait`` for
 that long lets its core idle, and on a virtual machine an idle virtual CPU is halted: the
 datagram that ends the wait then takes tens of microseconds to wake it, and it resumes on
-cold caches. At 20 periods of 14 messages per second of a seven-vehicle flight, that is
-most of the wall time of a lock-step run. Polling instead (``epoll_wait`` with a zero timeout,
-as Linux's ``net.core.busy_poll`` does in the kernel) keeps the core running and answers at
-once, at the price of that core: on paper-seven-continuous both processes polling made the
-lock-step run about a quarter faster here (``python -m benchmarks.speedup``).
+cold caches. Polling instead (``epoll_wait`` with a zero timeout, as Linux's
+``net.core.busy_poll`` does in the kernel) keeps the core running and answers at once, at the
+price of that core. Measured here: the messages alone of a seven-vehicle lock-step period
+(``python -m benchmarks.mavlink``'s exchange floor) 13 % faster, the whole paper-seven-continuous
+flight 20-30 % (``python -m benchmarks.speedup``): a process that has not slept also runs its
+own code faster.
 
 The poll is bounded: :class:`BusyPollSelector` polls for at most ``spin_s`` of wall time per
 wait (never past the loop's next timer), then sleeps for the rest of it as usual, so a

@@ -169,10 +169,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f"wall time a silent ground station holds the fleet before sim time goes on without "
                              f"it, so the failsafes run (default {DEFAULT_TIMEOUT_S:g} s)")
     parser.add_argument("--busy-poll", action="store_true",
-                        help=f"poll the sockets for up to {DEFAULT_SPIN_S * 1000:g} ms before sleeping in each wait (a "
-                             "core kept busy): with "
-                             "--lockstep and a gcs run --busy-poll on the same machine, the two answer each other "
-                             "at once instead of waking a sleeping core")
+                        help=f"poll the sockets for up to {DEFAULT_SPIN_S * 1000:g} ms before sleeping in each wait "
+                             "(a core kept busy): with --lockstep and a gcs run --busy-poll on the same machine, the "
+                             "two answer each other at once instead of waking a sleeping core")
     parser.add_argument("--physics-hz", type=_positive(float), default=DEFAULT_PHYSICS_HZ,
                         help=f"physics and control rate (default {DEFAULT_PHYSICS_HZ:g})")
     parser.add_argument("--tlog", type=Path, metavar="PATH",
