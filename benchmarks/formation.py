@@ -3,7 +3,7 @@
 ``python -m benchmarks.formation``. The fleet is the generated grid scenario (28 m spacing,
 so every member has its grid neighbours in N^α), flying in its plane, one obstacle.
 "Dense" finds the neighbour pairs from all N(N−1)/2 distances, "KD-tree" with
-scipy's cKDTree; ``gcs.formation`` picks the KD-tree from ``KDTREE_MIN_VEHICLES`` on.
+scipy's cKDTree; ``gcs.formation.law`` picks the KD-tree from ``KDTREE_MIN_VEHICLES`` on.
 """
 from __future__ import annotations
 
@@ -14,16 +14,16 @@ from collections.abc import Sequence
 
 import numpy as np
 
-import gcs.formation as formation
+import gcs.formation.law as formation
 from benchmarks.common import Table, run_cli
-from gcs.scenario import grid_scenario
+from gcs.scenarios.scenario import grid_scenario
 
 COUNTS = (10, 100, 1000, 5000)
 DENSE_LIMIT = 1000  # beyond this the dense path takes seconds per repeat
 
 
 def tick_seconds(count: int, *, use_kdtree: bool, repeats: int) -> float:
-    """Median time of one :func:`gcs.formation.formation_forces` call for ``count`` vehicles."""
+    """Median time of one :func:`gcs.formation.law.formation_forces` call for ``count`` vehicles."""
     scenario = grid_scenario(count=count)
     pos = np.array(scenario.initial_positions_m, float)
     pos[:, 2] = scenario.z_d_m

@@ -28,7 +28,7 @@ from collections.abc import Sequence
 from multiprocessing.synchronize import Event
 
 from benchmarks.common import Table, run_cli
-from gcs.demo import free_udp_base
+from gcs.flight.demo import free_udp_base
 from protocol import busy_poll
 from protocol.dialect import mavlink as M
 from protocol.link import Link, open_link

@@ -16,8 +16,8 @@ from collections.abc import Sequence
 
 from benchmarks.common import Table, run_cli
 from benchmarks.speedup import trajectory_gap_m
-from gcs.scenario import load_scenario
-from gcs.simulate import DEFAULT_PHYSICS_HZ, simulate
+from gcs.scenarios.scenario import load_scenario
+from gcs.offline.simulate import DEFAULT_PHYSICS_HZ, simulate
 
 SCENARIO = "paper-seven-continuous"
 

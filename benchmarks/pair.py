@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.common import cpu_seconds, peak_rss_mb
-from gcs.demo import free_udp_base
+from gcs.flight.demo import free_udp_base
 
 READY_TIMEOUT_S = 120.0
 _FORMATION = re.compile(r"s of formation in ([\d.]+) s wall time")  # gcs run's summary title

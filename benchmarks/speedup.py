@@ -23,7 +23,7 @@ import numpy as np
 from benchmarks import pair
 from benchmarks.common import Table, run_cli
 from benchmarks.fleet_scale import TARGET_STREAMS
-from gcs.scenario import SCENARIO_PACKAGE, load_scenario
+from gcs.scenarios.scenario import SCENARIO_PACKAGE, load_scenario
 from sitl_sim.lockstep import DEFAULT_LEAD_S
 
 SCENARIO = "paper-seven-continuous"

@@ -1,6 +1,6 @@
 """``python -m gcs``: the ``gcs`` command line."""
 import sys
 
-from gcs.cli import main
+from gcs.cli.main import main
 
 sys.exit(main())

@@ -214,7 +214,7 @@ def _layout(args: argparse.Namespace) -> tuple[np.ndarray, GeoPoint]:
     if args.shard is not None and args.scenario is None:
         raise FleetError("--shard K/M needs --scenario: it serves a slice of the scenario's vehicles")
     if args.scenario is not None:
-        from gcs.scenario import load_scenario  # the scenario format belongs to the GCS side
+        from gcs.scenarios.scenario import load_scenario  # the scenario format belongs to the GCS side
 
         scenario = load_scenario(args.scenario)
         origin = scenario.origin

@@ -7,7 +7,7 @@ import subprocess
 import sys
 from collections import defaultdict
 
-from gcs.demo import free_udp_base
+from gcs.flight.demo import free_udp_base
 from protocol.dialect import mavlink
 from protocol.link import Link, open_link
 from protocol.signing import SigningConfig

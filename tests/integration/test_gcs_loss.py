@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from gcs.demo import free_udp_base
-from gcs.scenario import load_scenario
+from gcs.flight.demo import free_udp_base
+from gcs.scenarios.scenario import load_scenario
 from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint, geodetic_to_enu
 from protocol.link import open_link

@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from gcs.demo import SitlFleetProcess
-from gcs.scenario import load_scenario
+from gcs.flight.demo import SitlFleetProcess
+from gcs.scenarios.scenario import load_scenario
 from protocol.dialect import mavlink as M
 from tests.fleet_process import GcsClient
 from tests.integration.conftest import reap, run_gcs, start_sitl

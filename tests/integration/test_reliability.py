@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs.scenario import load_scenario
+from gcs.scenarios.scenario import load_scenario
 from tests.integration.conftest import reap
 
 pytestmark = pytest.mark.slow  # loopback flights: tens of seconds each

@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import pytest
 
-from gcs.cli import main
-from gcs.demo import demo_speedup
-from gcs.scenario import load_scenario
+from gcs.cli.main import main
+from gcs.flight.demo import demo_speedup
+from gcs.scenarios.scenario import load_scenario
 
 
 @pytest.mark.parametrize("argv, message", [

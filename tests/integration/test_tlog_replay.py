@@ -20,7 +20,7 @@ from typing import Any
 import pytest
 from pymavlink import mavutil
 
-from gcs.cli import main
+from gcs.cli.main import main
 from protocol.tlog import read_tlog
 from tests.integration.conftest import reap, run_gcs, start_sitl
 

@@ -18,10 +18,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from gcs.demo import free_udp_base
-from gcs.run import FormationFlight, RunConfig
-from gcs.scenario import load_scenario
-from gcs.vehicles import Vehicle
+from gcs.flight.demo import free_udp_base
+from gcs.flight.run import FormationFlight, RunConfig
+from gcs.scenarios.scenario import load_scenario
+from gcs.flight.vehicles import Vehicle
 from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint, enu_to_geodetic
 from protocol.link import open_link
@@ -148,7 +148,7 @@ def test_a_vehicle_taken_over_mid_flight_is_reported_and_left_alone(caplog, monk
             await running
             await sim.close()
 
-    with caplog.at_level("WARNING", logger="gcs.vehicles"):
+    with caplog.at_level("WARNING", logger="gcs.flight.vehicles"):
         metrics, switched_s, sim = asyncio.run(body())
     reports = [r.getMessage() for r in caplog.records if "no more setpoints to it" in r.getMessage()]
     assert len(reports) == 2 and "(system 2): left GUIDED (now LOITER)" in reports[0]

@@ -48,7 +48,7 @@ def test_a_tick_sends_every_vehicles_position_report_before_anyones_other_stream
     """The ground station's control tick waits for the reports, so they go out first; each vehicle's
     HEARTBEAT before its report (who it is), and a STATUSTEXT before the HEARTBEAT showing its mode."""
     async def body() -> list[tuple[int, str]]:
-        from gcs.demo import free_udp_base
+        from gcs.flight.demo import free_udp_base
         streams = {M.MAVLINK_MSG_ID_HEARTBEAT: 20.0, M.MAVLINK_MSG_ID_ATTITUDE: 20.0,
                    M.MAVLINK_MSG_ID_SYS_STATUS: 20.0, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 20.0}
         fleet = SitlFleet(FleetConfig(initial_positions_m=np.array([[0.0, 0, 0], [30, 0, 0], [60, 0, 0]]),
@@ -117,7 +117,7 @@ def test_scheduled_outage_and_kill():
     import asyncio
     import socket
 
-    from gcs.demo import free_udp_base
+    from gcs.flight.demo import free_udp_base
     from sitl_sim.fleet import FleetConfig, Fault, SitlFleet
 
     async def body():
@@ -176,7 +176,7 @@ def test_an_armed_vehicle_drains_its_battery_and_a_disarmed_one_does_not():
     """The fleet integrates every battery's current (idle plus hover current in proportion to thrust)
     on each tick; SYS_STATUS and BATTERY_STATUS report what was drawn."""
     async def body() -> tuple[list[float], list[tuple[int, int]]]:
-        from gcs.demo import free_udp_base
+        from gcs.flight.demo import free_udp_base
         fleet = SitlFleet(FleetConfig(initial_positions_m=np.array([[0.0, 0, 0], [30, 0, 0]]), origin=ORIGIN,
                                       autopilots=("px4",) * 2, base_port=free_udp_base(2)))
         await fleet.open()

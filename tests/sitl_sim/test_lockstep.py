@@ -79,7 +79,7 @@ def test_the_fleet_waits_for_its_ground_station_then_goes_on_without_it():
     """In lock-step a vehicle in OFFBOARD holds the fleet until a setpoint comes, for at most the
     wall-time bound; then sim time goes on and PX4's offboard-loss failsafe takes the vehicle."""
     async def body() -> None:
-        from gcs.demo import free_udp_base
+        from gcs.flight.demo import free_udp_base
         config = FleetConfig(initial_positions_m=np.zeros((1, 3)), origin=ORIGIN, autopilots=("px4",),
                              base_port=free_udp_base(1), speedup=float("inf"), lockstep=True,
                              lockstep_timeout_s=0.2)
@@ -126,7 +126,7 @@ def test_a_setpoint_counts_for_the_position_report_it_answers():
     report counts for that report, so the fleet waits at the next report for its answer instead of
     running a tick past it; with no report in the last tick a setpoint counts from its arrival."""
     async def body() -> None:
-        from gcs.demo import free_udp_base
+        from gcs.flight.demo import free_udp_base
         streams = {M.MAVLINK_MSG_ID_HEARTBEAT: 1.0, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 20.0}
         fleet = SitlFleet(FleetConfig(initial_positions_m=np.zeros((1, 3)), origin=ORIGIN, autopilots=("px4",),
                                       base_port=free_udp_base(1), speedup=float("inf"), lockstep=True,

@@ -5,7 +5,7 @@ import socket
 import numpy as np
 import pytest
 
-from gcs.demo import free_udp_base
+from gcs.flight.demo import free_udp_base
 from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint, position_target_type_mask
 from protocol.link import Link, open_link

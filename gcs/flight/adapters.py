@@ -1,0 +1,716 @@
+"""Autopilot adapters: one class per autopilot family, registered by its MAV_AUTOPILOT value.
+
+Each adapter holds its family's mode table and the sequence that family needs to get a
+vehicle from the ground to z_d under external position control and back. The ground
+station asks the adapter (:func:`adapter_for`) and never branches on the autopilot itself.
+Every step sends its command, waits for the COMMAND_ACK and then for the HEARTBEAT (or
+telemetry) that shows the new state; waits are registered before the request goes out and
+measured on the vehicle's clock. Commands are resent with ``confirmation`` incremented and
+MAV_RESULT_IN_PROGRESS is waited through (:func:`protocol.commands.send_command`). A refused
+command raises :class:`CommandRefused` with the MAV_RESULT and the STATUSTEXTs the vehicle
+sent about it (ArduPilot's "PreArm: ..." reasons, PX4's "Arming denied ...").
+
+The adapter is chosen from the HEARTBEAT's MAV_AUTOPILOT; AUTOPILOT_VERSION then gives the
+firmware version and capabilities (a vehicle without SET_POSITION_TARGET_LOCAL_NED is
+refused). Once the vehicle holds z_d under external control the adapter *engages* it: from
+then on a HEARTBEAT showing it disarmed or out of OFFBOARD / GUIDED (the pilot took over, a
+failsafe fired) releases it (:meth:`gcs.flight.vehicles.Vehicle.release`): no more setpoints, no
+landing command; the ground station leaves it to the pilot.
+
+PX4 (:class:`Px4Adapter`), after the PX4 user guide, "Offboard Mode": the vehicle must
+already receive a setpoint stream (> 2 Hz) before it is switched to OFFBOARD or armed in
+it, and leaves OFFBOARD when the stream stops (COM_OF_LOSS_T). Local setpoints only in
+MAV_FRAME_LOCAL_NED or MAV_FRAME_BODY_NED. Sequence: raise the LOCAL_POSITION_NED rate
+(MAV_CMD_SET_MESSAGE_INTERVAL; PX4 streams telemetry unasked), stream a hold setpoint for
+``OFFBOARD_PRESTREAM_S`` (the v1.16 guide's "more than a second"), MAV_CMD_DO_SET_MODE
+OFFBOARD (main mode 6 in custom_mode bits 16-23; retried while TEMPORARILY_REJECTED, the
+answer while PX4 has not seen the stream yet), then either
+
+* ``px4_takeoff="offboard"`` (default): arm in OFFBOARD and climb on a ramp setpoint
+  (``climb_speed_mps``, velocity fed forward) to z_d: one mode change fewer, and the ground
+  station shapes the whole climb; or
+* ``px4_takeoff="auto"``: arm, MAV_CMD_NAV_TAKEOFF (param7 an AMSL altitude) through
+  AUTO.TAKEOFF (main 4, sub 2) into AUTO.LOITER at z_d, and only then stream and switch to
+  OFFBOARD, as MAVSDK's offboard examples do.
+
+ArduCopter (:class:`ArduCopterAdapter`), after ArduPilot's "Requesting Data From The
+Autopilot", "Copter Commands in Guided Mode" and "Pre-Arm Safety Checks": it sends only
+HEARTBEAT until streams are requested, so ask for each message with
+MAV_CMD_SET_MESSAGE_INTERVAL (ArduPilot 4.0+, from AUTOPILOT_VERSION), falling back to
+REQUEST_DATA_STREAM groups if that is refused; wait for the EKF origin (GPS_GLOBAL_ORIGIN,
+re-requested) and a 3D fix (GPS_RAW_INT.fix_type ≥ 3), showing the "PreArm:" STATUSTEXTs
+meanwhile; then GUIDED (mode 4), arm, MAV_CMD_NAV_TAKEOFF with param7 the altitude above home (home is where it armed),
+wait for z_d, and only then stream position targets (GUIDED takes them once airborne).
+LOCAL_POSITION_NED and SET_POSITION_TARGET_LOCAL_NED are relative to the EKF origin, not
+home, so an ArduPilot vehicle is placed only from GPS_GLOBAL_ORIGIN.
+
+Both land with MAV_CMD_NAV_LAND and wait for the vehicle to disarm.
+"""
+from __future__ import annotations
+
+import abc
+import asyncio
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from gcs.flight.vehicles import (SETPOINT_FRAME, Condition, Problem, SetpointSource, Vehicle, VehicleError,
+                          VehicleTimeout)
+from protocol.commands import CommandError, CommandResult, CommandTimeout, request_message, result_name, send_command
+from protocol.dialect import mavlink
+from protocol.frames import geodetic_to_enu
+from protocol.link import LinkError
+from protocol.modes import (copter_do_set_mode_params, copter_mode_name, copter_mode_number, px4_custom_mode,
+                            px4_do_set_mode_params, px4_mode_name)
+
+logger = logging.getLogger(__name__)
+
+DEFAULT_SETPOINT_RATE_HZ = 20.0
+DEFAULT_CLIMB_SPEED_MPS = 1.5  # PX4's MPC_TKO_SPEED default
+DEFAULT_ALTITUDE_TOLERANCE_M = 0.2
+DEFAULT_VERTICAL_SPEED_TOLERANCE_MPS = 0.1
+DEFAULT_PREFLIGHT_TIMEOUT_S = 120.0  # ArduPilot SITL sets its EKF origin some 30 s after boot
+# How long to wait for each ACK, in vehicle time: at --speedup 10 a lost ACK must not cost 10 s
+# of the vehicle's time (PX4 disarms 10 s after arming without a takeoff, COM_DISARM_PRFLT).
+COMMAND_ACK_TIMEOUT_S = 1.0
+# Resends of a command without an ACK. Under 20 % loss each way a command and its ACK both get
+# through with p = 0.64, so 9 attempts all fail with p = 1e-4 (4 would with p = 0.02); a vehicle
+# that never answers costs 9 s of its time instead of 4.
+DEFAULT_COMMAND_RETRIES = 8
+PX4_TAKEOFF_METHODS = ("offboard", "auto")
+OFFBOARD_PRESTREAM_S = 1.5  # PX4 user guide (v1.16): the stream for more than a second before OFFBOARD
+OFFBOARD_ATTEMPTS = 4
+OFFBOARD_RETRY_S = 0.5  # vehicle time between two OFFBOARD requests
+PX4_MIN_SETPOINT_RATE_HZ = 2.0
+MODE_CHANGE_TIMEOUT_S = 5.0  # vehicle time; HEARTBEAT comes at 1 Hz
+ARM_TIMEOUT_S = 5.0
+STREAM_START_TIMEOUT_S = 5.0
+ORIGIN_REQUEST_INTERVAL_S = 2.0  # wall time between GPS_GLOBAL_ORIGIN requests while waiting for it
+TAKEOFF_MARGIN_S = 30.0
+VERTICAL_SPEED_FLOOR_MPS = 0.3  # for climb and landing timeouts
+LAND_MARGIN_S = 60.0
+REFUSAL_TEXT_WAIT_S = 0.5  # wall time for the STATUSTEXT that explains a refusal
+PREARM_PREFIX = "PreArm:"
+ATTITUDE_INTERVAL_S = 0.1
+GLOBAL_POSITION_INTERVAL_S = 0.2
+STATUS_INTERVAL_S = 1.0
+MESSAGE_INTERVAL_SINCE = (4, 0, 0)  # ArduPilot version that takes MAV_CMD_SET_MESSAGE_INTERVAL
+
+MULTIROTOR_TYPES = frozenset({
+    mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_TYPE_HEXAROTOR, mavlink.MAV_TYPE_OCTOROTOR, mavlink.MAV_TYPE_TRICOPTER,
+    mavlink.MAV_TYPE_COAXIAL, mavlink.MAV_TYPE_HELICOPTER, mavlink.MAV_TYPE_DECAROTOR,
+    mavlink.MAV_TYPE_DODECAROTOR,
+})
+
+
+class CommandRefused(VehicleError):
+    """The vehicle answered a command with something other than MAV_RESULT_ACCEPTED.
+
+    Args:
+        since: the vehicle's ``statustext_count`` when the command went out; the texts after
+            it explain the refusal (None: the latest text).
+    """
+
+    def __init__(self, vehicle: Vehicle, what: str, result: CommandResult, since: int | None = None) -> None:
+        super().__init__(f"{vehicle.name}: {what} refused: {result_name(result.result)}"
+                         f"{vehicle.status_hint(since)}")
+        self.result = result
+
+
+class UnsupportedAutopilot(VehicleError):
+    """No adapter flies this vehicle (autopilot family or vehicle type)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class FlightSettings:
+    """How the adapters fly a vehicle.
+
+    Attributes:
+        setpoint_rate_hz: rate of the setpoint stream, Hz of vehicle time.
+        climb_speed_mps: speed of the PX4 climb ramp, m/s.
+        altitude_tolerance_m: a vehicle is at z_d within this, m.
+        vertical_speed_tolerance_mps: ... and moving vertically slower than this, m/s.
+        preflight_timeout_s: vehicle time to wait for the EKF origin and a 3D fix, s.
+        px4_takeoff: "offboard" (climb in OFFBOARD) or "auto" (AUTO.TAKEOFF, then OFFBOARD).
+        command_retries: resends of a command that got no ACK, each after 1 s of vehicle time.
+    """
+
+    setpoint_rate_hz: float = DEFAULT_SETPOINT_RATE_HZ
+    climb_speed_mps: float = DEFAULT_CLIMB_SPEED_MPS
+    altitude_tolerance_m: float = DEFAULT_ALTITUDE_TOLERANCE_M
+    vertical_speed_tolerance_mps: float = DEFAULT_VERTICAL_SPEED_TOLERANCE_MPS
+    preflight_timeout_s: float = DEFAULT_PREFLIGHT_TIMEOUT_S
+    px4_takeoff: str = "offboard"
+    command_retries: int = DEFAULT_COMMAND_RETRIES
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.command_retries, int) and self.command_retries >= 0):
+            raise ValueError(f"FlightSettings.command_retries must be a whole number >= 0, got "
+                             f"{self.command_retries!r}")
+        for name in ("setpoint_rate_hz", "climb_speed_mps", "altitude_tolerance_m", "vertical_speed_tolerance_mps",
+                     "preflight_timeout_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"FlightSettings.{name} must be a positive number, got {value!r}")
+        if self.px4_takeoff not in PX4_TAKEOFF_METHODS:
+            raise ValueError(f"FlightSettings.px4_takeoff must be one of {', '.join(PX4_TAKEOFF_METHODS)}, "
+                             f"got {self.px4_takeoff!r}")
+
+    @property
+    def position_interval_s(self) -> float:
+        """LOCAL_POSITION_NED interval asked for: one report per setpoint tick.
+
+        A formation tick waits for the leader's report of its due time (:mod:`gcs.flight.run`); a
+        vehicle that reports on the tick grid (``sitl-fleet`` does: its 40 Hz loop holds a
+        20 Hz stream exactly) gives every tick a fresh state at half the traffic of a doubled
+        rate, which is what lets one ground station feed hundreds of vehicles.
+        """
+        return 1.0 / self.setpoint_rate_hz
+
+
+DEFAULT_SETTINGS = FlightSettings()
+
+
+def hold_source(pos_m: np.ndarray) -> SetpointSource:
+    """A setpoint source holding ``pos_m`` (fleet frame) at rest."""
+    pos = np.array(pos_m, dtype=float)
+    zero = np.zeros(3)
+    return lambda _t_s: (pos, zero, zero)
+
+
+def climb_source(start_m: np.ndarray, z_m: float, speed_mps: float, t0_s: float) -> SetpointSource:
+    """A vertical ramp from ``start_m`` to altitude ``z_m`` at ``speed_mps``, from vehicle time ``t0_s``.
+
+    Position and velocity are fed forward; after the ramp the source holds (x0, y0, z_m).
+    """
+    start = np.array(start_m, dtype=float)
+    end = np.array([start[0], start[1], z_m])
+    climb = z_m - start[2]
+    duration_s = abs(climb) / speed_mps
+    vel = np.array([0.0, 0.0, math.copysign(speed_mps, climb)])
+    zero = np.zeros(3)
+
+    def at(t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        elapsed = t_s - t0_s
+        if elapsed >= duration_s:
+            return end, zero, zero
+        return start + vel * max(elapsed, 0.0), vel, zero
+
+    return at
+
+
+def _forget(future: asyncio.Future[Any]) -> None:
+    """Drop a wait we no longer need, without an 'exception never retrieved' warning."""
+    if not future.done():
+        future.cancel()
+    elif not future.cancelled():
+        future.exception()
+
+
+def _disarmed(vehicle: Vehicle) -> str | None:
+    return None if vehicle.armed else "disarmed"
+
+
+class AutopilotAdapter(abc.ABC):
+    """The flight sequence of one autopilot family, for one vehicle."""
+
+    autopilot: ClassVar[int]
+    family: ClassVar[str]
+    external_mode: ClassVar[str]
+    land_mode: ClassVar[str]
+    local_frames: ClassVar[frozenset[int]]
+    """Frames of SET_POSITION_TARGET_LOCAL_NED the family documents as accepted."""
+    origin_from_home: ClassVar[bool]
+    """Whether HOME_POSITION (minus its local offset) may stand in for GPS_GLOBAL_ORIGIN."""
+    setpoint_timeout_s: ClassVar[float]
+    """How long the family flies on without a setpoint before its failsafe, by default, s."""
+
+    def __init__(self, vehicle: Vehicle, settings: FlightSettings = DEFAULT_SETTINGS) -> None:
+        if SETPOINT_FRAME not in self.local_frames:
+            raise UnsupportedAutopilot(f"{vehicle.name}: {self.family} does not take setpoints in frame "
+                                       f"{SETPOINT_FRAME}")
+        self.vehicle = vehicle
+        self.settings = settings
+        self.firmware_version: tuple[int, int, int] | None = None
+        self.capabilities: int | None = None
+        vehicle.origin_from_home = self.origin_from_home
+        vehicle.setpoint_timeout_s = self.setpoint_timeout_s
+
+    def __repr__(self) -> str:
+        return f"<{type(self).__name__} {self.vehicle.name}>"
+
+    # ----- the family's mode table -----
+    @abc.abstractmethod
+    def custom_mode_of(self, name: str) -> int:
+        """HEARTBEAT ``custom_mode`` of mode ``name``."""
+
+    @abc.abstractmethod
+    def mode_name(self, custom_mode: int) -> str:
+        """Name of a HEARTBEAT ``custom_mode``."""
+
+    @abc.abstractmethod
+    def set_mode_params(self, name: str) -> tuple[float, ...]:
+        """MAV_CMD_DO_SET_MODE params for mode ``name``."""
+
+    @abc.abstractmethod
+    def land_params(self) -> tuple[float, ...]:
+        """MAV_CMD_NAV_LAND params that land where the vehicle is."""
+
+    @property
+    def mode(self) -> str:
+        """The vehicle's current mode name."""
+        return self.mode_name(self.vehicle.custom_mode)
+
+    @property
+    def in_external_mode(self) -> bool:
+        """Whether the vehicle flies the ground station's setpoints (OFFBOARD / GUIDED)."""
+        return self.vehicle.custom_mode == self.custom_mode_of(self.external_mode)
+
+    # ----- the sequence -----
+    async def prepare(self) -> None:
+        """Identify the firmware, get telemetry streaming and the vehicle's local origin (its fleet position)."""
+        await self.identify()
+        await self.configure_streams()
+        await self.wait_preflight()
+
+    async def identify(self) -> None:
+        """Read AUTOPILOT_VERSION: the firmware version and the MAVLink capabilities.
+
+        Raises:
+            UnsupportedAutopilot: the vehicle says it takes no SET_POSITION_TARGET_LOCAL_NED.
+        """
+        v = self.vehicle
+        assert v.link is not None and v.system_id is not None and v.component_id is not None
+        try:
+            version = await request_message(v.link, target_system=v.system_id, target_component=v.component_id,
+                                            message_id=mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                                            retries=self.settings.command_retries)
+        except CommandError as exc:
+            logger.info("%s: no AUTOPILOT_VERSION (%s); assuming a current %s", v.name, exc, self.family)
+            return
+        sw = version.flight_sw_version
+        self.firmware_version = (sw >> 24 & 0xFF, sw >> 16 & 0xFF, sw >> 8 & 0xFF)
+        self.capabilities = version.capabilities
+        logger.info("%s: %s %s", v.name, self.family, ".".join(map(str, self.firmware_version)))
+        if not version.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED:
+            raise UnsupportedAutopilot(f"{v.name}: its AUTOPILOT_VERSION says it takes no "
+                                       f"SET_POSITION_TARGET_LOCAL_NED; the formation needs it")
+
+    @abc.abstractmethod
+    async def configure_streams(self) -> None:
+        """Make LOCAL_POSITION_NED, ATTITUDE, ... arrive at the rates the formation needs."""
+
+    async def wait_preflight(self) -> None:
+        """Wait until the vehicle can be placed in the fleet frame (its local origin is known)."""
+        await self._fetch_origin(lambda v: v.origin_enu_m is not None and v.pos_m is not None,
+                                 "GPS_GLOBAL_ORIGIN or HOME_POSITION", STREAM_START_TIMEOUT_S)
+
+    @abc.abstractmethod
+    async def take_off(self, z_d_m: float) -> None:
+        """Climb to fleet altitude ``z_d_m`` under external control; return holding there, engaged.
+
+        On return a hold setpoint streams at ``settings.setpoint_rate_hz`` until the caller
+        replaces it, and :meth:`engage` watches the vehicle.
+        """
+
+    def engage(self) -> None:
+        """From now on, release the vehicle when it disarms or leaves its external mode."""
+        self.vehicle.guard = self._flight_problem
+
+    async def land(self) -> None:
+        """MAV_CMD_NAV_LAND where the vehicle is, then wait until it has disarmed.
+
+        A released vehicle is left alone: it is the pilot's (or its failsafe's).
+        """
+        v = self.vehicle
+        v.guard = None
+        if v.released is not None:
+            logger.warning("%s: not landing it: %s", v.name, v.released)
+            return
+        if not v.armed:
+            v.stream_setpoints(None)
+            return
+        if v.pos_m is not None:
+            # Keep a setpoint stream alive until the landing mode has taken over (PX4 would
+            # otherwise fail over on setpoint loss in between).
+            v.stream_setpoints(hold_source(v.pos_m), rate_hz=self.settings.setpoint_rate_hz)
+        landing = self.custom_mode_of(self.land_mode)
+        await self.command_until("landing", mavlink.MAV_CMD_NAV_LAND, self.land_params(),
+                                 lambda v: v.custom_mode == landing or not v.armed,
+                                 what_state=f"mode {self.land_mode}",
+                                 timeout_s=MODE_CHANGE_TIMEOUT_S)
+        v.stream_setpoints(None)
+        height_m = -v.local_position.pos_ned_m[2] if v.local_position is not None else 0.0
+        timeout_s = max(height_m, 0.0) / VERTICAL_SPEED_FLOOR_MPS + LAND_MARGIN_S
+        await v.when(lambda v: not v.armed, timeout_s=timeout_s, what="disarmed after landing")
+
+    # ----- steps -----
+    async def command(self, what: str, command: int, params: tuple[float, ...] = (), *,
+                      allow: tuple[int, ...] = ()) -> CommandResult:
+        """Send a command to the autopilot and return its final ACK.
+
+        Results in ``allow`` are returned; any other refusal raises :class:`CommandRefused`
+        (after a moment for the STATUSTEXT that explains it), no ACK :class:`VehicleTimeout`.
+        """
+        v = self.vehicle
+        assert v.link is not None and v.system_id is not None and v.component_id is not None
+        since = v.statustext_count
+        explained = v.link.wait_for(lambda m: m.get_type() == "STATUSTEXT" and m.get_srcSystem() == v.system_id,
+                                    REFUSAL_TEXT_WAIT_S)
+        try:
+            result = await send_command(v.link, target_system=v.system_id, target_component=v.component_id,
+                                        command=command, params=params, retries=self.settings.command_retries,
+                                        timeout_s=v.wall_timeout_s(COMMAND_ACK_TIMEOUT_S))
+        except CommandTimeout as exc:
+            _forget(explained)
+            raise VehicleTimeout(f"{v.name}: {what}: {exc}") from None
+        except BaseException:
+            _forget(explained)
+            raise
+        if result.accepted or result.result in allow:
+            _forget(explained)
+            return result
+        if v.statustext_count == since:
+            try:
+                await explained
+            except LinkError:
+                pass  # no explanation came
+        else:
+            _forget(explained)
+        raise CommandRefused(v, what, result, since)
+
+    async def command_until(self, what: str, command: int, params: tuple[float, ...], condition: Condition, *,
+                            what_state: str, timeout_s: float) -> None:
+        """:meth:`command`, then wait for the state it asks for.
+
+        The wait is registered before the command goes out (a fast change is not missed); its
+        limit, ``timeout_s`` of vehicle time, counts from the ACK, so resends after a lost
+        packet (wall time) do not use it up on a sped-up simulation.
+        """
+        v = self.vehicle
+        seen = v.when(condition, timeout_s=math.inf, what=what_state)
+        try:
+            await self.command(what, command, params)
+            if not seen.done():
+                await v.when(condition, timeout_s=timeout_s, what=what_state)
+        finally:
+            _forget(seen)
+
+    async def set_mode(self, name: str) -> None:
+        """MAV_CMD_DO_SET_MODE, then wait for the HEARTBEAT showing mode ``name``."""
+        custom = self.custom_mode_of(name)
+        await self.command_until(f"mode {name}", mavlink.MAV_CMD_DO_SET_MODE, self.set_mode_params(name),
+                                 lambda v: v.custom_mode == custom, what_state=f"mode {name} in HEARTBEAT",
+                                 timeout_s=MODE_CHANGE_TIMEOUT_S)
+
+    async def arm(self) -> None:
+        """Arm, then wait for the HEARTBEAT showing the vehicle armed."""
+        await self.command_until("arming", mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), lambda v: v.armed,
+                                 what_state="armed in HEARTBEAT", timeout_s=ARM_TIMEOUT_S)
+
+    def _flight_problem(self, vehicle: Vehicle) -> str | None:
+        if not vehicle.armed:
+            return "disarmed"
+        if not self.in_external_mode:
+            return f"left {self.external_mode} (now {self.mode})"
+        return None
+
+    async def wait_altitude(self, z_d_m: float, timeout_s: float, problem: Problem | None = None) -> None:
+        """Wait until the vehicle holds fleet altitude ``z_d_m``.
+
+        ``problem`` fails the wait (default: disarmed or out of the external mode).
+        """
+        tol_m = self.settings.altitude_tolerance_m
+        tol_mps = self.settings.vertical_speed_tolerance_mps
+
+        def arrived(v: Vehicle) -> bool:
+            return (v.pos_m is not None and v.vel_mps is not None and abs(v.pos_m[2] - z_d_m) <= tol_m
+                    and abs(v.vel_mps[2]) <= tol_mps)
+
+        await self.vehicle.when(arrived, timeout_s=timeout_s, what=f"altitude {z_d_m:g} m",
+                                problem=problem or self._flight_problem)
+
+    async def wait_position_stream(self) -> None:
+        """Wait for LOCAL_POSITION_NED to arrive."""
+        await self.vehicle.when(lambda v: v.local_position is not None, timeout_s=STREAM_START_TIMEOUT_S,
+                                what="LOCAL_POSITION_NED telemetry")
+
+    async def wait_vehicle_time(self, duration_s: float) -> None:
+        """Let ``duration_s`` of the vehicle's own time pass."""
+        v = self.vehicle
+        assert v.time_s is not None
+        until_s = v.time_s + duration_s
+        await v.when(lambda v: v.time_s is not None and v.time_s >= until_s,
+                     timeout_s=duration_s + STREAM_START_TIMEOUT_S, what=f"{duration_s:g} s of vehicle time")
+
+    async def _fetch_origin(self, ready: Condition, what: str, timeout_s: float) -> None:
+        """Ask for GPS_GLOBAL_ORIGIN and HOME_POSITION (again every ``ORIGIN_REQUEST_INTERVAL_S``)
+        until ``ready(vehicle)``; new "PreArm:" STATUSTEXTs are logged meanwhile."""
+        v = self.vehicle
+        assert v.link is not None and v.system_id is not None and v.component_id is not None
+        since = v.statustext_count
+        shown = since
+        placed = v.when(ready, timeout_s=timeout_s, what=what)
+        try:
+            while not placed.done():
+                for message_id in (mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, mavlink.MAVLINK_MSG_ID_HOME_POSITION):
+                    try:
+                        await request_message(v.link, target_system=v.system_id, target_component=v.component_id,
+                                              message_id=message_id)
+                    except CommandError as exc:
+                        logger.info("%s: %s", v.name, exc)  # not there yet, or it comes with the stream
+                    if placed.done():
+                        break
+                for text in self._prearm_texts(shown):
+                    logger.warning("%s: %s", v.name, text)
+                shown = v.statustext_count
+                await asyncio.wait([placed], timeout=ORIGIN_REQUEST_INTERVAL_S)
+            await placed
+        except VehicleTimeout as exc:
+            texts = self._prearm_texts(since)
+            raise VehicleTimeout(f"{exc}" + (f"; pre-arm checks: {'; '.join(texts)}" if texts else "")) from None
+        finally:
+            _forget(placed)
+
+    def _prearm_texts(self, since: int) -> list[str]:
+        """The distinct "PreArm:" STATUSTEXTs after the ``since``-th, oldest first."""
+        v = self.vehicle
+        recent = list(v.statustexts)[max(0, len(v.statustexts) - (v.statustext_count - since)):]
+        return list(dict.fromkeys(t.text for t in recent if t.text.startswith(PREARM_PREFIX)))
+
+    @property
+    def home_altitude_m(self) -> float:
+        """The vehicle's home altitude in the fleet frame (its current one if home is unknown), m."""
+        v = self.vehicle
+        if v.home is not None:
+            return float(geodetic_to_enu(v.home.lat_deg, v.home.lon_deg, v.home.alt_m, v.fleet_origin)[2])
+        assert v.pos_m is not None
+        return float(v.pos_m[2])
+
+
+ADAPTERS: dict[int, type[AutopilotAdapter]] = {}
+"""Adapter class by MAV_AUTOPILOT value."""
+
+
+def register(cls: type[AutopilotAdapter]) -> type[AutopilotAdapter]:
+    """Class decorator: make ``cls`` the adapter of its ``autopilot`` value."""
+    ADAPTERS[cls.autopilot] = cls
+    return cls
+
+
+def adapter_for(vehicle: Vehicle, settings: FlightSettings = DEFAULT_SETTINGS) -> AutopilotAdapter:
+    """The adapter for a bound vehicle's autopilot.
+
+    Raises:
+        UnsupportedAutopilot: no adapter for its MAV_AUTOPILOT, or it is not a multirotor.
+    """
+    cls = ADAPTERS.get(vehicle.autopilot)
+    if cls is None:
+        supported = ", ".join(f"{c.family} ({_enum_name('MAV_AUTOPILOT', a)})" for a, c in ADAPTERS.items())
+        raise UnsupportedAutopilot(f"{vehicle.name}: autopilot {_enum_name('MAV_AUTOPILOT', vehicle.autopilot)} "
+                                   f"is not supported; supported: {supported}")
+    if vehicle.mav_type not in MULTIROTOR_TYPES:
+        raise UnsupportedAutopilot(f"{vehicle.name}: vehicle type {_enum_name('MAV_TYPE', vehicle.mav_type)} "
+                                   f"cannot fly the formation; it needs multirotors")
+    return cls(vehicle, settings)
+
+
+def _enum_name(enum: str, value: int) -> str:
+    entry = mavlink.enums[enum].get(value)
+    return entry.name if entry is not None else f"{enum}({value})"
+
+
+@register
+class Px4Adapter(AutopilotAdapter):
+    """PX4: OFFBOARD after a setpoint stream; climb in OFFBOARD, or AUTO.TAKEOFF then OFFBOARD."""
+
+    autopilot = mavlink.MAV_AUTOPILOT_PX4
+    family = "PX4"
+    external_mode = "OFFBOARD"
+    land_mode = "AUTO.LAND"
+    local_frames = frozenset({mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_NED})
+    origin_from_home = True  # PX4's HOME_POSITION x, y, z is home in the local frame
+    setpoint_timeout_s = 1.0  # COM_OF_LOSS_T
+
+    def __init__(self, vehicle: Vehicle, settings: FlightSettings = DEFAULT_SETTINGS) -> None:
+        if settings.setpoint_rate_hz <= PX4_MIN_SETPOINT_RATE_HZ:
+            raise UnsupportedAutopilot(f"{vehicle.name}: PX4 leaves OFFBOARD below {PX4_MIN_SETPOINT_RATE_HZ:g} Hz "
+                                       f"of setpoints; {settings.setpoint_rate_hz:g} Hz is too slow")
+        super().__init__(vehicle, settings)
+
+    def custom_mode_of(self, name: str) -> int:
+        return px4_custom_mode(name)
+
+    def mode_name(self, custom_mode: int) -> str:
+        return px4_mode_name(custom_mode)
+
+    def set_mode_params(self, name: str) -> tuple[float, ...]:
+        return px4_do_set_mode_params(name)
+
+    def land_params(self) -> tuple[float, ...]:
+        # NaN: land here, keep the heading and altitude reference (MAV_CMD_NAV_LAND).
+        return (0.0, 0.0, 0.0, math.nan, math.nan, math.nan, math.nan)
+
+    async def configure_streams(self) -> None:
+        interval_us = round(self.settings.position_interval_s * 1e6)
+        result = await self.command("LOCAL_POSITION_NED rate", mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                                    (float(mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED), float(interval_us)),
+                                    allow=(mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_UNSUPPORTED,
+                                           mavlink.MAV_RESULT_FAILED))
+        if not result.accepted:
+            logger.warning("%s: %s; flying on PX4's default LOCAL_POSITION_NED rate", self.vehicle.name, result)
+        await self.wait_position_stream()
+
+    async def enter_offboard(self, hold_m: np.ndarray) -> None:
+        """Stream a hold setpoint at ``hold_m`` (fleet frame), then OFFBOARD; the stream goes on.
+
+        PX4 answers TEMPORARILY_REJECTED until its commander has seen the stream; that is
+        retried ``OFFBOARD_ATTEMPTS`` times, ``OFFBOARD_RETRY_S`` of vehicle time apart.
+        """
+        v = self.vehicle
+        v.stream_setpoints(hold_source(hold_m), rate_hz=self.settings.setpoint_rate_hz)
+        await self.wait_vehicle_time(OFFBOARD_PRESTREAM_S)
+        for attempt in range(1, OFFBOARD_ATTEMPTS + 1):
+            try:
+                await self.set_mode(self.external_mode)
+                return
+            except CommandRefused as exc:
+                if exc.result.result != mavlink.MAV_RESULT_TEMPORARILY_REJECTED or attempt == OFFBOARD_ATTEMPTS:
+                    raise
+                logger.info("%s: OFFBOARD rejected (attempt %d of %d), streaming on", v.name, attempt,
+                            OFFBOARD_ATTEMPTS)
+            await self.wait_vehicle_time(OFFBOARD_RETRY_S)
+
+    async def take_off(self, z_d_m: float) -> None:
+        v = self.vehicle
+        assert v.pos_m is not None
+        start = v.pos_m.copy()
+        if self.settings.px4_takeoff == "auto":
+            await self._auto_takeoff(z_d_m)
+            assert v.pos_m is not None
+            await self.enter_offboard(np.array([v.pos_m[0], v.pos_m[1], z_d_m]))
+            await self.wait_altitude(z_d_m, TAKEOFF_MARGIN_S)
+        else:
+            await self.enter_offboard(start)
+            await self.arm()
+            assert v.time_s is not None
+            speed = self.settings.climb_speed_mps
+            v.stream_setpoints(climb_source(start, z_d_m, speed, v.time_s), rate_hz=self.settings.setpoint_rate_hz)
+            await self.wait_altitude(z_d_m, abs(z_d_m - start[2]) / speed + TAKEOFF_MARGIN_S)
+        self.engage()
+
+    async def _auto_takeoff(self, z_d_m: float) -> None:
+        """Arm, MAV_CMD_NAV_TAKEOFF to z_d (param7 AMSL), wait until PX4 holds there (AUTO.LOITER)."""
+        v = self.vehicle
+        assert v.pos_m is not None
+        climb_m = z_d_m - v.pos_m[2]
+        if v.global_position is not None:
+            target_amsl_m = v.global_position.alt_m + climb_m
+        elif v.home is not None:
+            target_amsl_m = v.home.alt_m + (z_d_m - self.home_altitude_m)
+        else:
+            raise VehicleError(f"{v.name}: neither GLOBAL_POSITION_INT nor HOME_POSITION: no AMSL altitude "
+                               f"for MAV_CMD_NAV_TAKEOFF")
+        await self.arm()
+        await self.command(f"takeoff to {target_amsl_m:.1f} m AMSL", mavlink.MAV_CMD_NAV_TAKEOFF,
+                           (0.0, 0.0, 0.0, math.nan, math.nan, math.nan, target_amsl_m))  # NaN: here, this heading
+        loiter = self.custom_mode_of("AUTO.LOITER")
+        await self.wait_altitude(z_d_m, abs(climb_m) / VERTICAL_SPEED_FLOOR_MPS + TAKEOFF_MARGIN_S, _disarmed)
+        await v.when(lambda v: v.custom_mode == loiter, timeout_s=MODE_CHANGE_TIMEOUT_S, what="mode AUTO.LOITER",
+                     problem=_disarmed)
+
+
+@register
+class ArduCopterAdapter(AutopilotAdapter):
+    """ArduCopter: streams on request, EKF origin and 3D fix, GUIDED, arm, NAV_TAKEOFF, then targets."""
+
+    autopilot = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+    family = "ArduPilot"
+    external_mode = "GUIDED"
+    land_mode = "LAND"
+    local_frames = frozenset({mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_OFFSET_NED,
+                              mavlink.MAV_FRAME_BODY_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED})
+    origin_from_home = False  # local NED is relative to the EKF origin, which home is not
+    setpoint_timeout_s = 3.0  # GUID_TIMEOUT
+
+    def custom_mode_of(self, name: str) -> int:
+        return copter_mode_number(name)
+
+    def mode_name(self, custom_mode: int) -> str:
+        return copter_mode_name(custom_mode)
+
+    def set_mode_params(self, name: str) -> tuple[float, ...]:
+        return copter_do_set_mode_params(name)
+
+    def land_params(self) -> tuple[float, ...]:
+        return (0.0,) * 7  # latitude and longitude 0: land at the current location
+
+    def _intervals_s(self) -> dict[int, float]:
+        return {
+            mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self.settings.position_interval_s,
+            mavlink.MAVLINK_MSG_ID_ATTITUDE: ATTITUDE_INTERVAL_S,
+            mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: GLOBAL_POSITION_INTERVAL_S,
+            mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: STATUS_INTERVAL_S,
+            mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: STATUS_INTERVAL_S,
+            mavlink.MAVLINK_MSG_ID_SYS_STATUS: STATUS_INTERVAL_S,
+        }
+
+    async def configure_streams(self) -> None:
+        if self.firmware_version is not None and self.firmware_version < MESSAGE_INTERVAL_SINCE:
+            await self._request_data_streams()  # SET_MESSAGE_INTERVAL came with ArduPilot 4.0
+            return
+        refused = (mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_UNSUPPORTED, mavlink.MAV_RESULT_FAILED)
+        for message_id, interval_s in self._intervals_s().items():
+            result = await self.command(f"message interval of {_message_name(message_id)}",
+                                        mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                                        (float(message_id), float(round(interval_s * 1e6))), allow=refused)
+            if not result.accepted:
+                logger.info("%s: %s; requesting data streams instead", self.vehicle.name, result)
+                await self._request_data_streams()
+                return
+        await self.wait_position_stream()
+
+    async def _request_data_streams(self) -> None:
+        """REQUEST_DATA_STREAM for the groups that carry our messages (no ACK: wait for the data)."""
+        v = self.vehicle
+        arrived = v.when(lambda v: v.local_position is not None, timeout_s=STREAM_START_TIMEOUT_S,
+                         what="LOCAL_POSITION_NED after REQUEST_DATA_STREAM")
+        position_hz = max(1, round(1.0 / self.settings.position_interval_s))
+        groups = ((mavlink.MAV_DATA_STREAM_POSITION, position_hz),
+                  (mavlink.MAV_DATA_STREAM_EXTRA1, round(1.0 / ATTITUDE_INTERVAL_S)),
+                  (mavlink.MAV_DATA_STREAM_EXTENDED_STATUS, round(1.0 / STATUS_INTERVAL_S)))
+        try:
+            for stream_id, rate_hz in groups:
+                v.send(mavlink.MAVLink_request_data_stream_message(v.system_id, v.component_id, stream_id, rate_hz, 1))
+            await arrived
+        finally:
+            _forget(arrived)
+
+    async def wait_preflight(self) -> None:
+        """Wait for the EKF origin (GPS_GLOBAL_ORIGIN) and a 3D fix; ArduCopter will not arm without."""
+        await self._fetch_origin(
+            lambda v: (v.gps_origin is not None and v.pos_m is not None
+                       and v.gps_fix_type >= mavlink.GPS_FIX_TYPE_3D_FIX),
+            "the EKF origin (GPS_GLOBAL_ORIGIN) and a 3D GPS fix", self.settings.preflight_timeout_s)
+
+    async def take_off(self, z_d_m: float) -> None:
+        v = self.vehicle
+        await self.set_mode(self.external_mode)
+        await self.arm()
+        assert v.pos_m is not None
+        # ArduCopter sets home where it arms, and takes off to param7 m above home.
+        above_home_m = z_d_m - float(v.pos_m[2])
+        await self.command(f"takeoff to {above_home_m:.1f} m", mavlink.MAV_CMD_NAV_TAKEOFF,
+                           (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, above_home_m))
+        xy = v.pos_m[:2].copy()
+        await self.wait_altitude(z_d_m, abs(above_home_m) / VERTICAL_SPEED_FLOOR_MPS + TAKEOFF_MARGIN_S)
+        v.stream_setpoints(hold_source(np.array([xy[0], xy[1], z_d_m])), rate_hz=self.settings.setpoint_rate_hz)
+        self.engage()
+
+
+def _message_name(message_id: int) -> str:
+    cls = mavlink.mavlink_map.get(message_id)
+    return cls.msgname if cls is not None else f"message {message_id}"

@@ -1,0 +1,112 @@
+"""The fleet sample of one formation tick, shared by ``gcs run`` and ``gcs replay``.
+
+At tick k (formation time t = k/rate_hz) the sample takes every vehicle's latest state in the
+fleet frame and decides which vehicles are active; :meth:`FormationSampler.record` then adds it
+to the metrics (``gcs run`` does that after the tick's setpoints are out, off the path from a
+position report to its answer). A vehicle is active while its position is younger than
+``STALE_AFTER_S`` of formation time (counted in ticks since its last new LOCAL_POSITION_NED)
+and it is armed in its external mode (OFFBOARD / GUIDED) and it is not lost (:mod:`gcs.flight.health`:
+no heartbeat or position for the lost-vehicle timeout); the leader is the one
+:class:`gcs.flight.health.FleetHealth` elects. The replay feeds recorded telemetry into the same
+vehicles and calls the same sample at the same points of the packet stream, so it reproduces
+the live metrics.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from gcs.flight.adapters import AutopilotAdapter
+from gcs.flight.health import DEFAULT_LOST_AFTER_S, FleetHealth, HealthEvent
+from gcs.record.metrics import MetricsRecorder
+from gcs.scenarios.scenario import Scenario
+from gcs.flight.vehicles import Fleet
+
+STALE_AFTER_S = 1.0
+
+
+@dataclass(frozen=True)
+class TickSample:
+    """One tick's fleet state: formation time (s), positions and velocities (N, 3; fleet frame,
+    m and m/s), which vehicles are active (N,), target (3,) and obstacle positions (M, 3), m,
+    the leader's index, each vehicle's tilt (N,), rad (0 if not reported yet) and what changed
+    in the fleet's health at this tick."""
+
+    t_s: float
+    pos_m: np.ndarray
+    vel_mps: np.ndarray
+    active: np.ndarray
+    target_m: np.ndarray
+    obstacles_m: np.ndarray
+    leader: int
+    tilt_rad: np.ndarray
+    events: tuple[HealthEvent, ...] = ()
+
+
+class FormationSampler:
+    """Samples the fleet at each formation tick into a :class:`MetricsRecorder`.
+
+    Create it when the formation starts (it counts position reports from then on).
+
+    Args:
+        scenario: the flight (leader, target and obstacle models).
+        fleet: the vehicles, in scenario order.
+        adapters: their autopilot adapters (who is in the external mode).
+        recorder: receives one sample per tick.
+        rate_hz: formation tick rate, Hz of vehicle time.
+        lost_after_s: a vehicle silent this long (fleet time) is lost, see :mod:`gcs.flight.health`.
+    """
+
+    def __init__(self, scenario: Scenario, fleet: Fleet, adapters: Sequence[AutopilotAdapter],
+                 recorder: MetricsRecorder, *, rate_hz: float, lost_after_s: float = DEFAULT_LOST_AFTER_S) -> None:
+        self.scenario = scenario
+        self.fleet = fleet
+        self.adapters = list(adapters)
+        self.recorder = recorder
+        self.dt_s = 1.0 / rate_hz
+        self._stale_ticks = max(1, math.ceil(STALE_AFTER_S * rate_hz))
+        self._updates = [v.position_updates for v in fleet]
+        n = len(fleet)
+        self._fresh_at = [0] * n
+        self._active = np.ones(n, dtype=bool)
+        self._tilt = np.zeros(n)
+        self.health = FleetHealth(list(fleet), leader=scenario.leader, lost_after_s=lost_after_s,
+                                  eligible=self._flying)
+        self.health.start()
+
+    def _flying(self, i: int) -> bool:
+        """Vehicle i flies under the ground station: armed in its external mode, not released."""
+        vehicle = self.fleet[i]
+        return vehicle.armed and self.adapters[i].in_external_mode and vehicle.released is None
+
+    def sample(self, k: int) -> TickSample:
+        """Sample tick ``k`` from the vehicles' latest state (health events go to the recorder now)."""
+        t = k * self.dt_s
+        pos, vel = self.fleet.state()
+        recorder = self.recorder
+        active, tilt, updates, fresh_at = self._active, self._tilt, self._updates, self._fresh_at
+        health = self.health
+        events = health.update(t)
+        for event in events:
+            recorder.note_event(event.as_dict())
+        lost = health.lost
+        for i, (vehicle, adapter) in enumerate(zip(self.fleet, self.adapters)):
+            if vehicle.position_updates != updates[i]:
+                recorder.count_telemetry(vehicle.position_updates - updates[i])
+                updates[i] = vehicle.position_updates
+                fresh_at[i] = k
+            active[i] = (k - fresh_at[i] < self._stale_ticks and vehicle.armed and adapter.in_external_mode
+                         and not lost[i])
+            tilt[i] = vehicle.tilt_rad if vehicle.tilt_rad is not None else 0.0
+        scenario = self.scenario
+        return TickSample(t_s=t, pos_m=pos, vel_mps=vel, active=active.copy(), target_m=scenario.target.position_m(t),
+                          obstacles_m=scenario.obstacles.position_m(t), leader=health.leader, tilt_rad=tilt.copy(),
+                          events=tuple(events))
+
+    def record(self, sample: TickSample) -> None:
+        """Add a sample to the metrics."""
+        self.recorder.record(sample.t_s, sample.pos_m, target_pos_m=sample.target_m, leader=sample.leader,
+                             active=sample.active, tilt_rad=sample.tilt_rad, obstacle_pos_m=sample.obstacles_m)

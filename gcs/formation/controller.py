@@ -1,0 +1,109 @@
+"""One formation tick, shared by the offline run and the MAVLink ground station. Pure numpy.
+
+Each tick of period 1/rate_hz evaluates the law (13)/(24) on the *measured* fleet state,
+with the target and obstacle models at the formation time t, and steps the reference point
+masses (:mod:`gcs.formation.reference`), which give the setpoints (p_ref, v_ref, a_ref) every vehicle
+should reach at the end of the tick. Formation time is the caller's clock minus the
+``t0_s`` given to :meth:`FormationController.start`, so t = 0 when the formation starts
+(the time origin of the target and obstacle models).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from gcs.formation.law import formation_forces
+from gcs.formation.reference import ReferenceConfig, ReferenceIntegrator, Setpoints
+from gcs.scenarios.scenario import Scenario
+
+DEFAULT_RATE_HZ = 20.0
+
+
+class ControllerNotStarted(RuntimeError):
+    """:meth:`FormationController.tick` was called before :meth:`FormationController.start`."""
+
+
+class FormationController:
+    """The potential-field formation of one scenario, ticked at a fixed rate.
+
+    Args:
+        scenario: the flight (leader, field constants, target, obstacles, planar, z_d).
+        rate_hz: control rate; every :meth:`tick` advances the references by 1/rate_hz s.
+    """
+
+    def __init__(self, scenario: Scenario, *, rate_hz: float = DEFAULT_RATE_HZ) -> None:
+        if not (math.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"rate_hz must be a positive number of hertz, got {rate_hz!r}")
+        self.scenario = scenario
+        self.rate_hz = rate_hz
+        self.dt_s = 1.0 / rate_hz
+        self.reference = ReferenceIntegrator(ReferenceConfig(mass_kg=scenario.field.mass_kg,
+                                                             planar=scenario.planar, z_d_m=scenario.z_d_m))
+        self._t0_s: float | None = None
+
+    @property
+    def started(self) -> bool:
+        return self._t0_s is not None
+
+    def formation_time_s(self, t_s: float) -> float:
+        """Formation time t (s since the start) of the caller's clock reading ``t_s``."""
+        if self._t0_s is None:
+            raise ControllerNotStarted("FormationController.start() must be called before ticking")
+        return t_s - self._t0_s
+
+    def target_pos_m(self, t_s: float) -> np.ndarray:
+        """Target position (3,) at clock reading ``t_s``, fleet frame, m."""
+        return self.scenario.target.position_m(self.formation_time_s(t_s))
+
+    def obstacle_pos_m(self, t_s: float) -> np.ndarray:
+        """Obstacle positions (M, 3) at clock reading ``t_s``, fleet frame, m."""
+        return self.scenario.obstacles.position_m(self.formation_time_s(t_s))
+
+    def start(self, t0_s: float, pos_m: np.ndarray, vel_mps: np.ndarray) -> None:
+        """Start the formation at clock reading ``t0_s`` from the measured state (N, 3), m and m/s."""
+        pos = np.asarray(pos_m, dtype=float)
+        if pos.shape != (self.scenario.vehicle_count, 3):
+            raise ValueError(f"pos_m must be ({self.scenario.vehicle_count}, 3) for scenario "
+                             f"{self.scenario.name!r}, got {pos.shape}")
+        self.reference.reset(pos, vel_mps)
+        self._t0_s = float(t0_s)
+
+    def tick(self, t_s: float, pos_m: np.ndarray, vel_mps: np.ndarray, active: np.ndarray, *,
+             leader: int | None = None) -> Setpoints:
+        """One control period from the measured state at clock reading ``t_s``.
+
+        Args:
+            t_s: clock reading of this tick, s (formation time t = t_s − t0_s).
+            pos_m, vel_mps: measured positions and velocities (N, 3), fleet frame, m and m/s.
+            active: (N,) bool; inactive vehicles get no force and their references are held.
+            leader: index of the leader at this tick (default the scenario's; a new one after a failover).
+
+        Returns:
+            The setpoints (N, 3 each, fleet frame) for the end of the tick.
+        """
+        t = self.formation_time_s(t_s)
+        scenario = self.scenario
+        obstacles = scenario.obstacles
+        force = formation_forces(pos_m, vel_mps, leader=scenario.leader if leader is None else leader, active=active,
+                                 target_pos_m=scenario.target.position_m(t),
+                                 target_vel_mps=scenario.target.velocity_mps(t),
+                                 obstacle_pos_m=obstacles.position_m(t),
+                                 obstacle_vel_mps=obstacles.velocity_mps(t),
+                                 params=scenario.field, planar=scenario.planar)
+        return self.reference.step(force, pos_m, self.dt_s, active=active)
+
+
+def warm_up(scenario: Scenario, *, rate_hz: float = DEFAULT_RATE_HZ) -> None:
+    """Run one tick of the law and the references from the scenario's start positions, and forget it.
+
+    The first call of each numba kernel compiles it, or loads it from numba's cache: seconds on a
+    fresh install. That must not fall inside a flight, where a vehicle's setpoint timeout is a
+    second of vehicle time (PX4 COM_OF_LOSS_T), a fraction of that in wall time on a sped-up
+    fleet: on a fresh clone the first ``gcs demo`` lost every vehicle to its offboard failsafe.
+    """
+    controller = FormationController(scenario, rate_hz=rate_hz)
+    pos = np.array(scenario.initial_positions_m, dtype=float)  # writable, as a flight's: numba compiles per layout
+    rest = np.zeros_like(pos)
+    controller.start(0.0, pos, rest)
+    controller.tick(0.0, pos, rest, np.ones(len(pos), dtype=bool))

@@ -1,0 +1,1 @@
+"""What a flight leaves behind: metrics from fleet samples and the paper's figures from metrics."""

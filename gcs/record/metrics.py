@@ -1,0 +1,250 @@
+"""Flight metrics from fleet samples, however they arrive (offline run or MAVLink telemetry).
+
+Feed :meth:`MetricsRecorder.record` one sample per control tick (time since the formation
+start, positions in the fleet frame) and read :meth:`MetricsRecorder.result`, a JSON-able
+dict. Distances are 3-D. Only active vehicles count: a lost vehicle's last position is
+stale, so pairs and obstacle distances involving it are skipped while it is inactive.
+
+Settling: ``formation_settled_time_s`` is the first sample time from which on *every* pair
+of vehicles (the leader's pairs included, not only neighbours in N^α) stays within
+``settle_band_m`` of its final distance. It is null without pairs, or when the band is only
+reached at the last sample. The pair distances of every sample are kept for this, which costs
+N(N−1)/2 float32 per sample (in one array that doubles when full, so that the history is a
+slice, not a copy).
+"""
+from __future__ import annotations
+
+import bisect
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from gcs.scenarios.scenario import Scenario
+
+DEFAULT_TRAJECTORY_INTERVAL_S = 1.0
+DEFAULT_SETTLE_BAND_M = 1.0
+DEFAULT_ALTITUDE_CAPTURE_M = 0.5
+INITIAL_HISTORY_ROWS = 1024
+
+
+_EMPTY = np.empty((0, 3))
+# (t_s, pos_m, target_m, active, obstacles_m) of one recorded sample.
+_Sample = tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def _json_float(value: float) -> float | None:
+    return float(value) if math.isfinite(value) else None
+
+
+def scenario_fields(scenario: Scenario) -> dict[str, Any]:
+    """What the figures need of the scenario, for a metrics dict: leader, z_d, limits, r0^α and r^α."""
+    return {"leader": scenario.leader, "z_d_m": scenario.z_d_m, "safety_distance_m": scenario.safety_distance_m,
+            "min_obstacle_clearance_m": scenario.min_obstacle_clearance_m,
+            "r0_alpha_m": scenario.field.r0_alpha_m, "r_alpha_m": scenario.field.r_alpha_m}
+
+
+def _trajectory_entry(sample: _Sample) -> dict[str, Any]:
+    t_s, pos, target, live, obstacles = sample
+    entry: dict[str, Any] = {"t_s": t_s, "pos_m": pos.round(3).tolist(), "target_m": target.round(3).tolist(),
+                             "active": live.tolist()}
+    if obstacles.shape[0]:
+        entry["obstacles_m"] = obstacles.round(3).tolist()
+    return entry
+
+
+class MetricsRecorder:
+    """Accumulates the metrics of one formation flight.
+
+    Args:
+        scenario: scenario name, copied into the result.
+        vehicles: fleet size N.
+        z_d_m: flight altitude for ``max_altitude_error_m``, m.
+        trajectory_interval_s: period of the downsampled trajectory, s.
+        settle_band_m: tolerance of ``formation_settled_time_s``, m.
+        altitude_capture_m: a vehicle counts as arrived at z_d within this, m.
+    """
+
+    def __init__(self, *, scenario: str, vehicles: int, z_d_m: float,
+                 trajectory_interval_s: float = DEFAULT_TRAJECTORY_INTERVAL_S,
+                 settle_band_m: float = DEFAULT_SETTLE_BAND_M,
+                 altitude_capture_m: float = DEFAULT_ALTITUDE_CAPTURE_M) -> None:
+        if vehicles < 1:
+            raise ValueError(f"vehicles must be at least 1, got {vehicles}")
+        if not trajectory_interval_s > 0:
+            raise ValueError(f"trajectory_interval_s must be positive, got {trajectory_interval_s!r}")
+        self.scenario = scenario
+        self.vehicles = vehicles
+        self.z_d_m = z_d_m
+        self.trajectory_interval_s = trajectory_interval_s
+        self.settle_band_m = settle_band_m
+        self.altitude_capture_m = altitude_capture_m
+        self.setpoints_sent = 0
+        self.telemetry_received = 0
+        self._pair_i, self._pair_j = np.triu_indices(vehicles, 1)
+        self._times: list[float] = []
+        self._pairs = np.empty((INITIAL_HISTORY_ROWS, self._pair_i.size), dtype=np.float32)
+        self._min_pair = math.inf
+        self._min_obstacle = math.inf
+        self._captured = np.zeros(vehicles, dtype=bool)
+        self._all_captured = False
+        self._max_alt_error = -math.inf
+        self._max_tilt = -math.inf
+        self._leader_target_m = math.nan
+        self._trajectory: list[dict[str, Any]] = []
+        self._next_trajectory_t = -math.inf
+        self._last_pair = np.empty(0)
+        self._last: _Sample | None = None
+        self._leader: int | None = None
+        self.events: list[dict[str, Any]] = []
+
+    def note_event(self, event: dict[str, Any]) -> None:
+        """Keep a change in the fleet (a vehicle lost or rejoined, a new leader) for the result."""
+        self.events.append(event)
+
+    def count_setpoints(self, n: int = 1) -> None:
+        """Count ``n`` setpoints sent to vehicles."""
+        self.setpoints_sent += n
+
+    def count_telemetry(self, n: int = 1) -> None:
+        """Count ``n`` telemetry messages (state samples) received."""
+        self.telemetry_received += n
+
+    def record(self, t_s: float, pos_m: np.ndarray, *, target_pos_m: np.ndarray, leader: int,
+               active: np.ndarray | None = None, tilt_rad: np.ndarray | None = None,
+               obstacle_pos_m: np.ndarray | None = None) -> None:
+        """Add the fleet state at time ``t_s`` (s since the formation start).
+
+        Args:
+            t_s: sample time, s; non-decreasing.
+            pos_m: positions (N, 3), fleet frame, m.
+            target_pos_m: target position (3,), m.
+            leader: leader index.
+            active: (N,) bool, all active if None.
+            tilt_rad: tilt of each vehicle (N,), rad, if known.
+            obstacle_pos_m: obstacle positions (M, 3), m, if any.
+        """
+        pos = np.asarray(pos_m, dtype=float)
+        if pos.shape != (self.vehicles, 3):
+            raise ValueError(f"pos_m must be ({self.vehicles}, 3), got {pos.shape}")
+        if self._times and t_s < self._times[-1]:
+            raise ValueError(f"samples must come in time order: {t_s} after {self._times[-1]}")
+        live = np.ones(self.vehicles, dtype=bool) if active is None else np.asarray(active, dtype=bool)
+        all_live = active is None or bool(live.all())
+        any_live = all_live or bool(live.any())
+        target = np.asarray(target_pos_m, dtype=float)
+
+        diff = pos[self._pair_i] - pos[self._pair_j]
+        pair = np.sqrt((diff * diff).sum(axis=1))
+        if not all_live:
+            pair[~(live[self._pair_i] & live[self._pair_j])] = np.nan
+        self._append_pairs(pair)
+        self._times.append(float(t_s))
+        if pair.size and (all_live or not np.isnan(pair).all()):
+            self._min_pair = min(self._min_pair, float(pair.min() if all_live else np.nanmin(pair)))
+
+        obstacles = _EMPTY if obstacle_pos_m is None else np.asarray(obstacle_pos_m, dtype=float).reshape(-1, 3)
+        if obstacles.shape[0] and any_live:
+            gap = (pos if all_live else pos[live])[:, None, :] - obstacles[None, :, :]
+            self._min_obstacle = min(self._min_obstacle, float(np.sqrt((gap * gap).sum(axis=2).min())))
+
+        alt_error = np.abs(pos[:, 2] - self.z_d_m)
+        if not self._all_captured:
+            self._captured |= live & (alt_error <= self.altitude_capture_m)
+            self._all_captured = bool(self._captured.all())
+        if any_live and (self._all_captured or (self._captured | ~live).all()):
+            self._max_alt_error = max(self._max_alt_error,
+                                      float(alt_error.max() if all_live else alt_error[live].max()))
+        if tilt_rad is not None and any_live:
+            tilt = np.asarray(tilt_rad, dtype=float)
+            self._max_tilt = max(self._max_tilt, float(tilt.max() if all_live else tilt[live].max()))
+        self._leader = leader
+        to_target = pos[leader] - target
+        self._leader_target_m = math.sqrt(float(to_target @ to_target)) if live[leader] else math.nan
+
+        self._last_pair = pair
+        self._last = (float(t_s), pos.copy(), target.copy(), live.copy(), obstacles.copy())
+        if t_s >= self._next_trajectory_t:
+            self._trajectory.append(self._last)
+            start = self._times[0]
+            steps = math.floor((t_s - start) / self.trajectory_interval_s + 1e-9) + 1
+            self._next_trajectory_t = start + steps * self.trajectory_interval_s
+
+    def _append_pairs(self, pair: np.ndarray) -> None:
+        row = len(self._times)
+        if row == self._pairs.shape[0]:
+            grown = np.empty((2 * row, self._pairs.shape[1]), dtype=np.float32)
+            grown[:row] = self._pairs
+            self._pairs = grown
+        self._pairs[row] = pair
+
+    def _pair_history(self, start: int = 0) -> np.ndarray:
+        """Pair distances (samples, pairs) of the samples from ``start`` on."""
+        return self._pairs[start:len(self._times)]
+
+    @property
+    def min_pair_distance_m(self) -> float | None:
+        """Closest distance between two active vehicles so far, m (None: no pair yet)."""
+        return _json_float(self._min_pair)
+
+    @property
+    def min_obstacle_distance_m(self) -> float | None:
+        """Closest distance between an active vehicle and an obstacle so far, m (None: none yet)."""
+        return _json_float(self._min_obstacle)
+
+    def settled_over(self, window_s: float) -> bool | None:
+        """Whether every pair tracked now stayed within ``settle_band_m`` of its latest distance
+        over the last ``window_s`` of samples (False until that much was recorded; None without pairs)."""
+        if self._pair_i.size == 0 or not self._times:
+            return None
+        times = self._times
+        if times[-1] - times[0] < window_s:
+            return False
+        history = self._pair_history(bisect.bisect_left(times, times[-1] - window_s))
+        latest = history[-1]
+        tracked = ~np.isnan(latest)
+        return bool(tracked.any() and (np.abs(history[:, tracked] - latest[tracked]) <= self.settle_band_m).all())
+
+    def settled_time_s(self) -> float | None:
+        """``formation_settled_time_s``, see the module docstring."""
+        if not self._times or self._pair_i.size == 0:
+            return None
+        history = self._pair_history()
+        final = history[-1]
+        tracked = ~np.isnan(final)
+        if not tracked.any():
+            return None
+        within = np.abs(history[:, tracked] - final[tracked]) <= self.settle_band_m  # NaN counts as outside
+        outside = np.flatnonzero(~within.all(axis=1))
+        first = 0 if outside.size == 0 else int(outside[-1]) + 1
+        if first == len(self._times) - 1 and len(self._times) > 1:
+            return None
+        return self._times[first]
+
+    def result(self) -> dict[str, Any]:
+        """The metrics as a JSON-able dict."""
+        if not self._times or self._last is None:
+            raise ValueError("no samples recorded")
+        samples = list(self._trajectory)
+        if samples[-1] is not self._last:
+            samples.append(self._last)
+        return {
+            "scenario": self.scenario,
+            "sim_time_s": self._times[-1] - self._times[0],
+            "vehicles": self.vehicles,
+            "leader_target_distance_final_m": _json_float(self._leader_target_m),
+            "min_pair_distance_m": _json_float(self._min_pair),
+            "min_obstacle_distance_m": _json_float(self._min_obstacle),
+            "pair_distance_final_m": {f"{i}-{j}": _json_float(float(d))
+                                      for i, j, d in zip(self._pair_i, self._pair_j, self._last_pair)},
+            "formation_settled_time_s": self.settled_time_s(),
+            "max_altitude_error_m": _json_float(self._max_alt_error),
+            "max_tilt_deg": _json_float(math.degrees(self._max_tilt)),
+            "setpoints_sent": self.setpoints_sent,
+            "telemetry_received": self.telemetry_received,
+            "trajectory_interval_s": self.trajectory_interval_s,
+            "trajectory": [_trajectory_entry(sample) for sample in samples],
+            "leader_final": self._leader,
+            "events": list(self.events),
+        }

@@ -1,0 +1,57 @@
+"""The gcs command line: subcommands, exit codes, one-line errors."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from gcs.cli.main import main
+from gcs.scenarios.scenario import list_scenarios
+
+
+def test_scenarios_lists_names_and_descriptions(capsys):
+    assert main(["scenarios"]) == 0
+    out = capsys.readouterr().out
+    assert "paper-seven-continuous" in out
+    assert "7-robot swarm" in out
+    assert len(out.splitlines()) == len(list_scenarios())
+
+
+def test_simulate_writes_metrics(tmp_path, capsys):
+    path = tmp_path / "m.json"
+    code = main(["simulate", "paper-case2", "--duration", "5", "--model", "point-mass",
+                 "--metrics-json", str(path), "--rate-hz", "10"])
+    assert code == 0
+    metrics = json.loads(path.read_text())
+    assert metrics["scenario"] == "paper-case2"
+    assert metrics["sim_time_s"] == pytest.approx(5.0)
+    assert metrics["setpoints_sent"] == 50
+    assert "leader-target distance" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv", [
+    ["simulate", "paper-nine"],
+    ["simulate", "paper-case1", "--duration", "-1"],
+    ["simulate", "paper-case1", "--duration", "soon"],
+    ["simulate", "paper-case1", "--model", "glider"],
+    ["simulate", "/nonexistent/x.toml"],
+    ["fly"],
+    [],
+])
+def test_bad_input_exits_2_with_one_line(argv, capsys):
+    with pytest.raises(SystemExit) as info:
+        raise SystemExit(main(argv))
+    assert info.value.code == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert len(captured.err.strip().splitlines()) == 1
+    assert "error" in captured.err
+
+
+def test_python_dash_m_gcs():
+    result = subprocess.run([sys.executable, "-m", "gcs", "scenarios"], capture_output=True, text=True,
+                            check=False, timeout=60)
+    assert result.returncode == 0
+    assert "paper-case1" in result.stdout

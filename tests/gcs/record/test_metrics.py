@@ -1,0 +1,120 @@
+"""Metrics on hand-made trajectories whose answers are known."""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from gcs.record.metrics import MetricsRecorder
+
+TIMES = np.arange(0.0, 10.01, 0.5)
+
+
+def positions(t: float, *, dip: bool) -> np.ndarray:
+    """Vehicle 1 closes from 30 m to 20 m of vehicle 0 until t = 5; vehicle 2 stays 25 m away
+    except, with ``dip``, one sample at t = 7 at 12 m. Vehicle 0 climbs 9.0, 9.6, 10.2, 10."""
+    z0 = {0.0: 9.0, 0.5: 9.6, 1.0: 10.2}.get(t, 10.0)
+    x1 = 30.0 - 2.0 * t if t <= 5.0 else 20.0
+    y2 = 12.0 if dip and t == 7.0 else 25.0
+    return np.array([[0.0, 0.0, z0], [x1, 0.0, 10.0], [0.0, y2, 10.0]])
+
+
+def run(*, dip: bool) -> dict:
+    recorder = MetricsRecorder(scenario="hand", vehicles=3, z_d_m=10.0)
+    for t in TIMES:
+        recorder.count_telemetry(3)
+        recorder.record(float(t), positions(float(t), dip=dip), target_pos_m=[3.0, 4.0, 10.0], leader=0,
+                        tilt_rad=np.array([0.0, math.radians(t), 0.1]),
+                        obstacle_pos_m=np.array([[50.0, 0.0, 10.0]]))
+        recorder.count_setpoints(3)
+    return recorder.result()
+
+
+def test_metrics_of_a_known_trajectory():
+    m = run(dip=False)
+    assert m["scenario"] == "hand"
+    assert m["vehicles"] == 3
+    assert m["sim_time_s"] == 10.0
+    assert m["leader_target_distance_final_m"] == pytest.approx(5.0)
+    assert m["min_pair_distance_m"] == pytest.approx(20.0)
+    assert m["min_obstacle_distance_m"] == pytest.approx(20.0)  # vehicle 1 at t = 0
+    assert m["pair_distance_final_m"] == pytest.approx({"0-1": 20.0, "0-2": 25.0, "1-2": math.hypot(20, 25)})
+    # Pair 0-1 is within 1 m of 20 from x1 = 21, t = 4.5; pair 1-2 earlier (x1 < 21.57).
+    assert m["formation_settled_time_s"] == 4.5
+    # Every vehicle is within 0.5 m of z_d from t = 0.5 (9.6 m); the 1 m error at t = 0 is before.
+    assert m["max_altitude_error_m"] == pytest.approx(0.4)
+    assert m["max_tilt_deg"] == pytest.approx(10.0)
+    assert m["setpoints_sent"] == 3 * len(TIMES)
+    assert m["telemetry_received"] == 3 * len(TIMES)
+    json.dumps(m)
+
+
+def test_a_late_dip_delays_settling_and_sets_the_minimum():
+    m = run(dip=True)
+    assert m["min_pair_distance_m"] == pytest.approx(12.0)
+    assert m["formation_settled_time_s"] == 7.5
+
+
+def test_trajectory_is_downsampled_to_one_second_and_keeps_the_end():
+    m = run(dip=False)
+    trajectory = m["trajectory"]
+    assert [entry["t_s"] for entry in trajectory] == [float(t) for t in range(11)]
+    assert trajectory[3]["pos_m"][1] == [24.0, 0.0, 10.0]
+    assert trajectory[3]["target_m"] == [3.0, 4.0, 10.0]
+    assert trajectory[3]["obstacles_m"] == [[50.0, 0.0, 10.0]]
+    assert trajectory[3]["active"] == [True, True, True]
+
+    recorder = MetricsRecorder(scenario="odd", vehicles=1, z_d_m=10.0)
+    for t in (0.0, 0.7, 1.4, 2.1):
+        recorder.record(t, np.zeros((1, 3)), target_pos_m=np.zeros(3), leader=0)
+    assert [entry["t_s"] for entry in recorder.result()["trajectory"]] == [0.0, 1.4, 2.1]
+
+
+def test_never_settled_when_the_band_is_only_reached_at_the_end():
+    recorder = MetricsRecorder(scenario="drift", vehicles=2, z_d_m=10.0)
+    for t in range(20):
+        recorder.record(float(t), np.array([[0.0, 0.0, 10.0], [20.0 + 2.0 * t, 0.0, 10.0]]),
+                        target_pos_m=np.zeros(3), leader=0)
+    assert recorder.result()["formation_settled_time_s"] is None
+
+
+def test_single_vehicle_has_no_pair_metrics():
+    recorder = MetricsRecorder(scenario="solo", vehicles=1, z_d_m=10.0)
+    recorder.record(0.0, np.array([[0.0, 0.0, 0.0]]), target_pos_m=[30.0, 20.0, 10.0], leader=0)
+    m = recorder.result()
+    assert m["min_pair_distance_m"] is None
+    assert m["pair_distance_final_m"] == {}
+    assert m["formation_settled_time_s"] is None
+    assert m["min_obstacle_distance_m"] is None
+    assert m["max_altitude_error_m"] is None  # never came within 0.5 m of z_d
+    assert m["max_tilt_deg"] is None
+    assert m["leader_target_distance_final_m"] == pytest.approx(math.sqrt(30 ** 2 + 20 ** 2 + 10 ** 2))
+    json.dumps(m)
+
+
+def test_inactive_vehicles_are_left_out():
+    recorder = MetricsRecorder(scenario="lost", vehicles=3, z_d_m=10.0)
+    lost = np.array([True, True, False])
+    for t in range(5):
+        # Vehicle 2 is lost and its stale position sits on vehicle 0.
+        pos = np.array([[0.0, 0.0, 10.0], [20.0, 0.0, 10.0], [0.0, 0.0, 10.0]])
+        recorder.record(float(t), pos, target_pos_m=np.zeros(3), leader=0, active=lost,
+                        obstacle_pos_m=np.array([[1.0, 0.0, 10.0]]) if t == 0 else np.array([[60.0, 0.0, 10.0]]))
+    m = recorder.result()
+    assert m["min_pair_distance_m"] == pytest.approx(20.0)
+    assert m["pair_distance_final_m"]["0-2"] is None
+    assert m["formation_settled_time_s"] == 0.0
+    assert m["min_obstacle_distance_m"] == pytest.approx(1.0)
+
+
+def test_samples_must_be_in_time_order_and_shaped():
+    recorder = MetricsRecorder(scenario="x", vehicles=2, z_d_m=10.0)
+    recorder.record(1.0, np.zeros((2, 3)), target_pos_m=np.zeros(3), leader=0)
+    with pytest.raises(ValueError, match="time order"):
+        recorder.record(0.5, np.zeros((2, 3)), target_pos_m=np.zeros(3), leader=0)
+    with pytest.raises(ValueError, match="pos_m"):
+        recorder.record(2.0, np.zeros((3, 3)), target_pos_m=np.zeros(3), leader=0)
+    with pytest.raises(ValueError, match="no samples"):
+        MetricsRecorder(scenario="x", vehicles=2, z_d_m=10.0).result()
