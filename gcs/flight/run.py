@@ -49,6 +49,7 @@ from gcs.flight.adapters import (DEFAULT_COMMAND_RETRIES, PX4_TAKEOFF_METHODS, A
                           adapter_for)
 from gcs.formation.controller import DEFAULT_RATE_HZ, FormationController, warm_up
 from gcs.display.dashboard import Dashboard, StatusLines
+from gcs.flight.events import SetpointGapWarning
 from gcs.flight.fleet_view import FlightStatus
 from gcs.flight.flight_log import FlightLog
 from gcs.flight.health import DEFAULT_LOST_AFTER_S, FleetHealth
@@ -86,11 +87,14 @@ logger = logging.getLogger(__name__)
 
 
 class FlightFailed(RuntimeError):
-    """The flight went wrong; the message is one line. ``metrics``: what was recorded, if anything."""
+    """The flight went wrong; the message is one line. ``metrics``: what was recorded, if anything;
+    ``setpoint_gap_warnings``: the lag warnings the flight gave before it failed."""
 
-    def __init__(self, message: str, *, metrics: dict[str, Any] | None) -> None:
+    def __init__(self, message: str, *, metrics: dict[str, Any] | None,
+                 setpoint_gap_warnings: tuple[SetpointGapWarning, ...] = ()) -> None:
         super().__init__(message)
         self.metrics = metrics
+        self.setpoint_gap_warnings = setpoint_gap_warnings
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -143,11 +147,13 @@ def default_urls(count: int, *, base_port: int = DEFAULT_BASE_PORT, host: str = 
 
 @dataclass(frozen=True, kw_only=True)
 class RunResult:
-    """Metrics (None if the formation never started), wall time, and whether it was interrupted."""
+    """Metrics (None if the formation never started), wall time, whether it was interrupted, and
+    the setpoint-gap warnings the flight gave."""
 
     metrics: dict[str, Any] | None
     wall_time_s: float
     interrupted: bool
+    setpoint_gap_warnings: tuple[SetpointGapWarning, ...] = ()
 
 
 class Display(Protocol):
