@@ -10,14 +10,42 @@ should reach at the end of the tick. Formation time is the caller's clock minus 
 from __future__ import annotations
 
 import math
+from typing import Protocol
 
 import numpy as np
 
 from gcs.formation.law import formation_forces
+from gcs.formation.potential import FieldParams
 from gcs.formation.reference import ReferenceConfig, ReferenceIntegrator, Setpoints
-from gcs.scenarios.scenario import Scenario
+from gcs.formation.targets import Obstacles, TargetModel
 
 DEFAULT_RATE_HZ = 20.0
+
+
+class FormationSpec(Protocol):
+    """What a tick needs of a formation: :class:`gcs.scenarios.scenario.Scenario` is one.
+
+    The law's layer reads a scenario through this shape so that it imports nothing above it.
+    """
+
+    @property
+    def name(self) -> str: ...
+    @property
+    def vehicle_count(self) -> int: ...
+    @property
+    def leader(self) -> int: ...
+    @property
+    def field(self) -> FieldParams: ...
+    @property
+    def planar(self) -> bool: ...
+    @property
+    def z_d_m(self) -> float: ...
+    @property
+    def target(self) -> TargetModel: ...
+    @property
+    def obstacles(self) -> Obstacles: ...
+    @property
+    def initial_positions_m(self) -> np.ndarray: ...
 
 
 class ControllerNotStarted(RuntimeError):
@@ -32,7 +60,7 @@ class FormationController:
         rate_hz: control rate; every :meth:`tick` advances the references by 1/rate_hz s.
     """
 
-    def __init__(self, scenario: Scenario, *, rate_hz: float = DEFAULT_RATE_HZ) -> None:
+    def __init__(self, scenario: FormationSpec, *, rate_hz: float = DEFAULT_RATE_HZ) -> None:
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise ValueError(f"rate_hz must be a positive number of hertz, got {rate_hz!r}")
         self.scenario = scenario
@@ -94,7 +122,7 @@ class FormationController:
         return self.reference.step(force, pos_m, self.dt_s, active=active)
 
 
-def warm_up(scenario: Scenario, *, rate_hz: float = DEFAULT_RATE_HZ) -> None:
+def warm_up(scenario: FormationSpec, *, rate_hz: float = DEFAULT_RATE_HZ) -> None:
     """Run one tick of the law and the references from the scenario's start positions, and forget it.
 
     The first call of each numba kernel compiles it, or loads it from numba's cache: seconds on a
