@@ -105,6 +105,7 @@ CASES: tuple[Case, ...] = (
          mavlink=False),
 )
 
+# The swarms' paper scenarios, by group: (eq. (23) as printed, its continuous reading); the sweeps start from them.
 SWARM_BASES = {"three": ("paper-three", "paper-three-continuous"), "seven": ("paper-seven", "paper-seven-continuous")}
 
 

@@ -43,3 +43,12 @@ def leader_dynamics(params: FieldParams, target_speed_mps: float) -> LeaderDynam
                           absolute_damping_lag_m=kv * target_speed_mps * r / k,
                           absolute_damping_max_speed_mps=k / kv)
 
+
+
+def reach_time_estimate_s(params: FieldParams, dyn: LeaderDynamics, start_distance_m: float,
+                          reach_m: float) -> float:
+    """Time for the leader to come within ``reach_m`` of the target from ``start_distance_m`` away, s:
+    (d0 − r^τ)/(k_lt/k_vt) at the saturated closing speed, then τ_slow ln(min(d0, r^τ)/reach_m) on the
+    slow pole; ignores the obstacles and the start from rest."""
+    return (max(start_distance_m - params.r_tau_m, 0.0) / dyn.closing_mps
+            + dyn.slow_time_constant_s * math.log(min(start_distance_m, params.r_tau_m) / reach_m))

@@ -177,6 +177,67 @@ def obstacle_passes(track: Track) -> list[ObstaclePass]:
     return passes
 
 
+@dataclass(frozen=True, kw_only=True)
+class ObstacleDwell:
+    """A vehicle's time inside the obstacles' r^β.
+
+    Attributes:
+        first_obstacle: the obstacle (0-based) whose r^β it entered first.
+        entered_s: when, s.
+        dwell_s: time inside any obstacle's r^β in all, s.
+        mean_speed_mps: its mean speed over the samples inside, m/s.
+        leader_mean_speed_mps: the leader's mean speed over the same samples, m/s.
+    """
+
+    first_obstacle: int
+    entered_s: float
+    dwell_s: float
+    mean_speed_mps: float
+    leader_mean_speed_mps: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class FarthestMember:
+    """The member that ends farthest from the leader, and what became of it.
+
+    Attributes:
+        vehicle: its index.
+        start_m, closest_m, end_m: its distance to the leader at the start, at the closest and at the end, m.
+        obstacle_count: obstacles in the run.
+        dwell: its time inside the obstacles' r^β (None: it never came within r^β of one).
+    """
+
+    vehicle: int
+    start_m: float
+    closest_m: float
+    end_m: float
+    obstacle_count: int
+    dwell: ObstacleDwell | None
+
+
+def farthest_member(track: Track, r_beta_m: float) -> FarthestMember:
+    """:class:`FarthestMember` of a run with at least one member."""
+    leader = track.pos_m[:, track.leader]
+    members = [i for i in range(track.vehicles) if i != track.leader]
+    far = max(members, key=lambda i: float(np.linalg.norm(track.pos_m[-1, i] - leader[-1])))
+    to_leader = np.linalg.norm(track.pos_m[:, far] - leader, axis=1)
+    dwell = None
+    if track.obstacles_m.shape[1]:
+        gap = np.linalg.norm(track.pos_m[:, far][:, None, :] - track.obstacles_m, axis=2)  # (T, M)
+        inside = (gap <= r_beta_m).any(axis=1)
+        if inside.any():
+            k = int(np.argmax(inside))
+            speed = np.linalg.norm(np.diff(track.pos_m[:, far], axis=0), axis=1) / np.diff(track.t_s)
+            leader_speed = np.linalg.norm(np.diff(leader, axis=0), axis=1) / np.diff(track.t_s)
+            dwell = ObstacleDwell(
+                first_obstacle=int(np.argmin(gap[k])), entered_s=float(track.t_s[k]),
+                dwell_s=float(inside.sum()) * float(np.median(np.diff(track.t_s))) if track.t_s.size > 1 else 0.0,
+                mean_speed_mps=float(speed[inside[1:]].mean()),
+                leader_mean_speed_mps=float(leader_speed[inside[1:]].mean()))
+    return FarthestMember(vehicle=far, start_m=float(to_leader[0]), closest_m=float(to_leader.min()),
+                          end_m=float(to_leader[-1]), obstacle_count=int(track.obstacles_m.shape[1]), dwell=dwell)
+
+
 def hexagon_distances_m(r0_m: float) -> np.ndarray:
     """The 21 pair distances of Fig. 1b's configuration, a centre and six vehicles r0 around it, sorted."""
     angles = np.arange(6) * np.pi / 3.0

@@ -15,9 +15,11 @@ import numpy as np
 from gcs.formation.potential import DEFAULT_FIELD
 from gcs.offline.simulate import start_positions_m
 from gcs.paper.claims import ALTITUDE_TOLERANCE_M, CASES, CLAIM_SLACK, GROUPS, Group, group_of
-from gcs.paper.dynamics import leader_dynamics
-from gcs.paper.flight_analysis import DEFAULT_HOLD_S, DEFAULT_REACH_M, DEFAULT_STEADY_WINDOW_S, Track
-from gcs.paper.runs import MAVLINK_RATE_HZ, MAVLINK_SPEEDUP_BUDGET, MAX_MAVLINK_SPEEDUP, CaseRun, MavlinkRun, Reproduction
+from gcs.paper.dynamics import leader_dynamics, reach_time_estimate_s
+from gcs.paper.flight_analysis import (DEFAULT_HOLD_S, DEFAULT_REACH_M, DEFAULT_STEADY_WINDOW_S, Track,
+                                       farthest_member)
+from gcs.paper.runs import (MAVLINK_RATE_HZ, MAVLINK_SPEEDUP_BUDGET, MAX_MAVLINK_SPEEDUP, CaseRun, MavlinkRun,
+                            Reproduction)
 from gcs.paper.sweeps import (DEFAULT_GRID_JITTER_M, DEFAULT_GRID_SPACING_M, DEFAULT_SEED, FLEET_SIZE_GRID, K4_GRID,
                               TARGET_SPEED_GRID_MPS, SweepPoint)
 from gcs.paper.text import fmt_at, fmt_m, fmt_s, fmt_t
@@ -271,8 +273,7 @@ def _render_leader(rep: Reproduction, out: list[str], para: Callable[[str], None
         s = run.summary
         d0 = float(np.linalg.norm(start_positions_m(run.scenario)[run.scenario.leader]
                                   - run.scenario.target.position_m(0.0)))
-        estimate = (max(d0 - p.r_tau_m, 0.0) / dyn.closing_mps
-                    + dyn.slow_time_constant_s * math.log(min(d0, p.r_tau_m) / DEFAULT_REACH_M))
+        estimate = reach_time_estimate_s(p, dyn, d0, DEFAULT_REACH_M)
         rows.append([f"`{run.case.scenario}`", f"{d0:.0f}", f"{estimate:.0f}", fmt_s(s.reached_s),
                      fmt_m(s.leader_target_final_m, 3)])
     para("Time to reach the target, measured and estimated as (d0 − r^τ)/(k_lt/k_vt) + τ_slow "
@@ -336,32 +337,20 @@ def _render_far_field(rep: Reproduction, out: list[str], para: Callable[[str], N
 
 def _lost_member_text(run: CaseRun, closing_mps: float) -> str:
     """What became of the member that ends farthest from the leader (three robots, as printed)."""
-    track = Track.from_metrics(run.metrics)
-    leader = track.pos_m[:, track.leader]
-    members = [i for i in range(track.vehicles) if i != track.leader]
-    far = max(members, key=lambda i: float(np.linalg.norm(track.pos_m[-1, i] - leader[-1])))
-    to_leader = np.linalg.norm(track.pos_m[:, far] - leader, axis=1)
     r_beta = run.scenario.field.r_beta_m
-    text = (f"As printed, the three-robot swarm loses member {far}: it starts {to_leader[0]:.0f} m from the leader, "
-            f"is {to_leader.min():.0f} m from it at the closest and {to_leader[-1]:.0f} m at the end.")
-    if track.obstacles_m.shape[1]:
-        gap = np.linalg.norm(track.pos_m[:, far][:, None, :] - track.obstacles_m, axis=2)  # (T, M)
-        inside = (gap <= r_beta).any(axis=1)
-        if inside.any():
-            k = int(np.argmax(inside))
-            o = int(np.argmin(gap[k]))
-            dwell = float(inside.sum()) * float(np.median(np.diff(track.t_s))) if track.t_s.size > 1 else 0.0
-            speed = np.linalg.norm(np.diff(track.pos_m[:, far], axis=0), axis=1) / np.diff(track.t_s)
-            lspeed = np.linalg.norm(np.diff(leader, axis=0), axis=1) / np.diff(track.t_s)
-            ins = inside[1:]
-            text += (f" It first enters an obstacle's r^β (obstacle {o + 1}) at {track.t_s[k]:.0f} s and spends "
-                     f"{dwell:.0f} s in all inside the obstacles' r^β, "
-                     f"moving at {speed[ins].mean():.2f} m/s on average against the leader's {lspeed[ins].mean():.2f} "
-                     f"m/s: the obstacle's repulsion and its damping −k_vo v_i (against a static obstacle, so on the "
-                     f"absolute velocity) outweigh the {run.scenario.field.k4:g} N pull, and the gap it opens can only "
-                     f"close at {closing_mps:.4f} m/s.")
-        else:
-            text += f" It never comes within r^β = {r_beta:g} m of an obstacle."
+    lost = farthest_member(Track.from_metrics(run.metrics), r_beta)
+    text = (f"As printed, the three-robot swarm loses member {lost.vehicle}: it starts {lost.start_m:.0f} m from the "
+            f"leader, is {lost.closest_m:.0f} m from it at the closest and {lost.end_m:.0f} m at the end.")
+    dwell = lost.dwell
+    if dwell is not None:
+        text += (f" It first enters an obstacle's r^β (obstacle {dwell.first_obstacle + 1}) at "
+                 f"{dwell.entered_s:.0f} s and spends {dwell.dwell_s:.0f} s in all inside the obstacles' r^β, "
+                 f"moving at {dwell.mean_speed_mps:.2f} m/s on average against the leader's {dwell.leader_mean_speed_mps:.2f} "
+                 f"m/s: the obstacle's repulsion and its damping −k_vo v_i (against a static obstacle, so on the "
+                 f"absolute velocity) outweigh the {run.scenario.field.k4:g} N pull, and the gap it opens can only "
+                 f"close at {closing_mps:.4f} m/s.")
+    elif lost.obstacle_count:
+        text += f" It never comes within r^β = {r_beta:g} m of an obstacle."
     text += (" The paper says the distances between the robots are constant from ~600 s on with the swarm on the "
              "target's trajectory, which the printed constant does not give.")
     return text
@@ -478,8 +467,10 @@ def _render_models(rep: Reproduction, out: list[str], para: Callable[[str], None
         q, pm = run.summary, run.point_mass
         assert pm is not None
         rows.append([f"`{run.case.scenario}`", fmt_m(run.point_mass_difference_m, 3),
-                     f"{fmt_m(q.min_pair_m)} / {fmt_m(pm.min_pair_m)}", f"{fmt_m(q.min_obstacle_m)} / {fmt_m(pm.min_obstacle_m)}",
-                     *((f"{fmt_t(q.gathered_s)} / {fmt_t(pm.gathered_s)}", f"{fmt_t(q.settled_s)} / {fmt_t(pm.settled_s)}")
+                     f"{fmt_m(q.min_pair_m)} / {fmt_m(pm.min_pair_m)}",
+                     f"{fmt_m(q.min_obstacle_m)} / {fmt_m(pm.min_obstacle_m)}",
+                     *((f"{fmt_t(q.gathered_s)} / {fmt_t(pm.gathered_s)}",
+                        f"{fmt_t(q.settled_s)} / {fmt_t(pm.settled_s)}")
                        if run.scenario.vehicle_count > 1 else ("–", "–"))])
     out += _table(["scenario", "largest end-position difference (m)", "min pair q / pm", "min obstacle q / pm",
                    "gathered q / pm", "settled q / pm"], rows)

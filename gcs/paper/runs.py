@@ -24,7 +24,8 @@ from gcs.offline.simulate import MODELS, Model, SimulationError, simulate
 from gcs.paper.claims import CASES, SWARM_BASES, Case, group_of
 from gcs.paper.flight_analysis import AnalysisError, FlightSummary, end_difference_m, summarise
 from gcs.paper.sweeps import SweepPoint, fleet_size_variants, k4_variants, run_sweep, speed_variants, with_field
-from gcs.paper.verdicts import ClaimVerdicts, K4Verdict, RunVerdict, Trouble, check_run, flight_troubles, judge_claims, judge_k4_sweep
+from gcs.paper.verdicts import (ClaimVerdicts, K4Verdict, RunVerdict, Trouble, check_run, flight_troubles,
+                                judge_claims, judge_k4_sweep)
 from gcs.scenarios.scenario import Scenario, ScenarioError, load_scenario
 
 DEFAULT_OUT_DIR = Path("docs")

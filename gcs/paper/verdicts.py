@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
 from gcs.flight.events import SetpointGapWarning
-from gcs.paper.claims import ALTITUDE_TOLERANCE_M, CLAIM_SLACK, TIMING_TOLERANCE, Group, group_of
+from gcs.paper.claims import ALTITUDE_TOLERANCE_M, CLAIM_SLACK, SWARM_BASES, TIMING_TOLERANCE, Group, group_of
 from gcs.paper.flight_analysis import DEFAULT_REACH_M, DEFAULT_STEADY_WINDOW_S, FlightSummary
 from gcs.paper.sweeps import SweepPoint
 from gcs.paper.text import fmt_at, fmt_m, fmt_s
@@ -284,15 +284,12 @@ def _shape_claim(run: CaseRun) -> ClaimVerdict | None:
                  "(see [Formation shape](#formation-shape)).")
 
 
-SWARM_GROUPS = ("three", "seven")
-
-
 def judge_claims(runs: Sequence[CaseRun]) -> ClaimVerdicts:
     """The verdicts on section VI's statements, from the runs (a statement whose run is missing is
     left out); the swarm statements are judged on each paper scenario, not on the variants."""
     by_name = {r.case.scenario: r for r in runs}
     items = _single_leader_claims(by_name.get("paper-case1"), by_name.get("paper-case2"))
-    swarm_runs = [(key, r) for key in SWARM_GROUPS for r in runs if r.case.group == key and r.case.variant_of is None]
+    swarm_runs = [(key, r) for key in SWARM_BASES for r in runs if r.case.group == key and r.case.variant_of is None]
     for key, run in swarm_runs:
         items += _swarm_claims(group_of(key), run)
     items += [v for v in (_shape_claim(run) for _, run in swarm_runs) if v is not None]

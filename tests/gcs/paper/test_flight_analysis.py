@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gcs.paper.flight_analysis import (Track, accompanied_mask, connected_mask, first_steady_time_s,
+from gcs.paper.flight_analysis import (Track, accompanied_mask, connected_mask, farthest_member, first_steady_time_s,
                                        hexagon_distances_m, settled_time_s)
 
 
@@ -37,3 +37,20 @@ def test_settled_needs_the_hold():
 def test_hexagon_has_twelve_pairs_at_r0():
     d = hexagon_distances_m(20.0)
     assert d.size == 21 and np.isclose(d, 20.0).sum() == 12 and np.isclose(d, 40.0).sum() == 3
+
+
+def test_farthest_member_and_its_dwell_inside_r_beta():
+    # Leader still at 0, member 1 still at 10 m, member 2 flying out along x at 5 m/s 8 m past an obstacle at x = 30 m.
+    xs = np.arange(20.0, 51.0, 5.0)
+    pos = np.zeros((xs.size, 3, 3))
+    pos[:, 1, 0] = 10.0
+    pos[:, 2, 0] = xs
+    track = _track(pos)
+    track = Track(t_s=track.t_s, pos_m=track.pos_m, target_m=track.target_m,
+                  obstacles_m=np.tile([[[0.0, 0.0, 0.0], [30.0, 8.0, 0.0]]], (xs.size, 1, 1)), leader=0)
+    lost = farthest_member(track, r_beta_m=10.0)
+    assert (lost.vehicle, lost.start_m, lost.closest_m, lost.end_m, lost.obstacle_count) == (2, 20.0, 20.0, 50.0, 2)
+    assert lost.dwell is not None
+    assert (lost.dwell.first_obstacle, lost.dwell.entered_s, lost.dwell.dwell_s) == (1, 1.0, 3.0)
+    assert lost.dwell.mean_speed_mps == pytest.approx(5.0) and lost.dwell.leader_mean_speed_mps == 0.0
+    assert farthest_member(track, r_beta_m=5.0).dwell is None
