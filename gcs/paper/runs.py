@@ -145,6 +145,7 @@ class CaseRun:
 
     @property
     def passed(self) -> bool:
+        """Every check of the offline run holds."""
         return self.verdict.passed
 
 

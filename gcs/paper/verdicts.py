@@ -155,6 +155,7 @@ class ClaimVerdict:
 
     @property
     def holds(self) -> bool:
+        """The statement holds (its timing matching, where it gives one)."""
         return self.outcome is Outcome.HOLDS
 
 
