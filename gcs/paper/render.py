@@ -201,7 +201,7 @@ def _render_definitions(out: list[str], para: Callable[[str], None]) -> None:
         f"* Altitude error and tilt are measured once every vehicle has reached z_d (within "
         f"{DEFAULT_ALTITUDE_CAPTURE_M:g} m); distances are 3-D.",
         "* Figures: `gcs.record.plots` (trajectory, top-down tracks with the fleet and its r^α links at five instants, "
-        "pair distances, altitude, leader-target distance) and `gathering.png`, drawn by `gcs.paper.reproduce` "
+        "pair distances, altitude, leader-target distance) and `gathering.png`, drawn by `gcs.paper.figures` "
         "because `gcs.record.plots` has no such figure: each member's distance to the leader, log scale, with the "
         "measured gather and settle times (solid) and the paper's (dotted).",
         ""]
