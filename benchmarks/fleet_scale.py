@@ -29,7 +29,7 @@ from pathlib import Path
 
 from benchmarks import pair
 from benchmarks.common import Table, run_cli
-from gcs.scenarios.scenario import grid_scenario_toml
+from gcs.scenarios.grid import grid_scenario_toml
 
 COUNTS = (10, 50, 100, 250, 500)
 # The telemetry of the targets: what the vehicles send before the GCS asks for more.

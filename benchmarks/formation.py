@@ -16,7 +16,7 @@ import numpy as np
 
 import gcs.formation.law as formation
 from benchmarks.common import Table, run_cli
-from gcs.scenarios.scenario import grid_scenario
+from gcs.scenarios.grid import grid_scenario
 
 COUNTS = (10, 100, 1000, 5000)
 DENSE_LIMIT = 1000  # beyond this the dense path takes seconds per repeat

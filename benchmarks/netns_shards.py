@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs.scenarios.scenario import grid_scenario_toml
+from gcs.scenarios.grid import grid_scenario_toml
 
 UNAVAILABLE = 77
 BASE_PORT = 14540

@@ -17,7 +17,8 @@ from collections.abc import Sequence
 from benchmarks.common import Table, run_cli
 from benchmarks.speedup import trajectory_gap_m
 from gcs.scenarios.scenario import load_scenario
-from gcs.offline.simulate import DEFAULT_PHYSICS_HZ, simulate
+from gcs.offline.simulate import simulate
+from sitl_sim.defaults import DEFAULT_PHYSICS_HZ
 
 SCENARIO = "paper-seven-continuous"
 

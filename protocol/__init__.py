@@ -1,6 +1,8 @@
 """The MAVLink layer shared by the SITL fleet and the ground station.
 
-The dialect is chosen once, in :mod:`protocol.dialect`, when this package is imported.
+The dialect is chosen once, in :mod:`protocol.dialect`, which every module that speaks MAVLink
+imports. The package itself imports nothing, so the command lines can use its light modules
+(:mod:`protocol.defaults`, :mod:`protocol.cli_types`) without loading pymavlink.
 
 - :mod:`protocol.connection`: ``udpin:``/``udpout:``/``tcp:``/``tcpin:`` connection strings.
 - :mod:`protocol.link`: asyncio endpoints; :mod:`protocol.link_stats` their counters.
@@ -8,6 +10,3 @@ The dialect is chosen once, in :mod:`protocol.dialect`, when this package is imp
 - :mod:`protocol.modes`: PX4 and ArduCopter flight modes.
 - :mod:`protocol.frames`: ENU <-> NED, geodetic <-> local, type_mask bits.
 """
-from protocol.dialect import mavlink
-
-__all__ = ["mavlink"]

@@ -24,7 +24,8 @@ import time
 from collections.abc import Coroutine
 from typing import Any, TypeVar
 
-DEFAULT_SPIN_S = 0.005
+from protocol.defaults import DEFAULT_SPIN_S
+
 T = TypeVar("T")
 
 

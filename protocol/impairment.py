@@ -14,9 +14,7 @@ import random
 from collections.abc import Callable
 from dataclasses import dataclass
 
-# A reordered packet is held back by this much beyond its normal delay (sim seconds), enough
-# for the packets behind it at telemetry rates (≥ 20 Hz) to overtake it.
-DEFAULT_REORDER_HOLD_S = 0.06
+from protocol.defaults import DEFAULT_REORDER_HOLD_S
 
 
 @dataclass(frozen=True, kw_only=True)

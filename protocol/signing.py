@@ -18,7 +18,6 @@ simulation changes nothing here: signing time is wall time, not sim time.
 """
 from __future__ import annotations
 
-import argparse
 import hashlib
 import re
 import time
@@ -81,15 +80,6 @@ def parse_signing_key(text: str) -> bytes:
     if not candidate:
         raise SigningKeyError("empty signing key")
     return hashlib.sha256(candidate.encode()).digest()
-
-
-def signing_key_argument(text: str) -> bytes:
-    """argparse type of ``--signing-key`` (sitl-fleet and gcs): :func:`parse_signing_key`, its
-    error as argparse's one line (which never repeats the key)."""
-    try:
-        return parse_signing_key(text)
-    except SigningKeyError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def signing_timestamp_now() -> int:

@@ -7,43 +7,35 @@ watch them and read their parameters.
 from __future__ import annotations
 
 import argparse
-import asyncio
-import logging
 import math
-import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import TYPE_CHECKING
 
-import numpy as np
-
-from protocol import busy_poll
-from protocol.busy_poll import DEFAULT_SPIN_S
-from protocol.dialect import mavlink
-from protocol.frames import GeoPoint
-from protocol.impairment import DEFAULT_REORDER_HOLD_S, ImpairmentConfig
-from protocol.link import Direction
-from protocol.signing import signing_key_argument
-from protocol.tlog import TlogError, TlogWriter
-from sitl_sim.autopilot import AUTOPILOTS
-from sitl_sim.endpoint import STREAMED
-from sitl_sim.fleet import DEFAULT_LOOP_HZ, FleetConfig, FleetError, Fault, SitlFleet
-from sitl_sim.links import LinkGroup
+from protocol.cli_types import (OneLineParser, non_negative, port, positive_float, positive_int, probability, signing_key,
+                                system_id)
+from protocol.defaults import DEFAULT_BASE_PORT, DEFAULT_HOST, DEFAULT_REORDER_HOLD_S, DEFAULT_SPIN_S, DEFAULT_SYSID_BASE
+from sitl_sim.defaults import DEFAULT_PHYSICS_HZ, DEFAULT_SPEEDUP
 from sitl_sim.lockstep import DEFAULT_LEAD_S, DEFAULT_TIMEOUT_S
-from sitl_sim.sim import DEFAULT_PHYSICS_HZ
 
-# PX4 SITL's default home (Zürich), used when neither --home nor a scenario gives one.
-DEFAULT_HOME = GeoPoint(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0)
+if TYPE_CHECKING:
+    import numpy as np
+
+    from protocol.frames import GeoPoint
+    from protocol.link import Direction
+    from protocol.tlog import TlogWriter
+    from sitl_sim.fleet import Fault, FleetConfig, SitlFleet
+
+# PX4 SITL's default home (Zürich), used when neither --home nor a scenario gives one: deg, deg, m AMSL.
+DEFAULT_HOME_LAT_LON_ALT = (47.397742, 8.545594, 488.0)
+DEFAULT_COUNT = 1
 GRID_SPACING_M = 5.0
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
 def _home(text: str) -> GeoPoint:
+    from protocol.frames import GeoPoint
+
     try:
         lat, lon, alt = (float(v) for v in text.split(","))
     except ValueError:
@@ -53,32 +45,10 @@ def _home(text: str) -> GeoPoint:
     return GeoPoint(lat_deg=lat, lon_deg=lon, alt_m=alt)
 
 
-def _positive(kind: type) -> object:
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-        if not value > 0 or (kind is float and not math.isfinite(value)):
-            raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-        return value
-    return parse
-
-
-def _non_negative(unit: str):
-    """argparse type: a finite number >= 0 of ``unit`` (seconds, milliseconds)."""
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number of {unit}, got {text!r}") from None
-        if not (math.isfinite(value) and value >= 0):
-            raise argparse.ArgumentTypeError(f"expected a number of {unit} >= 0, got {text!r}")
-        return value
-    return parse
-
-
 def _stream(text: str) -> tuple[int, float]:
+    from protocol.dialect import mavlink
+    from sitl_sim.endpoint import STREAMED
+
     name, _, rate = text.partition("=")
     msg_id = getattr(mavlink, f"MAVLINK_MSG_ID_{name.strip().upper()}", None)
     if msg_id not in STREAMED:
@@ -100,19 +70,10 @@ def _shard(text: str) -> tuple[int, int]:
     return int(k), int(m)
 
 
-def _probability(text: str) -> float:
-    """0..1, or a percentage such as ``20%``."""
-    try:
-        value = float(text[:-1]) / 100 if text.endswith("%") else float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a probability (0.2 or 20%), got {text!r}") from None
-    if not (math.isfinite(value) and 0.0 <= value <= 1.0):
-        raise argparse.ArgumentTypeError(f"a probability lies in 0..1 (0%..100%), got {text!r}")
-    return value
-
-
-def _fault(kind: str):
+def _fault(kind: str) -> Callable[[str], Fault]:
     def parse(text: str) -> Fault:
+        from sitl_sim.fleet import Fault, FleetError
+
         sysid, _, when = text.partition("@")
         after_arming = when.startswith("+")
         start, _, end = when.removeprefix("+").partition(":")
@@ -130,6 +91,8 @@ def _fault(kind: str):
 
 
 def _autopilots(text: str) -> list[str]:
+    from sitl_sim.autopilot import AUTOPILOTS
+
     names = [name.strip() for name in text.split(",")]
     for name in names:
         if name not in AUTOPILOTS:
@@ -138,41 +101,44 @@ def _autopilots(text: str) -> list[str]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="sitl-fleet", description=__doc__)
+    parser = OneLineParser(prog="sitl-fleet", description=__doc__)
     layout = parser.add_mutually_exclusive_group()
-    layout.add_argument("--count", type=_positive(int), help="number of vehicles, on a 5 m grid (default 1)")
+    layout.add_argument("--count", type=positive_int,
+                        help=f"number of vehicles, on a {GRID_SPACING_M:g} m grid (default {DEFAULT_COUNT})")
     layout.add_argument("--scenario", help="place the vehicles as scenario NAME or file PATH does")
     parser.add_argument("--shard", type=_shard, metavar="K/M",
                         help="serve only the K-th of M equal slices of the scenario's vehicles (K from 0), for a "
                              "fleet split over several sitl-fleet processes or machines")
-    parser.add_argument("--bind", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    parser.add_argument("--base-port", type=_positive(int), default=14540,
-                        help="vehicle i listens on UDP base-port+i (default 14540)")
-    parser.add_argument("--tcp-base-port", type=_positive(int), metavar="P",
+    parser.add_argument("--bind", default=DEFAULT_HOST, help=f"address to bind (default {DEFAULT_HOST})")
+    parser.add_argument("--base-port", type=port, default=DEFAULT_BASE_PORT,
+                        help=f"vehicle i listens on UDP base-port+i (default {DEFAULT_BASE_PORT})")
+    parser.add_argument("--tcp-base-port", type=port, metavar="P",
                         help="vehicle i is also served on TCP P+i (ArduPilot SITL's 5760 style), same telemetry")
-    parser.add_argument("--sysid-base", type=_positive(int), default=1, help="system id of vehicle 0 (default 1)")
+    parser.add_argument("--sysid-base", type=system_id, default=DEFAULT_SYSID_BASE,
+                        help=f"system id of vehicle 0 (default {DEFAULT_SYSID_BASE})")
     parser.add_argument("--home", type=_home, help="fleet origin LAT,LON,ALT (deg, deg, m AMSL)")
     parser.add_argument("--out", action="append", default=[], metavar="udp:HOST:PORT",
                         help="also stream every vehicle to this address (repeatable)")
-    parser.add_argument("--speedup", type=_positive(float), help="sim time / wall time (default 1; with --lockstep "
-                                                                   "an upper bound, default none)")
+    parser.add_argument("--speedup", type=positive_float,
+                        help=f"sim time / wall time (default {DEFAULT_SPEEDUP:g}; with --lockstep an upper bound, "
+                             "default none)")
     parser.add_argument("--lockstep", action="store_true",
                         help="run sim time as fast as the CPU allows, but never more than --lockstep-lead ahead of "
                              "the setpoints of the vehicles a ground station controls (OFFBOARD / GUIDED); "
                              "see sitl_sim.lockstep")
-    parser.add_argument("--lockstep-lead", type=_non_negative("seconds"), default=DEFAULT_LEAD_S, metavar="S",
+    parser.add_argument("--lockstep-lead", type=non_negative("seconds"), default=DEFAULT_LEAD_S, metavar="S",
                         help=f"how far past a controlled vehicle's setpoint time (the position report its newest "
                              f"setpoint answers) a tick may start, s of sim time (default {DEFAULT_LEAD_S:g}: one "
                              f"tick of the 40 Hz loop, the reaction of a paced fleet; 0.05 overlaps the fleet's "
                              f"ticks with a 20 Hz ground station's work, faster, each answer acting one tick later)")
-    parser.add_argument("--lockstep-timeout", type=_positive(float), default=DEFAULT_TIMEOUT_S, metavar="S",
+    parser.add_argument("--lockstep-timeout", type=positive_float, default=DEFAULT_TIMEOUT_S, metavar="S",
                         help=f"wall time a silent ground station holds the fleet before sim time goes on without "
                              f"it, so the failsafes run (default {DEFAULT_TIMEOUT_S:g} s)")
     parser.add_argument("--busy-poll", action="store_true",
                         help=f"poll the sockets for up to {DEFAULT_SPIN_S * 1000:g} ms before sleeping in each wait "
                              "(a core kept busy): with --lockstep and a gcs run --busy-poll on the same machine, the "
                              "two answer each other at once instead of waking a sleeping core")
-    parser.add_argument("--physics-hz", type=_positive(float), default=DEFAULT_PHYSICS_HZ,
+    parser.add_argument("--physics-hz", type=positive_float, default=DEFAULT_PHYSICS_HZ,
                         help=f"physics and control rate (default {DEFAULT_PHYSICS_HZ:g})")
     parser.add_argument("--tlog", type=Path, metavar="PATH",
                         help="record every MAVLink packet the vehicles send and receive to this .tlog")
@@ -181,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "default streams (repeatable: --stream HEARTBEAT=1 --stream LOCAL_POSITION_NED=20)")
     parser.add_argument("--autopilot", type=_autopilots, default=["px4"],
                         help="px4 or ardupilot, or one per vehicle: px4,ardupilot,px4 (default px4)")
-    parser.add_argument("--signing-key", type=signing_key_argument, metavar="KEY",
+    parser.add_argument("--signing-key", type=signing_key, metavar="KEY",
                         help="MAVLink 2 signing: 64 hex digits, a file holding them (or 32 raw bytes; keeps the key "
                              "out of the process list), or a passphrase (SHA-256, as MAVProxy). The vehicles sign "
                              "everything and ignore unsigned, wrongly signed and replayed packets except heartbeats "
@@ -189,15 +155,15 @@ def build_parser() -> argparse.ArgumentParser:
     impair = parser.add_argument_group(
         "link impairment", "applied to every vehicle's UDP link in both directions, seeded so runs repeat; "
         "delays are in sim time, so they mean the same at any --speedup")
-    impair.add_argument("--loss", type=_probability, default=0.0, metavar="P", help="drop each packet with "
+    impair.add_argument("--loss", type=probability, default=0.0, metavar="P", help="drop each packet with "
                         "probability P (0.2 or 20%%)")
-    impair.add_argument("--latency", type=_non_negative("milliseconds"), default=0.0, metavar="MS",
+    impair.add_argument("--latency", type=non_negative("milliseconds"), default=0.0, metavar="MS",
                         help="delay every packet by MS")
-    impair.add_argument("--jitter", type=_non_negative("milliseconds"), default=0.0, metavar="MS",
+    impair.add_argument("--jitter", type=non_negative("milliseconds"), default=0.0, metavar="MS",
                         help="add a uniform ±MS to the delay")
-    impair.add_argument("--duplicate", type=_probability, default=0.0, metavar="P",
+    impair.add_argument("--duplicate", type=probability, default=0.0, metavar="P",
                         help="send a packet twice with probability P")
-    impair.add_argument("--reorder", type=_probability, default=0.0, metavar="P",
+    impair.add_argument("--reorder", type=probability, default=0.0, metavar="P",
                         help=f"hold a packet back {DEFAULT_REORDER_HOLD_S * 1e3:g} ms more with probability P, "
                              "so later ones overtake it")
     impair.add_argument("--impair-seed", type=int, default=0, metavar="N", help="seed of the impairment (default 0)")
@@ -211,6 +177,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _layout(args: argparse.Namespace) -> tuple[np.ndarray, GeoPoint]:
+    import numpy as np
+
+    from protocol.frames import GeoPoint
+    from sitl_sim.fleet import FleetError
+
     if args.shard is not None and args.scenario is None:
         raise FleetError("--shard K/M needs --scenario: it serves a slice of the scenario's vehicles")
     if args.scenario is not None:
@@ -227,15 +198,17 @@ def _layout(args: argparse.Namespace) -> tuple[np.ndarray, GeoPoint]:
                 raise FleetError(f"--shard {k}/{m}: scenario {scenario.name!r} has only {scenario.vehicle_count} "
                                  "vehicles")
         return pos, args.home or GeoPoint(lat_deg=origin.lat_deg, lon_deg=origin.lon_deg, alt_m=origin.alt_m)
-    count = args.count or 1
+    count = args.count or DEFAULT_COUNT
     cols = math.ceil(math.sqrt(count))
     pos = np.array([[GRID_SPACING_M * (i % cols), GRID_SPACING_M * (i // cols), 0.0] for i in range(count)])
-    return pos, args.home or DEFAULT_HOME
+    return pos, args.home or GeoPoint(*DEFAULT_HOME_LAT_LON_ALT)
 
 
 def _record(fleet: SitlFleet, tlog: TlogWriter) -> None:
     """Tap every vehicle's links into ``tlog``: all they receive, and each frame a vehicle sends once
     (a vehicle on UDP and TCP writes every frame to both links)."""
+    from sitl_sim.links import LinkGroup
+
     def received_only(direction: Direction, frame: bytes) -> None:
         if direction == "rx":
             tlog.tap(direction, frame)
@@ -248,6 +221,11 @@ def _record(fleet: SitlFleet, tlog: TlogWriter) -> None:
 
 
 async def _serve(config: FleetConfig, tlog: TlogWriter | None) -> int:
+    import asyncio
+    import signal
+
+    from sitl_sim.fleet import SitlFleet
+
     fleet = SitlFleet(config)
     await fleet.open()
     if tlog is not None:
@@ -276,7 +254,16 @@ async def _serve(config: FleetConfig, tlog: TlogWriter | None) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``sitl-fleet``; returns the exit code."""
     args = build_parser().parse_args(argv)
+    # The fleet's modules (numba, pymavlink, asyncio) load once the options are good, not for --help.
+    import logging
+
+    from protocol import busy_poll
+    from protocol.impairment import ImpairmentConfig
+    from protocol.tlog import TlogError, TlogWriter
+    from sitl_sim.fleet import FleetConfig, FleetError
+
     logging.basicConfig(level=logging.WARNING, format="sitl-fleet: %(message)s")
     try:
         positions, origin = _layout(args)
@@ -285,10 +272,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                              bind_host=args.bind, base_port=args.base_port, tcp_base_port=args.tcp_base_port,
                              sysid_base=args.sysid_base,
                              outs=tuple(args.out),
-                             speedup=args.speedup or (math.inf if args.lockstep else 1.0),
+                             speedup=args.speedup or (math.inf if args.lockstep else DEFAULT_SPEEDUP),
                              lockstep=args.lockstep, lockstep_lead_s=args.lockstep_lead,
                              lockstep_timeout_s=args.lockstep_timeout, physics_hz=args.physics_hz,
-                             loop_hz=DEFAULT_LOOP_HZ, streams_hz=dict(args.stream) if args.stream else None,
+                             streams_hz=dict(args.stream) if args.stream else None,
                              impairment=ImpairmentConfig(loss=args.loss, latency_s=args.latency / 1e3,
                                                          jitter_s=args.jitter / 1e3, duplicate=args.duplicate,
                                                          reorder=args.reorder, seed=args.impair_seed),

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from protocol.defaults import DEFAULT_BASE_PORT, DEFAULT_HOST, DEFAULT_SYSID_BASE
 from protocol.frames import GeoPoint
 from protocol.impairment import ImpairmentConfig
 from protocol.link import Link, LinkOpenError, UdpLink, open_link
@@ -38,6 +39,7 @@ from protocol.dialect import mavlink
 from protocol.signing import KEY_BYTES, READ_ONLY_MESSAGES, SigningConfig, share_replay_window
 from sitl_sim.autopilot import Behaviour, ParamRejected, ReferenceRow, VehicleView, make_autopilot
 from sitl_sim.control import BacksteppingGains
+from sitl_sim.defaults import DEFAULT_PHYSICS_HZ, DEFAULT_SPEEDUP
 from sitl_sim.endpoint import FleetTelemetry, VehicleEndpoint, battery_current_a
 from sitl_sim.links import LinkGroup
 from sitl_sim.lockstep import DEFAULT_LEAD_S, DEFAULT_TIMEOUT_S, LockstepGate
@@ -91,13 +93,13 @@ class FleetConfig:
     initial_positions_m: np.ndarray
     origin: GeoPoint
     autopilots: tuple[str, ...]
-    bind_host: str = "127.0.0.1"
-    base_port: int = 14540
+    bind_host: str = DEFAULT_HOST
+    base_port: int = DEFAULT_BASE_PORT
     tcp_base_port: int | None = None
-    sysid_base: int = 1
+    sysid_base: int = DEFAULT_SYSID_BASE
     outs: tuple[str, ...] = ()
-    speedup: float = 1.0
-    physics_hz: float = 400.0
+    speedup: float = DEFAULT_SPEEDUP
+    physics_hz: float = DEFAULT_PHYSICS_HZ
     loop_hz: float = DEFAULT_LOOP_HZ
     streams_hz: dict[int, float] | None = None  # message id -> rate sent unasked; None: the family's defaults
     impairment: ImpairmentConfig | None = None  # applied to every vehicle's UDP link, both directions

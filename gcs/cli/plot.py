@@ -6,18 +6,12 @@ A ``.json`` file is read as the metrics ``--metrics-json`` wrote; anything else 
 from __future__ import annotations
 
 import argparse
-import asyncio
 import json
 import sys
 from pathlib import Path
 from typing import Any
 
-from gcs.record import plots
-from gcs.flight.replay import ReplayError, replay, scenario_of
-from protocol.tlog import TlogError
-
-EXIT_USAGE = 2
-EXIT_FAILED = 1
+from gcs.cli.output import EXIT_FAILED, cannot_write, error
 
 
 def load_metrics(path: Path, scenario_arg: str | None = None) -> dict[str, Any]:
@@ -31,6 +25,10 @@ def load_metrics(path: Path, scenario_arg: str | None = None) -> dict[str, Any]:
         if not isinstance(metrics, dict):
             raise ValueError(f"{path}: not a metrics file (a JSON object is expected)")
         return metrics
+    import asyncio
+
+    from gcs.flight.replay import ReplayError, replay, scenario_of
+
     result = asyncio.run(replay(path, scenario_of(path, scenario_arg)))
     if result.metrics is None:
         raise ReplayError(f"{path}: no formation tick recorded")
@@ -50,23 +48,23 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _plot(args: argparse.Namespace) -> int:
+    from gcs.flight.replay import ReplayError
+    from gcs.record import plots
+    from protocol.tlog import TlogError
+
     try:
         plots.require_matplotlib()
         metrics = load_metrics(args.run, args.scenario)
     except (plots.PlotError, ReplayError, TlogError, ValueError) as exc:
-        print(f"gcs plot: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return error("gcs plot", exc)
     except OSError as exc:
-        print(f"gcs plot: error: cannot read {args.run}: {exc.strerror or exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return error("gcs plot", f"cannot read {args.run}: {exc.strerror or exc}")
     try:
         written = plots.write_figures(metrics, args.out)
     except plots.PlotError as exc:
-        print(f"gcs plot: error: {args.run}: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return error("gcs plot", f"{args.run}: {exc}")
     except OSError as exc:
-        print(f"gcs plot: error: cannot write {exc.filename or args.out}: {exc.strerror or exc}", file=sys.stderr)
-        return EXIT_FAILED
+        return cannot_write("gcs plot", exc, args.out, code=EXIT_FAILED)
     for path in written:
         print(path)
     return 0

@@ -57,6 +57,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from gcs.defaults import DEFAULT_COMMAND_RETRIES, DEFAULT_RATE_HZ, PX4_TAKEOFF_METHODS
 from gcs.flight.vehicles import (SETPOINT_FRAME, Condition, Problem, SetpointSource, Vehicle, VehicleError,
                           VehicleTimeout)
 from protocol.commands import CommandError, CommandResult, CommandTimeout, request_message, result_name, send_command
@@ -68,7 +69,6 @@ from protocol.modes import (copter_do_set_mode_params, copter_mode_name, copter_
 
 logger = logging.getLogger(__name__)
 
-DEFAULT_SETPOINT_RATE_HZ = 20.0
 DEFAULT_CLIMB_SPEED_MPS = 1.5  # PX4's MPC_TKO_SPEED default
 DEFAULT_ALTITUDE_TOLERANCE_M = 0.2
 DEFAULT_VERTICAL_SPEED_TOLERANCE_MPS = 0.1
@@ -76,11 +76,6 @@ DEFAULT_PREFLIGHT_TIMEOUT_S = 120.0  # ArduPilot SITL sets its EKF origin some 3
 # How long to wait for each ACK, in vehicle time: at --speedup 10 a lost ACK must not cost 10 s
 # of the vehicle's time (PX4 disarms 10 s after arming without a takeoff, COM_DISARM_PRFLT).
 COMMAND_ACK_TIMEOUT_S = 1.0
-# Resends of a command without an ACK. Under 20 % loss each way a command and its ACK both get
-# through with p = 0.64, so 9 attempts all fail with p = 1e-4 (4 would with p = 0.02); a vehicle
-# that never answers costs 9 s of its time instead of 4.
-DEFAULT_COMMAND_RETRIES = 8
-PX4_TAKEOFF_METHODS = ("offboard", "auto")
 OFFBOARD_PRESTREAM_S = 1.5  # PX4 user guide (v1.16): the stream for more than a second before OFFBOARD
 OFFBOARD_ATTEMPTS = 4
 OFFBOARD_RETRY_S = 0.5  # vehicle time between two OFFBOARD requests
@@ -138,7 +133,7 @@ class FlightSettings:
         command_retries: resends of a command that got no ACK, each after 1 s of vehicle time.
     """
 
-    setpoint_rate_hz: float = DEFAULT_SETPOINT_RATE_HZ
+    setpoint_rate_hz: float = DEFAULT_RATE_HZ
     climb_speed_mps: float = DEFAULT_CLIMB_SPEED_MPS
     altitude_tolerance_m: float = DEFAULT_ALTITUDE_TOLERANCE_M
     vertical_speed_tolerance_mps: float = DEFAULT_VERTICAL_SPEED_TOLERANCE_MPS

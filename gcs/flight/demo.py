@@ -7,16 +7,14 @@ out, whatever happens (SIGTERM, then SIGKILL if it does not exit). The subproces
 own session, so a Ctrl-C in the terminal reaches only the ground station, which lands the
 vehicles before the simulator is stopped.
 
-With ``--signing-key`` both sides sign: the subprocess gets the key in a temporary file
+With a signing key both sides sign: the subprocess gets the key in a temporary file
 readable only by us (not on its command line, where any user could read it), deleted as
 soon as the fleet is up.
 """
 from __future__ import annotations
 
-import argparse
 import asyncio
 import contextlib
-import shlex
 import signal
 import socket
 import sys
@@ -24,29 +22,13 @@ import tempfile
 from collections.abc import Sequence
 from typing import IO
 
-from gcs.cli.args import positive_float
+from gcs.defaults import DEMO_WALL_TIME_S
 from gcs.flight.fleet_view import FlightStatus
 from gcs.flight.flight_log import FlightLog
-from gcs.flight.run import (
-    DEFAULT_SYSID_BASE,
-    EXIT_INTERRUPTED,
-    EXIT_USAGE,
-    Display,
-    FlightFailed,
-    FormationFlight,
-    RunConfig,
-    RunResult,
-    add_flight_arguments,
-    default_urls,
-    fly_and_report,
-    watched,
-)
-from gcs.scenarios.scenario import Scenario, ScenarioError, load_scenario
+from gcs.flight.run import Display, FlightFailed, FormationFlight, RunConfig, RunResult, default_urls, watched
+from gcs.scenarios.scenario import Scenario
+from protocol.defaults import DEFAULT_HOST, DEFAULT_SYSID_BASE
 
-DEFAULT_SCENARIO = "paper-three-continuous"
-DEFAULT_AUTOPILOT = "px4"
-AUTOPILOTS = ("px4", "ardupilot")
-DEMO_WALL_TIME_S = 60.0
 # The first start compiles the physics kernels (numba caches them afterwards).
 SITL_STARTUP_TIMEOUT_S = 120.0
 SITL_STOP_TIMEOUT_S = 5.0
@@ -65,7 +47,7 @@ def demo_speedup(scenario: Scenario, duration_s: float | None = None) -> float:
     return max(1.0, duration / DEMO_WALL_TIME_S)
 
 
-def free_udp_base(count: int, *, host: str = "127.0.0.1") -> int:
+def free_udp_base(count: int, *, host: str = DEFAULT_HOST) -> int:
     """A port P such that P..P+count-1 are free UDP ports on ``host`` (probed by binding)."""
     for _ in range(PORT_ATTEMPTS):
         with contextlib.ExitStack() as stack:
@@ -250,52 +232,3 @@ async def fly_demo(scenario: Scenario, scenario_arg: str, *, speedup: float, aut
     finally:
         for sig in signals:
             loop.remove_signal_handler(sig)
-
-
-def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    """Register ``gcs demo``."""
-    parser = subparsers.add_parser("demo", help="fly a scenario against a sped-up sitl-fleet in about a minute",
-                                   description=__doc__.split("\n\n")[0])
-    parser.add_argument("--scenario", default=DEFAULT_SCENARIO,
-                        help=f"packaged scenario name or path of a .toml file (default {DEFAULT_SCENARIO})")
-    parser.add_argument("--speedup", type=positive_float, metavar="S",
-                        help=f"sim time / wall time (default: the flight in about {DEMO_WALL_TIME_S:g} s)")
-    parser.add_argument("--autopilot", choices=AUTOPILOTS, default=DEFAULT_AUTOPILOT,
-                        help=f"autopilot personality of the simulated vehicles (default {DEFAULT_AUTOPILOT})")
-    parser.add_argument("--sitl-args", type=_sitl_args, default=(), metavar="'ARGS'",
-                        help="more options for sitl-fleet, quoted as one: --sitl-args='--loss 20%% --latency 100 "
-                             "--kill 2@+120' (see sitl-fleet --help)")
-    add_flight_arguments(parser)
-    parser.set_defaults(handler=_demo)
-
-
-def _sitl_args(text: str) -> tuple[str, ...]:
-    try:
-        args = tuple(shlex.split(text))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"cannot split {text!r}: {exc}") from None
-    managed = {"--scenario", "--count", "--speedup", "--autopilot", "--base-port", "--sysid-base", "--signing-key"}
-    for arg in args:
-        if arg.split("=")[0] in managed:
-            raise argparse.ArgumentTypeError(f"{arg.split('=')[0]} is set by gcs demo itself (see gcs demo --help)")
-    return args
-
-
-def _demo(args: argparse.Namespace) -> int:
-    try:
-        scenario = load_scenario(args.scenario)
-    except ScenarioError as exc:
-        print(f"gcs demo: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    speedup = args.speedup if args.speedup is not None else demo_speedup(scenario, args.duration)
-
-    def fly(display: Display | None, log: FlightLog | None) -> RunResult:
-        return asyncio.run(fly_demo(scenario, args.scenario, speedup=speedup, autopilot=args.autopilot,
-                                    duration_s=args.duration, rate_hz=args.rate_hz, display=display, log=log,
-                                    signing_key=args.signing_key, sitl_args=args.sitl_args))
-
-    try:
-        return fly_and_report("gcs demo", scenario, fly, args)
-    except asyncio.CancelledError:
-        print("gcs demo: interrupted while starting sitl-fleet", file=sys.stderr)
-        return EXIT_INTERRUPTED

@@ -30,9 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gcs.defaults import DEFAULT_LOST_AFTER_S
 from gcs.flight.vehicles import Vehicle
-
-DEFAULT_LOST_AFTER_S = 3.0
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""Recompute a flight from its ``.tlog`` (``gcs replay``): the dashboard, or the metrics JSON.
+"""Recompute a flight from its ``.tlog`` (``gcs replay``): its display, or its metrics.
 
 The log must be one written by ``gcs run --tlog`` (or ``gcs demo --tlog``): its notes
 (:mod:`gcs.flight.flight_log`) name the scenario, the vehicles' order, the start of the formation
@@ -10,42 +10,35 @@ each recorded tick, from the state the packets before it gave: the metrics are t
 run's, except ``setpoints_sent``, which counts the setpoints actually recorded (the live run
 also counts those it did not send to a released vehicle).
 
-Scenario: the one the log names, or ``--scenario`` (needed when it was a file that is not
-where the name finds it). A log truncated or damaged is replayed up to the damage, and the
-replay says at which byte offset it stopped. Without ``--metrics-json``, on a terminal, the
-dashboard plays the flight at its recorded pace (``--speed`` times faster).
+Scenario: the one the log names, or one given (needed when it was a file that is not where
+the name finds it). A log truncated or damaged is replayed up to the damage, and the replay
+says at which byte offset it stopped. With a display (the command line's dashboard), the
+flight plays at its recorded pace (``speed`` times faster). The command line is
+:mod:`gcs.cli.replay`.
 """
 from __future__ import annotations
 
-import argparse
 import asyncio
 import math
-import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Coroutine, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from gcs.record import plots
-from gcs.display import report
-from gcs.cli.args import positive_float
 from gcs.flight.adapters import AutopilotAdapter, adapter_for
-from gcs.display.dashboard import Dashboard
 from gcs.flight.fleet_view import FlightStatus
 from gcs.flight.flight_log import Note, parse_note
 from gcs.record.metrics import MetricsRecorder, scenario_fields
-from gcs.flight.run import write_metrics
 from gcs.flight.sampling import FormationSampler
 from gcs.scenarios.scenario import Scenario, ScenarioError, load_scenario
 from gcs.flight.vehicles import Fleet, Vehicle, VehicleError, is_autopilot_heartbeat
 from protocol.frames import GeoPoint
 from protocol.link import Message
 from protocol.link_stats import LinkStats
-from protocol.tlog import TlogDamaged, TlogError, TlogRecord, read_tlog
+from protocol.tlog import TlogDamaged, TlogRecord, read_tlog
 
-EXIT_USAGE = 2
-# Pacing the dashboard: records closer than this to their due time are not waited for.
+# Pacing the display: records closer than this to their due time are not waited for.
 PACE_SLACK_S = 0.005
 
 
@@ -226,8 +219,12 @@ def scenario_of(path: Path, scenario_arg: str | None) -> Scenario:
     raise ReplayError(f"{path} names no scenario (not written by gcs run --tlog?); pass --scenario")
 
 
-async def replay(path: Path, scenario: Scenario, *, dashboard: bool = False, speed: float = 1.0) -> ReplayResult:
-    """Replay ``path``; with the dashboard, at the recorded pace times ``speed``, else as fast as it goes.
+async def replay(path: Path, scenario: Scenario, *,
+                 follow: Callable[[FlightStatus, Callable[[], float]], Coroutine[Any, Any, None]] | None = None,
+                 speed: float = 1.0) -> ReplayResult:
+    """Replay ``path``; with ``follow(status, clock)`` (shows the flight until cancelled, its rates
+    measured against ``clock``, the recorded wall time) at the recorded pace times ``speed``, else
+    as fast as it goes.
 
     Raises:
         ReplayError: see :meth:`FlightReplay.feed`; TlogError: the file cannot be read.
@@ -235,10 +232,8 @@ async def replay(path: Path, scenario: Scenario, *, dashboard: bool = False, spe
     flight = FlightReplay(path, scenario)
     damage: list[TlogDamaged] = []
     follower = None
-    if dashboard:
-        # Rates on the dashboard are measured against the recorded wall clock.
-        shown = Dashboard(clock=lambda: flight.now_s)
-        follower = asyncio.get_running_loop().create_task(shown.follow(flight.status))
+    if follow is not None:
+        follower = asyncio.get_running_loop().create_task(follow(flight.status, lambda: flight.now_s))
     try:
         wall0 = time.perf_counter()
         first_s: float | None = None
@@ -259,48 +254,3 @@ async def replay(path: Path, scenario: Scenario, *, dashboard: bool = False, spe
         await flight.aclose()
     return ReplayResult(scenario=flight.scenario, metrics=flight.metrics(), records=flight.records,
                         damage=damage[0] if damage else None)
-
-
-def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    """Register ``gcs replay``."""
-    parser = subparsers.add_parser("replay", help="recompute a flight's dashboard or metrics from its .tlog",
-                                   description=__doc__.split("\n\n")[0])
-    parser.add_argument("tlog", type=Path, help="a .tlog written by gcs run --tlog")
-    parser.add_argument("--metrics-json", type=Path, metavar="PATH",
-                        help="write the recomputed metrics to this JSON file (no dashboard)")
-    parser.add_argument("--scenario", help="packaged scenario name or .toml path (default: the one the log names)")
-    parser.add_argument("--speed", type=positive_float, default=1.0,
-                        help="dashboard: play this many times faster than recorded (default 1)")
-    parser.add_argument("--no-dashboard", action="store_true", help="no dashboard, replay as fast as possible")
-    parser.add_argument("--plot", type=Path, metavar="DIR", help="write the paper's figures (PNG) to this directory")
-    parser.set_defaults(handler=_replay)
-
-
-def _replay(args: argparse.Namespace) -> int:
-    try:
-        if args.plot is not None:
-            plots.require_matplotlib()
-        scenario = scenario_of(args.tlog, args.scenario)
-        show = args.metrics_json is None and not args.no_dashboard and sys.stdout.isatty()
-        result = asyncio.run(replay(args.tlog, scenario, dashboard=show, speed=args.speed))
-        if result.metrics is None:
-            raise ReplayError(f"{args.tlog}: no formation tick recorded"
-                              + (f" before the damage ({result.damage})" if result.damage else ""))
-        if args.metrics_json is not None:
-            write_metrics(args.metrics_json, result.metrics)
-        if args.plot is not None:
-            plots.write_figures(result.metrics, args.plot)
-    except (ReplayError, TlogError, plots.PlotError) as exc:
-        print(f"gcs replay: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except OSError as exc:
-        print(f"gcs replay: error: cannot write {exc.filename}: {exc.strerror or exc}", file=sys.stderr)
-        return EXIT_USAGE
-    m = result.metrics
-    report.print_summary(f"replay of {args.tlog}: scenario {m['scenario']}, {m['vehicles']} vehicle(s) "
-                         f"({', '.join(sorted(set(m['autopilots'])))}), {m['sim_time_s']:.1f} s of formation "
-                         f"from {result.records} records", m, result.scenario, extra_rows=report.mavlink_rows(m))
-    if result.damage is not None:
-        print(f"gcs replay: {result.damage}; replayed up to there", file=sys.stderr)
-    return 0
-

@@ -13,61 +13,43 @@ offline run does. A vehicle counts as inactive (no force, reference held) while 
 position is older than :data:`gcs.flight.sampling.STALE_AFTER_S` of formation time or it is not
 armed in its external mode (OFFBOARD / GUIDED).
 
-Metrics (``--metrics-json``) have the schema of ``gcs simulate``, from the measured
-positions (tilt from ATTITUDE), with ``model`` = "mavlink" and the vehicles' autopilots.
+Metrics (:attr:`RunResult.metrics`) have the schema of :func:`gcs.offline.simulate.simulate`, from
+the measured positions (tilt from ATTITUDE), with ``model`` = "mavlink" and the vehicles' autopilots.
 
-Watching: on a terminal the rich dashboard (:mod:`gcs.display.dashboard`), else a status line
-every few seconds; ``--no-dashboard``: neither. ``--tlog PATH`` records every packet of
-every link and the formation's ticks (:mod:`gcs.flight.flight_log`), for ``gcs replay`` and
-pymavlink's tools; ``--plot DIR`` draws the paper's figures from the metrics (:mod:`gcs.record.plots`).
-
-Signing: ``--signing-key`` (64 hex digits, a key file or a passphrase, as ``sitl-fleet``
-takes it) signs everything the ground station sends and accepts only signed packets from
-the vehicles (see :mod:`gcs.flight.vehicles` for why not even an unsigned HEARTBEAT).
+Signing: :attr:`RunConfig.signing_key` signs everything the ground station sends and accepts
+only signed packets from the vehicles (see :mod:`gcs.flight.vehicles` for why not even an
+unsigned HEARTBEAT). The command line is :mod:`gcs.cli.run`.
 """
 from __future__ import annotations
 
-import argparse
 import asyncio
-import json
 import logging
 import math
 import signal
-import sys
 import time
-from collections.abc import Awaitable, Callable, Coroutine, Iterable
+from collections.abc import Awaitable, Coroutine, Iterable
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any, Protocol, TypeVar
 
 import numpy as np
 
-from gcs.record import plots
-from gcs.display import report
-from gcs.cli.args import positive_float
-from gcs.flight.adapters import (DEFAULT_COMMAND_RETRIES, PX4_TAKEOFF_METHODS, AutopilotAdapter, FlightSettings,
-                          adapter_for)
-from gcs.formation.controller import DEFAULT_RATE_HZ, FormationController, warm_up
-from gcs.display.dashboard import Dashboard, StatusLines
+from gcs.defaults import DEFAULT_COMMAND_RETRIES, DEFAULT_HEARTBEAT_TIMEOUT_S, DEFAULT_LOST_AFTER_S, DEFAULT_RATE_HZ
+from gcs.flight.adapters import AutopilotAdapter, FlightSettings, adapter_for
+from gcs.formation.controller import FormationController, warm_up
 from gcs.flight.fleet_view import FlightStatus
 from gcs.flight.flight_log import FlightLog
-from gcs.flight.health import DEFAULT_LOST_AFTER_S, FleetHealth
+from gcs.flight.health import FleetHealth
 from gcs.flight.lag import AnswerLag
 from gcs.record.metrics import MetricsRecorder, scenario_fields
 from gcs.flight.sampling import FormationSampler
-from gcs.scenarios.scenario import Scenario, ScenarioError, load_scenario
-from gcs.flight.vehicles import DEFAULT_HEARTBEAT_TIMEOUT_S, GCS_SYSTEM_ID, Fleet, Vehicle, VehicleError
+from gcs.scenarios.scenario import Scenario
+from gcs.flight.vehicles import Fleet, Vehicle, VehicleError
 from protocol import busy_poll
-from protocol.busy_poll import DEFAULT_SPIN_S
 from protocol.connection import parse_connection
+from protocol.defaults import DEFAULT_BASE_PORT, DEFAULT_HOST, GCS_SYSTEM_ID
 from protocol.frames import GeoPoint
 from protocol.link import LinkError
-from protocol.signing import signing_key_argument
-from protocol.tlog import TlogError
 
-DEFAULT_BASE_PORT = 14540
-DEFAULT_SYSID_BASE = 1
-DEFAULT_HOST = "127.0.0.1"
 # time_boot_ms has 1 ms resolution: a report within this of a tick's due time counts for it.
 TICK_TOLERANCE_S = 0.0015
 # A tick waits for the reports of its time from every vehicle that was on time at the last tick,
@@ -77,9 +59,6 @@ REPORT_GRACE_S = 0.001
 # Nor past a vehicle's clock this far (vehicle time) beyond its due time: that tick's reports are
 # not coming. Longer than the skew of the vehicles' clocks, shorter than a failsafe.
 LATE_GRACE_S = 0.1
-EXIT_FAILED = 1
-EXIT_USAGE = 2
-EXIT_INTERRUPTED = 130
 
 T = TypeVar("T")
 logger = logging.getLogger(__name__)
@@ -454,187 +433,3 @@ def run_flight(scenario: Scenario, config: RunConfig, *, display: Display | None
                 loop.remove_signal_handler(sig)
 
     return busy_poll.run(main(), busy_poll=config.busy_poll)
-
-
-def run_title(result: RunResult) -> str:
-    """The first line of a MAVLink run's summary (it has metrics)."""
-    m = result.metrics
-    assert m is not None
-    return (f"scenario {m['scenario']}: {m['vehicles']} vehicle(s) over MAVLink "
-            f"({', '.join(sorted(set(m['autopilots'])))}), {m['sim_time_s']:.1f} s of formation in "
-            f"{result.wall_time_s:.1f} s wall time{' (interrupted)' if result.interrupted else ''}")
-
-
-def write_metrics(path: Path, metrics: dict[str, Any]) -> None:
-    """Write ``metrics`` as JSON; OSError on failure."""
-    path.write_text(json.dumps(metrics, indent=1) + "\n", encoding="utf-8")
-
-
-def _port(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
-    if not 1 <= value <= 65535:
-        raise argparse.ArgumentTypeError(f"port must be within 1..65535, got {value}")
-    return value
-
-
-def _count(text: str) -> int:
-    if not text.isdigit():
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}")
-    return int(text)
-
-
-def _sysid(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a system id: {text!r}") from None
-    if not 1 <= value <= 255:
-        raise argparse.ArgumentTypeError(f"system id must be within 1..255, got {value}")
-    return value
-
-
-def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options ``gcs run`` and ``gcs demo`` share."""
-    parser.add_argument("--duration", type=positive_float, metavar="S",
-                        help="formation time to fly, s (default: the scenario's)")
-    parser.add_argument("--metrics-json", type=Path, metavar="PATH", help="write the metrics to this JSON file")
-    parser.add_argument("--no-dashboard", action="store_true",
-                        help="no live display (default: the dashboard on a terminal, status lines otherwise)")
-    parser.add_argument("--tlog", type=Path, metavar="PATH",
-                        help="record every MAVLink packet sent and received to this .tlog (for gcs replay, "
-                             "mavlogdump.py, MAVExplorer)")
-    parser.add_argument("--plot", type=Path, metavar="DIR", help="write the paper's figures (PNG) to this directory")
-    parser.add_argument("--rate-hz", type=positive_float, default=DEFAULT_RATE_HZ,
-                        help=f"formation and setpoint rate, Hz of vehicle time (default {DEFAULT_RATE_HZ:g})")
-    parser.add_argument("--signing-key", type=signing_key_argument, metavar="KEY",
-                        help="MAVLink 2 signing: 64 hex digits, a file holding them (keeps the key out of the process "
-                             "list) or a passphrase (SHA-256, as MAVProxy); sign everything sent, accept only signed "
-                             "packets")
-
-
-def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    """Register ``gcs run``."""
-    parser = subparsers.add_parser("run", help="fly a scenario over MAVLink (sitl-fleet or real vehicles)",
-                                   description=__doc__.split("\n\n")[0])
-    parser.add_argument("scenario", help="packaged scenario name or path of a .toml file")
-    parser.add_argument("--connect", action="extend", nargs="+", metavar="URL",
-                        help="one connection string per vehicle, in scenario order "
-                             "(default: udpout:127.0.0.1:BASE_PORT+i)")
-    add_flight_arguments(parser)
-    parser.add_argument("--base-port", type=_port, default=DEFAULT_BASE_PORT,
-                        help=f"UDP port of vehicle 0 for the default links (default {DEFAULT_BASE_PORT})")
-    parser.add_argument("--sysid-base", type=_sysid, default=DEFAULT_SYSID_BASE,
-                        help=f"system id of vehicle 0 for the default links (default {DEFAULT_SYSID_BASE})")
-    parser.add_argument("--heartbeat-timeout", type=positive_float, default=DEFAULT_HEARTBEAT_TIMEOUT_S,
-                        metavar="S", help=f"wait this long for each autopilot (default {DEFAULT_HEARTBEAT_TIMEOUT_S:g} s)")
-    parser.add_argument("--gcs-sysid", type=_sysid, default=GCS_SYSTEM_ID, metavar="SYSID",
-                        help=f"the ground station's own system id (default {GCS_SYSTEM_ID})")
-    parser.add_argument("--leader", type=_sysid, metavar="SYSID",
-                        help="system id of the leader (default: the scenario's)")
-    parser.add_argument("--lost-after", type=positive_float, default=DEFAULT_LOST_AFTER_S, metavar="S",
-                        help="a vehicle unheard this long (vehicle time) is lost: out of the formation until it is "
-                             f"heard again; a lost leader hands the lead on (default {DEFAULT_LOST_AFTER_S:g} s)")
-    parser.add_argument("--command-retries", type=_count, default=DEFAULT_COMMAND_RETRIES, metavar="N",
-                        help=f"resend a command this many times without an ACK (default {DEFAULT_COMMAND_RETRIES})")
-    parser.add_argument("--px4-takeoff", choices=PX4_TAKEOFF_METHODS, default="offboard",
-                        help="PX4: climb in OFFBOARD, or AUTO.TAKEOFF then OFFBOARD (default offboard)")
-    parser.add_argument("--busy-poll", action="store_true",
-                        help=f"poll the links for up to {DEFAULT_SPIN_S * 1000:g} ms before sleeping in each wait "
-                             "(a core kept busy): the lowest latency to a sitl-fleet --lockstep --busy-poll on the "
-                             "same machine")
-    parser.set_defaults(handler=_run)
-
-
-def _run(args: argparse.Namespace) -> int:
-    try:
-        scenario = load_scenario(args.scenario)
-        n = scenario.vehicle_count
-        if args.connect:
-            urls, expected = tuple(args.connect), None
-        else:
-            urls = default_urls(n, base_port=args.base_port)
-            expected = tuple(args.sysid_base + i for i in range(n))
-        if len(urls) != n:
-            raise ValueError(f"scenario {scenario.name!r} has {n} vehicles but --connect gave {len(urls)} URLs")
-        if expected is not None and expected[-1] > 254:
-            raise ValueError(f"--sysid-base {args.sysid_base}: system ids up to {expected[-1]} exceed 254")
-        config = RunConfig(urls=urls, expected_system_ids=expected, duration_s=args.duration,
-                           signing_key=args.signing_key,
-                           rate_hz=args.rate_hz, heartbeat_timeout_s=args.heartbeat_timeout,
-                           gcs_system_id=args.gcs_sysid, leader_system_id=args.leader, px4_takeoff=args.px4_takeoff,
-                           lost_after_s=args.lost_after, command_retries=args.command_retries,
-                           busy_poll=args.busy_poll)
-    except (ScenarioError, ValueError) as exc:
-        print(f"gcs run: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    return fly_and_report("gcs run", scenario,
-                          lambda display, log: run_flight(scenario, config, display=display, log=log), args,
-                          gcs_system_id=args.gcs_sysid)
-
-
-def choose_display(dashboard: bool) -> Display | None:
-    """The dashboard on a terminal, status lines on anything else, nothing without ``dashboard``."""
-    if not dashboard:
-        return None
-    return Dashboard() if sys.stdout.isatty() else StatusLines()
-
-
-def fly_and_report(prog: str, scenario: Scenario, fly: Callable[[Display | None, FlightLog | None], RunResult],
-                   args: argparse.Namespace, *, gcs_system_id: int = GCS_SYSTEM_ID) -> int:
-    """Run ``fly(display, log)`` with the options of :func:`add_flight_arguments`: write the metrics,
-    the tlog and the figures, print the summary or one error line; the exit code."""
-    if args.plot is not None:
-        try:
-            plots.require_matplotlib()
-        except plots.PlotError as exc:
-            print(f"{prog}: error: {exc}", file=sys.stderr)
-            return EXIT_USAGE
-    try:
-        log = FlightLog(args.tlog, system_id=gcs_system_id) if args.tlog is not None else None
-    except TlogError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    failure: FlightFailed | None = None
-    result: RunResult | None = None
-    try:
-        result = fly(choose_display(not args.no_dashboard), log)
-        metrics = result.metrics
-    except FlightFailed as exc:
-        failure, metrics = exc, exc.metrics
-    finally:
-        if log is not None:
-            log.close()
-    if metrics is not None:
-        try:
-            if args.metrics_json is not None:
-                write_metrics(args.metrics_json, metrics)
-            if args.plot is not None:
-                plots.write_figures(metrics, args.plot)
-        except OSError as exc:
-            print(f"{prog}: error: cannot write {exc.filename or args.metrics_json}: {exc.strerror or exc}",
-                  file=sys.stderr)
-            return EXIT_FAILED
-        except plots.PlotError as exc:
-            print(f"{prog}: error: {exc}", file=sys.stderr)
-            return EXIT_FAILED
-    if failure is not None:
-        print(f"{prog}: error: {failure}", file=sys.stderr)
-        return EXIT_FAILED
-    assert result is not None
-    if result.metrics is None:
-        print(f"scenario {scenario.name}: the formation did not start")
-    else:
-        report.print_summary(run_title(result), result.metrics, scenario,
-                             extra_rows=report.mavlink_rows(result.metrics))
-    if log is not None:
-        if log.error is not None:
-            print(f"{prog}: error: {log.error}", file=sys.stderr)
-            return EXIT_FAILED
-        print(f"tlog: {log.path} ({log.tlog.rx_packets} packets received, {log.tlog.tx_packets} sent)")
-    if result.interrupted:
-        print(f"{prog}: interrupted; vehicles landed", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    return 0

@@ -20,7 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from gcs.flight.adapters import AutopilotAdapter
-from gcs.flight.health import DEFAULT_LOST_AFTER_S, FleetHealth, HealthEvent
+from gcs.defaults import DEFAULT_LOST_AFTER_S
+from gcs.flight.health import FleetHealth, HealthEvent
 from gcs.record.metrics import MetricsRecorder
 from gcs.scenarios.scenario import Scenario
 from gcs.flight.vehicles import Fleet

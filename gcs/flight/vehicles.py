@@ -46,6 +46,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gcs.defaults import DEFAULT_HEARTBEAT_TIMEOUT_S, DEFAULT_RATE_HZ
+from protocol.defaults import GCS_SYSTEM_ID
 from protocol.dialect import mavlink
 from protocol.frames import GeoPoint, enu_to_ned, geodetic_to_enu, ned_to_enu, position_target_type_mask
 from protocol.link import Link, LinkTimeout, Message, PacketTap, open_link
@@ -53,10 +55,8 @@ from protocol.signing import SigningConfig
 
 logger = logging.getLogger(__name__)
 
-GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER
 GCS_HEARTBEAT_INTERVAL_S = 1.0  # of each vehicle's own time (wall time while its clock is unknown or stopped)
-DEFAULT_HEARTBEAT_TIMEOUT_S = 10.0
 DEFAULT_SILENCE_TIMEOUT_S = 5.0
 # Warn when two setpoints are further apart in vehicle time than this share of the autopilot's
 # setpoint timeout: the vehicle is about to fail over (the ground station is falling behind).
@@ -561,7 +561,7 @@ class Vehicle:
                                "the ground station is not keeping up", self.name, gap, outcome, timeout)
                 break
 
-    def stream_setpoints(self, source: SetpointSource | None, *, rate_hz: float = 20.0) -> None:
+    def stream_setpoints(self, source: SetpointSource | None, *, rate_hz: float = DEFAULT_RATE_HZ) -> None:
         """Send ``source(vehicle time)`` every 1/rate_hz s of vehicle time, or stop (None).
 
         Sending is driven by the vehicle's own LOCAL_POSITION_NED, so it keeps pace with a

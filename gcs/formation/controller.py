@@ -13,11 +13,10 @@ import math
 
 import numpy as np
 
+from gcs.defaults import DEFAULT_RATE_HZ
 from gcs.formation.law import formation_forces
 from gcs.formation.reference import ReferenceConfig, ReferenceIntegrator, Setpoints
 from gcs.scenarios.scenario import Scenario
-
-DEFAULT_RATE_HZ = 20.0
 
 
 class ControllerNotStarted(RuntimeError):

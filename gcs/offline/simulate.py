@@ -13,39 +13,27 @@ which is what a MAVLink flight looks like once the vehicles have taken off and t
 formation starts; a 3-D scenario (case 1) starts at rest at its initial positions. The
 formation starts at t = 0, the time origin of the target and obstacle models.
 
-On a terminal the CLI shows a progress bar (sim time, speed); at the end it prints the
-metrics as a table, and ``--plot DIR`` draws the paper's figures (:mod:`gcs.record.plots`).
+Progress goes to the ``on_progress`` callback; the command line (:mod:`gcs.cli.simulate`)
+draws it as a progress bar and prints the metrics.
 """
 from __future__ import annotations
 
-import argparse
-import json
 import math
-import sys
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager, nullcontext
+from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any, Literal, Protocol
+from typing import Any, Protocol
 
 import numpy as np
-from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-from gcs.record import plots
-from gcs.display import report
-from gcs.cli.args import positive_float
-from gcs.formation.controller import DEFAULT_RATE_HZ, FormationController
+from gcs.defaults import DEFAULT_MODEL, DEFAULT_RATE_HZ, MODELS, Model
+from gcs.formation.controller import FormationController
 from gcs.record.metrics import MetricsRecorder, scenario_fields
 from gcs.formation.reference import Setpoints
-from gcs.scenarios.scenario import Scenario, ScenarioError, load_scenario
-from sitl_sim.sim import DEFAULT_PHYSICS_HZ
+from gcs.scenarios.scenario import Scenario
+from sitl_sim.defaults import DEFAULT_PHYSICS_HZ
 
-Model = Literal["point-mass", "quadrotor"]
-MODELS: tuple[str, ...] = ("point-mass", "quadrotor")
-DEFAULT_MODEL: Model = "quadrotor"
 PROGRESS_INTERVAL_S = 1.0  # of sim time between progress reports
-PROGRESS_REFRESH_S = 0.1  # of wall time between redraws of the bar
 
 
 class SimulationError(RuntimeError):
@@ -172,78 +160,3 @@ def simulate(scenario: Scenario, *, duration_s: float | None = None, model: Mode
     metrics = recorder.result()
     metrics.update(model=model, rate_hz=rate_hz, **scenario_fields(scenario))
     return SimulationResult(metrics=metrics, wall_time_s=wall)
-
-
-def summary_title(result: SimulationResult) -> str:
-    """The first line of an offline run's summary."""
-    m = result.metrics
-    return (f"scenario {m['scenario']}: {m['vehicles']} vehicle(s), model {m['model']}, "
-            f"{m['sim_time_s']:.1f} s simulated in {result.wall_time_s:.1f} s")
-
-
-@contextmanager
-def progress_bar(duration_s: float) -> Iterator[Callable[[float], None]]:
-    """A rich progress bar of sim time and speed (sim s per wall s), redrawn at most every
-    ``PROGRESS_REFRESH_S``; yields the ``on_progress`` callback that moves it."""
-    progress = Progress(TextColumn("[bold]simulating"), BarColumn(),
-                        TextColumn("{task.completed:7.1f} / {task.total:g} s  {task.fields[speed]}"),
-                        TimeRemainingColumn(), auto_refresh=False, transient=True)
-    task = progress.add_task("simulate", total=duration_s, speed="")
-    wall0 = time.perf_counter()
-    last = -math.inf
-
-    def update(t_s: float) -> None:
-        nonlocal last
-        now = time.perf_counter()
-        if now - last >= PROGRESS_REFRESH_S:
-            speed = f"{t_s / (now - wall0):.0f}x real time" if now > wall0 and t_s > 0 else ""
-            progress.update(task, completed=t_s, speed=speed)
-            progress.refresh()
-            last = now
-
-    with progress:
-        yield update
-
-
-def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    """Register ``gcs simulate``."""
-    parser = subparsers.add_parser("simulate", help="fly a scenario offline (no MAVLink), as fast as possible",
-                                   description=__doc__.split("\n\n")[0])
-    parser.add_argument("scenario", help="packaged scenario name or path of a .toml file")
-    parser.add_argument("--duration", type=positive_float, metavar="S", help="seconds to fly (default: scenario's)")
-    parser.add_argument("--model", choices=MODELS, default=DEFAULT_MODEL, help=f"vehicle model (default {DEFAULT_MODEL})")
-    parser.add_argument("--metrics-json", type=Path, metavar="PATH", help="write the metrics to this JSON file")
-    parser.add_argument("--rate-hz", type=positive_float, default=DEFAULT_RATE_HZ,
-                        help=f"control rate (default {DEFAULT_RATE_HZ:g})")
-    parser.add_argument("--physics-hz", type=positive_float, default=DEFAULT_PHYSICS_HZ,
-                        help=f"quadrotor physics and control rate (default {DEFAULT_PHYSICS_HZ:g})")
-    parser.add_argument("--plot", type=Path, metavar="DIR", help="write the paper's figures (PNG) to this directory")
-    parser.set_defaults(handler=_run)
-
-
-def _run(args: argparse.Namespace) -> int:
-    try:
-        scenario = load_scenario(args.scenario)
-        if args.plot is not None:
-            plots.require_matplotlib()
-        duration = scenario.duration_s if args.duration is None else args.duration
-        with progress_bar(duration) if sys.stdout.isatty() else nullcontext(None) as on_progress:
-            result = simulate(scenario, duration_s=args.duration, model=args.model, rate_hz=args.rate_hz,
-                              physics_hz=args.physics_hz, on_progress=on_progress)
-    except (ScenarioError, SimulationError, plots.PlotError) as exc:
-        print(f"gcs simulate: error: {exc}", file=sys.stderr)
-        return 2
-    try:
-        if args.metrics_json is not None:
-            args.metrics_json.write_text(json.dumps(result.metrics, indent=1) + "\n", encoding="utf-8")
-        if args.plot is not None:
-            plots.write_figures(result.metrics, args.plot)
-    except OSError as exc:
-        print(f"gcs simulate: error: cannot write {exc.filename or args.metrics_json}: {exc.strerror or exc}",
-              file=sys.stderr)
-        return 2
-    except plots.PlotError as exc:
-        print(f"gcs simulate: error: {exc}", file=sys.stderr)
-        return 2
-    report.print_summary(summary_title(result), result.metrics, scenario)
-    return 0

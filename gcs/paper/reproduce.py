@@ -1,6 +1,6 @@
 """Reproduce section VI of Dang & Horn and write ``docs/paper-reproduction.md`` (``gcs reproduce``).
 
-One command (``gcs reproduce --out docs/`` or ``python -m gcs.paper.reproduce``) flies every
+One command (``gcs reproduce --out docs/``, :mod:`gcs.cli.reproduce`) flies every
 paper scenario offline on the full quadrotor model (:mod:`gcs.offline.simulate`), again as point
 masses (to show the sweeps may use them), and over MAVLink loopback: a ``sitl-fleet``
 subprocess at a high ``--speedup`` and ``gcs run``'s flight in this process
@@ -18,11 +18,9 @@ retry and why, and shows how far each flight ended from the offline one.
 """
 from __future__ import annotations
 
-import argparse
 import asyncio
 import logging
 import math
-import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -31,35 +29,26 @@ from typing import Any
 
 import numpy as np
 
+from gcs.defaults import (DEFAULT_OUT_DIR, DEFAULT_RATE_HZ, DOC_NAME, FIGURES_DIR, MAVLINK_SPEEDUP_BUDGET,
+                          MAX_MAVLINK_SPEEDUP, MODELS, Model)
 from gcs.record import plots
-from gcs.cli.args import positive_float
 from gcs.paper.flight_analysis import (DEFAULT_HOLD_S, DEFAULT_REACH_M, DEFAULT_STEADY_WINDOW_S, AnalysisError,
                                  FlightSummary, Track, end_difference_m, summarise)
 from gcs.record.metrics import DEFAULT_ALTITUDE_CAPTURE_M, DEFAULT_SETTLE_BAND_M
 from gcs.formation.potential import DEFAULT_FIELD, FieldParams
 from gcs.scenarios.scenario import (DEFAULT_MIN_OBSTACLE_CLEARANCE_M, DEFAULT_SAFETY_DISTANCE_M, Scenario, ScenarioError,
                           load_scenario)
-from gcs.offline.simulate import MODELS, Model, SimulationError, simulate, start_positions_m
+from gcs.offline.simulate import SimulationError, simulate, start_positions_m
 from gcs.paper.sweeps import (DEFAULT_GRID_JITTER_M, DEFAULT_GRID_SPACING_M, DEFAULT_SEED, FLEET_SIZE_GRID, K4_GRID,
                         TARGET_SPEED_GRID_MPS, SweepPoint, fleet_size_variants, k4_variants, run_sweep, speed_variants,
                         with_field)
 
-DOC_NAME = "paper-reproduction.md"
-FIGURES_DIR = "figures"
-DEFAULT_OUT_DIR = Path("docs")
 # A time the paper gives counts as reproduced when the run gets there no later than this factor of it.
 CLAIM_SLACK = 1.5
 # Two event times (e.g. an obstacle pass) "match" within this fraction of the paper's value.
 TIMING_TOLERANCE = 0.5
 ALTITUDE_TOLERANCE_M = 0.5
-# Vehicles × (sim s / wall s) the loopback sustains on a loaded two-core machine; a flight that
-# shows the ground station falling behind is flown again at half the speed-up.
-MAVLINK_SPEEDUP_BUDGET = 40.0
-MAX_MAVLINK_SPEEDUP = 20.0
 MAVLINK_AUTOPILOT = "px4"
-MAVLINK_RATE_HZ = 20.0
-EXIT_USAGE = 2
-EXIT_FAILED = 1
 LOG_TICKS_M = (1, 2, 5, 10, 15, 20, 30, 50, 100, 200, 300, 500, 1000)
 
 
@@ -372,7 +361,7 @@ def fly_mavlink(case: Case, scenario: Scenario, *, duration_s: float, speedup: f
     error: str | None = None
     try:
         result = asyncio.run(fly_demo(scenario, case.scenario, speedup=speedup, autopilot=MAVLINK_AUTOPILOT,
-                                      duration_s=duration_s, rate_hz=MAVLINK_RATE_HZ))
+                                      duration_s=duration_s, rate_hz=DEFAULT_RATE_HZ))
         metrics = result.metrics
         if result.interrupted:
             error = "interrupted"
@@ -681,13 +670,13 @@ def render(rep: Reproduction) -> str:
 
     out += ["# Reproducing Dang & Horn, section VI", ""]
     para("This file is generated; do not edit it. It was written by "
-         f"`{cfg.command}` (also `python -m gcs.paper.reproduce`), which flies every scenario below, checks it against "
+         f"`{cfg.command}` (also `python -m gcs reproduce`), which flies every scenario below, checks it against "
          "the paper's words and writes this text and the figures under `figures/`. Every number here comes from "
          "the runs of that generation. The paper is `/work/shared/paper/dang-horn-formation-control.txt`, the "
          "readings of its OCR-damaged equations `ERRATA.md` beside it.")
     mav_note = ("not flown (`--no-mavlink`)" if not cfg.mavlink else
                 f"every paper scenario again over MAVLink loopback: a `sitl-fleet` subprocess (PX4 personality, "
-                f"{MAVLINK_RATE_HZ:g} Hz setpoints) and `gcs run`'s flight in-process, "
+                f"{DEFAULT_RATE_HZ:g} Hz setpoints) and `gcs run`'s flight in-process, "
                 + (f"at --speedup {cfg.speedup:g}" if cfg.speedup is not None else
                    f"at --speedup {MAVLINK_SPEEDUP_BUDGET:g}/N capped at {MAX_MAVLINK_SPEEDUP:g} "
                    f"for N vehicles")
@@ -1202,87 +1191,3 @@ def _render_limits(rep: Reproduction, out: list[str], para: Callable[[str], None
         items.append(f"Every offline case was cut to {rep.config.duration_cap_s:g} s (`--duration-cap`).")
     out += [f"* {item}" for item in items]
     out.append("")
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``gcs reproduce`` and ``python -m gcs.paper.reproduce``."""
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT_DIR, metavar="DIR",
-                        help=f"write DIR/{DOC_NAME} and DIR/{FIGURES_DIR}/ (default {DEFAULT_OUT_DIR}/)")
-    parser.add_argument("--no-mavlink", action="store_true", help="skip the MAVLink loopback flights")
-    parser.add_argument("--mavlink-duration", type=positive_float, metavar="S",
-                        help="fly at most S s of formation over MAVLink (default: the full scenario)")
-    parser.add_argument("--speedup", type=positive_float, metavar="X",
-                        help=f"sitl-fleet speed-up (default {MAVLINK_SPEEDUP_BUDGET:g}/vehicles, at most "
-                             f"{MAX_MAVLINK_SPEEDUP:g})")
-    parser.add_argument("--model", choices=MODELS, default="quadrotor", help="model of the offline cases")
-    parser.add_argument("--duration-cap", type=positive_float, metavar="S",
-                        help="fly every case at most S s (default: each scenario's duration)")
-    parser.add_argument("--no-sweeps", action="store_true", help="skip the sensitivity sweeps")
-    parser.add_argument("--sweep-duration", type=positive_float, metavar="S",
-                        help="fly each sweep run S s (default: each scenario's duration)")
-    parser.add_argument("--no-figures", action="store_true", help="do not draw the figures")
-
-
-def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    """Register ``gcs reproduce``."""
-    parser = subparsers.add_parser("reproduce", help="reproduce the paper's section VI and write the report",
-                                   description=__doc__.split("\n\n")[0])
-    add_arguments(parser)
-    parser.set_defaults(handler=_run)
-
-
-def config_from_args(args: argparse.Namespace, *, command: str) -> ReproduceConfig:
-    """The :class:`ReproduceConfig` of parsed :func:`add_arguments` options."""
-    return ReproduceConfig(out_dir=args.out, model=args.model, duration_cap_s=args.duration_cap,
-                           mavlink=not args.no_mavlink, mavlink_duration_s=args.mavlink_duration,
-                           speedup=args.speedup, sweeps=not args.no_sweeps, sweep_duration_s=args.sweep_duration,
-                           figures=not args.no_figures, command=command)
-
-
-def command_line(args: argparse.Namespace, *, prog: str = "gcs reproduce") -> str:
-    """The command that reproduces ``args`` (options at their defaults left out), for the report."""
-    words = [prog, "--out", f"{args.out.as_posix().rstrip('/')}/"]
-    for flag, value in (("--no-mavlink", args.no_mavlink), ("--no-sweeps", args.no_sweeps),
-                        ("--no-figures", args.no_figures)):
-        if value:
-            words.append(flag)
-    for flag, value in (("--mavlink-duration", args.mavlink_duration), ("--speedup", args.speedup),
-                        ("--duration-cap", args.duration_cap), ("--sweep-duration", args.sweep_duration)):
-        if value is not None:
-            words += [flag, f"{value:g}"]
-    if args.model != "quadrotor":
-        words += ["--model", args.model]
-    return " ".join(words)
-
-
-def _run(args: argparse.Namespace, *, prog: str = "gcs reproduce") -> int:
-    command = command_line(args, prog=prog)
-    wall0 = time.perf_counter()
-
-    def progress(message: str) -> None:
-        print(f"[{time.perf_counter() - wall0:6.0f} s] {message}", file=sys.stderr, flush=True)
-
-    try:
-        rep = reproduce(config_from_args(args, command=command), progress=progress)
-    except ReproduceError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except OSError as exc:
-        print(f"{prog}: error: cannot write {exc.filename or args.out}: {exc.strerror or exc}", file=sys.stderr)
-        return EXIT_FAILED
-    failing = [r.case.scenario for r in rep.runs if not r.passed]
-    print(f"wrote {args.out / DOC_NAME} in {rep.total_wall_s / 60:.1f} min; "
-          f"{len(rep.runs) - len(failing)} of {len(rep.runs)} scenarios pass their properties"
-          + (f" (failing, as reported: {', '.join(failing)})" if failing else ""))
-    return 0
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m gcs.paper.reproduce``: the same as ``gcs reproduce``."""
-    parser = argparse.ArgumentParser(prog="python -m gcs.paper.reproduce", description=__doc__.split("\n\n")[0])
-    add_arguments(parser)
-    return _run(parser.parse_args(argv), prog="python -m gcs.paper.reproduce")
-
-
-if __name__ == "__main__":
-    sys.exit(main())

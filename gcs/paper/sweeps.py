@@ -21,7 +21,8 @@ import numpy as np
 
 from gcs.paper.flight_analysis import FlightSummary, summarise
 from gcs.scenarios.scenario import Scenario, parse_scenario
-from gcs.offline.simulate import Model, simulate
+from gcs.defaults import Model
+from gcs.offline.simulate import simulate
 from gcs.formation.targets import ConstantVelocityTarget
 
 K4_GRID: tuple[float, ...] = (0.01, 0.05, 0.1, 0.2, 0.5, 1.2)  # N; 1.2 N = the continuous reading's value

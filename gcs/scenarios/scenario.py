@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 import tomllib
 from dataclasses import dataclass, fields
 from importlib import resources
@@ -341,90 +340,3 @@ def load_scenario(name_or_path: str | os.PathLike[str]) -> Scenario:
 def list_scenarios() -> list[tuple[str, str]]:
     """(name, description) of every packaged scenario, sorted by name."""
     return [(name, load_scenario(name).description) for name in sorted(_packaged())]
-
-
-# Generated scenarios: a grid of N vehicles, for fleets too large to list by hand.
-DEFAULT_GRID_SPACING_M = 28.0
-DEFAULT_GRID_DURATION_S = 60.0
-DEFAULT_GRID_TARGET_SPEED_MPS = 0.5
-
-
-def grid_scenario_toml(*, count: int, spacing_m: float = DEFAULT_GRID_SPACING_M,
-                       duration_s: float = DEFAULT_GRID_DURATION_S, z_d_m: float = 10.0,
-                       target_speed_mps: float = DEFAULT_GRID_TARGET_SPEED_MPS) -> str:
-    """A scenario file (TOML text) with ``count`` vehicles on a square grid, ``spacing_m`` apart.
-
-    The leader is the vehicle nearest the grid's centre; the target starts 50 m north-east of
-    it at z_d and moves north-east at ``target_speed_mps``. No obstacles; planar flight at
-    ``z_d_m``; eq. (23) with the continuous far field, so members at any distance keep their
-    pull towards the leader. The default 28 m spacing lies between r0^α (20 m) and r^α
-    (30 m): grid neighbours are in each other's N^α from the start, so the springs hold the
-    grid together while it follows the leader, and the leader's pull does not squeeze a pair
-    below the 10 m safety distance within a minute.
-
-    Raises:
-        ScenarioError: a count below 1 or a non-positive spacing, duration or speed.
-    """
-    if count < 1:
-        raise ScenarioError(f"grid: --count must be at least 1, got {count}")
-    for name, value in (("spacing", spacing_m), ("duration", duration_s), ("target speed", target_speed_mps)):
-        if not (math.isfinite(value) and value > 0):
-            raise ScenarioError(f"grid: {name} must be a positive number, got {value!r}")
-    cols = math.ceil(math.sqrt(count))
-    points = [(spacing_m * (i % cols), spacing_m * (i // cols)) for i in range(count)]
-    centre = np.mean(points, axis=0)
-    leader = int(np.argmin([math.dist(p, centre) for p in points]))
-    lx, ly = points[leader]
-    heading = target_speed_mps / math.sqrt(2.0)
-    rows = ",\n".join(f"    [{x:g}, {y:g}]" for x, y in points)
-    return f"""\
-# Generated: {count} vehicles on a {cols}-column grid, {spacing_m:g} m apart (gcs scenario grid).
-description = "{count}-vehicle grid, {spacing_m:g} m spacing, leader {leader} follows a target moving north-east"
-duration_s = {duration_s:g}
-z_d_m = {z_d_m:g}
-planar = true
-leader = {leader}
-initial_positions_m = [
-{rows},
-]
-
-[field]
-far_field = "continuous"
-
-[target]
-kind = "constant-velocity"
-pos_m = [{lx + 50.0:g}, {ly + 50.0:g}, {z_d_m:g}]
-vel_mps = [{heading:.6g}, {heading:.6g}, 0.0]
-"""
-
-
-def grid_scenario(*, count: int, spacing_m: float = DEFAULT_GRID_SPACING_M,
-                  duration_s: float = DEFAULT_GRID_DURATION_S) -> Scenario:
-    """The :func:`grid_scenario_toml` scenario, parsed (named ``grid-<count>``)."""
-    text = grid_scenario_toml(count=count, spacing_m=spacing_m, duration_s=duration_s)
-    return _parse_text(text, name=f"grid-{count}", source=f"grid-{count}")
-
-
-def add_parser(subparsers: Any) -> None:
-    """Register ``gcs scenario``: write a generated scenario file to stdout."""
-    parser = subparsers.add_parser("scenario", help="generate a scenario file (e.g. a grid of N vehicles)",
-                                   description="Write a generated scenario as TOML to stdout.")
-    kinds = parser.add_subparsers(dest="kind", required=True, metavar="KIND")
-    grid = kinds.add_parser("grid", help="N vehicles on a square grid following a moving target",
-                            description=grid_scenario_toml.__doc__.split("\n\n")[0])
-    grid.add_argument("--count", type=int, required=True, help="number of vehicles")
-    grid.add_argument("--spacing", type=float, default=DEFAULT_GRID_SPACING_M,
-                      help=f"grid spacing, m (default {DEFAULT_GRID_SPACING_M:g})")
-    grid.add_argument("--duration", type=float, default=DEFAULT_GRID_DURATION_S,
-                      help=f"formation time, s (default {DEFAULT_GRID_DURATION_S:g})")
-    grid.set_defaults(handler=_write_grid)
-
-
-def _write_grid(args: Any) -> int:
-    try:
-        text = grid_scenario_toml(count=args.count, spacing_m=args.spacing, duration_s=args.duration)
-    except ScenarioError as exc:
-        print(f"gcs scenario: error: {exc}", file=sys.stderr)
-        return 2
-    sys.stdout.write(text)
-    return 0

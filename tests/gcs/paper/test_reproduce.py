@@ -12,7 +12,8 @@ import pytest
 
 from gcs.paper.flight_analysis import (Track, accompanied_mask, connected_mask, first_steady_time_s, hexagon_distances_m,
                                  settled_time_s)
-from gcs.paper.reproduce import CASES, DOC_NAME, ReproduceConfig, leader_dynamics, mavlink_speedup, reproduce
+from gcs.defaults import DOC_NAME
+from gcs.paper.reproduce import CASES, ReproduceConfig, leader_dynamics, mavlink_speedup, reproduce
 from gcs.formation.potential import DEFAULT_FIELD
 from gcs.paper.sweeps import jittered_swarm
 

@@ -186,7 +186,7 @@ def test_missing_file(tmp_path):
 
 
 def test_grid_scenario_lays_out_count_vehicles_with_the_leader_in_the_middle():
-    from gcs.scenarios.scenario import grid_scenario
+    from gcs.scenarios.grid import grid_scenario
 
     scenario = grid_scenario(count=10, spacing_m=25.0)
     assert scenario.vehicle_count == 10

@@ -1,0 +1,87 @@
+"""Fly a scenario's formation over MAVLink (``gcs run``), on simulated or real vehicles.
+
+The flight is :mod:`gcs.flight.run`'s; this module reads the options and reports. Links
+default to ``udpout:127.0.0.1:<base port + i>``, what ``sitl-fleet`` serves, each bound to
+system id ``--sysid-base + i``; ``--connect`` gives them instead. Metrics (``--metrics-json``)
+have the schema of ``gcs simulate``.
+
+Watching: on a terminal the rich dashboard (:mod:`gcs.display.dashboard`), else a status line
+every few seconds; ``--no-dashboard``: neither. ``--tlog PATH`` records every packet of
+every link and the formation's ticks (:mod:`gcs.flight.flight_log`), for ``gcs replay`` and
+pymavlink's tools; ``--plot DIR`` draws the paper's figures from the metrics (:mod:`gcs.record.plots`).
+
+Signing: ``--signing-key`` (64 hex digits, a key file or a passphrase, as ``sitl-fleet``
+takes it) signs everything the ground station sends and accepts only signed packets from
+the vehicles.
+"""
+from __future__ import annotations
+
+import argparse
+
+from gcs.cli.flight import add_flight_arguments, fly_and_report
+from gcs.cli.output import error
+from gcs.defaults import DEFAULT_COMMAND_RETRIES, DEFAULT_HEARTBEAT_TIMEOUT_S, DEFAULT_LOST_AFTER_S, PX4_TAKEOFF_METHODS
+from protocol.cli_types import count, port, positive_float, system_id
+from protocol.defaults import DEFAULT_BASE_PORT, DEFAULT_SPIN_S, DEFAULT_SYSID_BASE, GCS_SYSTEM_ID
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    """Register ``gcs run``."""
+    parser = subparsers.add_parser("run", help="fly a scenario over MAVLink (sitl-fleet or real vehicles)",
+                                   description=__doc__.split("\n\n")[0])
+    parser.add_argument("scenario", help="packaged scenario name or path of a .toml file")
+    parser.add_argument("--connect", action="extend", nargs="+", metavar="URL",
+                        help="one connection string per vehicle, in scenario order "
+                             "(default: udpout:127.0.0.1:BASE_PORT+i)")
+    add_flight_arguments(parser)
+    parser.add_argument("--base-port", type=port, default=DEFAULT_BASE_PORT,
+                        help=f"UDP port of vehicle 0 for the default links (default {DEFAULT_BASE_PORT})")
+    parser.add_argument("--sysid-base", type=system_id, default=DEFAULT_SYSID_BASE,
+                        help=f"system id of vehicle 0 for the default links (default {DEFAULT_SYSID_BASE})")
+    parser.add_argument("--heartbeat-timeout", type=positive_float, default=DEFAULT_HEARTBEAT_TIMEOUT_S,
+                        metavar="S", help=f"wait this long for each autopilot (default {DEFAULT_HEARTBEAT_TIMEOUT_S:g} s)")
+    parser.add_argument("--gcs-sysid", type=system_id, default=GCS_SYSTEM_ID, metavar="SYSID",
+                        help=f"the ground station's own system id (default {GCS_SYSTEM_ID})")
+    parser.add_argument("--leader", type=system_id, metavar="SYSID",
+                        help="system id of the leader (default: the scenario's)")
+    parser.add_argument("--lost-after", type=positive_float, default=DEFAULT_LOST_AFTER_S, metavar="S",
+                        help="a vehicle unheard this long (vehicle time) is lost: out of the formation until it is "
+                             f"heard again; a lost leader hands the lead on (default {DEFAULT_LOST_AFTER_S:g} s)")
+    parser.add_argument("--command-retries", type=count, default=DEFAULT_COMMAND_RETRIES, metavar="N",
+                        help=f"resend a command this many times without an ACK (default {DEFAULT_COMMAND_RETRIES})")
+    parser.add_argument("--px4-takeoff", choices=PX4_TAKEOFF_METHODS, default="offboard",
+                        help="PX4: climb in OFFBOARD, or AUTO.TAKEOFF then OFFBOARD (default offboard)")
+    parser.add_argument("--busy-poll", action="store_true",
+                        help=f"poll the links for up to {DEFAULT_SPIN_S * 1000:g} ms before sleeping in each wait "
+                             "(a core kept busy): the lowest latency to a sitl-fleet --lockstep --busy-poll on the "
+                             "same machine")
+    parser.set_defaults(handler=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from gcs.flight.run import RunConfig, default_urls, run_flight
+    from gcs.scenarios.scenario import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario)
+        n = scenario.vehicle_count
+        if args.connect:
+            urls, expected = tuple(args.connect), None
+        else:
+            urls = default_urls(n, base_port=args.base_port)
+            expected = tuple(args.sysid_base + i for i in range(n))
+        if len(urls) != n:
+            raise ValueError(f"scenario {scenario.name!r} has {n} vehicles but --connect gave {len(urls)} URLs")
+        if expected is not None and expected[-1] > 254:
+            raise ValueError(f"--sysid-base {args.sysid_base}: system ids up to {expected[-1]} exceed 254")
+        config = RunConfig(urls=urls, expected_system_ids=expected, duration_s=args.duration,
+                           signing_key=args.signing_key,
+                           rate_hz=args.rate_hz, heartbeat_timeout_s=args.heartbeat_timeout,
+                           gcs_system_id=args.gcs_sysid, leader_system_id=args.leader, px4_takeoff=args.px4_takeoff,
+                           lost_after_s=args.lost_after, command_retries=args.command_retries,
+                           busy_poll=args.busy_poll)
+    except (ScenarioError, ValueError) as exc:
+        return error("gcs run", exc)
+    return fly_and_report("gcs run", scenario,
+                          lambda display, log: run_flight(scenario, config, display=display, log=log), args,
+                          gcs_system_id=args.gcs_sysid)

@@ -1,0 +1,9 @@
+"""Defaults of the simulated fleet that ``sitl-fleet --help`` and ``gcs simulate --help`` show.
+
+Plain numbers, so that the command lines show them without loading the physics (numba).
+"""
+
+# Physics and control step rate of the quadrotor model, Hz of sim time.
+DEFAULT_PHYSICS_HZ = 400.0
+# Sim time / wall time of a paced fleet.
+DEFAULT_SPEEDUP = 1.0
