@@ -13,7 +13,7 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from benchmarks import fleet_scale, formation, mavlink, offline, physics, rotorpy_compare, speedup
+from benchmarks import fleet_scale, formation, mavlink, offline, physics, rotorpy_compare, speedup, startup
 from benchmarks.common import Table, machine
 
 DEFAULT_OUTPUT = Path(__file__).resolve().parent.parent / "docs" / "performance.md"
@@ -39,6 +39,7 @@ def suites(quick: bool) -> dict[str, Callable[[], list[Table]]]:
         "fleet_scale": lambda: [fleet_scale.measure(counts=(10,) if quick else fleet_scale.COUNTS,
                                                     duration_s=10.0 if quick else 60.0)],
         "speedup": lambda: [speedup.measure(runs=("lockstep",) if quick else speedup.RUNS)],
+        "startup": lambda: [startup.measure(repeats=3 if quick else 9)],
     }
 
 

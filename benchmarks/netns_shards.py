@@ -28,13 +28,13 @@ from pathlib import Path
 
 import numpy as np
 
+from gcs.flight.demo import SITL_STARTUP_TIMEOUT_S
 from gcs.scenarios.grid import grid_scenario_toml
+from protocol.defaults import DEFAULT_BASE_PORT
 
 UNAVAILABLE = 77
-BASE_PORT = 14540
 # Two /30 networks, private and only inside the namespaces: (GCS end, shard end).
 LINKS = (("10.213.0.1", "10.213.0.2"), ("10.213.0.5", "10.213.0.6"))
-READY_TIMEOUT_S = 120.0
 
 
 class NetnsUnavailable(RuntimeError):
@@ -112,11 +112,11 @@ def fly(count: int, duration_s: float, speedup: float, workdir: Path) -> tuple[i
                 logs.append(log)
                 procs.append(subprocess.Popen(ns.command(
                     shard, sys.executable, "-m", "sitl_sim", "--scenario", str(scenario),
-                    "--shard", f"{k}/{len(LINKS)}", "--bind", address, "--base-port", str(BASE_PORT),
+                    "--shard", f"{k}/{len(LINKS)}", "--bind", address, "--base-port", str(DEFAULT_BASE_PORT),
                     "--sysid-base", str(1 + sum(sizes[:k])), "--speedup", f"{speedup:g}"),
                     stdout=log.open("w"), stderr=subprocess.STDOUT))
-                urls += [f"udpout:{address}:{BASE_PORT + i}" for i in range(sizes[k])]
-            deadline = time.monotonic() + READY_TIMEOUT_S
+                urls += [f"udpout:{address}:{DEFAULT_BASE_PORT + i}" for i in range(sizes[k])]
+            deadline = time.monotonic() + SITL_STARTUP_TIMEOUT_S
             for size, log, proc in zip(sizes, logs, procs):
                 while f"sitl-fleet: {size} vehicles" not in log.read_text():
                     if proc.poll() is not None or time.monotonic() > deadline:

@@ -19,9 +19,8 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.common import cpu_seconds, peak_rss_mb
-from gcs.flight.demo import free_udp_base
+from gcs.flight.demo import SITL_STARTUP_TIMEOUT_S, free_udp_base
 
-READY_TIMEOUT_S = 120.0
 _FORMATION = re.compile(r"s of formation in ([\d.]+) s wall time")  # gcs run's summary title
 _SUMMARY = re.compile(r"(?P<sim>[\d.]+) s of sim time in (?P<wall>[\d.]+) s wall, "
                       r"(?:real-time factor (?P<rtf>[\d.]+) at --speedup [\d.e+]+"
@@ -107,7 +106,7 @@ def start_fleet(workdir: Path, tag: str, scenario: Path, count: int, *, speedup:
                               "--autopilot", autopilot, *fleet_args,
                               *(arg for stream in streams for arg in ("--stream", stream))],
                              stdout=out.open("w"), stderr=err.open("w"))
-    deadline = time.monotonic() + READY_TIMEOUT_S
+    deadline = time.monotonic() + SITL_STARTUP_TIMEOUT_S
     while f"sitl-fleet: {count} vehicles" not in out.read_text():
         if fleet.poll() is not None or time.monotonic() > deadline:
             fleet.kill()

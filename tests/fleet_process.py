@@ -8,11 +8,13 @@ import sys
 from collections import defaultdict
 
 from gcs.flight.demo import free_udp_base
+from protocol.defaults import GCS_SYSTEM_ID
 from protocol.dialect import mavlink
 from protocol.link import Link, open_link
 from protocol.signing import SigningConfig
 
-GCS_SYSID = 255
+# Wall time a gcs subprocess gets for a short test flight (a loaded two-core machine).
+GCS_RUN_TIMEOUT_S = 120.0
 
 
 @contextlib.contextmanager
@@ -62,7 +64,7 @@ class GcsClient:
         def record(msg) -> None:
             client_box[0]._record(msg)
 
-        link = await open_link(f"udpout:127.0.0.1:{port}", source_system=GCS_SYSID,
+        link = await open_link(f"udpout:127.0.0.1:{port}", source_system=GCS_SYSTEM_ID,
                                source_component=mavlink.MAV_COMP_ID_MISSIONPLANNER, on_message=record,
                                signing=signing)
         client = cls(link, sysid)

@@ -15,9 +15,9 @@ from typing import Any
 
 import pytest
 
+from gcs.flight.demo import SITL_STARTUP_TIMEOUT_S
 from tests.fleet_process import free_udp_base
 
-SITL_READY_TIMEOUT_S = 120.0  # the first start may compile the physics kernels
 REAP_TIMEOUT_S = 10.0
 
 

@@ -11,13 +11,13 @@ import re
 import numpy as np
 import pytest
 
+from tests.fleet_process import GCS_RUN_TIMEOUT_S
 from tests.integration.conftest import start_sitl, run_gcs
 
 pytestmark = pytest.mark.slow  # two loopback flights
 
 SCENARIO = "paper-three-continuous"
 DURATION_S = 120.0
-GCS_TIMEOUT_S = 120.0
 STREAMS = ("--stream", "HEARTBEAT=1", "--stream", "SYS_STATUS=1", "--stream", "ATTITUDE=5",
            "--stream", "LOCAL_POSITION_NED=20")
 
@@ -25,7 +25,7 @@ STREAMS = ("--stream", "HEARTBEAT=1", "--stream", "SYS_STATUS=1", "--stream", "A
 def _fly(processes, tmp_path, *fleet_args: str, gcs_args: tuple[str, ...] = ()) -> tuple[dict, str]:
     sitl = start_sitl(processes, tmp_path, "--scenario", SCENARIO, *STREAMS, *fleet_args, count=3)
     flight = run_gcs(processes, tmp_path, "run", SCENARIO, "--base-port", str(sitl.base_port), "--duration",
-                     f"{DURATION_S:g}", "--no-dashboard", *gcs_args, timeout_s=GCS_TIMEOUT_S,
+                     f"{DURATION_S:g}", "--no-dashboard", *gcs_args, timeout_s=GCS_RUN_TIMEOUT_S,
                      metrics_name=f"metrics-{sitl.base_port}.json")
     assert flight.returncode == 0, flight.stderr
     sitl.process.terminate()

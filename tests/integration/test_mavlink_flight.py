@@ -19,7 +19,7 @@ import pytest
 from gcs.flight.demo import SitlFleetProcess
 from gcs.scenarios.scenario import load_scenario
 from protocol.dialect import mavlink as M
-from tests.fleet_process import GcsClient
+from tests.fleet_process import GCS_RUN_TIMEOUT_S, GcsClient
 from tests.integration.conftest import reap, run_gcs, start_sitl
 
 pytestmark = pytest.mark.slow  # loopback flights: tens of seconds each
@@ -27,7 +27,6 @@ pytestmark = pytest.mark.slow  # loopback flights: tens of seconds each
 SPEEDUP = "10"  # at 20 a loaded machine can starve the GCS past the 1 s offboard-loss failsafe
 SWARM = "paper-three-continuous"
 SWARM_DURATION_S = 300.0
-GCS_TIMEOUT_S = 120.0
 
 
 def _final_positions(metrics: dict[str, Any]) -> np.ndarray:
@@ -42,10 +41,11 @@ def swarm_runs(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[dict[
     try:
         sitl = start_sitl(started, tmp_path, "--scenario", SWARM, "--speedup", SPEEDUP, count=3)
         flight = run_gcs(started, tmp_path, "run", SWARM, "--base-port", str(sitl.base_port), "--duration",
-                         f"{SWARM_DURATION_S:g}", "--no-dashboard", timeout_s=GCS_TIMEOUT_S, metrics_name="mavlink.json")
+                         f"{SWARM_DURATION_S:g}", "--no-dashboard", timeout_s=GCS_RUN_TIMEOUT_S,
+                         metrics_name="mavlink.json")
         assert flight.returncode == 0, flight.stderr
         offline = run_gcs(started, tmp_path, "simulate", SWARM, "--model", "quadrotor", "--duration",
-                          f"{SWARM_DURATION_S:g}", timeout_s=GCS_TIMEOUT_S, metrics_name="offline.json")
+                          f"{SWARM_DURATION_S:g}", timeout_s=GCS_RUN_TIMEOUT_S, metrics_name="offline.json")
         assert offline.returncode == 0, offline.stderr
         assert flight.metrics is not None and offline.metrics is not None
         yield flight.metrics, offline.metrics
@@ -75,7 +75,7 @@ def test_offline_and_mavlink_flights_agree(swarm_runs):
 def test_case1_leader_reaches_the_target_over_mavlink(sitl, gcs):
     fleet = sitl("--scenario", "paper-case1", "--speedup", SPEEDUP, count=1)
     flight = gcs("run", "paper-case1", "--base-port", str(fleet.base_port), "--duration", "400", "--no-dashboard",
-                 timeout_s=GCS_TIMEOUT_S)
+                 timeout_s=GCS_RUN_TIMEOUT_S)
     assert flight.returncode == 0, flight.stderr
     m = flight.metrics
     assert m["leader_target_distance_final_m"] < 1.0
@@ -88,7 +88,7 @@ def test_case1_leader_reaches_the_target_over_mavlink(sitl, gcs):
 def test_ardupilot_fleet_flies_the_swarm(sitl, gcs):
     fleet = sitl("--scenario", SWARM, "--speedup", SPEEDUP, "--autopilot", "ardupilot", count=3)
     flight = gcs("run", SWARM, "--base-port", str(fleet.base_port), "--duration", "60", "--no-dashboard",
-                 timeout_s=GCS_TIMEOUT_S)
+                 timeout_s=GCS_RUN_TIMEOUT_S)
     assert flight.returncode == 0, flight.stderr
     assert flight.metrics["autopilots"] == ["ArduPilot"] * 3
     assert flight.metrics["min_pair_distance_m"] >= 10.0
@@ -138,7 +138,7 @@ def test_interrupt_lands_every_vehicle(sitl, processes, tmp_path):
 
 def test_demo_starts_flies_and_stops_its_fleet(gcs):
     demo = gcs("demo", "--scenario", "paper-case1", "--duration", "20", "--speedup", SPEEDUP, "--no-dashboard",
-               timeout_s=GCS_TIMEOUT_S)
+               timeout_s=GCS_RUN_TIMEOUT_S)
     assert demo.returncode == 0, demo.stderr
     assert "1 vehicle(s) over MAVLink (PX4), 20.0 s of formation" in demo.stdout
     assert demo.metrics["sim_time_s"] == pytest.approx(20.0)

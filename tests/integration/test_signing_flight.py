@@ -5,10 +5,11 @@ import hashlib
 
 import pytest
 
+from tests.fleet_process import GCS_RUN_TIMEOUT_S
+
 SPEEDUP = "10"
 PASSPHRASE = "formation test key"
 KEY_HEX = hashlib.sha256(PASSPHRASE.encode()).hexdigest()  # the same key, as MAVProxy derives it
-GCS_TIMEOUT_S = 120.0
 
 
 @pytest.mark.slow
@@ -17,7 +18,7 @@ def test_a_signed_gcs_run_flies_against_a_signed_fleet(sitl, gcs, tmp_path):
     key_file.write_text(KEY_HEX + "\n")
     fleet = sitl("--scenario", "paper-case1", "--speedup", SPEEDUP, "--signing-key", str(key_file), count=1)
     flight = gcs("run", "paper-case1", "--base-port", str(fleet.base_port), "--duration", "20", "--no-dashboard",
-                 "--signing-key", PASSPHRASE, timeout_s=GCS_TIMEOUT_S)
+                 "--signing-key", PASSPHRASE, timeout_s=GCS_RUN_TIMEOUT_S)
     assert flight.returncode == 0, flight.stderr
     assert flight.metrics["sim_time_s"] == pytest.approx(20.0)
     assert flight.metrics["setpoints_sent"] == 20 * 20
@@ -49,6 +50,6 @@ def test_a_keyed_gcs_refuses_an_unsigned_fleet(sitl, gcs):
 @pytest.mark.slow
 def test_a_signed_demo_flies(gcs):
     demo = gcs("demo", "--scenario", "paper-case1", "--duration", "20", "--speedup", SPEEDUP, "--no-dashboard",
-               "--signing-key", PASSPHRASE, timeout_s=GCS_TIMEOUT_S)
+               "--signing-key", PASSPHRASE, timeout_s=GCS_RUN_TIMEOUT_S)
     assert demo.returncode == 0, demo.stderr
     assert demo.metrics["sim_time_s"] == pytest.approx(20.0)

@@ -22,6 +22,7 @@ from pymavlink import mavutil
 
 from gcs.cli.main import main
 from protocol.tlog import read_tlog
+from tests.fleet_process import GCS_RUN_TIMEOUT_S
 from tests.integration.conftest import reap, run_gcs, start_sitl
 
 pytestmark = pytest.mark.slow  # a loopback flight, 10-20 s
@@ -30,7 +31,6 @@ SCENARIO = "paper-three-continuous"
 SPEEDUP = "10"  # at 20 a loaded machine can starve the GCS past the 1 s offboard-loss failsafe
 DURATION_S = 20.0
 RATE_HZ = 20
-GCS_TIMEOUT_S = 120.0
 # Keys of the live metrics a replay cannot know (the link URLs) or does not hold.
 LIVE_ONLY = {"links", "released"}
 
@@ -54,7 +54,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Recorded]:
                           count=3)
         flight = run_gcs(started, tmp, "run", SCENARIO, "--base-port", str(sitl.base_port), "--duration",
                          f"{DURATION_S:g}", "--no-dashboard", "--tlog", str(tmp / "run.tlog"),
-                         timeout_s=GCS_TIMEOUT_S, metrics_name="live.json")
+                         timeout_s=GCS_RUN_TIMEOUT_S, metrics_name="live.json")
         assert flight.returncode == 0, flight.stderr
         assert flight.metrics is not None
         assert f"tlog: {tmp / 'run.tlog'}" in flight.stdout
@@ -86,7 +86,7 @@ def test_gcs_log_parses_with_pymavlink(recorded):
     ticks = [m.value for m in messages if m.get_type() == "NAMED_VALUE_INT" and m.name == "fm_tick"]
     assert ticks == list(range(int(DURATION_S * RATE_HZ) + 1))
     stamps = [m._timestamp for m in messages]
-    assert stamps == sorted(stamps) and stamps[-1] - stamps[0] < GCS_TIMEOUT_S
+    assert stamps == sorted(stamps) and stamps[-1] - stamps[0] < GCS_RUN_TIMEOUT_S
 
 
 def test_sitl_log_parses_with_pymavlink(recorded):

@@ -28,13 +28,12 @@ from protocol.link import open_link
 from protocol.modes import copter_do_set_mode_params, copter_mode_number, px4_custom_mode, px4_do_set_mode_params
 from sitl_sim.autopilot import Behaviour
 from sitl_sim.fleet import FleetConfig, SitlFleet
-from tests.fleet_process import GcsClient
+from tests.fleet_process import GCS_RUN_TIMEOUT_S, GcsClient
 from tests.interop.conftest import free_tcp_base
 
 SWARM = "paper-three-continuous"
 SPEEDUP = "10"  # at 20 a loaded machine can starve the GCS past the 1 s offboard-loss failsafe
 FLIGHT_S = 90.0
-GCS_TIMEOUT_S = 120.0
 SHIFT_ENU_M = np.array([33.0, -27.0, 0.0])  # where the fleet really is, from the scenario's origin
 TAKEOVER_AT_S = 5.0  # formation time
 TAKEOVER_FLIGHT_S = 25.0
@@ -58,7 +57,7 @@ def test_px4_and_ardupilot_fly_one_formation_over_udp_and_tcp(sitl, gcs):
     urls = [f"udpout:127.0.0.1:{fleet.base_port}", f"tcp:127.0.0.1:{tcp + 1}",
             f"udpout:127.0.0.1:{fleet.base_port + 2}"]
     flight = gcs("run", SWARM, "--connect", *urls, "--leader", "2", "--duration", f"{FLIGHT_S:g}",
-                 "--no-dashboard", timeout_s=GCS_TIMEOUT_S)
+                 "--no-dashboard", timeout_s=GCS_RUN_TIMEOUT_S)
     assert flight.returncode == 0, flight.stderr
     m = flight.metrics
     scenario = load_scenario(SWARM)

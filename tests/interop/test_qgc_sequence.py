@@ -14,11 +14,11 @@ import socket
 
 
 from protocol.commands import request_message, send_command
+from protocol.defaults import GCS_SYSTEM_ID
 from protocol.dialect import mavlink as M
 from protocol.link import Link, open_link
 from protocol.params import ParamEncoding, fetch_all_params
 
-GCS_SYSID = 255
 QGC_COMPONENT = M.MAV_COMP_ID_MISSIONPLANNER
 MISSION_TYPES = (M.MAV_MISSION_TYPE_MISSION, M.MAV_MISSION_TYPE_FENCE, M.MAV_MISSION_TYPE_RALLY)
 ENCODING = {M.MAV_AUTOPILOT_PX4: ParamEncoding.BYTEWISE, M.MAV_AUTOPILOT_ARDUPILOTMEGA: ParamEncoding.C_CAST}
@@ -59,7 +59,7 @@ def test_a_qgroundcontrol_like_client_on_the_out_port_gets_what_it_asks_first(si
     port = free_udp_port()
 
     async def body() -> list[dict[str, object]]:
-        link = await open_link(f"udpin:127.0.0.1:{port}", source_system=GCS_SYSID, source_component=QGC_COMPONENT)
+        link = await open_link(f"udpin:127.0.0.1:{port}", source_system=GCS_SYSTEM_ID, source_component=QGC_COMPONENT)
         try:
             sitl("--count", "2", "--autopilot", "px4,ardupilot", "--out", f"udp:127.0.0.1:{port}", count=2)
             return [await first_contact(link, sysid) for sysid in (1, 2)]
@@ -79,4 +79,4 @@ def test_a_qgroundcontrol_like_client_on_the_out_port_gets_what_it_asks_first(si
         sysid_param = "MAV_SYS_ID" if autopilot == M.MAV_AUTOPILOT_PX4 else "SYSID_THISMAV"
         assert seen["params"][sysid_param] == sysid  # an INT32, read back in the family's encoding
         assert seen["home"].altitude != 0 and seen["home"].latitude != 0
-        assert seen["counts"] == {t: (0, GCS_SYSID, QGC_COMPONENT) for t in MISSION_TYPES}
+        assert seen["counts"] == {t: (0, GCS_SYSTEM_ID, QGC_COMPONENT) for t in MISSION_TYPES}

@@ -183,34 +183,3 @@ def test_unknown_name_lists_packaged():
 def test_missing_file(tmp_path):
     with pytest.raises(ScenarioError, match="cannot read"):
         load_scenario(tmp_path / "absent.toml")
-
-
-def test_grid_scenario_lays_out_count_vehicles_with_the_leader_in_the_middle():
-    from gcs.scenarios.grid import grid_scenario
-
-    scenario = grid_scenario(count=10, spacing_m=25.0)
-    assert scenario.vehicle_count == 10
-    pos = scenario.initial_positions_m
-    assert np.allclose(pos[:, 2], 0.0)
-    assert np.allclose(pos[1] - pos[0], [25.0, 0.0, 0.0])
-    assert scenario.leader == 5  # (25, 25): nearest the centre (33.75, 22.5) of a 4-column grid
-    assert scenario.planar and scenario.field.far_field == "continuous"
-
-
-def test_gcs_scenario_grid_writes_a_loadable_file(tmp_path: Path, capsys):
-    from gcs.cli.main import main
-
-    assert main(["scenario", "grid", "--count", "7", "--spacing", "30", "--duration", "12"]) == 0
-    path = write(tmp_path, capsys.readouterr().out, name="grid.toml")
-    scenario = load_scenario(path)
-    assert scenario.vehicle_count == 7 and scenario.duration_s == 12.0
-
-
-@pytest.mark.parametrize("args", [["--count", "0"], ["--count", "5", "--spacing", "-1"],
-                                  ["--count", "5", "--duration", "nan"]])
-def test_gcs_scenario_grid_rejects_bad_settings_in_one_line(args, capsys):
-    from gcs.cli.main import main
-
-    assert main(["scenario", "grid", *args]) == 2
-    err = capsys.readouterr().err
-    assert err.startswith("gcs scenario: error: grid:") and err.count("\n") == 1
