@@ -213,15 +213,3 @@ def _accumulate(body_pos, body_vel, receivers, sources, to_target, to_leader, pa
             else:  # coincident: the fixed fallback direction of the module docstring
                 unit = (1.0 if r < s else -1.0) if axis == 0 else diff
             force[r, axis] += magnitude * unit - damping * (body_vel[r, axis] - body_vel[s, axis])
-
-
-def _load_kernels() -> None:
-    """Compile the loops now (or load them from numba's cache): a first call in the middle of a
-    flight would stall the ground station, which at a high speed-up costs seconds of vehicle time."""
-    two = np.zeros((2, 3))
-    formation_forces(two, two, leader=0, active=np.ones(2, bool), target_pos_m=np.zeros(3),
-                     target_vel_mps=np.zeros(3), obstacle_pos_m=np.ones((1, 3)), obstacle_vel_mps=np.zeros((1, 3)),
-                     params=FieldParams())
-
-
-_load_kernels()

@@ -183,13 +183,3 @@ def _step(pos, vel, force, meas, live, mass, dt, planar, z_d, leash, max_acc, ac
             acc[i, 0] *= scale
             acc[i, 1] *= scale
             acc[i, 2] *= scale
-
-
-def _load_kernel() -> None:
-    """Compile the loop now (or load it from numba's cache), not at the first tick of a flight."""
-    reference = ReferenceIntegrator()
-    reference.reset(np.zeros((1, 3)), np.zeros((1, 3)))
-    reference.step(np.zeros((1, 3)), np.zeros((1, 3)), 0.05)
-
-
-_load_kernel()
