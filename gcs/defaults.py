@@ -22,8 +22,11 @@ DEFAULT_LOST_AFTER_S = 3.0
 # that never answers costs 9 s of its time instead of 4.
 DEFAULT_COMMAND_RETRIES = 8
 PX4_TAKEOFF_METHODS = ("offboard", "auto")
+DEFAULT_PX4_TAKEOFF = "offboard"
 # gcs demo flies the whole formation in about this much wall time.
 DEMO_WALL_TIME_S = 60.0
+# gcs replay's display plays the flight this many times faster than recorded.
+DEFAULT_REPLAY_SPEED = 1.0
 
 # The offline run's vehicle models (gcs.offline.simulate).
 Model = Literal["point-mass", "quadrotor"]

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 from gcs.cli.output import cannot_write, error, write_metrics
+from gcs.defaults import DEFAULT_REPLAY_SPEED
 from protocol.cli_types import positive_float
 
 
@@ -22,8 +23,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--metrics-json", type=Path, metavar="PATH",
                         help="write the recomputed metrics to this JSON file (no dashboard)")
     parser.add_argument("--scenario", help="packaged scenario name or .toml path (default: the one the log names)")
-    parser.add_argument("--speed", type=positive_float, default=1.0,
-                        help="dashboard: play this many times faster than recorded (default 1)")
+    parser.add_argument("--speed", type=positive_float, default=DEFAULT_REPLAY_SPEED,
+                        help=f"dashboard: play this many times faster than recorded (default {DEFAULT_REPLAY_SPEED:g})")
     parser.add_argument("--no-dashboard", action="store_true", help="no dashboard, replay as fast as possible")
     parser.add_argument("--plot", type=Path, metavar="DIR", help="write the paper's figures (PNG) to this directory")
     parser.set_defaults(handler=_replay)

@@ -12,7 +12,8 @@ import time
 from pathlib import Path
 
 from gcs.cli.output import EXIT_FAILED, cannot_write, error
-from gcs.defaults import DEFAULT_OUT_DIR, DOC_NAME, FIGURES_DIR, MAVLINK_SPEEDUP_BUDGET, MAX_MAVLINK_SPEEDUP, MODELS
+from gcs.defaults import (DEFAULT_MODEL, DEFAULT_OUT_DIR, DOC_NAME, FIGURES_DIR, MAVLINK_SPEEDUP_BUDGET,
+                          MAX_MAVLINK_SPEEDUP, MODELS)
 from protocol.cli_types import positive_float
 
 PROG = "gcs reproduce"
@@ -30,7 +31,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--speedup", type=positive_float, metavar="X",
                         help=f"sitl-fleet speed-up (default {MAVLINK_SPEEDUP_BUDGET:g}/vehicles, at most "
                              f"{MAX_MAVLINK_SPEEDUP:g})")
-    parser.add_argument("--model", choices=MODELS, default="quadrotor", help="model of the offline cases")
+    parser.add_argument("--model", choices=MODELS, default=DEFAULT_MODEL, help="model of the offline cases")
     parser.add_argument("--duration-cap", type=positive_float, metavar="S",
                         help="fly every case at most S s (default: each scenario's duration)")
     parser.add_argument("--no-sweeps", action="store_true", help="skip the sensitivity sweeps")
@@ -51,7 +52,7 @@ def command_line(args: argparse.Namespace) -> str:
                         ("--duration-cap", args.duration_cap), ("--sweep-duration", args.sweep_duration)):
         if value is not None:
             words += [flag, f"{value:g}"]
-    if args.model != "quadrotor":
+    if args.model != DEFAULT_MODEL:
         words += ["--model", args.model]
     return " ".join(words)
 

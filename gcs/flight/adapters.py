@@ -57,7 +57,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from gcs.defaults import DEFAULT_COMMAND_RETRIES, DEFAULT_RATE_HZ, PX4_TAKEOFF_METHODS
+from gcs.defaults import DEFAULT_COMMAND_RETRIES, DEFAULT_PX4_TAKEOFF, DEFAULT_RATE_HZ, PX4_TAKEOFF_METHODS
 from gcs.flight.vehicles import (SETPOINT_FRAME, Condition, Problem, SetpointSource, Vehicle, VehicleError,
                           VehicleTimeout)
 from protocol.commands import CommandError, CommandResult, CommandTimeout, request_message, result_name, send_command
@@ -138,7 +138,7 @@ class FlightSettings:
     altitude_tolerance_m: float = DEFAULT_ALTITUDE_TOLERANCE_M
     vertical_speed_tolerance_mps: float = DEFAULT_VERTICAL_SPEED_TOLERANCE_MPS
     preflight_timeout_s: float = DEFAULT_PREFLIGHT_TIMEOUT_S
-    px4_takeoff: str = "offboard"
+    px4_takeoff: str = DEFAULT_PX4_TAKEOFF
     command_retries: int = DEFAULT_COMMAND_RETRIES
 
     def __post_init__(self) -> None:

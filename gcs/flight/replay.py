@@ -26,6 +26,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from gcs.defaults import DEFAULT_REPLAY_SPEED
 from gcs.flight.adapters import AutopilotAdapter, adapter_for
 from gcs.flight.fleet_view import FlightStatus
 from gcs.flight.flight_log import Note, parse_note
@@ -221,7 +222,7 @@ def scenario_of(path: Path, scenario_arg: str | None) -> Scenario:
 
 async def replay(path: Path, scenario: Scenario, *,
                  follow: Callable[[FlightStatus, Callable[[], float]], Coroutine[Any, Any, None]] | None = None,
-                 speed: float = 1.0) -> ReplayResult:
+                 speed: float = DEFAULT_REPLAY_SPEED) -> ReplayResult:
     """Replay ``path``; with ``follow(status, clock)`` (shows the flight until cancelled, its rates
     measured against ``clock``, the recorded wall time) at the recorded pace times ``speed``, else
     as fast as it goes.

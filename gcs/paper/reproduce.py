@@ -29,8 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from gcs.defaults import (DEFAULT_OUT_DIR, DEFAULT_RATE_HZ, DOC_NAME, FIGURES_DIR, MAVLINK_SPEEDUP_BUDGET,
-                          MAX_MAVLINK_SPEEDUP, MODELS, Model)
+from gcs.defaults import (DEFAULT_MODEL, DEFAULT_OUT_DIR, DEFAULT_RATE_HZ, DOC_NAME, FIGURES_DIR,
+                          MAVLINK_SPEEDUP_BUDGET, MAX_MAVLINK_SPEEDUP, MODELS, Model)
 from gcs.record import plots
 from gcs.paper.flight_analysis import (DEFAULT_HOLD_S, DEFAULT_REACH_M, DEFAULT_STEADY_WINDOW_S, AnalysisError,
                                  FlightSummary, Track, end_difference_m, summarise)
@@ -39,9 +39,9 @@ from gcs.formation.potential import DEFAULT_FIELD, FieldParams
 from gcs.scenarios.scenario import (DEFAULT_MIN_OBSTACLE_CLEARANCE_M, DEFAULT_SAFETY_DISTANCE_M, Scenario, ScenarioError,
                           load_scenario)
 from gcs.offline.simulate import SimulationError, simulate, start_positions_m
-from gcs.paper.sweeps import (DEFAULT_GRID_JITTER_M, DEFAULT_GRID_SPACING_M, DEFAULT_SEED, FLEET_SIZE_GRID, K4_GRID,
-                        TARGET_SPEED_GRID_MPS, SweepPoint, fleet_size_variants, k4_variants, run_sweep, speed_variants,
-                        with_field)
+from gcs.paper.sweeps import (DEFAULT_GRID_JITTER_M, DEFAULT_GRID_SPACING_M, DEFAULT_SEED, DEFAULT_SWEEP_MODEL,
+                        FLEET_SIZE_GRID, K4_GRID, TARGET_SPEED_GRID_MPS, SweepPoint, fleet_size_variants, k4_variants,
+                        run_sweep, speed_variants, with_field)
 
 # A time the paper gives counts as reproduced when the run gets there no later than this factor of it.
 CLAIM_SLACK = 1.5
@@ -170,14 +170,14 @@ class ReproduceConfig:
     """
 
     out_dir: Path = DEFAULT_OUT_DIR
-    model: Model = "quadrotor"
+    model: Model = DEFAULT_MODEL
     duration_cap_s: float | None = None
     compare_point_mass: bool = True
     mavlink: bool = True
     mavlink_duration_s: float | None = None
     speedup: float | None = None
     sweeps: bool = True
-    sweep_model: Model = "point-mass"
+    sweep_model: Model = DEFAULT_SWEEP_MODEL
     sweep_duration_s: float | None = None
     figures: bool = True
     command: str = "gcs reproduce --out docs/"
