@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs.flight.demo import SITL_STARTUP_TIMEOUT_S
+from gcs.flight.demo import SITL_HEARTBEAT_TIMEOUT_S, SITL_STARTUP_TIMEOUT_S
 from gcs.scenarios.grid import grid_scenario_toml
 from protocol.defaults import DEFAULT_BASE_PORT
 
@@ -125,7 +125,8 @@ def fly(count: int, duration_s: float, speedup: float, workdir: Path) -> tuple[i
             log = workdir / "gcs.log"
             logs.append(log)
             gcs = subprocess.Popen(ns.command(ns.gcs, sys.executable, "-m", "gcs", "run", str(scenario), "--connect",
-                                              *urls, "--no-dashboard", "--heartbeat-timeout", "30"),
+                                              *urls, "--no-dashboard",
+                                              "--heartbeat-timeout", f"{SITL_HEARTBEAT_TIMEOUT_S:g}"),
                                    stdout=log.open("w"), stderr=subprocess.STDOUT)
             procs.append(gcs)
             code = gcs.wait(timeout=3 * (duration_s + 200.0) / min(speedup, 1.0))

@@ -2,8 +2,8 @@
 
 ``python -m benchmarks.rotorpy_compare`` (needs ``pip install rotorpy``, the ``bench`` extra).
 Both fly every vehicle from hover to a setpoint 1 m away under their own controller, stepped at
-400 Hz: ours is :class:`sitl_sim.sim.QuadrotorFleet` (the paper's model, eq. 32-35, RK4, and
-the backstepping loops, all vehicles in one compiled call); RotorPy's is one
+sitl-fleet's physics rate (400 Hz): ours is :class:`sitl_sim.sim.QuadrotorFleet` (the paper's
+model, eq. 32-35, RK4, and the backstepping loops, all vehicles in one compiled call); RotorPy's is one
 ``rotorpy.vehicles.multirotor.Multirotor`` per vehicle (Crazyflie parameters, rotor dynamics
 and aerodynamic drag, scipy's adaptive RK45 per step) under its ``SE3Control``. The models
 differ (RotorPy's is richer), so the ratio is the price of each, not a like-for-like race.
@@ -22,18 +22,18 @@ import numpy as np
 
 from benchmarks.common import Table, run_cli
 from sitl_sim.control import Reference
+from sitl_sim.defaults import DEFAULT_PHYSICS_HZ
 from sitl_sim.sim import QuadrotorFleet, hover_state
 
 COUNTS = (1, 10, 100)
-STEP_HZ = 400.0
 
 
 def ours_vehicle_s_per_cpu_s(count: int, sim_s: float) -> float:
-    fleet = QuadrotorFleet(hover_state(np.tile([0.0, 0.0, 10.0], (count, 1))), physics_hz=STEP_HZ)
+    fleet = QuadrotorFleet(hover_state(np.tile([0.0, 0.0, 10.0], (count, 1))), physics_hz=DEFAULT_PHYSICS_HZ)
     fleet.reference = Reference(pos_m=np.tile([1.0, 0.5, 10.5], (count, 1)))
     fleet.step(1)  # compiled kernels loaded
     start = time.process_time()
-    fleet.step(round(sim_s * STEP_HZ))
+    fleet.step(round(sim_s * DEFAULT_PHYSICS_HZ))
     return count * sim_s / (time.process_time() - start)
 
 
@@ -47,16 +47,16 @@ def rotorpy_vehicle_s_per_cpu_s(count: int, sim_s: float) -> float:
     states = [v.initial_state for v in vehicles]
     goal = {"x": np.array([1.0, 0.5, 0.5]), "x_dot": np.zeros(3), "x_ddot": np.zeros(3), "x_dddot": np.zeros(3),
             "x_ddddot": np.zeros(3), "yaw": 0.0, "yaw_dot": 0.0, "yaw_ddot": 0.0}
-    dt = 1.0 / STEP_HZ
+    dt = 1.0 / DEFAULT_PHYSICS_HZ
     start = time.process_time()
-    for k in range(round(sim_s * STEP_HZ)):
+    for k in range(round(sim_s * DEFAULT_PHYSICS_HZ)):
         for i, (vehicle, controller) in enumerate(zip(vehicles, controllers)):
             states[i] = vehicle.step(states[i], controller.update(k * dt, states[i], goal), dt)
     return count * sim_s / (time.process_time() - start)
 
 
 def measure(sim_s: float = 1.0) -> Table:
-    table = Table("Against RotorPy: simulated vehicle-seconds per CPU-second (400 Hz steps)",
+    table = Table(f"Against RotorPy: simulated vehicle-seconds per CPU-second ({DEFAULT_PHYSICS_HZ:g} Hz steps)",
                   ["N", "ours", "RotorPy", "ours / RotorPy"])
     if importlib.util.find_spec("rotorpy") is None:
         table.notes.append("RotorPy is not installed (pip install rotorpy): no comparison")
