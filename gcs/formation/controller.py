@@ -14,12 +14,11 @@ from typing import Protocol
 
 import numpy as np
 
+from gcs.defaults import DEFAULT_RATE_HZ
 from gcs.formation.law import formation_forces
 from gcs.formation.potential import FieldParams
 from gcs.formation.reference import ReferenceConfig, ReferenceIntegrator, Setpoints
 from gcs.formation.targets import Obstacles, TargetModel
-
-DEFAULT_RATE_HZ = 20.0
 
 
 class FormationSpec(Protocol):

@@ -18,7 +18,8 @@ from gcs.paper.claims import ALTITUDE_TOLERANCE_M, CASES, CLAIM_SLACK, GROUPS, G
 from gcs.paper.dynamics import leader_dynamics, reach_time_estimate_s
 from gcs.paper.flight_analysis import (DEFAULT_HOLD_S, DEFAULT_REACH_M, DEFAULT_STEADY_WINDOW_S, Track,
                                        farthest_member)
-from gcs.paper.runs import (MAVLINK_RATE_HZ, MAVLINK_SPEEDUP_BUDGET, MAX_MAVLINK_SPEEDUP, CaseRun, MavlinkRun,
+from gcs.defaults import DEFAULT_RATE_HZ, MAVLINK_SPEEDUP_BUDGET, MAX_MAVLINK_SPEEDUP
+from gcs.paper.runs import (CaseRun, MavlinkRun,
                             Reproduction)
 from gcs.paper.sweeps import (DEFAULT_GRID_JITTER_M, DEFAULT_GRID_SPACING_M, DEFAULT_SEED, FLEET_SIZE_GRID, K4_GRID,
                               TARGET_SPEED_GRID_MPS, SweepPoint)
@@ -88,7 +89,7 @@ def render(rep: Reproduction) -> str:
          "readings of its OCR-damaged equations `ERRATA.md` beside it.")
     mav_note = ("not flown (`--no-mavlink`)" if not cfg.mavlink else
                 f"every paper scenario again over MAVLink loopback: a `sitl-fleet` subprocess (PX4 personality, "
-                f"{MAVLINK_RATE_HZ:g} Hz setpoints) and `gcs run`'s flight in-process, "
+                f"{DEFAULT_RATE_HZ:g} Hz setpoints) and `gcs run`'s flight in-process, "
                 + (f"at --speedup {cfg.speedup:g}" if cfg.speedup is not None else
                    f"at --speedup {MAVLINK_SPEEDUP_BUDGET:g}/N capped at {MAX_MAVLINK_SPEEDUP:g} "
                    f"for N vehicles")

@@ -19,8 +19,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from gcs.defaults import (DEFAULT_MODEL, DEFAULT_OUT_DIR, DEFAULT_RATE_HZ, MAVLINK_SPEEDUP_BUDGET, MAX_MAVLINK_SPEEDUP,
+                          MODELS, Model)
 from gcs.flight.events import SetpointGapWarning
-from gcs.offline.simulate import MODELS, Model, SimulationError, simulate
+from gcs.offline.simulate import SimulationError, simulate
 from gcs.paper.claims import CASES, SWARM_BASES, Case, group_of
 from gcs.paper.flight_analysis import AnalysisError, FlightSummary, end_difference_m, summarise
 from gcs.paper.sweeps import SweepPoint, fleet_size_variants, k4_variants, run_sweep, speed_variants, with_field
@@ -28,13 +30,7 @@ from gcs.paper.verdicts import (ClaimVerdicts, K4Verdict, RunVerdict, Trouble, c
                                 judge_claims, judge_k4_sweep)
 from gcs.scenarios.scenario import Scenario, ScenarioError, load_scenario
 
-DEFAULT_OUT_DIR = Path("docs")
-# Vehicles × (sim s / wall s) the loopback sustains on a loaded two-core machine; a flight that
-# shows the ground station falling behind is flown again at half the speed-up.
-MAVLINK_SPEEDUP_BUDGET = 40.0
-MAX_MAVLINK_SPEEDUP = 20.0
 MAVLINK_AUTOPILOT = "px4"
-MAVLINK_RATE_HZ = 20.0
 
 
 class ReproduceError(RuntimeError):
@@ -62,7 +58,7 @@ class ReproduceConfig:
     """
 
     out_dir: Path = DEFAULT_OUT_DIR
-    model: Model = "quadrotor"
+    model: Model = DEFAULT_MODEL
     duration_cap_s: float | None = None
     compare_point_mass: bool = True
     mavlink: bool = True
@@ -190,7 +186,7 @@ def fly_mavlink(case: Case, scenario: Scenario, *, duration_s: float, speedup: f
     warnings: tuple[SetpointGapWarning, ...] = ()
     try:
         result = asyncio.run(fly_demo(scenario, case.scenario, speedup=speedup, autopilot=MAVLINK_AUTOPILOT,
-                                      duration_s=duration_s, rate_hz=MAVLINK_RATE_HZ))
+                                      duration_s=duration_s, rate_hz=DEFAULT_RATE_HZ))
         metrics, warnings = result.metrics, result.setpoint_gap_warnings
         if result.interrupted:
             error = "interrupted"

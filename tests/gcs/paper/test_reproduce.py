@@ -11,7 +11,8 @@ import pytest
 
 from gcs.paper.claims import CASES, group_of
 from gcs.paper.figures import gathering_figure
-from gcs.paper.reproduce import DOC_NAME, reproduce
+from gcs.defaults import DOC_NAME
+from gcs.paper.reproduce import reproduce
 from gcs.paper.runs import ReproduceConfig
 
 QUICK_DURATION_S = 450.0
