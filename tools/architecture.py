@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import ast
 import importlib
+import re
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -131,9 +132,14 @@ def resolve(target: str) -> object:
     return obj
 
 
+_SPHINX_ROLE = re.compile(r":(?:mod|func|class|meth|data|attr):`~?([^`]+)`")
+
+
 def _summary(path: Path) -> str:
+    """The first paragraph of a module's docstring, on one line, in Markdown."""
     doc = ast.get_docstring(ast.parse(path.read_text())) or ""
-    return " ".join(doc.split("\n\n")[0].split())
+    text = " ".join(doc.split("\n\n")[0].split())
+    return _SPHINX_ROLE.sub(r"`\1`", text).replace("``", "`")
 
 
 def render() -> str:
