@@ -14,7 +14,7 @@ The adapter is chosen from the HEARTBEAT's MAV_AUTOPILOT; AUTOPILOT_VERSION then
 firmware version and capabilities (a vehicle without SET_POSITION_TARGET_LOCAL_NED is
 refused). Once the vehicle holds z_d under external control the adapter *engages* it: from
 then on a HEARTBEAT showing it disarmed or out of OFFBOARD / GUIDED (the pilot took over, a
-failsafe fired) releases it (:meth:`gcs.flight.vehicles.Vehicle.release`): no more setpoints, no
+failsafe fired) releases it (:meth:`gcs.flight.vehicle.Vehicle.release`): no more setpoints, no
 landing command; the ground station leaves it to the pilot.
 
 PX4 (:class:`Px4Adapter`), after the PX4 user guide, "Offboard Mode": the vehicle must
@@ -57,8 +57,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from gcs.flight.vehicles import (SETPOINT_FRAME, Condition, Problem, SetpointSource, Vehicle, VehicleError,
-                          VehicleTimeout)
+from gcs.flight.setpoints import SETPOINT_FRAME, SetpointSource
+from gcs.flight.vehicle import Condition, Problem, Vehicle, VehicleError, VehicleTimeout
 from protocol.commands import CommandError, CommandResult, CommandTimeout, request_message, result_name, send_command
 from protocol.dialect import mavlink
 from protocol.frames import geodetic_to_enu

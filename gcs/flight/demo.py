@@ -239,7 +239,8 @@ async def fly_demo(scenario: Scenario, scenario_arg: str, *, speedup: float, aut
             except FlightFailed as exc:
                 if sitl.exited:
                     raise FlightFailed(f"sitl-fleet exited with code {sitl.process.returncode}"
-                                       f"{sitl.stderr_tail()}; {exc}", metrics=exc.metrics) from None
+                                       f"{sitl.stderr_tail()}; {exc}", metrics=exc.metrics,
+                                       setpoint_gap_warnings=exc.setpoint_gap_warnings) from None
                 raise
         finally:
             flight, stopping = None, True

@@ -25,7 +25,7 @@ from gcs.flight.adapters import AutopilotAdapter
 from gcs.record.metrics import MetricsRecorder
 from gcs.flight.sampling import TickSample
 from gcs.scenarios.scenario import Scenario
-from gcs.flight.vehicles import Vehicle
+from gcs.flight.vehicle import Vehicle
 from protocol.dialect import mavlink
 from protocol.link_stats import LinkStats
 
@@ -216,7 +216,7 @@ class FleetObserver:
         if key != self._setpoint_meter_key:  # another fleet: start measuring afresh
             self._setpoint_meter_key = key
             self._setpoint_rate = _RateMeter(self.window_s)
-        sent = sum(v.setpoints_sent for v in vehicles) / len(vehicles)
+        sent = sum(v.setpoints.sent for v in vehicles) / len(vehicles)
         return self._setpoint_rate.update(vehicle_time, sent)
 
     def _row(self, status: FlightStatus, i: int, positions: list[Point | None], leader_pos: Point | None,

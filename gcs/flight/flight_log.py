@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from gcs.flight.vehicles import GCS_COMPONENT_ID, GCS_SYSTEM_ID
+from gcs.flight.ground_station import GCS_COMPONENT_ID, GCS_SYSTEM_ID
 from protocol.dialect import mavlink
 from protocol.link import Direction, Message
 from protocol.tlog import TlogWriter

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gcs.flight.vehicles import Vehicle
+from gcs.flight.vehicle import Vehicle
 
 DEFAULT_LOST_AFTER_S = 3.0
 

@@ -3,7 +3,7 @@
 The log must be one written by ``gcs run --tlog`` (or ``gcs demo --tlog``): its notes
 (:mod:`gcs.flight.flight_log`) name the scenario, the vehicles' order, the start of the formation
 and every tick. The replay feeds each vehicle's recorded packets into a
-:class:`gcs.flight.vehicles.Vehicle`, the class the live flight uses (so LOCAL_POSITION_NED,
+:class:`gcs.flight.vehicle.Vehicle`, the class the live flight uses (so LOCAL_POSITION_NED,
 GPS_GLOBAL_ORIGIN / HOME_POSITION, ATTITUDE and HEARTBEAT become fleet-frame state exactly
 as they did live), and samples the fleet with :class:`gcs.flight.sampling.FormationSampler` at
 each recorded tick, from the state the packets before it gave: the metrics are the live
@@ -38,7 +38,9 @@ from gcs.record.metrics import MetricsRecorder, scenario_fields
 from gcs.flight.run import write_metrics
 from gcs.flight.sampling import FormationSampler
 from gcs.scenarios.scenario import Scenario, ScenarioError, load_scenario
-from gcs.flight.vehicles import Fleet, Vehicle, VehicleError, is_autopilot_heartbeat
+from gcs.flight.fleet import Fleet
+from gcs.flight.telemetry import is_autopilot_heartbeat
+from gcs.flight.vehicle import Vehicle, VehicleError
 from protocol.frames import GeoPoint
 from protocol.link import Message
 from protocol.link_stats import LinkStats
@@ -130,7 +132,7 @@ class FlightReplay:
     def _on_setpoint(self, target_system: int) -> None:
         vehicle = self._vehicles.get(target_system)
         if vehicle is not None:
-            vehicle.setpoints_sent += 1
+            vehicle.setpoints.sent += 1
         if self._in_formation and self.status.recorder is not None:
             self.status.recorder.count_setpoints(1)
 

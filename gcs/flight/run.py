@@ -23,7 +23,7 @@ pymavlink's tools; ``--plot DIR`` draws the paper's figures from the metrics (:m
 
 Signing: ``--signing-key`` (64 hex digits, a key file or a passphrase, as ``sitl-fleet``
 takes it) signs everything the ground station sends and accepts only signed packets from
-the vehicles (see :mod:`gcs.flight.vehicles` for why not even an unsigned HEARTBEAT).
+the vehicles (see :mod:`gcs.flight.vehicle` for why not even an unsigned HEARTBEAT).
 """
 from __future__ import annotations
 
@@ -57,7 +57,9 @@ from gcs.flight.lag import AnswerLag
 from gcs.record.metrics import MetricsRecorder, scenario_fields
 from gcs.flight.sampling import FormationSampler
 from gcs.scenarios.scenario import Scenario, ScenarioError, load_scenario
-from gcs.flight.vehicles import DEFAULT_HEARTBEAT_TIMEOUT_S, GCS_SYSTEM_ID, Fleet, Vehicle, VehicleError
+from gcs.flight.fleet import DEFAULT_HEARTBEAT_TIMEOUT_S, Fleet
+from gcs.flight.ground_station import GCS_SYSTEM_ID
+from gcs.flight.vehicle import Vehicle, VehicleError
 from protocol import busy_poll
 from protocol.busy_poll import DEFAULT_SPIN_S
 from protocol.connection import parse_connection
@@ -239,7 +241,7 @@ class FormationFlight:
                 self._autopilots = [a.family for a in adapters]
                 status.adapters = adapters
             except VehicleError as exc:
-                raise FlightFailed(str(exc), metrics=None) from None
+                raise FlightFailed(str(exc), metrics=None, setpoint_gap_warnings=self._gap_warnings()) from None
             try:
                 await self._phase(self._take_off_and_fly(fleet, adapters))
             except (VehicleError, LinkError) as exc:
@@ -266,8 +268,13 @@ class FormationFlight:
         metrics = self._metrics()
         if failure is not None or landing_errors:
             parts = ([failure] if failure else []) + ([f"landing: {'; '.join(landing_errors)}"] if landing_errors else [])
-            raise FlightFailed("; ".join(parts), metrics=metrics)
-        return RunResult(metrics=metrics, wall_time_s=time.perf_counter() - wall0, interrupted=interrupted)
+            raise FlightFailed("; ".join(parts), metrics=metrics, setpoint_gap_warnings=self._gap_warnings())
+        return RunResult(metrics=metrics, wall_time_s=time.perf_counter() - wall0, interrupted=interrupted,
+                         setpoint_gap_warnings=self._gap_warnings())
+
+    def _gap_warnings(self) -> tuple[SetpointGapWarning, ...]:
+        """The fleet's setpoint-gap warnings so far, in the order they came (none before it is connected)."""
+        return () if self._fleet is None else tuple(self._fleet.setpoint_gap_warnings)
 
     async def _phase(self, coro: Coroutine[Any, Any, T]) -> T:
         """Run one interruptible phase as its own task (``interrupt`` cancels it, not us)."""

@@ -23,7 +23,7 @@ from gcs.flight.adapters import AutopilotAdapter
 from gcs.flight.health import DEFAULT_LOST_AFTER_S, FleetHealth, HealthEvent
 from gcs.record.metrics import MetricsRecorder
 from gcs.scenarios.scenario import Scenario
-from gcs.flight.vehicles import Fleet
+from gcs.flight.fleet import Fleet
 
 STALE_AFTER_S = 1.0
 

@@ -21,7 +21,7 @@ import pytest
 from gcs.flight.demo import free_udp_base
 from gcs.flight.run import FormationFlight, RunConfig
 from gcs.scenarios.scenario import load_scenario
-from gcs.flight.vehicles import Vehicle
+from gcs.flight.vehicle import Vehicle
 from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint, enu_to_geodetic
 from protocol.link import open_link
@@ -115,7 +115,7 @@ def test_a_vehicle_taken_over_mid_flight_is_reported_and_left_alone(caplog, monk
 
     def recording_release(vehicle: Vehicle, reason: str) -> None:
         released_vehicles.append(vehicle)
-        sent_at_release.append((vehicle.system_id, vehicle.setpoints_sent))
+        sent_at_release.append((vehicle.system_id, vehicle.setpoints.sent))
         release(vehicle, reason)
 
     monkeypatch.setattr(Vehicle, "release", recording_release)
@@ -148,7 +148,7 @@ def test_a_vehicle_taken_over_mid_flight_is_reported_and_left_alone(caplog, monk
             await running
             await sim.close()
 
-    with caplog.at_level("WARNING", logger="gcs.flight.vehicles"):
+    with caplog.at_level("WARNING", logger="gcs.flight.vehicle"):
         metrics, switched_s, sim = asyncio.run(body())
     reports = [r.getMessage() for r in caplog.records if "no more setpoints to it" in r.getMessage()]
     assert len(reports) == 2 and "(system 2): left GUIDED (now LOITER)" in reports[0]
@@ -157,7 +157,7 @@ def test_a_vehicle_taken_over_mid_flight_is_reported_and_left_alone(caplog, monk
     # Not one setpoint left the ground station for the two after it saw the switch (it reads its links a
     # little behind the simulation that shares its event loop, so the vehicles' clock cannot tell); the
     # leader got them to the end and landed, the two others still fly their pilot's mode.
-    assert [(v.system_id, v.setpoints_sent) for v in released_vehicles] == sent_at_release
+    assert [(v.system_id, v.setpoints.sent) for v in released_vehicles] == sent_at_release
     end_s = setpoint_times[0][-1]
     # The leader kept receiving setpoints to the end of the flight (the switch is seen up to a
     # few sim seconds late on a loaded machine, hence the margin).

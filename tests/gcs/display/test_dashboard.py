@@ -13,7 +13,7 @@ from gcs.flight.adapters import adapter_for
 from gcs.display.dashboard import Dashboard, Frame, render_dashboard, vehicle_table
 from gcs.flight.fleet_view import FleetObserver, FleetSnapshot, FlightStatus, VehicleRow, status_line
 from gcs.scenarios.scenario import load_scenario
-from gcs.flight.vehicles import Vehicle
+from gcs.flight.vehicle import Vehicle
 from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint, enu_to_geodetic
 from protocol.link_stats import LinkStats

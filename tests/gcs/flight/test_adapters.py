@@ -20,8 +20,9 @@ import pytest
 from gcs.flight.adapters import (OFFBOARD_ATTEMPTS, ArduCopterAdapter, CommandRefused, FlightSettings, Px4Adapter,
                           UnsupportedAutopilot,
                           adapter_for, climb_source)
-from gcs.flight.vehicles import (SETPOINT_FRAME, SETPOINT_TYPE_MASK, DuplicateSystemId, Fleet, NoHeartbeat, Vehicle,
-                          VehicleError, VehicleTimeout)
+from gcs.flight.fleet import Fleet
+from gcs.flight.setpoints import SETPOINT_FRAME, SETPOINT_TYPE_MASK
+from gcs.flight.vehicle import DuplicateSystemId, NoHeartbeat, Vehicle, VehicleError, VehicleTimeout
 from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint, TypeMask, enu_to_geodetic
 from protocol.link import open_link

@@ -1,6 +1,6 @@
 """Hostile input to the ground station (issue #7, item 5): garbage, broken frames, impossible telemetry.
 
-A :class:`~gcs.flight.vehicles.Fleet` binds to a fake autopilot (a loopback link sending HEARTBEATs
+A :class:`~gcs.flight.fleet.Fleet` binds to a fake autopilot (a loopback link sending HEARTBEATs
 and telemetry as system 7), which then fires :class:`tests.fuzz_packets.PacketFuzzer` packets
 at the GCS link from its own address: garbage, broken frames, telemetry from other systems
 and components, and telemetry from the autopilot itself with NaN, infinite or off-the-globe
@@ -22,7 +22,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gcs.flight.vehicles import Fleet, Vehicle
+from gcs.flight.fleet import Fleet
+from gcs.flight.vehicle import Vehicle
 from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint, geodetic_to_enu, ned_to_enu
 from protocol.link import open_link

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 import pytest
 
 from gcs.flight.health import FleetHealth
-from gcs.flight.vehicles import LocalPosition
+from gcs.flight.telemetry import LocalPosition
 
 
 @dataclass

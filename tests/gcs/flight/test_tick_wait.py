@@ -8,7 +8,9 @@ import numpy as np
 
 from gcs.flight.health import FleetHealth
 from gcs.flight.run import REPORT_GRACE_S, TICK_TOLERANCE_S, FormationFlight
-from gcs.flight.vehicles import Fleet, LocalPosition, Vehicle
+from gcs.flight.fleet import Fleet
+from gcs.flight.telemetry import LocalPosition
+from gcs.flight.vehicle import Vehicle
 from protocol.frames import GeoPoint
 
 PERIOD_S = 0.05
@@ -27,7 +29,7 @@ def _fleet(n: int) -> tuple[list[Vehicle], Fleet, FleetHealth]:
 
 
 def _report(vehicle: Vehicle, t_s: float, *, notify: bool = True) -> None:
-    vehicle.time_s = t_s
+    vehicle.clock.time_s = t_s
     vehicle.local_position = LocalPosition(time_s=t_s, pos_ned_m=np.zeros(3), vel_ned_mps=np.zeros(3))
     if notify and vehicle.on_update is not None:
         vehicle.on_update(vehicle)

@@ -1,0 +1,330 @@
+"""One autopilot on one MAVLink link: bound to it, its telemetry, waits on its state, its setpoints.
+
+A :class:`Vehicle` is bound to the first autopilot that answers on its link (see
+:class:`gcs.flight.fleet.Fleet`): a HEARTBEAT whose ``autopilot`` is not MAV_AUTOPILOT_INVALID
+and whose ``type`` is a vehicle, not a GCS, camera, gimbal or companion computer. From then on
+it keeps the state of that (system id, component id) (:class:`gcs.flight.telemetry.VehicleTelemetry`)
+and ignores everyone else.
+
+Control. Once airborne under the ground station's setpoints a vehicle has a ``guard`` (set
+by its adapter) checked on every HEARTBEAT; when it reports a problem (the pilot switched
+modes, a failsafe, disarmed) the vehicle is *released*: no setpoint is sent to it again, so
+the ground station never fights the pilot or the autopilot's own failsafe.
+
+Frames. Telemetry is placed in the fleet frame (the paper's ENU) by
+:mod:`gcs.flight.telemetry`; setpoints go the other way, into the vehicle's local NED frame
+(:mod:`gcs.flight.setpoints`).
+
+Time. Waits that are about the vehicle (a climb, a mode change seen in HEARTBEAT) are
+measured on the vehicle's own clock (:mod:`gcs.flight.vehicle_clock`), so a simulated fleet
+at any speed-up behaves the same. A wall-clock guard fails every wait when the vehicle has
+been silent for ``silence_timeout_s``. The ground station's HEARTBEAT goes out once per
+second of the vehicle's time, as its telemetry advances that clock
+(:mod:`gcs.flight.ground_station`).
+
+Signing. With a ``signing_key`` every link signs all it sends (MAVLink 2, link id = the
+link's index, so each link is its own stream) and accepts only correctly signed, fresh
+packets: HEARTBEAT included. A vehicle that has the key signs everything anyway, so an
+unsigned heartbeat could only come from a vehicle without the key or from someone else on
+the network; a forged one could bind a link to an impostor, or (its armed and mode bits)
+release a vehicle mid-flight or hide a real failsafe from the guard. A vehicle without the
+key, or with another one, is therefore never bound; :class:`NoHeartbeat` then says how
+many of its packets were dropped and why. Without a key, a vehicle that signs is bound
+(its packets read fine) with a warning that it will ignore our commands.
+"""
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+from collections.abc import Callable
+
+from gcs.flight.ground_station import GCS_COMPONENT_ID, GCS_HEARTBEAT_INTERVAL_S, GCS_SYSTEM_ID
+from gcs.flight.setpoints import SetpointSource, SetpointStream
+from gcs.flight.telemetry import DECODERS, VehicleTelemetry, is_autopilot_heartbeat
+from protocol.dialect import mavlink
+from protocol.frames import GeoPoint
+from protocol.link import Link, Message, PacketTap, open_link
+from protocol.signing import SigningConfig
+
+logger = logging.getLogger(__name__)
+
+DEFAULT_SILENCE_TIMEOUT_S = 5.0
+SILENCE_CHECK_PERIOD_S = 0.25  # how often waits look for a vehicle (or a fleet) gone silent, wall s
+
+Condition = Callable[["Vehicle"], bool]
+Problem = Callable[["Vehicle"], str | None]
+
+
+class VehicleError(Exception):
+    """A vehicle cannot be reached, refuses, or misbehaves; the message names it."""
+
+
+class NoHeartbeat(VehicleError):
+    """No autopilot heartbeat arrived on a link in time."""
+
+
+class DuplicateSystemId(VehicleError):
+    """Two links reach autopilots with the same system id."""
+
+
+class VehicleTimeout(VehicleError):
+    """A state the vehicle should reach (a mode, an altitude, disarmed) did not come in time."""
+
+
+class TelemetryLost(VehicleError):
+    """The vehicle went silent."""
+
+
+class VehicleFailed(VehicleError):
+    """The vehicle left the expected state while we waited (disarmed, changed mode)."""
+
+
+class _Wait:
+    """A pending :meth:`Vehicle.when`."""
+
+    __slots__ = ("condition", "problem", "future", "deadline_s", "what", "timeout_s")
+
+    def __init__(self, condition: Condition, problem: Problem | None, future: asyncio.Future[None],
+                 deadline_s: float, what: str, timeout_s: float) -> None:
+        self.condition = condition
+        self.problem = problem
+        self.future = future
+        self.deadline_s = deadline_s
+        self.what = what
+        self.timeout_s = timeout_s
+
+
+class Vehicle(VehicleTelemetry):
+    """One autopilot on one link: its telemetry (the base class), waits on it, its setpoints.
+
+    Create it with :meth:`open`; :class:`gcs.flight.fleet.Fleet` does that and binds it to an autopilot.
+
+    Args:
+        url: the link's connection string (names the vehicle in errors until bound).
+        fleet_origin: geodetic origin of the fleet frame.
+        expected_system_id: bind only to this system id (None: the first autopilot heard).
+        silence_timeout_s: wall seconds without a message after which waits fail.
+    """
+
+    def __init__(self, url: str, *, fleet_origin: GeoPoint, expected_system_id: int | None = None,
+                 silence_timeout_s: float = DEFAULT_SILENCE_TIMEOUT_S) -> None:
+        super().__init__(url, fleet_origin=fleet_origin)
+        self.expected_system_id = expected_system_id
+        self.silence_timeout_s = silence_timeout_s
+        self.link: Link | None = None
+        self.setpoints = SetpointStream(self, self.send)
+        self.heard_system_ids: set[int] = set()
+        self.heard_others: dict[tuple[int, int], int] = {}  # (system, component) -> MAV_TYPE, before binding
+        self.on_update: Callable[[Vehicle], None] | None = None  # called with self after every message
+        self.guard: Problem | None = None
+        self.released: str | None = None
+        self.gcs_heartbeat: Message | None = None  # the ground station's, sent each second of vehicle time
+        self._next_gcs_heartbeat_s = -math.inf
+        self._waits: list[_Wait] = []
+        self._watchdog: asyncio.Task[None] | None = None
+
+    @classmethod
+    async def open(cls, url: str, *, fleet_origin: GeoPoint, expected_system_id: int | None = None,
+                   silence_timeout_s: float = DEFAULT_SILENCE_TIMEOUT_S,
+                   packet_tap: PacketTap | None = None, gcs_system_id: int = GCS_SYSTEM_ID,
+                   signing: SigningConfig | None = None) -> Vehicle:
+        """A vehicle with its link open (GCS ids ``gcs_system_id``/MAV_COMP_ID_MISSIONPLANNER, signed
+        with ``signing`` if given), not yet bound."""
+        vehicle = cls(url, fleet_origin=fleet_origin, expected_system_id=expected_system_id,
+                      silence_timeout_s=silence_timeout_s)
+        vehicle.link = await open_link(url, source_system=gcs_system_id, source_component=GCS_COMPONENT_ID,
+                                       on_message=vehicle._on_message, packet_tap=packet_tap, signing=signing)
+        return vehicle
+
+    def __repr__(self) -> str:
+        return f"<Vehicle {self.name}>"
+
+    @property
+    def setpoint_timeout_s(self) -> float | None:
+        """The autopilot's setpoint-loss timeout, s (set by its adapter); setpoint gaps are warned of against it."""
+        return self.setpoints.timeout_s
+
+    @setpoint_timeout_s.setter
+    def setpoint_timeout_s(self, timeout_s: float | None) -> None:
+        self.setpoints.timeout_s = timeout_s
+
+    def wall_timeout_s(self, vehicle_s: float) -> float:
+        """Wall seconds in which ``vehicle_s`` of this vehicle's time pass, for timeouts the link counts
+        in wall time (command ACKs); see :meth:`gcs.flight.vehicle_clock.VehicleClock.wall_timeout_s`."""
+        return self.clock.wall_timeout_s(vehicle_s)
+
+    # ----- binding -----
+    def accepts_heartbeat(self, msg: Message) -> bool:
+        """Whether ``msg`` is the HEARTBEAT of the autopilot this vehicle should bind to."""
+        if not is_autopilot_heartbeat(msg):
+            return False
+        return self.expected_system_id is None or msg.get_srcSystem() == self.expected_system_id
+
+    def bind(self, heartbeat: Message) -> None:
+        """Follow the autopilot that sent ``heartbeat`` from now on."""
+        self.system_id = heartbeat.get_srcSystem()
+        self.component_id = heartbeat.get_srcComponent()
+        self.autopilot = heartbeat.autopilot
+        self.mav_type = heartbeat.type
+        if (self.link is not None and self.link.mav.signing.secret_key is None
+                and heartbeat.get_header().incompat_flags & mavlink.MAVLINK_IFLAG_SIGNED):
+            logger.warning("%s signs its packets (MAVLink 2 signing) and will ignore our unsigned commands; "
+                           "give the ground station its key (--signing-key)", self.name)
+        self._on_heartbeat(heartbeat)
+        self._watchdog = asyncio.get_running_loop().create_task(self._watch_silence())
+
+    # ----- receiving -----
+    def receive(self, msg: Message) -> None:
+        """Take ``msg`` as if it had arrived on the link (a replayed log feeds a vehicle so)."""
+        self._on_message(msg)
+
+    def _on_message(self, msg: Message) -> None:
+        kind = msg.get_type()
+        if self.system_id is None:
+            if kind == "HEARTBEAT" and is_autopilot_heartbeat(msg):
+                self.heard_system_ids.add(msg.get_srcSystem())
+            elif kind == "HEARTBEAT":
+                self.heard_others[(msg.get_srcSystem(), msg.get_srcComponent())] = msg.type
+            return
+        if msg.get_srcSystem() != self.system_id:
+            return
+        self.last_heard_wall_s = time.monotonic()
+        if kind == "STATUSTEXT":  # any component of the vehicle may explain a refusal
+            self.decode_statustext(msg)
+        elif msg.get_srcComponent() != self.component_id:
+            return
+        handler = self._HANDLERS.get(kind)
+        if handler is not None:
+            handler(self, msg)
+        if self.gcs_heartbeat is not None:
+            self._send_gcs_heartbeat_if_due()
+        if self._waits:
+            self._check_waits()
+        if self.on_update is not None:
+            self.on_update(self)
+
+    def _on_heartbeat(self, msg: Message) -> None:
+        self.decode_heartbeat(msg)
+        if self.guard is not None and self.released is None:
+            problem = self.guard(self)
+            if problem is not None:
+                self.release(problem)
+
+    def _on_local_position(self, msg: Message) -> None:
+        t = self.decode_local_position(msg)
+        if t is not None and self.origin_enu_m is not None:
+            self.setpoints.send_from_source_if_due(t, self.origin_enu_m)
+
+    _HANDLERS: dict[str, Callable[[Vehicle, Message], object]] = {
+        **DECODERS, "HEARTBEAT": _on_heartbeat, "LOCAL_POSITION_NED": _on_local_position,
+    }
+
+    def _send_gcs_heartbeat_if_due(self) -> None:
+        """Send the ground station's HEARTBEAT if a second of this vehicle's time has passed since the last."""
+        t = self.clock.time_s
+        if t is not None and not 0.0 <= self._next_gcs_heartbeat_s - t <= GCS_HEARTBEAT_INTERVAL_S:
+            # Due (or the clock went back: the vehicle rebooted): one per second of its time.
+            self._next_gcs_heartbeat_s = t + GCS_HEARTBEAT_INTERVAL_S
+            assert self.gcs_heartbeat is not None
+            self.send(self.gcs_heartbeat)
+
+    # ----- waiting -----
+    def when(self, condition: Condition, *, timeout_s: float, what: str,
+             problem: Problem | None = None) -> asyncio.Future[None]:
+        """A future that completes once ``condition(self)`` holds; registered (and checked) now.
+
+        Args:
+            condition: the state to wait for.
+            timeout_s: limit in vehicle time (wall time until the vehicle's clock is known);
+                ``math.inf`` waits as long as the vehicle talks.
+            what: names the state in the error, e.g. "mode OFFBOARD".
+            problem: called on every update; a returned message fails the wait with
+                :class:`VehicleFailed` (e.g. "disarmed").
+
+        The future fails with :class:`VehicleTimeout`, :class:`VehicleFailed`, or
+        :class:`TelemetryLost` when the vehicle is silent for ``silence_timeout_s``.
+        """
+        loop = asyncio.get_running_loop()
+        future: asyncio.Future[None] = loop.create_future()
+        if condition(self):
+            future.set_result(None)
+            return future
+        deadline = math.inf
+        if math.isfinite(timeout_s):
+            if self.clock.time_s is not None:
+                deadline = self.clock.time_s + timeout_s
+            else:
+                timer = loop.call_later(timeout_s, self._expire, future, what, timeout_s, "s")
+                future.add_done_callback(lambda _f: timer.cancel())
+        wait = _Wait(condition, problem, future, deadline, what, timeout_s)
+        self._waits.append(wait)
+        future.add_done_callback(lambda _f: self._waits.remove(wait) if wait in self._waits else None)
+        return future
+
+    def _expire(self, future: asyncio.Future[None], what: str, timeout_s: float, unit: str) -> None:
+        if not future.done():
+            future.set_exception(VehicleTimeout(f"{self.name}: {what} not reached within {timeout_s:g} {unit}"
+                                                f"{self.status_hint()}"))
+
+    def _check_waits(self) -> None:
+        now_s = self.clock.time_s
+        for wait in tuple(self._waits):
+            future = wait.future
+            if future.done():
+                continue
+            if wait.condition(self):
+                future.set_result(None)
+                continue
+            problem = wait.problem(self) if wait.problem is not None else None
+            if problem is not None:
+                future.set_exception(VehicleFailed(f"{self.name}: {problem} while waiting for {wait.what}"
+                                                   f"{self.status_hint()}"))
+            elif now_s is not None and now_s >= wait.deadline_s:
+                self._expire(future, wait.what, wait.timeout_s, "s of vehicle time")
+
+    async def _watch_silence(self) -> None:
+        while True:
+            await asyncio.sleep(SILENCE_CHECK_PERIOD_S)
+            if not self._waits:
+                continue
+            now = time.monotonic()
+            if now - self.last_heard_wall_s >= self.silence_timeout_s:
+                error = TelemetryLost(f"{self.name}: no telemetry for {now - self.last_heard_wall_s:.0f} s")
+            elif now - self.clock.advanced_wall_s >= self.silence_timeout_s:
+                error = TelemetryLost(f"{self.name}: its clock stopped: no time-stamped telemetry for "
+                                      f"{now - self.clock.advanced_wall_s:.0f} s")
+            else:
+                continue
+            for wait in tuple(self._waits):
+                if not wait.future.done():
+                    wait.future.set_exception(error)
+
+    def release(self, reason: str) -> None:
+        """Stop sending setpoints to this vehicle for good (the pilot or a failsafe has it); logged."""
+        self.released = reason
+        self.setpoints.stream(None)
+        logger.warning("%s: %s; no more setpoints to it, it is left to the pilot and its autopilot",
+                       self.name, reason)
+
+    # ----- sending -----
+    def send(self, msg: Message) -> None:
+        """Send ``msg`` on this vehicle's link."""
+        assert self.link is not None
+        self.link.send(msg)
+
+    def stream_setpoints(self, source: SetpointSource | None, *, rate_hz: float = 20.0) -> None:
+        """Send ``source(vehicle time)`` (fleet frame) every 1/rate_hz s of vehicle time, or stop (None).
+
+        Sending is driven by the vehicle's own LOCAL_POSITION_NED, so it keeps pace with a
+        sped-up simulation.
+        """
+        self.setpoints.stream(source, rate_hz=rate_hz)
+
+    async def aclose(self) -> None:
+        """Stop the watchdog and close the link."""
+        if self._watchdog is not None:
+            self._watchdog.cancel()
+        if self.link is not None:
+            await self.link.aclose()
