@@ -127,7 +127,7 @@ class Fleet:
 
     async def _send_heartbeats(self) -> None:
         # 1 Hz of each vehicle's own clock (see gcs.flight.ground_station). Each vehicle sends its
-        # own as its telemetry advances that clock (Vehicle._send_gcs_heartbeat_if_due); this task
+        # own as its telemetry advances that clock (Vehicle._send_gcs_heartbeat, when due); this task
         # covers, at 1 Hz of wall time, a vehicle whose clock is not known yet or has not advanced
         # for a second (silent, or not time-stamping).
         heartbeat = gcs_heartbeat()

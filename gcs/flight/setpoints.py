@@ -56,6 +56,7 @@ class SetpointStream:
         longest_gap_s: the longest vehicle time between two setpoints so far.
         gap_warnings: the :class:`SetpointGapWarning` recorded, oldest first (a :class:`Fleet`
             shares one list among its vehicles, so that it holds the fleet's in the order they came).
+        source: what :meth:`stream` streams (None: nothing).
     """
 
     def __init__(self, vehicle: VehicleTelemetry, send: Callable[[Message], None]) -> None:
@@ -67,13 +68,14 @@ class SetpointStream:
         self.longest_gap_s = 0.0
         self.gap_warnings: list[SetpointGapWarning] = []
         self._last_s: float | None = None
-        self._source: SetpointSource | None = None
+        self.source: SetpointSource | None = None
         self._source_period_s = math.inf
         self._next_source_s = -math.inf
 
     def send_local_ned(self, setpoint_ned: np.ndarray | Sequence[Sequence[float]]) -> None:
         """SET_POSITION_TARGET_LOCAL_NED of rows (position m, velocity m/s, acceleration m/s²) in local NED,
-        a (3, 3) array or three rows of Python floats, dated with the vehicle's time."""
+        a (3, 3) array or three rows of Python floats, dated with the vehicle's time; counted in
+        :attr:`sent`, its gap from the last one noted (and warned of, see the module docstring)."""
         rows = setpoint_ned.tolist() if isinstance(setpoint_ned, np.ndarray) else setpoint_ned
         (n, e, d), (vn, ve, vd), (an, ae, ad) = rows
         time_boot_ms = int(round((self._clock.time_s or 0.0) * 1000)) & 0xFFFFFFFF
@@ -108,7 +110,7 @@ class SetpointStream:
     def stream(self, source: SetpointSource | None, *, rate_hz: float = 20.0) -> None:
         """Send ``source(vehicle time)`` every 1/rate_hz s of vehicle time, or stop (None); see
         :meth:`send_from_source_if_due`."""
-        self._source = source
+        self.source = source
         self._source_period_s = 1.0 / rate_hz
         self._next_source_s = -math.inf
 
@@ -116,11 +118,11 @@ class SetpointStream:
         """On a position report of vehicle time ``t_s``: send the streamed source's setpoint if one is
         due, converted to local NED about the vehicle's origin ``origin_enu_m`` (fleet frame)."""
         period = self._source_period_s
-        if self._source is None or t_s < self._next_source_s - 0.001 * period:
+        if self.source is None or t_s < self._next_source_s - 0.001 * period:
             return
         # Stream at the source's period of vehicle time, so a sped-up fleet sees the same rate. Keep
         # to the schedule rather than one period after the last send: on telemetry that comes at
         # uneven intervals (a 40 Hz stream from a 50 Hz loop) that would lower the rate.
         behind = t_s - self._next_source_s
         self._next_source_s = self._next_source_s + period if behind < period else t_s + period
-        self.send_local_ned(setpoint_local_ned(*self._source(t_s), origin_enu_m))
+        self.send_local_ned(setpoint_local_ned(*self.source(t_s), origin_enu_m))

@@ -198,8 +198,11 @@ class Vehicle(VehicleTelemetry):
         handler = self._HANDLERS.get(kind)
         if handler is not None:
             handler(self, msg)
-        if self.gcs_heartbeat is not None:
-            self._send_gcs_heartbeat_if_due()
+        t = self.clock.time_s
+        if (self.gcs_heartbeat is not None and t is not None
+                and not 0.0 <= self._next_gcs_heartbeat_s - t <= GCS_HEARTBEAT_INTERVAL_S):
+            # Due: one per second of its time (or its clock went back: the vehicle rebooted).
+            self._send_gcs_heartbeat(t)
         if self._waits:
             self._check_waits()
         if self.on_update is not None:
@@ -214,21 +217,18 @@ class Vehicle(VehicleTelemetry):
 
     def _on_local_position(self, msg: Message) -> None:
         t = self.decode_local_position(msg)
-        if t is not None and self.origin_enu_m is not None:
+        if t is not None and self.setpoints.source is not None and self.origin_enu_m is not None:
             self.setpoints.send_from_source_if_due(t, self.origin_enu_m)
 
     _HANDLERS: dict[str, Callable[[Vehicle, Message], object]] = {
         **DECODERS, "HEARTBEAT": _on_heartbeat, "LOCAL_POSITION_NED": _on_local_position,
     }
 
-    def _send_gcs_heartbeat_if_due(self) -> None:
-        """Send the ground station's HEARTBEAT if a second of this vehicle's time has passed since the last."""
-        t = self.clock.time_s
-        if t is not None and not 0.0 <= self._next_gcs_heartbeat_s - t <= GCS_HEARTBEAT_INTERVAL_S:
-            # Due (or the clock went back: the vehicle rebooted): one per second of its time.
-            self._next_gcs_heartbeat_s = t + GCS_HEARTBEAT_INTERVAL_S
-            assert self.gcs_heartbeat is not None
-            self.send(self.gcs_heartbeat)
+    def _send_gcs_heartbeat(self, vehicle_time_s: float) -> None:
+        """Send the ground station's HEARTBEAT, the next one due a second of vehicle time after ``vehicle_time_s``."""
+        assert self.gcs_heartbeat is not None
+        self._next_gcs_heartbeat_s = vehicle_time_s + GCS_HEARTBEAT_INTERVAL_S
+        self.send(self.gcs_heartbeat)
 
     # ----- waiting -----
     def when(self, condition: Condition, *, timeout_s: float, what: str,
