@@ -42,7 +42,6 @@ class Fleet:
 
     def __init__(self, vehicles: Sequence[Vehicle]) -> None:
         self.vehicles: list[Vehicle] = []
-        self.by_key: dict[tuple[int, int], Vehicle] = {}
         self.setpoint_gap_warnings: list[SetpointGapWarning] = []
         self._heartbeat_task: asyncio.Task[None] | None = None
         for vehicle in vehicles:
@@ -123,7 +122,6 @@ class Fleet:
                                         f"give every vehicle its own system id")
             seen[sysid] = vehicle
             vehicle.bind(heartbeat)
-            self.by_key[(sysid, heartbeat.get_srcComponent())] = vehicle
 
     async def _send_heartbeats(self) -> None:
         # 1 Hz of each vehicle's own clock (see gcs.flight.ground_station). Each vehicle sends its

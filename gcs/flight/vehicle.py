@@ -97,7 +97,8 @@ class _Wait:
 
 
 class Vehicle(VehicleTelemetry):
-    """One autopilot on one link: its telemetry (the base class), waits on it, its setpoints.
+    """One autopilot on one link: its telemetry (the base class), waits on its state, its guard,
+    the ground station's HEARTBEAT to it and its setpoints (:attr:`setpoints`).
 
     Create it with :meth:`open`; :class:`gcs.flight.fleet.Fleet` does that and binds it to an autopilot.
 
@@ -155,7 +156,6 @@ class Vehicle(VehicleTelemetry):
         in wall time (command ACKs); see :meth:`gcs.flight.vehicle_clock.VehicleClock.wall_timeout_s`."""
         return self.clock.wall_timeout_s(vehicle_s)
 
-    # ----- binding -----
     def accepts_heartbeat(self, msg: Message) -> bool:
         """Whether ``msg`` is the HEARTBEAT of the autopilot this vehicle should bind to."""
         if not is_autopilot_heartbeat(msg):
@@ -163,7 +163,8 @@ class Vehicle(VehicleTelemetry):
         return self.expected_system_id is None or msg.get_srcSystem() == self.expected_system_id
 
     def bind(self, heartbeat: Message) -> None:
-        """Follow the autopilot that sent ``heartbeat`` from now on."""
+        """Follow the autopilot that sent ``heartbeat`` from now on, and watch it for silence (which
+        fails every pending wait, see :meth:`when`)."""
         self.system_id = heartbeat.get_srcSystem()
         self.component_id = heartbeat.get_srcComponent()
         self.autopilot = heartbeat.autopilot
@@ -175,7 +176,6 @@ class Vehicle(VehicleTelemetry):
         self._on_heartbeat(heartbeat)
         self._watchdog = asyncio.get_running_loop().create_task(self._watch_silence())
 
-    # ----- receiving -----
     def receive(self, msg: Message) -> None:
         """Take ``msg`` as if it had arrived on the link (a replayed log feeds a vehicle so)."""
         self._on_message(msg)
@@ -230,7 +230,6 @@ class Vehicle(VehicleTelemetry):
         self._next_gcs_heartbeat_s = vehicle_time_s + GCS_HEARTBEAT_INTERVAL_S
         self.send(self.gcs_heartbeat)
 
-    # ----- waiting -----
     def when(self, condition: Condition, *, timeout_s: float, what: str,
              problem: Problem | None = None) -> asyncio.Future[None]:
         """A future that completes once ``condition(self)`` holds; registered (and checked) now.
@@ -308,7 +307,6 @@ class Vehicle(VehicleTelemetry):
         logger.warning("%s: %s; no more setpoints to it, it is left to the pilot and its autopilot",
                        self.name, reason)
 
-    # ----- sending -----
     def send(self, msg: Message) -> None:
         """Send ``msg`` on this vehicle's link."""
         assert self.link is not None
