@@ -54,7 +54,7 @@ class SetpointStream:
         sent: setpoints sent so far.
         timeout_s: the autopilot's setpoint-loss timeout (set by its adapter); None: no warnings.
         longest_gap_s: the longest vehicle time between two setpoints so far.
-        gap_warnings: the :class:`SetpointGapWarning` recorded, oldest first (a :class:`Fleet`
+        gap_warnings: the :class:`SetpointGapWarning` recorded, oldest first (a :class:`~gcs.flight.fleet.Fleet`
             shares one list among its vehicles, so that it holds the fleet's in the order they came).
         source: what :meth:`stream` streams (None: nothing).
     """
