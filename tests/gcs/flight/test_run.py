@@ -37,7 +37,8 @@ def test_a_flight_that_falls_behind_reports_its_setpoint_gaps_in_its_result(capl
         positions = scenario.initial_positions_m.copy()
         positions[:, 2] = 0.0
         origin = scenario.origin
-        config = FleetConfig(initial_positions_m=positions, origin=GeoPoint(origin.lat_deg, origin.lon_deg, origin.alt_m),
+        config = FleetConfig(initial_positions_m=positions,
+                             origin=GeoPoint(origin.lat_deg, origin.lon_deg, origin.alt_m),
                              autopilots=("px4",) * 3, base_port=free_udp_base(3), speedup=5.0)
         sim = SitlFleet(config)
         await sim.open()
