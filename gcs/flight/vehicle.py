@@ -82,7 +82,7 @@ class VehicleFailed(VehicleError):
 
 
 class _Wait:
-    """A pending :meth:`Vehicle.when`."""
+    """A pending :meth:`StateWaits.when`."""
 
     __slots__ = ("condition", "problem", "future", "deadline_s", "what", "timeout_s")
 
@@ -96,9 +96,99 @@ class _Wait:
         self.timeout_s = timeout_s
 
 
+class StateWaits:
+    """The pending waits on one vehicle's state (:meth:`when`), settled after each of its messages
+    (:meth:`check`) and failed when it goes silent (:meth:`watch_silence`).
+
+    Args:
+        vehicle: whose state is waited on.
+    """
+
+    def __init__(self, vehicle: Vehicle) -> None:
+        self.vehicle = vehicle
+        self.pending: list[_Wait] = []
+
+    def when(self, condition: Condition, *, timeout_s: float, what: str,
+             problem: Problem | None = None) -> asyncio.Future[None]:
+        """A future that completes once ``condition(vehicle)`` holds; registered (and checked) now.
+
+        Args:
+            condition: the state to wait for.
+            timeout_s: limit in vehicle time (wall time until the vehicle's clock is known);
+                ``math.inf`` waits as long as the vehicle talks.
+            what: names the state in the error, e.g. "mode OFFBOARD".
+            problem: called on every update; a returned message fails the wait with
+                :class:`VehicleFailed` (e.g. "disarmed").
+
+        The future fails with :class:`VehicleTimeout`, :class:`VehicleFailed`, or
+        :class:`TelemetryLost` when the vehicle is silent for its ``silence_timeout_s``.
+        """
+        loop = asyncio.get_running_loop()
+        future: asyncio.Future[None] = loop.create_future()
+        vehicle = self.vehicle
+        if condition(vehicle):
+            future.set_result(None)
+            return future
+        deadline = math.inf
+        if math.isfinite(timeout_s):
+            if vehicle.clock.time_s is not None:
+                deadline = vehicle.clock.time_s + timeout_s
+            else:
+                timer = loop.call_later(timeout_s, self._expire, future, what, timeout_s, "s")
+                future.add_done_callback(lambda _f: timer.cancel())
+        wait = _Wait(condition, problem, future, deadline, what, timeout_s)
+        self.pending.append(wait)
+        future.add_done_callback(lambda _f: self.pending.remove(wait) if wait in self.pending else None)
+        return future
+
+    def _expire(self, future: asyncio.Future[None], what: str, timeout_s: float, unit: str) -> None:
+        if not future.done():
+            vehicle = self.vehicle
+            future.set_exception(VehicleTimeout(f"{vehicle.name}: {what} not reached within {timeout_s:g} {unit}"
+                                                f"{vehicle.status_hint()}"))
+
+    def check(self) -> None:
+        """Settle the pending waits on the vehicle's state as it is now."""
+        vehicle = self.vehicle
+        now_s = vehicle.clock.time_s
+        for wait in tuple(self.pending):
+            future = wait.future
+            if future.done():
+                continue
+            if wait.condition(vehicle):
+                future.set_result(None)
+                continue
+            problem = wait.problem(vehicle) if wait.problem is not None else None
+            if problem is not None:
+                future.set_exception(VehicleFailed(f"{vehicle.name}: {problem} while waiting for {wait.what}"
+                                                   f"{vehicle.status_hint()}"))
+            elif now_s is not None and now_s >= wait.deadline_s:
+                self._expire(future, wait.what, wait.timeout_s, "s of vehicle time")
+
+    async def watch_silence(self) -> None:
+        """Fail every pending wait once the vehicle, or its clock, has been silent for its
+        ``silence_timeout_s`` of wall time; runs until cancelled."""
+        vehicle = self.vehicle
+        while True:
+            await asyncio.sleep(SILENCE_CHECK_PERIOD_S)
+            if not self.pending:
+                continue
+            now = time.monotonic()
+            if now - vehicle.last_heard_wall_s >= vehicle.silence_timeout_s:
+                error = TelemetryLost(f"{vehicle.name}: no telemetry for {now - vehicle.last_heard_wall_s:.0f} s")
+            elif now - vehicle.clock.advanced_wall_s >= vehicle.silence_timeout_s:
+                error = TelemetryLost(f"{vehicle.name}: its clock stopped: no time-stamped telemetry for "
+                                      f"{now - vehicle.clock.advanced_wall_s:.0f} s")
+            else:
+                continue
+            for wait in tuple(self.pending):
+                if not wait.future.done():
+                    wait.future.set_exception(error)
+
+
 class Vehicle(VehicleTelemetry):
-    """One autopilot on one link: its telemetry (the base class), waits on its state, its guard,
-    the ground station's HEARTBEAT to it and its setpoints (:attr:`setpoints`).
+    """One autopilot on one link: its telemetry (the base class), the waits on its state
+    (:attr:`waits`), its guard, the ground station's HEARTBEAT to it and its setpoints (:attr:`setpoints`).
 
     Create it with :meth:`open`; :class:`gcs.flight.fleet.Fleet` does that and binds it to an autopilot.
 
@@ -123,7 +213,7 @@ class Vehicle(VehicleTelemetry):
         self.released: str | None = None
         self.gcs_heartbeat: Message | None = None  # the ground station's, sent each second of vehicle time
         self._next_gcs_heartbeat_s = -math.inf
-        self._waits: list[_Wait] = []
+        self.waits = StateWaits(self)
         self._watchdog: asyncio.Task[None] | None = None
 
     @classmethod
@@ -174,7 +264,7 @@ class Vehicle(VehicleTelemetry):
             logger.warning("%s signs its packets (MAVLink 2 signing) and will ignore our unsigned commands; "
                            "give the ground station its key (--signing-key)", self.name)
         self._on_heartbeat(heartbeat)
-        self._watchdog = asyncio.get_running_loop().create_task(self._watch_silence())
+        self._watchdog = asyncio.get_running_loop().create_task(self.waits.watch_silence())
 
     def receive(self, msg: Message) -> None:
         """Take ``msg`` as if it had arrived on the link (a replayed log feeds a vehicle so)."""
@@ -203,8 +293,8 @@ class Vehicle(VehicleTelemetry):
                 and not 0.0 <= self._next_gcs_heartbeat_s - t <= GCS_HEARTBEAT_INTERVAL_S):
             # Due: one per second of its time (or its clock went back: the vehicle rebooted).
             self._send_gcs_heartbeat(t)
-        if self._waits:
-            self._check_waits()
+        if self.waits.pending:
+            self.waits.check()
         if self.on_update is not None:
             self.on_update(self)
 
@@ -232,73 +322,8 @@ class Vehicle(VehicleTelemetry):
 
     def when(self, condition: Condition, *, timeout_s: float, what: str,
              problem: Problem | None = None) -> asyncio.Future[None]:
-        """A future that completes once ``condition(self)`` holds; registered (and checked) now.
-
-        Args:
-            condition: the state to wait for.
-            timeout_s: limit in vehicle time (wall time until the vehicle's clock is known);
-                ``math.inf`` waits as long as the vehicle talks.
-            what: names the state in the error, e.g. "mode OFFBOARD".
-            problem: called on every update; a returned message fails the wait with
-                :class:`VehicleFailed` (e.g. "disarmed").
-
-        The future fails with :class:`VehicleTimeout`, :class:`VehicleFailed`, or
-        :class:`TelemetryLost` when the vehicle is silent for ``silence_timeout_s``.
-        """
-        loop = asyncio.get_running_loop()
-        future: asyncio.Future[None] = loop.create_future()
-        if condition(self):
-            future.set_result(None)
-            return future
-        deadline = math.inf
-        if math.isfinite(timeout_s):
-            if self.clock.time_s is not None:
-                deadline = self.clock.time_s + timeout_s
-            else:
-                timer = loop.call_later(timeout_s, self._expire, future, what, timeout_s, "s")
-                future.add_done_callback(lambda _f: timer.cancel())
-        wait = _Wait(condition, problem, future, deadline, what, timeout_s)
-        self._waits.append(wait)
-        future.add_done_callback(lambda _f: self._waits.remove(wait) if wait in self._waits else None)
-        return future
-
-    def _expire(self, future: asyncio.Future[None], what: str, timeout_s: float, unit: str) -> None:
-        if not future.done():
-            future.set_exception(VehicleTimeout(f"{self.name}: {what} not reached within {timeout_s:g} {unit}"
-                                                f"{self.status_hint()}"))
-
-    def _check_waits(self) -> None:
-        now_s = self.clock.time_s
-        for wait in tuple(self._waits):
-            future = wait.future
-            if future.done():
-                continue
-            if wait.condition(self):
-                future.set_result(None)
-                continue
-            problem = wait.problem(self) if wait.problem is not None else None
-            if problem is not None:
-                future.set_exception(VehicleFailed(f"{self.name}: {problem} while waiting for {wait.what}"
-                                                   f"{self.status_hint()}"))
-            elif now_s is not None and now_s >= wait.deadline_s:
-                self._expire(future, wait.what, wait.timeout_s, "s of vehicle time")
-
-    async def _watch_silence(self) -> None:
-        while True:
-            await asyncio.sleep(SILENCE_CHECK_PERIOD_S)
-            if not self._waits:
-                continue
-            now = time.monotonic()
-            if now - self.last_heard_wall_s >= self.silence_timeout_s:
-                error = TelemetryLost(f"{self.name}: no telemetry for {now - self.last_heard_wall_s:.0f} s")
-            elif now - self.clock.advanced_wall_s >= self.silence_timeout_s:
-                error = TelemetryLost(f"{self.name}: its clock stopped: no time-stamped telemetry for "
-                                      f"{now - self.clock.advanced_wall_s:.0f} s")
-            else:
-                continue
-            for wait in tuple(self._waits):
-                if not wait.future.done():
-                    wait.future.set_exception(error)
+        """A future that completes once ``condition(self)`` holds; see :meth:`StateWaits.when`."""
+        return self.waits.when(condition, timeout_s=timeout_s, what=what, problem=problem)
 
     def release(self, reason: str) -> None:
         """Stop sending setpoints to this vehicle for good (the pilot or a failsafe has it); logged."""
