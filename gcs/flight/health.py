@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gcs.defaults import DEFAULT_LOST_AFTER_S
-from gcs.flight.vehicles import Vehicle
+from gcs.flight.vehicle import Vehicle
 
 
 @dataclass(frozen=True)

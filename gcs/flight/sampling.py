@@ -24,7 +24,7 @@ from gcs.defaults import DEFAULT_LOST_AFTER_S
 from gcs.flight.health import FleetHealth, HealthEvent
 from gcs.record.metrics import MetricsRecorder
 from gcs.scenarios.scenario import Scenario
-from gcs.flight.vehicles import Fleet
+from gcs.flight.fleet import Fleet
 
 STALE_AFTER_S = 1.0
 

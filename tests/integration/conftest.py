@@ -15,7 +15,6 @@ from typing import Any
 
 import pytest
 
-from gcs.flight.demo import SITL_STARTUP_TIMEOUT_S
 from tests.fleet_process import free_udp_base
 
 REAP_TIMEOUT_S = 10.0
