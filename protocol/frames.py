@@ -4,7 +4,14 @@ The math frame is the paper's: x east, y north, z up, metres (ENU). MAVLink loca
 (LOCAL_POSITION_NED, SET_POSITION_TARGET_LOCAL_NED) are x north, y east, z down (NED).
 Converting swaps x and y and negates z, the same for positions, velocities and
 accelerations. Headings: ENU yaw is measured from +x (east) counter-clockwise, NED yaw
-from north clockwise; both are wrapped to [-pi, pi).
+from north clockwise; both are wrapped to [-pi, pi), and yaw rates change sign. Attitude:
+the paper's Euler angles (φ about east, θ about north, ψ from east, counter-clockwise) and
+body rates (p, q, r) become MAVLink's roll = φ, pitch = −θ, yaw = π/2 − ψ and rates
+(p, −q, −r). Latitudes and longitudes ride in MAVLink as degrees × 1e7 (degE7).
+
+Every conversion has an array form (numpy, any leading shape, for a fleet's arrays) and,
+where one message's handling needs it, a float form (``*_xyz``, ``*_float``): a numpy call
+on a 3-vector costs more than the rest of a setpoint's handling.
 
 Geodetic <-> local tangent plane goes exactly through ECEF on the WGS-84 ellipsoid. The
 altitudes of a point and of its origin must share one datum (both AMSL or both ellipsoidal);
@@ -17,6 +24,7 @@ from __future__ import annotations
 
 import enum
 import functools
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -57,18 +65,127 @@ def ned_to_enu(v: ArrayLike) -> FloatArray:
     return enu_to_ned(v)  # the swap is its own inverse
 
 
-def _wrap_pi(angle_rad: ArrayLike) -> FloatArray:
+def enu_to_ned_xyz(x: float, y: float, z: float) -> tuple[float, float, float]:
+    """One ENU vector as floats to NED: (e, n, u) -> (n, e, -u)."""
+    return y, x, -z
+
+
+def ned_to_enu_xyz(x: float, y: float, z: float) -> tuple[float, float, float]:
+    """One NED vector as floats to ENU: (n, e, d) -> (e, n, -d)."""
+    return y, x, -z
+
+
+@functools.lru_cache(maxsize=16)
+def _ned_gather(starts: tuple[int, ...]) -> tuple[NDArray[np.intp], FloatArray]:
+    columns = np.concatenate([start + _SWAP_XY for start in starts])
+    signs = np.tile(_FLIP_Z, len(starts))
+    columns.setflags(write=False)
+    signs.setflags(write=False)
+    return columns, signs
+
+
+def enu_columns_to_ned(rows: FloatArray, starts: tuple[int, ...]) -> FloatArray:
+    """The ENU 3-vectors at columns ``start:start + 3`` of ``rows`` (N, k), for each of ``starts``,
+    converted to NED side by side: (N, 3 * len(starts)).
+
+    One gather and one multiply for the whole fleet (a fleet's positions and velocities for
+    LOCAL_POSITION_NED are ``starts=(0, 6)`` of its model states).
+    """
+    columns, signs = _ned_gather(starts)
+    return rows[:, columns] * signs
+
+
+def wrap_pi(angle_rad: ArrayLike) -> FloatArray:
+    """Angles wrapped to [-pi, pi), rad."""
     return np.mod(np.asarray(angle_rad, dtype=np.float64) + np.pi, 2.0 * np.pi) - np.pi
+
+
+def wrap_pi_float(angle_rad: float) -> float:
+    """One angle wrapped to [-pi, pi), rad (NaN for a non-finite angle)."""
+    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def yaw_enu_to_ned(yaw_enu_rad: ArrayLike) -> FloatArray:
     """ENU heading (from east, counter-clockwise) to NED yaw (from north, clockwise)."""
-    return _wrap_pi(np.pi / 2.0 - np.asarray(yaw_enu_rad, dtype=np.float64))
+    return wrap_pi(np.pi / 2.0 - np.asarray(yaw_enu_rad, dtype=np.float64))
 
 
 def yaw_ned_to_enu(yaw_ned_rad: ArrayLike) -> FloatArray:
     """NED yaw (from north, clockwise) to ENU heading (from east, counter-clockwise)."""
     return yaw_enu_to_ned(yaw_ned_rad)  # the reflection about 45 degrees is its own inverse
+
+
+def yaw_enu_to_ned_float(yaw_enu_rad: float) -> float:
+    """:func:`yaw_enu_to_ned` of one float."""
+    return wrap_pi_float(math.pi / 2.0 - yaw_enu_rad)
+
+
+def yaw_ned_to_enu_float(yaw_ned_rad: float) -> float:
+    """:func:`yaw_ned_to_enu` of one float."""
+    return wrap_pi_float(math.pi / 2.0 - yaw_ned_rad)
+
+
+def yaw_rate_enu_to_ned(yaw_rate_enu_radps: float) -> float:
+    """ENU yaw rate (counter-clockwise seen from above) to NED (clockwise); floats or arrays."""
+    return -yaw_rate_enu_radps
+
+
+def yaw_rate_ned_to_enu(yaw_rate_ned_radps: float) -> float:
+    """NED yaw rate (clockwise seen from above) to ENU (counter-clockwise); floats or arrays."""
+    return -yaw_rate_ned_radps
+
+
+def euler_enu_to_ned(euler_rad: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Paper Euler angles (..., 3) to MAVLink ATTITUDE roll, pitch, yaw (NED, yaw from north, CW).
+
+    In the model a positive θ accelerates along the heading (nose down) and a positive φ to
+    the right of it, so roll_ned = φ, pitch_ned = −θ, yaw_ned = π/2 − ψ, wrapped to [−π, π).
+    One vehicle's angles (3,) give three scalars, a fleet's (N, 3) three (N,) arrays.
+    """
+    e = np.asarray(euler_rad, dtype=np.float64)
+    return e[..., 0], -e[..., 1], yaw_enu_to_ned(e[..., 2])
+
+
+def body_rates_enu_to_ned(rates_radps: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The model's body rates (p, q, r) (..., 3) to ATTITUDE rollspeed, pitchspeed, yawspeed:
+    (p, −q, −r), the signs of :func:`euler_enu_to_ned`'s angles."""
+    r = np.asarray(rates_radps, dtype=np.float64)
+    return r[..., 0], -r[..., 1], -r[..., 2]
+
+
+def heading_cdeg(yaw_ned_rad: ArrayLike) -> NDArray[np.int64]:
+    """Headings from north, clockwise (rad) to whole centidegrees in [0, 36000), as MAVLink's
+    ``hdg`` and ``cog`` fields take them."""
+    return np.rint(np.degrees(yaw_ned_rad) * 100).astype(np.int64) % 36000
+
+
+def course_ned_rad(vel_enu_mps: ArrayLike) -> FloatArray:
+    """Course over ground (rad from north, clockwise, in (-pi, pi]) of ENU velocities (..., 3)."""
+    v = _as_vectors(vel_enu_mps)
+    return np.arctan2(v[..., 0], v[..., 1])
+
+
+def body_ned_to_local_ned(vectors_frd: ArrayLike, yaw_ned_rad: float) -> FloatArray:
+    """Vectors (..., 3) in MAV_FRAME_BODY_NED (forward, right, down, turned by the heading only,
+    as PX4 and ArduCopter read it) to local NED, for a vehicle at NED yaw ``yaw_ned_rad``."""
+    c, s = math.cos(yaw_ned_rad), math.sin(yaw_ned_rad)
+    turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return _as_vectors(vectors_frd) @ turn.T
+
+
+def deg_e7(angle_deg: float) -> int:
+    """Degrees to MAVLink degE7 (rounded, half to even)."""
+    return int(round(angle_deg * 1e7))
+
+
+def deg_e7_array(angle_deg: ArrayLike) -> NDArray[np.int64]:
+    """:func:`deg_e7` of an array."""
+    return np.rint(np.asarray(angle_deg, dtype=np.float64) * 1e7).astype(np.int64)
+
+
+def deg_from_e7(angle_e7: float) -> float:
+    """MAVLink degE7 to degrees (floats or arrays)."""
+    return angle_e7 * 1e-7
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,10 @@ from functools import cached_property
 import numpy as np
 
 from protocol.dialect import mavlink
-from protocol.frames import GeoPoint, enu_to_geodetic, enu_to_ned, geodetic_to_enu, ned_to_enu, used_fields
+from protocol.frames import (GeoPoint, body_ned_to_local_ned, body_rates_enu_to_ned, course_ned_rad, deg_e7,
+                             deg_e7_array, deg_from_e7, enu_columns_to_ned, enu_to_geodetic, enu_to_ned,
+                             euler_enu_to_ned, geodetic_to_enu, heading_cdeg, ned_to_enu, ned_to_enu_xyz, used_fields,
+                             yaw_enu_to_ned_float, yaw_ned_to_enu_float, yaw_rate_enu_to_ned, yaw_rate_ned_to_enu)
 from protocol.link import Link
 from protocol.params import ParamEncoding, decode_param_id, decode_param_value, param_value_message
 from sitl_sim.autopilot import ACCEPTED, DENIED, FORCE_MAGIC, UNSUPPORTED, Autopilot, ReferenceRow, Target
@@ -98,9 +101,7 @@ _SEND_RANK = {M.MAVLINK_MSG_ID_HEARTBEAT: 0, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED
               M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1}
 REPORT_RANK = 1
 _POSITION_REPORT_IDS = frozenset(m for m, rank in _SEND_RANK.items() if rank == REPORT_RANK)  # LPN, GPI
-# The model state's columns (e, n, u at 0-2, ve, vn, vu at 6-8) in NED order, and the signs that turn them NED.
-_LOCAL_NED_COLUMNS = np.array([1, 0, 2, 7, 6, 8])
-_LOCAL_NED_SIGNS = np.array([1.0, 1.0, -1.0, 1.0, 1.0, -1.0])
+_POSITION_VELOCITY_COLUMNS = (0, 6)  # where the model state holds (e, n, u) and (ve, vn, vu)
 
 
 @functools.lru_cache(maxsize=16)
@@ -155,36 +156,34 @@ class FleetTelemetry:
         """Per vehicle (n, e, d, vn, ve, vd): LOCAL_POSITION_NED relative to its home, m and m/s."""
         # One gather and one multiply-add: this runs before every tick's position reports, on their path.
         offset = _home_ned_offset(np.ascontiguousarray(self.home_enu_m, dtype=float).tobytes())
-        return (self.state[:, _LOCAL_NED_COLUMNS] * _LOCAL_NED_SIGNS - offset).tolist()
+        return (enu_columns_to_ned(self.state, _POSITION_VELOCITY_COLUMNS) - offset).tolist()
 
     @cached_property
     def _euler_ned_rad(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return enu_euler_to_ned(self.state[:, 3:6])
+        return euler_enu_to_ned(self.state[:, 3:6])
 
     @cached_property
     def attitude(self) -> list[list[float]]:
-        """Per vehicle (roll, pitch, yaw, rollspeed, pitchspeed, yawspeed) in NED, see :func:`enu_euler_to_ned`."""
-        s = self.state
-        return np.column_stack((*self._euler_ned_rad, s[:, 9], -s[:, 10], -s[:, 11])).tolist()
+        """Per vehicle (roll, pitch, yaw, rollspeed, pitchspeed, yawspeed) in NED, see
+        :func:`protocol.frames.euler_enu_to_ned`."""
+        return np.column_stack((*self._euler_ned_rad, *body_rates_enu_to_ned(self.state[:, 9:12]))).tolist()
 
     @cached_property
     def heading_cdeg(self) -> list[int]:
         """Per vehicle heading from north, clockwise, centidegrees in [0, 36000)."""
-        return (np.rint(np.degrees(self._euler_ned_rad[2]) * 100).astype(np.int64) % 36000).tolist()
+        return heading_cdeg(self._euler_ned_rad[2]).tolist()
 
     @cached_property
     def geodetic(self) -> tuple[list[int], list[int], list[float]]:
         """Per vehicle latitude and longitude (degE7) and altitude AMSL (m)."""
         lat, lon, alt = enu_to_geodetic(self.state[:, 0:3], self.origin)
-        return (np.rint(lat * 1e7).astype(np.int64).tolist(), np.rint(lon * 1e7).astype(np.int64).tolist(),
-                alt.tolist())
+        return deg_e7_array(lat).tolist(), deg_e7_array(lon).tolist(), alt.tolist()
 
     @cached_property
     def ground(self) -> tuple[list[float], list[int]]:
         """Per vehicle horizontal speed (m/s) and course over ground (cdeg from north, clockwise)."""
-        vx, vy = self.state[:, 6], self.state[:, 7]
-        cog = np.rint(np.degrees(np.arctan2(vx, vy)) * 100).astype(np.int64) % 36000
-        return np.hypot(vx, vy).tolist(), cog.tolist()
+        vel = self.state[:, 6:9]
+        return np.hypot(vel[:, 0], vel[:, 1]).tolist(), heading_cdeg(course_ned_rad(vel)).tolist()
 
 
 class PhysicalState:
@@ -227,17 +226,6 @@ def battery_current_a(thrust_n: np.ndarray | float, armed: np.ndarray | bool) ->
     rotor thrust (N) while armed, none disarmed; one vehicle's floats or a fleet's (N,) arrays."""
     return np.where(armed, BATTERY_IDLE_CURRENT_A + BATTERY_HOVER_CURRENT_A * np.asarray(thrust_n) / HOVER_THRUST_N,
                     0.0)
-
-
-def enu_euler_to_ned(euler_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Paper Euler angles (..., 3) to MAVLink ATTITUDE roll, pitch, yaw (NED, yaw from north, CW).
-
-    In the model a positive θ accelerates along the heading (nose down) and a positive φ to
-    the right of it, so roll_ned = φ, pitch_ned = −θ, yaw_ned = π/2 − ψ, wrapped to [−π, π).
-    One vehicle's angles (3,) give three scalars, a fleet's (N, 3) three (N,) arrays.
-    """
-    e = np.asarray(euler_rad, dtype=float)
-    return e[..., 0], -e[..., 1], np.remainder(np.pi / 2 - e[..., 2] + np.pi, 2 * np.pi) - np.pi
 
 
 class VehicleEndpoint:
@@ -419,27 +407,23 @@ class VehicleEndpoint:
             state = self.read_state()
             ned = np.array((msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, msg.afx, msg.afy, msg.afz),
                            float).reshape(3, 3)
-            # Body axes turned by the heading only (forward, right, down), as both autopilots do.
-            yaw_ned = enu_euler_to_ned(state.euler_rad)[2]
-            c, s = math.cos(yaw_ned), math.sin(yaw_ned)
-            turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
             with np.errstate(invalid="ignore", over="ignore"):  # NaN or huge setpoints are refused below
-                ned = np.array([turn @ v for v in ned])
+                ned = body_ned_to_local_ned(ned, float(euler_enu_to_ned(state.euler_rad)[2]))
             pos, vel, acc = ned_to_enu(ned)
             base = state.pos_m
         else:
             # Local NED, swapped to ENU as Python floats: a numpy frame conversion of the (3, 3)
             # block costs more than the rest of the setpoint (thousands a second in a big fleet).
-            pos = np.array((msg.y, msg.x, -msg.z)) if use.position else None
-            vel = np.array((msg.vy, msg.vx, -msg.vz)) if use.velocity else None
-            acc = np.array((msg.afy, msg.afx, -msg.afz)) if use.acceleration else None
+            pos = np.array(ned_to_enu_xyz(msg.x, msg.y, msg.z)) if use.position else None
+            vel = np.array(ned_to_enu_xyz(msg.vx, msg.vy, msg.vz)) if use.velocity else None
+            acc = np.array(ned_to_enu_xyz(msg.afx, msg.afy, msg.afz)) if use.acceleration else None
             base = self.read_state().pos_m if frame == M.MAV_FRAME_LOCAL_OFFSET_NED else self.home_enu_m
         target = Target(
             pos_m=base + pos if use.position else None,
             vel_mps=vel if use.velocity else None,
             acc_mps2=acc if use.acceleration else None,
-            yaw_rad=(math.pi / 2 - msg.yaw) if use.yaw else None,
-            yaw_rate_radps=-msg.yaw_rate if use.yaw_rate else None)
+            yaw_rad=yaw_ned_to_enu_float(msg.yaw) if use.yaw else None,
+            yaw_rate_radps=yaw_rate_ned_to_enu(msg.yaw_rate) if use.yaw_rate else None)
         if not ap.offer_target(target):
             self._reject(None)
 
@@ -452,17 +436,17 @@ class VehicleEndpoint:
         pos = None
         if use.position:
             alt = msg.alt if msg.coordinate_frame == M.MAV_FRAME_GLOBAL_INT else msg.alt + self.home.alt_m
-            lat, lon = msg.lat_int * 1e-7, msg.lon_int * 1e-7
+            lat, lon = deg_from_e7(msg.lat_int), deg_from_e7(msg.lon_int)
             if not (abs(lat) <= 90 and abs(lon) <= 180 and math.isfinite(alt)):
                 self._reject("Setpoint rejected: bad coordinates")
                 return
             pos = geodetic_to_enu(lat, lon, alt, self.fleet_origin).reshape(3)
         target = Target(
             pos_m=pos,
-            vel_mps=ned_to_enu(np.array([msg.vx, msg.vy, msg.vz], float)) if use.velocity else None,
-            acc_mps2=ned_to_enu(np.array([msg.afx, msg.afy, msg.afz], float)) if use.acceleration else None,
-            yaw_rad=(math.pi / 2 - msg.yaw) if use.yaw else None,
-            yaw_rate_radps=-msg.yaw_rate if use.yaw_rate else None)
+            vel_mps=np.array(ned_to_enu_xyz(msg.vx, msg.vy, msg.vz), float) if use.velocity else None,
+            acc_mps2=np.array(ned_to_enu_xyz(msg.afx, msg.afy, msg.afz), float) if use.acceleration else None,
+            yaw_rad=yaw_ned_to_enu_float(msg.yaw) if use.yaw else None,
+            yaw_rate_radps=yaw_rate_ned_to_enu(msg.yaw_rate) if use.yaw_rate else None)
         if not self.autopilot.offer_target(target):
             self._reject(None)
 
@@ -670,13 +654,13 @@ class VehicleEndpoint:
 
     def _home_position(self, t: float, s: PhysicalState) -> mavlink.MAVLink_message:
         h = self.home
-        return M.MAVLink_home_position_message(int(round(h.lat_deg * 1e7)), int(round(h.lon_deg * 1e7)),
+        return M.MAVLink_home_position_message(deg_e7(h.lat_deg), deg_e7(h.lon_deg),
                                                int(h.alt_m * 1000), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
                                                0.0, 0.0, 0.0, round(t * 1e6))
 
     def _origin(self, t: float, s: PhysicalState) -> mavlink.MAVLink_message:
         h = self.home
-        return M.MAVLink_gps_global_origin_message(int(round(h.lat_deg * 1e7)), int(round(h.lon_deg * 1e7)),
+        return M.MAVLink_gps_global_origin_message(deg_e7(h.lat_deg), deg_e7(h.lon_deg),
                                                    int(h.alt_m * 1000), round(t * 1e6))
 
     def _extended_sys_state(self, t: float, s: PhysicalState) -> mavlink.MAVLink_message:
@@ -702,8 +686,8 @@ class VehicleEndpoint:
                                                  | M.POSITION_TARGET_TYPEMASK_Z_IGNORE)
         mask |= M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE if ref.track_yaw else M.POSITION_TARGET_TYPEMASK_YAW_IGNORE
         return M.MAVLink_position_target_local_ned_message(round(t * 1000), M.MAV_FRAME_LOCAL_NED, mask, n, e, d,
-                                                           vn, ve, vd, an, ae, ad, math.pi / 2 - ref.yaw_rad,
-                                                           -ref.yaw_rate_radps)
+                                                           vn, ve, vd, an, ae, ad, yaw_enu_to_ned_float(ref.yaw_rad),
+                                                           yaw_rate_enu_to_ned(ref.yaw_rate_radps))
 
     def _vfr_hud(self, t: float, s: PhysicalState) -> mavlink.MAVLink_message:
         speed = s.fleet.ground[0][s.index]

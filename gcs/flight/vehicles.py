@@ -47,7 +47,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from protocol.dialect import mavlink
-from protocol.frames import GeoPoint, enu_to_ned, geodetic_to_enu, ned_to_enu, position_target_type_mask
+from protocol.frames import (GeoPoint, deg_from_e7, enu_to_ned, geodetic_to_enu, ned_to_enu,
+                             position_target_type_mask)
 from protocol.link import Link, LinkTimeout, Message, PacketTap, open_link
 from protocol.signing import SigningConfig
 
@@ -378,8 +379,8 @@ class Vehicle:
         if _geo_point(msg.lat, msg.lon, msg.alt) is None:
             self._reject(msg, "position off the globe")
             return
-        self.global_position = GlobalPosition(time_s=self._clock(msg.time_boot_ms), lat_deg=msg.lat * 1e-7,
-                                              lon_deg=msg.lon * 1e-7, alt_m=msg.alt * 1e-3,
+        self.global_position = GlobalPosition(time_s=self._clock(msg.time_boot_ms), lat_deg=deg_from_e7(msg.lat),
+                                              lon_deg=deg_from_e7(msg.lon), alt_m=msg.alt * 1e-3,
                                               relative_alt_m=msg.relative_alt * 1e-3)
 
     def _on_attitude(self, msg: Message) -> None:
@@ -788,7 +789,7 @@ def _finite(*values: float) -> bool:
 def _geo_point(lat_e7: int, lon_e7: int, alt_mm: int) -> GeoPoint | None:
     """The GeoPoint of MAVLink's integer position (degE7, degE7, mm), None if it is off the globe."""
     try:
-        return GeoPoint(lat_e7 * 1e-7, lon_e7 * 1e-7, alt_mm * 1e-3)
+        return GeoPoint(deg_from_e7(lat_e7), deg_from_e7(lon_e7), alt_mm * 1e-3)
     except ValueError:
         return None
 

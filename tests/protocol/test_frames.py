@@ -1,20 +1,47 @@
+import math
+
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 
 from protocol.dialect import mavlink
 from protocol.frames import (
     GeoPoint,
     TypeMask,
     UsedFields,
+    body_ned_to_local_ned,
+    body_rates_enu_to_ned,
+    course_ned_rad,
+    deg_e7,
+    deg_e7_array,
+    deg_from_e7,
+    enu_columns_to_ned,
     enu_to_geodetic,
     enu_to_ned,
+    enu_to_ned_xyz,
+    euler_enu_to_ned,
     geodetic_to_enu,
+    heading_cdeg,
     ned_to_enu,
+    ned_to_enu_xyz,
     position_target_type_mask,
     used_fields,
+    wrap_pi,
+    wrap_pi_float,
     yaw_enu_to_ned,
+    yaw_enu_to_ned_float,
     yaw_ned_to_enu,
+    yaw_ned_to_enu_float,
+    yaw_rate_enu_to_ned,
+    yaw_rate_ned_to_enu,
 )
+
+FINITE = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
+ANGLE = st.floats(min_value=-100.0, max_value=100.0, allow_nan=False)
+VECTORS = hnp.arrays(np.float64, hnp.array_shapes(min_dims=1, max_dims=3).map(lambda s: (*s[:-1], 3)),
+                     elements=FINITE)
 
 EQUATOR = GeoPoint(lat_deg=0.0, lon_deg=0.0, alt_m=0.0)
 ZURICH = GeoPoint(lat_deg=47.3977, lon_deg=8.5456, alt_m=488.0)  # PX4 SITL's default home
@@ -64,6 +91,99 @@ def test_yaw_round_trip_is_vectorised() -> None:
     back = yaw_ned_to_enu(yaw_enu_to_ned(yaw))
     np.testing.assert_allclose(back, yaw, atol=1e-12)
     assert np.all((back >= -np.pi) & (back < np.pi))
+
+
+@given(VECTORS)
+def test_enu_ned_round_trip_is_exact(v: np.ndarray) -> None:
+    np.testing.assert_array_equal(ned_to_enu(enu_to_ned(v)), v)
+    np.testing.assert_array_equal(enu_to_ned(ned_to_enu(v)), v)
+
+
+@given(FINITE, FINITE, FINITE)
+def test_float_forms_match_the_array_forms(x: float, y: float, z: float) -> None:
+    assert enu_to_ned_xyz(x, y, z) == tuple(enu_to_ned([x, y, z]).tolist())
+    assert ned_to_enu_xyz(x, y, z) == tuple(ned_to_enu([x, y, z]).tolist())
+    assert ned_to_enu_xyz(*enu_to_ned_xyz(x, y, z)) == (x, y, z)
+
+
+@given(hnp.arrays(np.float64, st.tuples(st.integers(1, 5), st.just(12)), elements=FINITE))
+def test_column_gather_is_enu_to_ned_of_each_block(rows: np.ndarray) -> None:
+    ned = enu_columns_to_ned(rows, (0, 6))
+    np.testing.assert_array_equal(ned[:, 0:3], enu_to_ned(rows[:, 0:3]))
+    np.testing.assert_array_equal(ned[:, 3:6], enu_to_ned(rows[:, 6:9]))
+
+
+@given(ANGLE)
+def test_yaw_round_trips_wrap_to_minus_pi_pi(yaw: float) -> None:
+    for there, back in ((yaw_enu_to_ned_float, yaw_ned_to_enu_float), (yaw_ned_to_enu_float, yaw_enu_to_ned_float)):
+        once = there(yaw)
+        assert -math.pi <= once < math.pi
+        twice = back(once)
+        assert -math.pi <= twice < math.pi
+        assert math.cos(twice - yaw) == pytest.approx(1.0, abs=1e-9)  # the same heading
+        assert twice == pytest.approx(wrap_pi_float(yaw), abs=1e-9) or abs(abs(twice) - math.pi) < 1e-9
+
+
+@given(ANGLE)
+def test_float_yaw_matches_the_array_yaw(yaw: float) -> None:
+    assert yaw_enu_to_ned_float(yaw) == float(yaw_enu_to_ned(yaw))
+    assert yaw_ned_to_enu_float(yaw) == float(yaw_ned_to_enu(yaw))
+    assert wrap_pi_float(yaw) == float(wrap_pi(yaw))
+
+
+@given(FINITE)
+def test_yaw_rate_round_trip(rate: float) -> None:
+    assert yaw_rate_ned_to_enu(yaw_rate_enu_to_ned(rate)) == rate
+    assert yaw_rate_enu_to_ned(rate) == -rate
+
+
+def test_non_finite_yaw_wraps_to_nan() -> None:
+    assert math.isnan(yaw_ned_to_enu_float(math.inf)) and math.isnan(yaw_ned_to_enu_float(math.nan))
+
+
+@given(hnp.arrays(np.float64, (4, 3), elements=st.floats(-3.0, 3.0)))
+def test_attitude_signs_and_yaw(euler: np.ndarray) -> None:
+    roll, pitch, yaw = euler_enu_to_ned(euler)
+    np.testing.assert_array_equal(roll, euler[:, 0])
+    np.testing.assert_array_equal(pitch, -euler[:, 1])
+    np.testing.assert_array_equal(yaw, yaw_enu_to_ned(euler[:, 2]))
+    p, q, r = body_rates_enu_to_ned(euler)
+    np.testing.assert_array_equal(np.stack((p, -q, -r), axis=-1), euler)
+
+
+@given(st.floats(-4 * math.pi, 4 * math.pi), hnp.arrays(np.float64, (3, 3), elements=st.floats(-1e3, 1e3)))
+def test_body_ned_turns_by_the_heading_and_keeps_lengths(yaw_ned: float, frd: np.ndarray) -> None:
+    local = body_ned_to_local_ned(frd, yaw_ned)
+    np.testing.assert_allclose(np.linalg.norm(local, axis=-1), np.linalg.norm(frd, axis=-1), rtol=1e-12, atol=1e-9)
+    np.testing.assert_array_equal(local[:, 2], frd[:, 2])
+    forward = body_ned_to_local_ned([1.0, 0.0, 0.0], yaw_ned)
+    np.testing.assert_allclose(forward, [math.cos(yaw_ned), math.sin(yaw_ned), 0.0], atol=1e-12)
+
+
+@given(st.floats(-179.0, 179.0), st.floats(-179.0, 179.0))
+def test_heading_and_course_in_centidegrees(east: float, north: float) -> None:
+    if math.hypot(east, north) < 1e-3:
+        return
+    course = float(course_ned_rad([east, north, 0.0]))
+    assert math.sin(course) == pytest.approx(east / math.hypot(east, north), abs=1e-9)
+    cdeg = int(heading_cdeg(course))
+    assert 0 <= cdeg < 36000
+    assert cdeg == int(round(math.degrees(course) * 100)) % 36000
+
+
+@given(st.floats(-180.0, 180.0))
+def test_deg_e7_round_trip_within_half_a_unit(angle_deg: float) -> None:
+    e7 = deg_e7(angle_deg)
+    assert isinstance(e7, int) and e7 == int(deg_e7_array(angle_deg))
+    assert abs(deg_from_e7(e7) - angle_deg) <= 0.5e-7 + 1e-12
+
+
+@given(st.floats(-10_000.0, 10_000.0), st.floats(-10_000.0, 10_000.0), st.floats(-500.0, 500.0),
+       st.sampled_from([EQUATOR, ZURICH, GeoPoint(-33.9, 151.2, 30.0), GeoPoint(89.9, -120.0, 0.0)]))
+def test_geodetic_round_trip_property(east: float, north: float, up: float, origin: GeoPoint) -> None:
+    lat, lon, alt = enu_to_geodetic([east, north, up], origin)
+    back = geodetic_to_enu(lat, lon, alt, origin)
+    assert np.linalg.norm(back - [east, north, up]) < 1e-3
 
 
 def test_origin_maps_to_zero() -> None:

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from protocol.dialect import mavlink as M
-from protocol.frames import GeoPoint, enu_to_geodetic, enu_to_ned
+from protocol.frames import GeoPoint, enu_to_geodetic, enu_to_ned, euler_enu_to_ned
 from sitl_sim.cli import build_parser
-from sitl_sim.endpoint import FleetTelemetry, enu_euler_to_ned
+from sitl_sim.endpoint import FleetTelemetry
 from sitl_sim.fleet import FleetConfig, SetpointStream, SitlFleet
 
 ORIGIN = GeoPoint(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0)
@@ -32,7 +32,7 @@ def test_fleet_telemetry_equals_the_per_vehicle_conversions():
         phi, theta, psi = s.euler_rad
         wrapped = (math.pi / 2 - psi + math.pi) % (2 * math.pi) - math.pi  # NED yaw from north, clockwise
         assert (roll, pitch) == (phi, -theta) and yaw == pytest.approx(wrapped, abs=1e-12)
-        assert tuple(map(float, enu_euler_to_ned(s.euler_rad))) == (roll, pitch, yaw)
+        assert tuple(map(float, euler_enu_to_ned(s.euler_rad))) == (roll, pitch, yaw)
         assert (p, q, r) == (s.rates_radps[0], -s.rates_radps[1], -s.rates_radps[2])
         assert tel.heading_cdeg[i] == int(round(math.degrees(yaw) * 100)) % 36000
         lat, lon, alt = enu_to_geodetic(s.pos_m, ORIGIN)
