@@ -48,11 +48,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from protocol import modes
-from protocol.dialect import mavlink
-from sitl_sim.parameters import INT32, ParameterTable, ParamRejected, ParamSpec
+from typing import ClassVar
 
-FORCE_MAGIC = 21196  # param2 of COMPONENT_ARM_DISARM that forces it, in both autopilots
+from protocol import ardupilot, px4
+from protocol.ardupilot import ARDUCOPTER
+from protocol.autopilot_family import AutopilotFamily
+from protocol.dialect import mavlink
+from protocol.px4 import PX4
+from sitl_sim.control import DEFAULT_LAMBDAS
+from sitl_sim.param_table import INT32, ParameterTable, ParamSpec
+
 MAX_ABS_POSITION_M = 100_000.0
 MAX_ABS_VELOCITY_MPS = 50.0
 MAX_ABS_ACCELERATION_MPS2 = 50.0
@@ -66,7 +71,6 @@ DEFAULT_FENCE_ALT_MAX_M = 100.0
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 DENIED = mavlink.MAV_RESULT_DENIED
-FAILED = mavlink.MAV_RESULT_FAILED
 TEMPORARILY_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
 UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
 
@@ -160,31 +164,27 @@ class ReferenceRow:
     track_yaw: bool = True
 
 
-def _common_specs(tilt_name: str, tilt_default: float, tilt_scale: float) -> list[ParamSpec]:
-    lambdas = (2.0, 2.0, 1.0, 1.0, 1.0, 1.0, 12.0, 12.0, 12.0, 12.0, 6.0, 6.0)
+def _common_specs(facts: AutopilotFamily) -> list[ParamSpec]:
+    """The parameters of both families: the controller's gains, the tilt limit and the system id."""
     specs = [ParamSpec(f"BS_LAMBDA{i}", lam, 0.01, 100.0, doc="backstepping gain λ (eq. 36-43), 1/s")
-             for i, lam in enumerate(lambdas, start=1)]
-    specs.append(ParamSpec(tilt_name, tilt_default, 5.0 * tilt_scale, 70.0 * tilt_scale, doc="tilt limit"))
-    specs.append(ParamSpec("SYSID_THISMAV" if tilt_name == "ANGLE_MAX" else "MAV_SYS_ID", 1, 1, 255, INT32,
-                           doc="system id (read-only here; set with --sysid-base)"))
+             for i, lam in enumerate(DEFAULT_LAMBDAS, start=1)]
+    scale = facts.tilt_units_per_deg
+    specs.append(ParamSpec(facts.tilt.name, facts.tilt.default, 5.0 * scale, 70.0 * scale, doc="tilt limit"))
+    specs.append(ParamSpec(facts.sysid_param, 1, 1, 255, INT32, doc="system id (read-only here; set with --sysid-base)"))
     return specs
 
 
 class Autopilot(abc.ABC):
-    """Shared state machine; the subclasses supply their family's rules."""
+    """Shared state machine; the subclasses supply their family's rules, :attr:`facts` its facts."""
 
-    family = "generic"
-    autopilot_type = mavlink.MAV_AUTOPILOT_GENERIC
-    boot_mode = "HOLD"
-    tilt_param = "ANGLE_MAX"
-    tilt_param_per_rad = 1.0
+    facts: ClassVar[AutopilotFamily]
 
     def __init__(self, *, system_id: int, home_enu_m: np.ndarray, params: ParameterTable) -> None:
         self.system_id = system_id
         self.home_enu_m = np.asarray(home_enu_m, float).copy()
         self.params = params
         self.armed = False
-        self.mode = self.boot_mode
+        self.mode = self.facts.boot_mode
         self.behaviour = self.behaviour_of(self.mode)
         self.landed_state = LandedState.ON_GROUND
         self.target: Target | None = None
@@ -209,29 +209,23 @@ class Autopilot(abc.ABC):
     def behaviour_of(self, mode: str) -> Behaviour:
         """What the vehicle does in ``mode``."""
 
-    @abc.abstractmethod
+    @property
+    def family(self) -> str:
+        """The family's name ("px4", "ardupilot")."""
+        return self.facts.name
+
     def custom_mode(self) -> int:
         """HEARTBEAT.custom_mode of the current mode."""
+        return self.facts.custom_mode(self.mode)
 
-    @abc.abstractmethod
     def base_mode(self) -> int:
         """HEARTBEAT.base_mode flags, as the family sets them."""
+        return self.facts.base_mode(self.mode, self.armed)
 
-    @abc.abstractmethod
-    def mode_from_set_mode(self, base_mode: int, custom_mode: int) -> str:
-        """Mode name of a SET_MODE message; ValueError if unknown."""
-
-    @abc.abstractmethod
-    def mode_from_command(self, params: tuple[float, ...]) -> str:
-        """Mode name of MAV_CMD_DO_SET_MODE params; ValueError if unknown."""
-
-    @abc.abstractmethod
-    def accepts_local_frame(self, frame: int) -> bool:
-        """Whether SET_POSITION_TARGET_LOCAL_NED in ``frame`` is accepted."""
-
-    @abc.abstractmethod
-    def refuse_result(self) -> int:
-        """The MAV_RESULT this family answers a refused arm/disarm/takeoff with."""
+    @property
+    def tilt_limit_rad(self) -> float:
+        """The tilt limit its parameter sets (degrees or centidegrees, as the family has it), rad."""
+        return math.radians(self.params[self.facts.tilt.name] * (1.0 / self.facts.tilt_units_per_deg))
 
     @abc.abstractmethod
     def takeoff_altitude_m(self, param7: float, home_alt_amsl_m: float) -> float:
@@ -302,10 +296,10 @@ class Autopilot(abc.ABC):
                 return ACCEPTED
             if self._view is not None and not self._view.on_ground and not force:
                 self.say(mavlink.MAV_SEVERITY_CRITICAL, "Arming denied: not landed")
-                return self.refuse_result()
+                return self.facts.refused_result
             if self.behaviour in (Behaviour.LAND, Behaviour.RTL) and not force:
                 self.say(mavlink.MAV_SEVERITY_CRITICAL, f"Arming denied: mode {self.mode} not armable")
-                return self.refuse_result()
+                return self.facts.refused_result
             self.armed = True
             self._has_flown = False
             self._landed_since_s = self._now_s
@@ -315,7 +309,7 @@ class Autopilot(abc.ABC):
             return ACCEPTED
         if self.landed_state != LandedState.ON_GROUND and not force:
             self.say(mavlink.MAV_SEVERITY_CRITICAL, "Disarming denied: not landed")
-            return self.refuse_result()
+            return self.facts.refused_result
         self._disarm("Disarmed")
         return ACCEPTED
 
@@ -339,17 +333,17 @@ class Autopilot(abc.ABC):
         problem = self.check_takeoff()
         if problem is not None:
             self.say(mavlink.MAV_SEVERITY_CRITICAL, problem)
-            return self.refuse_result()
+            return self.facts.refused_result
         self._takeoff_alt_m = altitude
         self._start_takeoff()
         return ACCEPTED
 
     def land(self) -> int:
-        self._enter(self.land_mode)
+        self._enter(self.facts.land_mode)
         return ACCEPTED
 
     def return_to_launch(self) -> int:
-        self._enter(self.rtl_mode)
+        self._enter(self.facts.rtl_mode)
         return ACCEPTED
 
     def offer_target(self, target: Target) -> bool:
@@ -528,15 +522,10 @@ class Autopilot(abc.ABC):
 
 
 class Px4Autopilot(Autopilot):
-    family = "px4"
-    autopilot_type = mavlink.MAV_AUTOPILOT_PX4
-    boot_mode = "POSCTL"
-    land_mode = "AUTO.LAND"
-    rtl_mode = "AUTO.RTL"
-    tilt_param = "MPC_TILTMAX_AIR"
+    facts = PX4
 
-    _BEHAVIOURS = {"AUTO.TAKEOFF": Behaviour.TAKEOFF, "AUTO.LAND": Behaviour.LAND, "AUTO.RTL": Behaviour.RTL,
-                   "OFFBOARD": Behaviour.EXTERNAL}
+    _BEHAVIOURS = {px4.TAKEOFF_MODE: Behaviour.TAKEOFF, PX4.land_mode: Behaviour.LAND, PX4.rtl_mode: Behaviour.RTL,
+                   PX4.external_mode: Behaviour.EXTERNAL}
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
@@ -544,13 +533,14 @@ class Px4Autopilot(Autopilot):
 
     @staticmethod
     def parameter_specs() -> list[ParamSpec]:
-        return _common_specs("MPC_TILTMAX_AIR", 35.0, 1.0) + [
-            ParamSpec("COM_OF_LOSS_T", 1.0, 0.1, 60.0, doc="offboard setpoint loss timeout, s"),
+        return _common_specs(PX4) + [
+            ParamSpec(px4.OFFBOARD_LOSS_TIMEOUT.name, px4.OFFBOARD_LOSS_TIMEOUT.default, 0.1, 60.0,
+                      doc="offboard setpoint loss timeout, s"),
             ParamSpec("SIM_OBL_LAND_T", 5.0, 0.0, 600.0, doc="SITL: hold after offboard loss, then land, s"),
             ParamSpec("COM_DISARM_LAND", 2.0, 0.0, 60.0, doc="disarm delay after landing, s"),
             ParamSpec("COM_DISARM_PRFLT", 10.0, 0.0, 60.0, doc="disarm delay when armed but not taking off, s"),
             ParamSpec("MIS_TAKEOFF_ALT", 2.5, 0.5, 1000.0, doc="default takeoff altitude above home, m"),
-            ParamSpec("MPC_TKO_SPEED", 1.5, 0.1, 10.0, doc="takeoff climb speed, m/s"),
+            ParamSpec(px4.TAKEOFF_SPEED.name, px4.TAKEOFF_SPEED.default, 0.1, 10.0, doc="takeoff climb speed, m/s"),
             ParamSpec("MPC_LAND_SPEED", 0.7, 0.1, 5.0, doc="landing descent speed, m/s"),
             ParamSpec("MPC_XY_CRUISE", 5.0, 0.5, 20.0, doc="RTL horizontal speed, m/s"),
             ParamSpec("RTL_RETURN_ALT", 30.0, 2.0, 500.0, doc="RTL altitude above home, m"),
@@ -564,30 +554,9 @@ class Px4Autopilot(Autopilot):
     def behaviour_of(self, mode: str) -> Behaviour:
         return self._BEHAVIOURS.get(mode, Behaviour.HOLD)
 
-    def custom_mode(self) -> int:
-        return modes.px4_custom_mode(self.mode)
-
-    def base_mode(self) -> int:
-        return modes.px4_base_mode(self.mode, armed=self.armed)
-
-    def mode_from_set_mode(self, base_mode: int, custom_mode: int) -> str:
-        name = modes.px4_mode_name(custom_mode)
-        if name not in modes.PX4_MODES:
-            raise ValueError(f"unknown PX4 custom_mode {custom_mode}")
-        return name
-
-    def mode_from_command(self, params: tuple[float, ...]) -> str:
-        return modes.px4_mode_from_command(params[1], params[2])
-
-    def accepts_local_frame(self, frame: int) -> bool:
-        return frame in (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_NED)
-
     def fence_limits_m(self) -> tuple[float, float]:
         horizontal, vertical = self.params["GF_MAX_HOR_DIST"], self.params["GF_MAX_VER_DIST"]
         return horizontal if horizontal > 0 else math.inf, vertical if vertical > 0 else math.inf
-
-    def refuse_result(self) -> int:
-        return TEMPORARILY_REJECTED
 
     def takeoff_altitude_m(self, param7: float, home_alt_amsl_m: float) -> float:
         if math.isnan(param7):
@@ -602,24 +571,24 @@ class Px4Autopilot(Autopilot):
         return None
 
     def _start_takeoff(self) -> None:
-        self.mode = "AUTO.TAKEOFF"
+        self.mode = px4.TAKEOFF_MODE
         super()._start_takeoff()
 
     def _takeoff_done(self, view: VehicleView) -> None:
         super()._takeoff_done(view)
-        self._enter("AUTO.LOITER")
+        self._enter(px4.LOITER_MODE)
 
     def mode_change_problem(self, mode: str) -> str | None:
-        if mode not in modes.PX4_MODES:
+        if mode not in PX4.mode_names:
             return f"Unknown mode {mode}"
-        if mode == "OFFBOARD" and self._now_s - self._last_setpoint_s > self.params["COM_OF_LOSS_T"]:
+        if mode == PX4.external_mode and self._now_s - self._last_setpoint_s > self.params[px4.OFFBOARD_LOSS_TIMEOUT.name]:
             return "Offboard denied: no setpoint stream"
-        if mode == "AUTO.TAKEOFF" and self.landed_state != LandedState.ON_GROUND:
+        if mode == px4.TAKEOFF_MODE and self.landed_state != LandedState.ON_GROUND:
             return "Takeoff mode denied: in air"
         return None
 
     def set_mode(self, mode: str) -> int:
-        if mode == "AUTO.TAKEOFF" and self.mode_change_problem(mode) is None:
+        if mode == px4.TAKEOFF_MODE and self.mode_change_problem(mode) is None:
             self._takeoff_alt_m = self.params["MIS_TAKEOFF_ALT"]
             result = super().set_mode(mode)
             if self.armed:
@@ -628,9 +597,9 @@ class Px4Autopilot(Autopilot):
         return super().set_mode(mode)
 
     def _enter(self, mode: str) -> None:
-        keep = self.target if mode == "OFFBOARD" else None
+        keep = self.target if mode == PX4.external_mode else None
         super()._enter(mode)
-        if mode == "OFFBOARD":
+        if mode == PX4.external_mode:
             self.target = keep  # PX4 flies the stream it already has
 
     def _reference(self, now_s: float, view: VehicleView) -> ReferenceRow:
@@ -648,7 +617,7 @@ class Px4Autopilot(Autopilot):
 
     @property
     def takeoff_speed_mps(self) -> float:
-        return self.params["MPC_TKO_SPEED"]
+        return self.params[px4.TAKEOFF_SPEED.name]
 
     @property
     def land_speed_mps(self) -> float:
@@ -670,13 +639,13 @@ class Px4Autopilot(Autopilot):
         if not self.armed:
             return
         silence = now_s - self._last_setpoint_s
-        if self.mode == "OFFBOARD" and silence > self.params["COM_OF_LOSS_T"]:
-            self._enter("AUTO.LOITER")
+        if self.mode == PX4.external_mode and silence > self.params[px4.OFFBOARD_LOSS_TIMEOUT.name]:
+            self._enter(px4.LOITER_MODE)
             self._offboard_lost_s = now_s
             self.say(mavlink.MAV_SEVERITY_CRITICAL, "Failsafe: offboard lost, holding")
         lost_at = self._offboard_lost_s
         if lost_at is not None:
-            if self.mode != "AUTO.LOITER":
+            if self.mode != px4.LOITER_MODE:
                 self._offboard_lost_s = None
             elif now_s - lost_at > self.params["SIM_OBL_LAND_T"]:
                 self._offboard_lost_s = None
@@ -685,15 +654,10 @@ class Px4Autopilot(Autopilot):
 
 
 class ArduCopterAutopilot(Autopilot):
-    family = "ardupilot"
-    autopilot_type = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
-    boot_mode = "STABILIZE"
-    land_mode = "LAND"
-    rtl_mode = "RTL"
-    tilt_param = "ANGLE_MAX"
+    facts = ARDUCOPTER
 
-    _BEHAVIOURS = {"GUIDED": Behaviour.EXTERNAL, "LAND": Behaviour.LAND, "RTL": Behaviour.RTL,
-                   "SMART_RTL": Behaviour.RTL}
+    _BEHAVIOURS = {ARDUCOPTER.external_mode: Behaviour.EXTERNAL, ARDUCOPTER.land_mode: Behaviour.LAND,
+                   ARDUCOPTER.rtl_mode: Behaviour.RTL, "SMART_RTL": Behaviour.RTL}
     _ARMABLE = frozenset({"STABILIZE", "ALT_HOLD", "LOITER", "GUIDED", "POSHOLD", "ACRO", "SPORT", "DRIFT",
                           "BRAKE", "AUTO"})
     # FS_GCS_ENABLE -> the mode its action flies here (ArduCopter defines.h FS_GCS_*): 1 RTL, 2 RTL
@@ -708,8 +672,9 @@ class ArduCopterAutopilot(Autopilot):
 
     @staticmethod
     def parameter_specs() -> list[ParamSpec]:
-        return _common_specs("ANGLE_MAX", 3500.0, 100.0) + [
-            ParamSpec("GUID_TIMEOUT", 3.0, 0.1, 5.0, doc="guided velocity/accel target timeout, s"),
+        return _common_specs(ARDUCOPTER) + [
+            ParamSpec(ardupilot.GUIDED_TIMEOUT.name, ardupilot.GUIDED_TIMEOUT.default, 0.1, 5.0,
+                      doc="guided velocity/accel target timeout, s"),
             ParamSpec("DISARM_DELAY", 10.0, 0.0, 127.0, INT32, doc="disarm delay after landing, s"),
             ParamSpec("PILOT_TKOFF_ALT", 250.0, 0.0, 100000.0, doc="takeoff altitude when param7 is NaN, cm"),
             ParamSpec("WPNAV_SPEED_UP", 250.0, 10.0, 1000.0, doc="climb speed, cm/s"),
@@ -724,8 +689,10 @@ class ArduCopterAutopilot(Autopilot):
             ParamSpec("FS_GCS_ENABLE", 5, 0, 7, INT32,
                       doc="GCS failsafe: 0 off, 1 RTL, 2 RTL, 3 SmartRTL/RTL, 4 SmartRTL/land, 5 land, 6 RTL, "
                           "7 brake"),
-            ParamSpec("FS_GCS_TIMEOUT", 5.0, 2.0, 120.0, doc="GCS heartbeat loss before the GCS failsafe, s"),
-            ParamSpec("SYSID_MYGCS", 255, 1, 255, INT32, doc="system id of the GCS whose heartbeat counts"),
+            ParamSpec(ardupilot.GCS_FAILSAFE_TIMEOUT.name, ardupilot.GCS_FAILSAFE_TIMEOUT.default, 2.0, 120.0,
+                      doc="GCS heartbeat loss before the GCS failsafe, s"),
+            ParamSpec(ardupilot.GCS_SYSID.name, ardupilot.GCS_SYSID.default, 1, 255, INT32,
+                      doc="system id of the GCS whose heartbeat counts"),
             # Stock ArduCopter: FENCE_ENABLE 0, FENCE_RADIUS 300; see the module docstring.
             ParamSpec("FENCE_ENABLE", 1, 0, 1, INT32, doc="setpoint fence: 0 off, 1 on"),
             ParamSpec("FENCE_RADIUS", DEFAULT_FENCE_RADIUS_M, 30.0, 10000.0,
@@ -737,30 +704,6 @@ class ArduCopterAutopilot(Autopilot):
     def behaviour_of(self, mode: str) -> Behaviour:
         return self._BEHAVIOURS.get(mode, Behaviour.HOLD)
 
-    def custom_mode(self) -> int:
-        return modes.copter_mode_number(self.mode)
-
-    def base_mode(self) -> int:
-        return modes.copter_base_mode(self.mode, armed=self.armed)
-
-    def mode_from_set_mode(self, base_mode: int, custom_mode: int) -> str:
-        name = modes.copter_mode_name(custom_mode)
-        if name not in modes.COPTER_MODES:
-            raise ValueError(f"unknown ArduCopter mode number {custom_mode}")
-        return name
-
-    def mode_from_command(self, params: tuple[float, ...]) -> str:
-        if not (math.isfinite(params[0]) and math.isfinite(params[1])):
-            raise ValueError(f"DO_SET_MODE param1 and param2 must be numbers, got {params[0]!r}, {params[1]!r}")
-        return self.mode_from_set_mode(int(params[0]), int(params[1]))
-
-    def accepts_local_frame(self, frame: int) -> bool:
-        return frame in (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_OFFSET_NED,
-                         mavlink.MAV_FRAME_BODY_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED)
-
-    def refuse_result(self) -> int:
-        return FAILED
-
     def fence_limits_m(self) -> tuple[float, float]:
         if not self.params["FENCE_ENABLE"]:
             return math.inf, math.inf
@@ -768,14 +711,14 @@ class ArduCopterAutopilot(Autopilot):
 
     def heard_heartbeat(self, system_id: int) -> None:
         # GCS_MAVLINK::handle_heartbeat: only the system id counts, whatever the sender's MAV_TYPE.
-        if system_id == self.params["SYSID_MYGCS"]:
+        if system_id == self.params[ardupilot.GCS_SYSID.name]:
             self._gcs_seen_s = self._now_s
 
     def takeoff_altitude_m(self, param7: float, home_alt_amsl_m: float) -> float:
         return self.params["PILOT_TKOFF_ALT"] / 100.0 if math.isnan(param7) else param7
 
     def check_takeoff(self) -> str | None:
-        if self.mode != "GUIDED":
+        if self.mode != ARDUCOPTER.external_mode:
             return "Takeoff failed: not in GUIDED"
         if not self.armed:
             return "Takeoff failed: disarmed"
@@ -786,11 +729,11 @@ class ArduCopterAutopilot(Autopilot):
     def arm(self, arm: bool, *, force: bool) -> int:
         if arm and not self.armed and not force and self.mode not in self._ARMABLE:
             self.say(mavlink.MAV_SEVERITY_CRITICAL, "Arm: Mode not armable")
-            return FAILED
+            return ARDUCOPTER.refused_result
         return super().arm(arm, force=force)
 
     def target_problem(self) -> str | None:
-        if self.mode != "GUIDED":
+        if self.mode != ARDUCOPTER.external_mode:
             return "not in GUIDED"
         if self.landed_state in (LandedState.ON_GROUND, LandedState.TAKEOFF):
             return "not airborne"
@@ -821,7 +764,7 @@ class ArduCopterAutopilot(Autopilot):
         t = self.target
         if t is None or (t.vel_mps is None and t.acc_mps2 is None):
             return
-        if now_s - self.target_received_s > self.params["GUID_TIMEOUT"]:
+        if now_s - self.target_received_s > self.params[ardupilot.GUIDED_TIMEOUT.name]:
             # ArduCopter zeroes the velocity and acceleration of a target that is not refreshed
             # (ModeGuided: "stop rotating if no updates received within timeout") and holds its position.
             self.target = Target(pos_m=t.pos_m if t.pos_m is not None else view.pos_m.copy(), yaw_rad=t.yaw_rad)
@@ -832,7 +775,7 @@ class ArduCopterAutopilot(Autopilot):
         action = int(self.params["FS_GCS_ENABLE"])
         if action == 0 or self._gcs_seen_s is None:
             return
-        lost = now_s - self._gcs_seen_s > self.params["FS_GCS_TIMEOUT"]
+        lost = now_s - self._gcs_seen_s > self.params[ardupilot.GCS_FAILSAFE_TIMEOUT.name]
         if not lost:
             if self.gcs_failsafe:
                 self.gcs_failsafe = False
@@ -850,11 +793,11 @@ class ArduCopterAutopilot(Autopilot):
             self.say(mavlink.MAV_SEVERITY_WARNING, "GCS Failsafe")
             mode = self._FS_GCS_MODES[action]
             self._enter(mode)
-            if mode == "LAND":
+            if mode == ARDUCOPTER.land_mode:
                 self._land_pause_until_s = now_s + FAILSAFE_LAND_PAUSE_S
 
 
-AUTOPILOTS: dict[str, type[Autopilot]] = {"px4": Px4Autopilot, "ardupilot": ArduCopterAutopilot}
+AUTOPILOTS: dict[str, type[Autopilot]] = {cls.facts.name: cls for cls in (Px4Autopilot, ArduCopterAutopilot)}
 
 
 def make_autopilot(family: str, *, system_id: int, home_enu_m: np.ndarray) -> Autopilot:
@@ -864,10 +807,9 @@ def make_autopilot(family: str, *, system_id: int, home_enu_m: np.ndarray) -> Au
     except KeyError:
         raise ValueError(f"unknown autopilot {family!r}; choose from {', '.join(AUTOPILOTS)}") from None
     table = ParameterTable(cls.parameter_specs())
-    sysid_param = "SYSID_THISMAV" if family == "ardupilot" else "MAV_SYS_ID"
-    table.set(sysid_param, system_id)
+    table.set(cls.facts.sysid_param, system_id)
     return cls(system_id=system_id, home_enu_m=home_enu_m, params=table)
 
 
 __all__ = ["Autopilot", "Px4Autopilot", "ArduCopterAutopilot", "Behaviour", "LandedState", "Target",
-           "VehicleView", "ReferenceRow", "make_autopilot", "ParamRejected", "FORCE_MAGIC"]
+           "VehicleView", "ReferenceRow", "make_autopilot"]

@@ -29,9 +29,11 @@ import numpy as np
 from numba import njit
 
 from sitl_sim.model import A1, A2, A3, A4, A5, B, B1, B2, B3, G, M, OMEGA_MAX, pack_params
-from sitl_sim.params import QuadParams
+from sitl_sim.quad_params import QuadParams
 
 DEFAULT_TILT_LIMIT_RAD = math.radians(35.0)
+DEFAULT_LAMBDAS: tuple[float, ...] = (2.0, 2.0, 1.0, 1.0, 1.0, 1.0, 12.0, 12.0, 12.0, 12.0, 6.0, 6.0)
+"""λ1..λ12 of eq. (36)-(43), 1/s; the module docstring says why."""
 MIN_THRUST_COSINE = 0.5
 MIN_THRUST_FRACTION = 0.05
 
@@ -40,7 +42,7 @@ MIN_THRUST_FRACTION = 0.05
 class BacksteppingGains:
     """λ1..λ12 of eq. (36)-(43) (positive, 1/s) and the tilt limit (rad)."""
 
-    lambdas: tuple[float, ...] = (2.0, 2.0, 1.0, 1.0, 1.0, 1.0, 12.0, 12.0, 12.0, 12.0, 6.0, 6.0)
+    lambdas: tuple[float, ...] = DEFAULT_LAMBDAS
     tilt_limit_rad: float = DEFAULT_TILT_LIMIT_RAD
 
     def __post_init__(self) -> None:

@@ -26,10 +26,12 @@ from protocol.frames import (GeoPoint, body_ned_to_local_ned, body_rates_enu_to_
                              euler_enu_to_ned, geodetic_to_enu, heading_cdeg, ned_to_enu, ned_to_enu_xyz, used_fields,
                              yaw_enu_to_ned_float, yaw_ned_to_enu_float, yaw_rate_enu_to_ned, yaw_rate_ned_to_enu)
 from protocol.link import Link
-from protocol.params import ParamEncoding, decode_param_id, decode_param_value, param_value_message
-from sitl_sim.autopilot import ACCEPTED, DENIED, FORCE_MAGIC, UNSUPPORTED, Autopilot, ReferenceRow, Target
+from protocol.param_protocol import ParamEncoding, decode_param_id, decode_param_value, param_value_message
+from protocol.ardupilot import MAX_STREAM_RATE_HZ
+from protocol.autopilot_family import FORCE_ARM_MAGIC
+from sitl_sim.autopilot import ACCEPTED, DENIED, UNSUPPORTED, Autopilot, ReferenceRow, Target
 from sitl_sim.links import LinkGroup
-from sitl_sim.parameters import ParamRejected
+from sitl_sim.param_table import ParamRejected
 
 logger = logging.getLogger(__name__)
 
@@ -49,28 +51,6 @@ STREAMED = (M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_M
             M.MAVLINK_MSG_ID_HOME_POSITION, M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
             M.MAVLINK_MSG_ID_BATTERY_STATUS, M.MAVLINK_MSG_ID_SYSTEM_TIME, M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
             M.MAVLINK_MSG_ID_VFR_HUD)
-# What PX4 streams on a GCS link unasked (intervals in s; PX4's "normal" mode, rounded).
-PX4_DEFAULT_INTERVALS_S = {
-    M.MAVLINK_MSG_ID_HEARTBEAT: 1.0, M.MAVLINK_MSG_ID_SYS_STATUS: 1.0, M.MAVLINK_MSG_ID_ATTITUDE: 0.1,
-    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 0.05, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 0.2,
-    M.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0, M.MAVLINK_MSG_ID_HOME_POSITION: 2.0, M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: 10.0,
-    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0, M.MAVLINK_MSG_ID_BATTERY_STATUS: 2.0,
-    M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0, M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 0.2,
-    M.MAVLINK_MSG_ID_VFR_HUD: 0.25,
-}
-# ArduCopter sends only HEARTBEAT until a GCS asks for streams.
-ARDUPILOT_DEFAULT_INTERVALS_S = {M.MAVLINK_MSG_ID_HEARTBEAT: 1.0}
-# ArduPilot's stream groups (REQUEST_DATA_STREAM ids and SR0_* parameters).
-ARDUPILOT_STREAM_GROUPS = {
-    M.MAV_DATA_STREAM_EXTENDED_STATUS: ("SR0_EXT_STAT", (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_GPS_RAW_INT,
-                                                          M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
-                                                          M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED)),
-    M.MAV_DATA_STREAM_POSITION: ("SR0_POSITION", (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
-                                                  M.MAVLINK_MSG_ID_LOCAL_POSITION_NED)),
-    M.MAV_DATA_STREAM_EXTRA1: ("SR0_EXTRA1", (M.MAVLINK_MSG_ID_ATTITUDE,)),
-    M.MAV_DATA_STREAM_EXTRA3: ("SR0_EXTRA3", (M.MAVLINK_MSG_ID_SYSTEM_TIME, M.MAVLINK_MSG_ID_BATTERY_STATUS,
-                                              M.MAVLINK_MSG_ID_VFR_HUD)),
-}
 SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG
            | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | M.MAV_SYS_STATUS_SENSOR_GPS
            | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
@@ -80,12 +60,6 @@ SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | 
 CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                 | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT)
-# How each family carries integer parameters, as its AUTOPILOT_VERSION says (protocol.params).
-PARAM_CAPABILITIES = {
-    "px4": M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
-    "ardupilot": M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST,
-}
-GLOBAL_FRAMES = (M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
 # At most one STATUSTEXT about packets dropped for their signature per this much sim time
 # (one per packet would flood the link a ground station without the key is reading); the
 # count is looked at every SIGNING_CHECK_INTERVAL_S, not every tick.
@@ -250,8 +224,7 @@ class VehicleEndpoint:
         self._signing_rejects_reported = 0
         self._next_signing_report_s = 0.0
         self.read_consumed_mah = read_consumed_mah
-        defaults = default_intervals_s if default_intervals_s is not None else (
-            PX4_DEFAULT_INTERVALS_S if autopilot.family == "px4" else ARDUPILOT_DEFAULT_INTERVALS_S)
+        defaults = default_intervals_s if default_intervals_s is not None else autopilot.facts.default_intervals_s
         self._defaults = dict(defaults)
         self.intervals_s: dict[int, float] = dict(defaults)
         self._next_due_s: dict[int, float] = {msg_id: 0.0 for msg_id in self.intervals_s}
@@ -328,7 +301,7 @@ class VehicleEndpoint:
                 ap.say(M.MAV_SEVERITY_WARNING, "Arm: param1 must be 0 or 1")
                 return DENIED
             # Unused params may be NaN (MAVSDK sends them so); NaN is "not forced".
-            return ap.arm(p[0] == 1.0, force=math.isfinite(p[1]) and round(p[1]) == FORCE_MAGIC)
+            return ap.arm(p[0] == 1.0, force=math.isfinite(p[1]) and round(p[1]) == FORCE_ARM_MAGIC)
         if command == M.MAV_CMD_NAV_TAKEOFF:
             return ap.takeoff(p[6], self.home.alt_m)
         if command == M.MAV_CMD_NAV_LAND:
@@ -337,7 +310,7 @@ class VehicleEndpoint:
             return ap.return_to_launch()
         if command == M.MAV_CMD_DO_SET_MODE:
             try:
-                mode = ap.mode_from_command(p)
+                mode = ap.facts.mode_from_command(p)
             except ValueError as exc:
                 ap.say(M.MAV_SEVERITY_WARNING, f"Mode change denied: {exc}")
                 return DENIED
@@ -386,7 +359,7 @@ class VehicleEndpoint:
 
     def _on_set_mode(self, msg: mavlink.MAVLink_message) -> None:
         try:
-            mode = self.autopilot.mode_from_set_mode(msg.base_mode, msg.custom_mode)
+            mode = self.autopilot.facts.mode_from_set_mode(msg.custom_mode)
         except ValueError as exc:
             self.autopilot.say(M.MAV_SEVERITY_WARNING, f"Mode change denied: {exc}")
             self.flush_events()
@@ -398,7 +371,7 @@ class VehicleEndpoint:
 
     def _on_local_target(self, msg: mavlink.MAVLink_message) -> None:
         ap = self.autopilot
-        if not ap.accepts_local_frame(msg.coordinate_frame):
+        if msg.coordinate_frame not in ap.facts.local_frames:
             self._reject(f"Setpoint frame {msg.coordinate_frame} unsupported")
             return
         use = used_fields(msg.type_mask)
@@ -428,8 +401,7 @@ class VehicleEndpoint:
             self._reject(None)
 
     def _on_global_target(self, msg: mavlink.MAVLink_message) -> None:
-        if msg.coordinate_frame not in GLOBAL_FRAMES and not (
-                self.autopilot.family == "ardupilot" and msg.coordinate_frame == M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT):
+        if msg.coordinate_frame not in self.autopilot.facts.global_frames:
             self._reject(f"Setpoint frame {msg.coordinate_frame} unsupported")
             return
         use = used_fields(msg.type_mask)
@@ -459,7 +431,7 @@ class VehicleEndpoint:
     @property
     def param_encoding(self) -> ParamEncoding:
         """How integers ride in PARAM_VALUE's float: PX4 bytewise, ArduPilot C cast (see AUTOPILOT_VERSION)."""
-        return ParamEncoding.BYTEWISE if self.autopilot.family == "px4" else ParamEncoding.C_CAST
+        return self.autopilot.facts.param_encoding
 
     def _param_value(self, name: str) -> mavlink.MAVLink_message:
         table = self.autopilot.params
@@ -500,9 +472,9 @@ class VehicleEndpoint:
     count_signing_rejects: Callable[[], int] | None = None
 
     def _param_changed(self, name: str, value: float) -> None:
-        for param, msg_ids in ARDUPILOT_STREAM_GROUPS.values():
-            if param == name:
-                self._set_group_rate(msg_ids, value)
+        for group in self.autopilot.facts.stream_groups:
+            if group.rate_param == name:
+                self._set_group_rate(group.message_ids, value)
 
     def _set_group_rate(self, msg_ids: tuple[int, ...], rate_hz: float) -> None:
         now = self.clock()
@@ -516,13 +488,11 @@ class VehicleEndpoint:
         self._stream_order = None
 
     def _on_request_data_stream(self, msg: mavlink.MAVLink_message) -> None:
-        # ArduPilot's legacy stream request; PX4 ignores it.
-        if self.autopilot.family != "ardupilot":
-            return
-        rate = min(float(msg.req_message_rate), 50.0) if msg.start_stop else 0.0
-        for stream_id, (param, _msg_ids) in ARDUPILOT_STREAM_GROUPS.items():
-            if msg.req_stream_id in (M.MAV_DATA_STREAM_ALL, stream_id):
-                self.autopilot.params.set(param, rate)
+        # ArduPilot's legacy stream request; a family without stream groups (PX4) ignores it.
+        rate = min(float(msg.req_message_rate), MAX_STREAM_RATE_HZ) if msg.start_stop else 0.0
+        for group in self.autopilot.facts.stream_groups:
+            if msg.req_stream_id in (M.MAV_DATA_STREAM_ALL, group.stream_id):
+                self.autopilot.params.set(group.rate_param, rate)
 
     def _on_timesync(self, msg: mavlink.MAVLink_message) -> None:
         if msg.tc1 == 0:
@@ -621,7 +591,7 @@ class VehicleEndpoint:
     def _heartbeat(self, t: float, s: PhysicalState) -> mavlink.MAVLink_message:
         ap = self.autopilot
         status = M.MAV_STATE_ACTIVE if ap.armed else M.MAV_STATE_STANDBY
-        return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, ap.autopilot_type, ap.base_mode(),
+        return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, ap.facts.mav_autopilot, ap.base_mode(),
                                            ap.custom_mode(), status, 3)
 
     def _sys_status(self, t: float, s: PhysicalState) -> mavlink.MAVLink_message:
@@ -697,7 +667,7 @@ class VehicleEndpoint:
         return M.MAVLink_vfr_hud_message(speed, speed, s.fleet.heading_cdeg[s.index] // 100, throttle, alt, -vd)
 
     def _autopilot_version(self, t: float, s: PhysicalState) -> mavlink.MAVLink_message:
-        version = (1 << 24) | (15 << 16) | (0 << 8) | 255 if self.autopilot.family == "px4" else (4 << 24) | (5 << 16)
-        capabilities = CAPABILITIES | PARAM_CAPABILITIES[self.autopilot.family]
-        return M.MAVLink_autopilot_version_message(capabilities, version, 0, 0, 0, b"formati\x00", b"\x00" * 8,
+        facts = self.autopilot.facts
+        return M.MAVLink_autopilot_version_message(CAPABILITIES | facts.param_capabilities, facts.flight_sw_version,
+                                                   0, 0, 0, b"formati\x00", b"\x00" * 8,
                                                    b"\x00" * 8, 0, 0, 0x1000 + self.sysid, [0] * 18)

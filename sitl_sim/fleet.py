@@ -36,10 +36,11 @@ from protocol.impairment import ImpairmentConfig
 from protocol.link import Link, LinkOpenError, UdpLink, open_link
 from protocol.dialect import mavlink
 from protocol.signing import KEY_BYTES, READ_ONLY_MESSAGES, SigningConfig, share_replay_window
-from sitl_sim.autopilot import Behaviour, ParamRejected, ReferenceRow, VehicleView, make_autopilot
+from sitl_sim.autopilot import Behaviour, ReferenceRow, VehicleView, make_autopilot
 from sitl_sim.control import BacksteppingGains
 from sitl_sim.endpoint import FleetTelemetry, VehicleEndpoint, battery_current_a
 from sitl_sim.links import LinkGroup
+from sitl_sim.param_table import ParamRejected
 from sitl_sim.lockstep import DEFAULT_LEAD_S, DEFAULT_TIMEOUT_S, LockstepGate
 from sitl_sim.sim import MIN_STEPS_PER_FASTEST_TIME_CONSTANT, QuadrotorFleet, hover_state
 
@@ -296,14 +297,13 @@ class SitlFleet:
         return validate
 
     def _param_changed(self, index: int, name: str) -> None:
-        if name.startswith("BS_LAMBDA") or name == self.autopilots[index].tilt_param:
+        if name.startswith("BS_LAMBDA") or name == self.autopilots[index].facts.tilt.name:
             self._sync_gains(index)
 
     def _sync_gains(self, index: int) -> None:
         ap = self.autopilots[index]
         lambdas = tuple(ap.params[f"BS_LAMBDA{k}"] for k in range(1, 13))
-        tilt_rad = math.radians(ap.params[ap.tilt_param] * (0.01 if ap.tilt_param == "ANGLE_MAX" else 1.0))
-        self.sim.set_gains(index, BacksteppingGains(lambdas=lambdas, tilt_limit_rad=tilt_rad))
+        self.sim.set_gains(index, BacksteppingGains(lambdas=lambdas, tilt_limit_rad=ap.tilt_limit_rad))
 
     def _refresh_states(self) -> None:
         """Snapshot the fleet after the physics advance; endpoints and autopilots read this until the next."""

@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
-from sitl_sim.params import QuadParams
+from sitl_sim.quad_params import QuadParams
 
 STATE_SIZE = 12
 POS = slice(0, 3)

@@ -13,7 +13,7 @@ from numba import njit
 
 from sitl_sim.control import DEFAULT_GAINS, BacksteppingGains, Reference, control_one
 from sitl_sim.model import B, G, M, STATE_SIZE, pack_params, rk4_one, rotor_speeds_one
-from sitl_sim.params import DEFAULT_QUAD, QuadParams
+from sitl_sim.quad_params import DEFAULT_QUAD, QuadParams
 
 DEFAULT_PHYSICS_HZ = 400.0
 # Sampled control needs several steps per time constant of its fastest loop.

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gcs.flight.adapters import AutopilotAdapter
+from gcs.flight.adapters.base import AutopilotAdapter
 from gcs.record.metrics import MetricsRecorder
 from gcs.flight.sampling import TickSample
 from gcs.scenarios.scenario import Scenario

@@ -30,7 +30,8 @@ from typing import Any
 from gcs.record import plots
 from gcs.display import report
 from gcs.cli.args import positive_float
-from gcs.flight.adapters import AutopilotAdapter, adapter_for
+from gcs.flight.adapters import adapter_for
+from gcs.flight.adapters.base import AutopilotAdapter
 from gcs.display.dashboard import Dashboard
 from gcs.flight.fleet_view import FlightStatus
 from gcs.flight.flight_log import Note, parse_note

@@ -45,8 +45,8 @@ import numpy as np
 from gcs.record import plots
 from gcs.display import report
 from gcs.cli.args import positive_float
-from gcs.flight.adapters import (DEFAULT_COMMAND_RETRIES, PX4_TAKEOFF_METHODS, AutopilotAdapter, FlightSettings,
-                          adapter_for)
+from gcs.flight.adapters import adapter_for
+from gcs.flight.adapters.base import DEFAULT_COMMAND_RETRIES, PX4_TAKEOFF_METHODS, AutopilotAdapter, FlightSettings
 from gcs.formation.controller import DEFAULT_RATE_HZ, FormationController, warm_up
 from gcs.display.dashboard import Dashboard, StatusLines
 from gcs.flight.fleet_view import FlightStatus
@@ -106,7 +106,7 @@ class RunConfig:
         gcs_system_id: the ground station's own system id.
         signing_key: sign every link with this 32-byte key (None: unsigned); left out of the repr.
         leader_system_id: the vehicle that leads (None: the scenario's leader).
-        px4_takeoff: how PX4 vehicles take off, see :class:`gcs.flight.adapters.FlightSettings`.
+        px4_takeoff: how PX4 vehicles take off, see :class:`gcs.flight.adapters.base.FlightSettings`.
         lost_after_s: a vehicle unheard this long (vehicle time) is lost, see :mod:`gcs.flight.health`.
         command_retries: resends of a command that got no ACK.
         busy_poll: poll the links instead of sleeping while waiting, see :mod:`protocol.busy_poll`.

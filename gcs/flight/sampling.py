@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gcs.flight.adapters import AutopilotAdapter
+from gcs.flight.adapters.base import AutopilotAdapter
 from gcs.flight.health import DEFAULT_LOST_AFTER_S, FleetHealth, HealthEvent
 from gcs.record.metrics import MetricsRecorder
 from gcs.scenarios.scenario import Scenario

@@ -16,7 +16,7 @@ import socket
 from protocol.commands import request_message, send_command
 from protocol.dialect import mavlink as M
 from protocol.link import Link, open_link
-from protocol.params import ParamEncoding, fetch_all_params
+from protocol.param_protocol import ParamEncoding, fetch_all_params
 
 GCS_SYSID = 255
 QGC_COMPONENT = M.MAV_COMP_ID_MISSIONPLANNER

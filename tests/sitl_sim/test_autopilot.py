@@ -11,6 +11,7 @@ import math
 import numpy as np
 import pytest
 
+from protocol import ardupilot, px4
 from protocol.dialect import mavlink as M
 from sitl_sim.autopilot import (ACCEPTED, DENIED, FAILSAFE_LAND_PAUSE_S, Autopilot, LandedState, Target, VehicleView,
                                 make_autopilot)
@@ -273,3 +274,17 @@ def test_new_parameters_are_bounded_like_their_autopilots():
     px4 = make_autopilot("px4", system_id=1, home_enu_m=HOME_M).params
     with pytest.raises(ValueError):
         px4.set("GF_MAX_HOR_DIST", -1.0)
+
+
+@pytest.mark.parametrize("family", ["px4", "ardupilot"])
+def test_the_personality_sets_the_parameters_its_family_facts_name(family):
+    ap = make_autopilot(family, system_id=7, home_enu_m=np.zeros(3))
+    facts = ap.facts
+    assert ap.family == facts.name and ap.mode == facts.boot_mode
+    assert ap.params[facts.sysid_param] == 7
+    relied_on = [facts.tilt, facts.setpoint_timeout] + (
+        [px4.TAKEOFF_SPEED] if family == "px4" else [ardupilot.GCS_FAILSAFE_TIMEOUT, ardupilot.GCS_SYSID])
+    for param in relied_on:
+        assert ap.params[param.name] == param.default
+    for group in facts.stream_groups:
+        assert group.rate_param in ap.params

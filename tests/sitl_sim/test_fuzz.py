@@ -31,7 +31,7 @@ from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint
 from protocol.link import open_link
 from protocol.modes import copter_mode_number, px4_custom_mode, px4_mode_from_command
-from protocol.params import ParamEncoding, fetch_all_params
+from protocol.param_protocol import ParamEncoding, fetch_all_params
 from sitl_sim.autopilot import make_autopilot
 from sitl_sim.endpoint import FleetTelemetry, VehicleEndpoint
 from sitl_sim.fleet import FleetConfig, SitlFleet
@@ -205,7 +205,7 @@ def test_do_set_mode_with_infinite_params_is_denied_not_an_exception(family, par
     endpoint.on_message(_received(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_SET_MODE, 0, *params, 0, 0, 0, 0)))
     (ack,) = [m for m in link.sent if m.get_type() == "COMMAND_ACK"]
     assert ack.result == M.MAV_RESULT_DENIED
-    assert endpoint.autopilot.mode == endpoint.autopilot.boot_mode
+    assert endpoint.autopilot.mode == endpoint.autopilot.facts.boot_mode
     with pytest.raises(ValueError):
         px4_mode_from_command(math.inf, 0.0)
 

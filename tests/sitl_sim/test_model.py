@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from sitl_sim.model import derivatives, mixer, rk4_step, rotor_speeds
-from sitl_sim.params import QuadParams
+from sitl_sim.quad_params import QuadParams
 from sitl_sim.sim import hover_state
 
 P = QuadParams()

@@ -10,7 +10,7 @@ import pytest
 from protocol.dialect import mavlink as M
 from protocol.frames import position_target_type_mask
 from protocol.modes import copter_mode_number, px4_custom_mode
-from protocol.params import fetch_all_params, set_param
+from protocol.param_protocol import fetch_all_params, set_param
 from tests.fleet_process import GcsClient, sim_sleep, sitl_fleet
 
 SPEEDUP = 5  # setpoint streams paced by wall-clock sleeps: keep gaps far from the 1 s failsafe under load

@@ -17,9 +17,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from gcs.flight.adapters import (OFFBOARD_ATTEMPTS, ArduCopterAdapter, CommandRefused, FlightSettings, Px4Adapter,
-                          UnsupportedAutopilot,
-                          adapter_for, climb_source)
+from gcs.flight.adapters import adapter_for
+from gcs.flight.adapters.ardupilot import ArduCopterAdapter
+from gcs.flight.adapters.base import CommandRefused, FlightSettings, UnsupportedAutopilot, climb_source
+from gcs.flight.adapters.px4 import OFFBOARD_ATTEMPTS, Px4Adapter
 from gcs.flight.vehicles import (SETPOINT_FRAME, SETPOINT_TYPE_MASK, DuplicateSystemId, Fleet, NoHeartbeat, Vehicle,
                           VehicleError, VehicleTimeout)
 from protocol.dialect import mavlink as M

@@ -6,7 +6,7 @@ import pytest
 
 from protocol.dialect import mavlink
 from protocol.link import Link
-from protocol.params import (
+from protocol.param_protocol import (
     ParamEncoding,
     ParamTimeout,
     decode_param_id,

@@ -1,8 +1,6 @@
-"""Autopilot adapters: one class per autopilot family, registered by its MAV_AUTOPILOT value.
+"""What every autopilot adapter shares: the flight settings, the setpoint sources, the
+command and wait steps, and :class:`AutopilotAdapter`, the sequence's skeleton.
 
-Each adapter holds its family's mode table and the sequence that family needs to get a
-vehicle from the ground to z_d under external position control and back. The ground
-station asks the adapter (:func:`adapter_for`) and never branches on the autopilot itself.
 Every step sends its command, waits for the COMMAND_ACK and then for the HEARTBEAT (or
 telemetry) that shows the new state; waits are registered before the request goes out and
 measured on the vehicle's clock. Commands are resent with ``confirmation`` incremented and
@@ -10,41 +8,16 @@ MAV_RESULT_IN_PROGRESS is waited through (:func:`protocol.commands.send_command`
 command raises :class:`CommandRefused` with the MAV_RESULT and the STATUSTEXTs the vehicle
 sent about it (ArduPilot's "PreArm: ..." reasons, PX4's "Arming denied ...").
 
-The adapter is chosen from the HEARTBEAT's MAV_AUTOPILOT; AUTOPILOT_VERSION then gives the
-firmware version and capabilities (a vehicle without SET_POSITION_TARGET_LOCAL_NED is
-refused). Once the vehicle holds z_d under external control the adapter *engages* it: from
-then on a HEARTBEAT showing it disarmed or out of OFFBOARD / GUIDED (the pilot took over, a
-failsafe fired) releases it (:meth:`gcs.flight.vehicles.Vehicle.release`): no more setpoints, no
-landing command; the ground station leaves it to the pilot.
+AUTOPILOT_VERSION gives the firmware version and capabilities (a vehicle without
+SET_POSITION_TARGET_LOCAL_NED is refused). Once the vehicle holds z_d under external
+control the adapter *engages* it: from then on a HEARTBEAT showing it disarmed or out of
+OFFBOARD / GUIDED (the pilot took over, a failsafe fired) releases it
+(:meth:`gcs.flight.vehicles.Vehicle.release`): no more setpoints, no landing command; the
+ground station leaves it to the pilot. Both families land with MAV_CMD_NAV_LAND and wait
+for the vehicle to disarm.
 
-PX4 (:class:`Px4Adapter`), after the PX4 user guide, "Offboard Mode": the vehicle must
-already receive a setpoint stream (> 2 Hz) before it is switched to OFFBOARD or armed in
-it, and leaves OFFBOARD when the stream stops (COM_OF_LOSS_T). Local setpoints only in
-MAV_FRAME_LOCAL_NED or MAV_FRAME_BODY_NED. Sequence: raise the LOCAL_POSITION_NED rate
-(MAV_CMD_SET_MESSAGE_INTERVAL; PX4 streams telemetry unasked), stream a hold setpoint for
-``OFFBOARD_PRESTREAM_S`` (the v1.16 guide's "more than a second"), MAV_CMD_DO_SET_MODE
-OFFBOARD (main mode 6 in custom_mode bits 16-23; retried while TEMPORARILY_REJECTED, the
-answer while PX4 has not seen the stream yet), then either
-
-* ``px4_takeoff="offboard"`` (default): arm in OFFBOARD and climb on a ramp setpoint
-  (``climb_speed_mps``, velocity fed forward) to z_d: one mode change fewer, and the ground
-  station shapes the whole climb; or
-* ``px4_takeoff="auto"``: arm, MAV_CMD_NAV_TAKEOFF (param7 an AMSL altitude) through
-  AUTO.TAKEOFF (main 4, sub 2) into AUTO.LOITER at z_d, and only then stream and switch to
-  OFFBOARD, as MAVSDK's offboard examples do.
-
-ArduCopter (:class:`ArduCopterAdapter`), after ArduPilot's "Requesting Data From The
-Autopilot", "Copter Commands in Guided Mode" and "Pre-Arm Safety Checks": it sends only
-HEARTBEAT until streams are requested, so ask for each message with
-MAV_CMD_SET_MESSAGE_INTERVAL (ArduPilot 4.0+, from AUTOPILOT_VERSION), falling back to
-REQUEST_DATA_STREAM groups if that is refused; wait for the EKF origin (GPS_GLOBAL_ORIGIN,
-re-requested) and a 3D fix (GPS_RAW_INT.fix_type ≥ 3), showing the "PreArm:" STATUSTEXTs
-meanwhile; then GUIDED (mode 4), arm, MAV_CMD_NAV_TAKEOFF with param7 the altitude above home (home is where it armed),
-wait for z_d, and only then stream position targets (GUIDED takes them once airborne).
-LOCAL_POSITION_NED and SET_POSITION_TARGET_LOCAL_NED are relative to the EKF origin, not
-home, so an ArduPilot vehicle is placed only from GPS_GLOBAL_ORIGIN.
-
-Both land with MAV_CMD_NAV_LAND and wait for the vehicle to disarm.
+The family's facts (modes, frames, timeouts) come from :mod:`protocol.px4` and
+:mod:`protocol.ardupilot`, the same the SITL's personalities fly by.
 """
 from __future__ import annotations
 
@@ -58,18 +31,19 @@ from typing import Any, ClassVar
 import numpy as np
 
 from gcs.flight.vehicles import (SETPOINT_FRAME, Condition, Problem, SetpointSource, Vehicle, VehicleError,
-                          VehicleTimeout)
+                                 VehicleTimeout)
+from protocol import px4
+from protocol.ardupilot import PREARM_PREFIX
+from protocol.autopilot_family import AutopilotFamily
 from protocol.commands import CommandError, CommandResult, CommandTimeout, request_message, result_name, send_command
 from protocol.dialect import mavlink
 from protocol.frames import geodetic_to_enu
 from protocol.link import LinkError
-from protocol.modes import (copter_do_set_mode_params, copter_mode_name, copter_mode_number, px4_custom_mode,
-                            px4_do_set_mode_params, px4_mode_name)
 
 logger = logging.getLogger(__name__)
 
 DEFAULT_SETPOINT_RATE_HZ = 20.0
-DEFAULT_CLIMB_SPEED_MPS = 1.5  # PX4's MPC_TKO_SPEED default
+DEFAULT_CLIMB_SPEED_MPS = px4.TAKEOFF_SPEED.default
 DEFAULT_ALTITUDE_TOLERANCE_M = 0.2
 DEFAULT_VERTICAL_SPEED_TOLERANCE_MPS = 0.1
 DEFAULT_PREFLIGHT_TIMEOUT_S = 120.0  # ArduPilot SITL sets its EKF origin some 30 s after boot
@@ -81,10 +55,6 @@ COMMAND_ACK_TIMEOUT_S = 1.0
 # that never answers costs 9 s of its time instead of 4.
 DEFAULT_COMMAND_RETRIES = 8
 PX4_TAKEOFF_METHODS = ("offboard", "auto")
-OFFBOARD_PRESTREAM_S = 1.5  # PX4 user guide (v1.16): the stream for more than a second before OFFBOARD
-OFFBOARD_ATTEMPTS = 4
-OFFBOARD_RETRY_S = 0.5  # vehicle time between two OFFBOARD requests
-PX4_MIN_SETPOINT_RATE_HZ = 2.0
 MODE_CHANGE_TIMEOUT_S = 5.0  # vehicle time; HEARTBEAT comes at 1 Hz
 ARM_TIMEOUT_S = 5.0
 STREAM_START_TIMEOUT_S = 5.0
@@ -93,17 +63,6 @@ TAKEOFF_MARGIN_S = 30.0
 VERTICAL_SPEED_FLOOR_MPS = 0.3  # for climb and landing timeouts
 LAND_MARGIN_S = 60.0
 REFUSAL_TEXT_WAIT_S = 0.5  # wall time for the STATUSTEXT that explains a refusal
-PREARM_PREFIX = "PreArm:"
-ATTITUDE_INTERVAL_S = 0.1
-GLOBAL_POSITION_INTERVAL_S = 0.2
-STATUS_INTERVAL_S = 1.0
-MESSAGE_INTERVAL_SINCE = (4, 0, 0)  # ArduPilot version that takes MAV_CMD_SET_MESSAGE_INTERVAL
-
-MULTIROTOR_TYPES = frozenset({
-    mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_TYPE_HEXAROTOR, mavlink.MAV_TYPE_OCTOROTOR, mavlink.MAV_TYPE_TRICOPTER,
-    mavlink.MAV_TYPE_COAXIAL, mavlink.MAV_TYPE_HELICOPTER, mavlink.MAV_TYPE_DECAROTOR,
-    mavlink.MAV_TYPE_DODECAROTOR,
-})
 
 
 class CommandRefused(VehicleError):
@@ -202,7 +161,7 @@ def climb_source(start_m: np.ndarray, z_m: float, speed_mps: float, t0_s: float)
     return at
 
 
-def _forget(future: asyncio.Future[Any]) -> None:
+def forget_wait(future: asyncio.Future[Any]) -> None:
     """Drop a wait we no longer need, without an 'exception never retrieved' warning."""
     if not future.done():
         future.cancel()
@@ -210,15 +169,21 @@ def _forget(future: asyncio.Future[Any]) -> None:
         future.exception()
 
 
-def _disarmed(vehicle: Vehicle) -> str | None:
+def problem_if_disarmed(vehicle: Vehicle) -> str | None:
     return None if vehicle.armed else "disarmed"
 
 
 class AutopilotAdapter(abc.ABC):
-    """The flight sequence of one autopilot family, for one vehicle."""
+    """The flight sequence of one autopilot family, for one vehicle.
 
+    A subclass names its family's :attr:`facts`; the class attributes below are read from them.
+    """
+
+    facts: ClassVar[AutopilotFamily]
     autopilot: ClassVar[int]
+    """The family's MAV_AUTOPILOT value."""
     family: ClassVar[str]
+    """The family's name in logs and metrics ("PX4", "ArduPilot")."""
     external_mode: ClassVar[str]
     land_mode: ClassVar[str]
     local_frames: ClassVar[frozenset[int]]
@@ -227,6 +192,17 @@ class AutopilotAdapter(abc.ABC):
     """Whether HOME_POSITION (minus its local offset) may stand in for GPS_GLOBAL_ORIGIN."""
     setpoint_timeout_s: ClassVar[float]
     """How long the family flies on without a setpoint before its failsafe, by default, s."""
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        facts = cls.facts
+        cls.autopilot = facts.mav_autopilot
+        cls.family = facts.label
+        cls.external_mode = facts.external_mode
+        cls.land_mode = facts.land_mode
+        cls.local_frames = facts.local_frames
+        cls.origin_from_home = facts.home_is_local_origin
+        cls.setpoint_timeout_s = facts.setpoint_timeout.default
 
     def __init__(self, vehicle: Vehicle, settings: FlightSettings = DEFAULT_SETTINGS) -> None:
         if SETPOINT_FRAME not in self.local_frames:
@@ -243,17 +219,17 @@ class AutopilotAdapter(abc.ABC):
         return f"<{type(self).__name__} {self.vehicle.name}>"
 
     # ----- the family's mode table -----
-    @abc.abstractmethod
     def custom_mode_of(self, name: str) -> int:
         """HEARTBEAT ``custom_mode`` of mode ``name``."""
+        return self.facts.custom_mode(name)
 
-    @abc.abstractmethod
     def mode_name(self, custom_mode: int) -> str:
         """Name of a HEARTBEAT ``custom_mode``."""
+        return self.facts.mode_name(custom_mode)
 
-    @abc.abstractmethod
     def set_mode_params(self, name: str) -> tuple[float, ...]:
         """MAV_CMD_DO_SET_MODE params for mode ``name``."""
+        return self.facts.do_set_mode_params(name)
 
     @abc.abstractmethod
     def land_params(self) -> tuple[float, ...]:
@@ -365,13 +341,13 @@ class AutopilotAdapter(abc.ABC):
                                         command=command, params=params, retries=self.settings.command_retries,
                                         timeout_s=v.wall_timeout_s(COMMAND_ACK_TIMEOUT_S))
         except CommandTimeout as exc:
-            _forget(explained)
+            forget_wait(explained)
             raise VehicleTimeout(f"{v.name}: {what}: {exc}") from None
         except BaseException:
-            _forget(explained)
+            forget_wait(explained)
             raise
         if result.accepted or result.result in allow:
-            _forget(explained)
+            forget_wait(explained)
             return result
         if v.statustext_count == since:
             try:
@@ -379,7 +355,7 @@ class AutopilotAdapter(abc.ABC):
             except LinkError:
                 pass  # no explanation came
         else:
-            _forget(explained)
+            forget_wait(explained)
         raise CommandRefused(v, what, result, since)
 
     async def command_until(self, what: str, command: int, params: tuple[float, ...], condition: Condition, *,
@@ -397,7 +373,7 @@ class AutopilotAdapter(abc.ABC):
             if not seen.done():
                 await v.when(condition, timeout_s=timeout_s, what=what_state)
         finally:
-            _forget(seen)
+            forget_wait(seen)
 
     async def set_mode(self, name: str) -> None:
         """MAV_CMD_DO_SET_MODE, then wait for the HEARTBEAT showing mode ``name``."""
@@ -473,7 +449,7 @@ class AutopilotAdapter(abc.ABC):
             texts = self._prearm_texts(since)
             raise VehicleTimeout(f"{exc}" + (f"; pre-arm checks: {'; '.join(texts)}" if texts else "")) from None
         finally:
-            _forget(placed)
+            forget_wait(placed)
 
     def _prearm_texts(self, since: int) -> list[str]:
         """The distinct "PreArm:" STATUSTEXTs after the ``since``-th, oldest first."""
@@ -489,228 +465,3 @@ class AutopilotAdapter(abc.ABC):
             return float(geodetic_to_enu(v.home.lat_deg, v.home.lon_deg, v.home.alt_m, v.fleet_origin)[2])
         assert v.pos_m is not None
         return float(v.pos_m[2])
-
-
-ADAPTERS: dict[int, type[AutopilotAdapter]] = {}
-"""Adapter class by MAV_AUTOPILOT value."""
-
-
-def register(cls: type[AutopilotAdapter]) -> type[AutopilotAdapter]:
-    """Class decorator: make ``cls`` the adapter of its ``autopilot`` value."""
-    ADAPTERS[cls.autopilot] = cls
-    return cls
-
-
-def adapter_for(vehicle: Vehicle, settings: FlightSettings = DEFAULT_SETTINGS) -> AutopilotAdapter:
-    """The adapter for a bound vehicle's autopilot.
-
-    Raises:
-        UnsupportedAutopilot: no adapter for its MAV_AUTOPILOT, or it is not a multirotor.
-    """
-    cls = ADAPTERS.get(vehicle.autopilot)
-    if cls is None:
-        supported = ", ".join(f"{c.family} ({_enum_name('MAV_AUTOPILOT', a)})" for a, c in ADAPTERS.items())
-        raise UnsupportedAutopilot(f"{vehicle.name}: autopilot {_enum_name('MAV_AUTOPILOT', vehicle.autopilot)} "
-                                   f"is not supported; supported: {supported}")
-    if vehicle.mav_type not in MULTIROTOR_TYPES:
-        raise UnsupportedAutopilot(f"{vehicle.name}: vehicle type {_enum_name('MAV_TYPE', vehicle.mav_type)} "
-                                   f"cannot fly the formation; it needs multirotors")
-    return cls(vehicle, settings)
-
-
-def _enum_name(enum: str, value: int) -> str:
-    entry = mavlink.enums[enum].get(value)
-    return entry.name if entry is not None else f"{enum}({value})"
-
-
-@register
-class Px4Adapter(AutopilotAdapter):
-    """PX4: OFFBOARD after a setpoint stream; climb in OFFBOARD, or AUTO.TAKEOFF then OFFBOARD."""
-
-    autopilot = mavlink.MAV_AUTOPILOT_PX4
-    family = "PX4"
-    external_mode = "OFFBOARD"
-    land_mode = "AUTO.LAND"
-    local_frames = frozenset({mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_NED})
-    origin_from_home = True  # PX4's HOME_POSITION x, y, z is home in the local frame
-    setpoint_timeout_s = 1.0  # COM_OF_LOSS_T
-
-    def __init__(self, vehicle: Vehicle, settings: FlightSettings = DEFAULT_SETTINGS) -> None:
-        if settings.setpoint_rate_hz <= PX4_MIN_SETPOINT_RATE_HZ:
-            raise UnsupportedAutopilot(f"{vehicle.name}: PX4 leaves OFFBOARD below {PX4_MIN_SETPOINT_RATE_HZ:g} Hz "
-                                       f"of setpoints; {settings.setpoint_rate_hz:g} Hz is too slow")
-        super().__init__(vehicle, settings)
-
-    def custom_mode_of(self, name: str) -> int:
-        return px4_custom_mode(name)
-
-    def mode_name(self, custom_mode: int) -> str:
-        return px4_mode_name(custom_mode)
-
-    def set_mode_params(self, name: str) -> tuple[float, ...]:
-        return px4_do_set_mode_params(name)
-
-    def land_params(self) -> tuple[float, ...]:
-        # NaN: land here, keep the heading and altitude reference (MAV_CMD_NAV_LAND).
-        return (0.0, 0.0, 0.0, math.nan, math.nan, math.nan, math.nan)
-
-    async def configure_streams(self) -> None:
-        interval_us = round(self.settings.position_interval_s * 1e6)
-        result = await self.command("LOCAL_POSITION_NED rate", mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
-                                    (float(mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED), float(interval_us)),
-                                    allow=(mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_UNSUPPORTED,
-                                           mavlink.MAV_RESULT_FAILED))
-        if not result.accepted:
-            logger.warning("%s: %s; flying on PX4's default LOCAL_POSITION_NED rate", self.vehicle.name, result)
-        await self.wait_position_stream()
-
-    async def enter_offboard(self, hold_m: np.ndarray) -> None:
-        """Stream a hold setpoint at ``hold_m`` (fleet frame), then OFFBOARD; the stream goes on.
-
-        PX4 answers TEMPORARILY_REJECTED until its commander has seen the stream; that is
-        retried ``OFFBOARD_ATTEMPTS`` times, ``OFFBOARD_RETRY_S`` of vehicle time apart.
-        """
-        v = self.vehicle
-        v.stream_setpoints(hold_source(hold_m), rate_hz=self.settings.setpoint_rate_hz)
-        await self.wait_vehicle_time(OFFBOARD_PRESTREAM_S)
-        for attempt in range(1, OFFBOARD_ATTEMPTS + 1):
-            try:
-                await self.set_mode(self.external_mode)
-                return
-            except CommandRefused as exc:
-                if exc.result.result != mavlink.MAV_RESULT_TEMPORARILY_REJECTED or attempt == OFFBOARD_ATTEMPTS:
-                    raise
-                logger.info("%s: OFFBOARD rejected (attempt %d of %d), streaming on", v.name, attempt,
-                            OFFBOARD_ATTEMPTS)
-            await self.wait_vehicle_time(OFFBOARD_RETRY_S)
-
-    async def take_off(self, z_d_m: float) -> None:
-        v = self.vehicle
-        assert v.pos_m is not None
-        start = v.pos_m.copy()
-        if self.settings.px4_takeoff == "auto":
-            await self._auto_takeoff(z_d_m)
-            assert v.pos_m is not None
-            await self.enter_offboard(np.array([v.pos_m[0], v.pos_m[1], z_d_m]))
-            await self.wait_altitude(z_d_m, TAKEOFF_MARGIN_S)
-        else:
-            await self.enter_offboard(start)
-            await self.arm()
-            assert v.time_s is not None
-            speed = self.settings.climb_speed_mps
-            v.stream_setpoints(climb_source(start, z_d_m, speed, v.time_s), rate_hz=self.settings.setpoint_rate_hz)
-            await self.wait_altitude(z_d_m, abs(z_d_m - start[2]) / speed + TAKEOFF_MARGIN_S)
-        self.engage()
-
-    async def _auto_takeoff(self, z_d_m: float) -> None:
-        """Arm, MAV_CMD_NAV_TAKEOFF to z_d (param7 AMSL), wait until PX4 holds there (AUTO.LOITER)."""
-        v = self.vehicle
-        assert v.pos_m is not None
-        climb_m = z_d_m - v.pos_m[2]
-        if v.global_position is not None:
-            target_amsl_m = v.global_position.alt_m + climb_m
-        elif v.home is not None:
-            target_amsl_m = v.home.alt_m + (z_d_m - self.home_altitude_m)
-        else:
-            raise VehicleError(f"{v.name}: neither GLOBAL_POSITION_INT nor HOME_POSITION: no AMSL altitude "
-                               f"for MAV_CMD_NAV_TAKEOFF")
-        await self.arm()
-        await self.command(f"takeoff to {target_amsl_m:.1f} m AMSL", mavlink.MAV_CMD_NAV_TAKEOFF,
-                           (0.0, 0.0, 0.0, math.nan, math.nan, math.nan, target_amsl_m))  # NaN: here, this heading
-        loiter = self.custom_mode_of("AUTO.LOITER")
-        await self.wait_altitude(z_d_m, abs(climb_m) / VERTICAL_SPEED_FLOOR_MPS + TAKEOFF_MARGIN_S, _disarmed)
-        await v.when(lambda v: v.custom_mode == loiter, timeout_s=MODE_CHANGE_TIMEOUT_S, what="mode AUTO.LOITER",
-                     problem=_disarmed)
-
-
-@register
-class ArduCopterAdapter(AutopilotAdapter):
-    """ArduCopter: streams on request, EKF origin and 3D fix, GUIDED, arm, NAV_TAKEOFF, then targets."""
-
-    autopilot = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
-    family = "ArduPilot"
-    external_mode = "GUIDED"
-    land_mode = "LAND"
-    local_frames = frozenset({mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_OFFSET_NED,
-                              mavlink.MAV_FRAME_BODY_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED})
-    origin_from_home = False  # local NED is relative to the EKF origin, which home is not
-    setpoint_timeout_s = 3.0  # GUID_TIMEOUT
-
-    def custom_mode_of(self, name: str) -> int:
-        return copter_mode_number(name)
-
-    def mode_name(self, custom_mode: int) -> str:
-        return copter_mode_name(custom_mode)
-
-    def set_mode_params(self, name: str) -> tuple[float, ...]:
-        return copter_do_set_mode_params(name)
-
-    def land_params(self) -> tuple[float, ...]:
-        return (0.0,) * 7  # latitude and longitude 0: land at the current location
-
-    def _intervals_s(self) -> dict[int, float]:
-        return {
-            mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self.settings.position_interval_s,
-            mavlink.MAVLINK_MSG_ID_ATTITUDE: ATTITUDE_INTERVAL_S,
-            mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: GLOBAL_POSITION_INTERVAL_S,
-            mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: STATUS_INTERVAL_S,
-            mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: STATUS_INTERVAL_S,
-            mavlink.MAVLINK_MSG_ID_SYS_STATUS: STATUS_INTERVAL_S,
-        }
-
-    async def configure_streams(self) -> None:
-        if self.firmware_version is not None and self.firmware_version < MESSAGE_INTERVAL_SINCE:
-            await self._request_data_streams()  # SET_MESSAGE_INTERVAL came with ArduPilot 4.0
-            return
-        refused = (mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_UNSUPPORTED, mavlink.MAV_RESULT_FAILED)
-        for message_id, interval_s in self._intervals_s().items():
-            result = await self.command(f"message interval of {_message_name(message_id)}",
-                                        mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
-                                        (float(message_id), float(round(interval_s * 1e6))), allow=refused)
-            if not result.accepted:
-                logger.info("%s: %s; requesting data streams instead", self.vehicle.name, result)
-                await self._request_data_streams()
-                return
-        await self.wait_position_stream()
-
-    async def _request_data_streams(self) -> None:
-        """REQUEST_DATA_STREAM for the groups that carry our messages (no ACK: wait for the data)."""
-        v = self.vehicle
-        arrived = v.when(lambda v: v.local_position is not None, timeout_s=STREAM_START_TIMEOUT_S,
-                         what="LOCAL_POSITION_NED after REQUEST_DATA_STREAM")
-        position_hz = max(1, round(1.0 / self.settings.position_interval_s))
-        groups = ((mavlink.MAV_DATA_STREAM_POSITION, position_hz),
-                  (mavlink.MAV_DATA_STREAM_EXTRA1, round(1.0 / ATTITUDE_INTERVAL_S)),
-                  (mavlink.MAV_DATA_STREAM_EXTENDED_STATUS, round(1.0 / STATUS_INTERVAL_S)))
-        try:
-            for stream_id, rate_hz in groups:
-                v.send(mavlink.MAVLink_request_data_stream_message(v.system_id, v.component_id, stream_id, rate_hz, 1))
-            await arrived
-        finally:
-            _forget(arrived)
-
-    async def wait_preflight(self) -> None:
-        """Wait for the EKF origin (GPS_GLOBAL_ORIGIN) and a 3D fix; ArduCopter will not arm without."""
-        await self._fetch_origin(
-            lambda v: (v.gps_origin is not None and v.pos_m is not None
-                       and v.gps_fix_type >= mavlink.GPS_FIX_TYPE_3D_FIX),
-            "the EKF origin (GPS_GLOBAL_ORIGIN) and a 3D GPS fix", self.settings.preflight_timeout_s)
-
-    async def take_off(self, z_d_m: float) -> None:
-        v = self.vehicle
-        await self.set_mode(self.external_mode)
-        await self.arm()
-        assert v.pos_m is not None
-        # ArduCopter sets home where it arms, and takes off to param7 m above home.
-        above_home_m = z_d_m - float(v.pos_m[2])
-        await self.command(f"takeoff to {above_home_m:.1f} m", mavlink.MAV_CMD_NAV_TAKEOFF,
-                           (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, above_home_m))
-        xy = v.pos_m[:2].copy()
-        await self.wait_altitude(z_d_m, abs(above_home_m) / VERTICAL_SPEED_FLOOR_MPS + TAKEOFF_MARGIN_S)
-        v.stream_setpoints(hold_source(np.array([xy[0], xy[1], z_d_m])), rate_hz=self.settings.setpoint_rate_hz)
-        self.engage()
-
-
-def _message_name(message_id: int) -> str:
-    cls = mavlink.mavlink_map.get(message_id)
-    return cls.msgname if cls is not None else f"message {message_id}"

@@ -1,0 +1,76 @@
+"""PX4's facts, as the SITL's PX4 personality and the ground station's PX4 adapter rely on them.
+
+Modes: :mod:`protocol.modes` (``custom_mode`` packs main and sub mode). OFFBOARD flies the
+ground station's setpoints; PX4 takes it only while a setpoint stream (> 2 Hz) arrives and
+leaves it COM_OF_LOSS_T after the stream stops. Refused arming: MAV_RESULT_TEMPORARILY_REJECTED,
+as PX4's commander answers. Integers ride bytewise in PARAM_VALUE. On a GCS link PX4
+streams telemetry unasked (its "normal" mode, intervals rounded) and ignores
+REQUEST_DATA_STREAM.
+"""
+from __future__ import annotations
+
+from protocol import modes
+from protocol.autopilot_family import AutopilotFamily, ParamDefault
+from protocol.dialect import mavlink as M
+from protocol.param_protocol import ParamEncoding
+
+TAKEOFF_MODE = "AUTO.TAKEOFF"
+LOITER_MODE = "AUTO.LOITER"
+OFFBOARD_LOSS_TIMEOUT = ParamDefault("COM_OF_LOSS_T", 1.0)
+"""Setpoint-stream loss before OFFBOARD fails over, s."""
+TAKEOFF_SPEED = ParamDefault("MPC_TKO_SPEED", 1.5)
+"""Takeoff climb speed, m/s."""
+MIN_SETPOINT_RATE_HZ = 2.0
+"""PX4 leaves OFFBOARD below this setpoint rate."""
+
+
+def _mode_from_set_mode(custom_mode: int) -> str:
+    name = modes.px4_mode_name(custom_mode)
+    if name not in modes.PX4_MODES:
+        raise ValueError(f"unknown PX4 custom_mode {custom_mode}")
+    return name
+
+
+def _mode_from_command(params: tuple[float, ...]) -> str:
+    return modes.px4_mode_from_command(params[1], params[2])
+
+
+def _base_mode(name: str, armed: bool) -> int:
+    return modes.px4_base_mode(name, armed=armed)
+
+
+PX4 = AutopilotFamily(
+    name="px4",
+    label="PX4",
+    mav_autopilot=M.MAV_AUTOPILOT_PX4,
+    boot_mode="POSCTL",
+    external_mode="OFFBOARD",
+    land_mode="AUTO.LAND",
+    rtl_mode="AUTO.RTL",
+    mode_names=frozenset(modes.PX4_MODES),
+    custom_mode=modes.px4_custom_mode,
+    mode_name=modes.px4_mode_name,
+    base_mode=_base_mode,
+    do_set_mode_params=modes.px4_do_set_mode_params,
+    mode_from_set_mode=_mode_from_set_mode,
+    mode_from_command=_mode_from_command,
+    local_frames=frozenset({M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_NED}),
+    global_frames=frozenset({M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}),
+    refused_result=M.MAV_RESULT_TEMPORARILY_REJECTED,
+    sysid_param="MAV_SYS_ID",
+    tilt=ParamDefault("MPC_TILTMAX_AIR", 35.0),
+    tilt_units_per_deg=1.0,
+    setpoint_timeout=OFFBOARD_LOSS_TIMEOUT,
+    home_is_local_origin=True,
+    param_encoding=ParamEncoding.BYTEWISE,
+    param_capabilities=M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
+    flight_sw_version=(1 << 24) | (15 << 16) | (0 << 8) | 255,  # 1.15.0, FIRMWARE_VERSION_TYPE_OFFICIAL
+    default_intervals_s={
+        M.MAVLINK_MSG_ID_HEARTBEAT: 1.0, M.MAVLINK_MSG_ID_SYS_STATUS: 1.0, M.MAVLINK_MSG_ID_ATTITUDE: 0.1,
+        M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 0.05, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 0.2,
+        M.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0, M.MAVLINK_MSG_ID_HOME_POSITION: 2.0,
+        M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: 10.0, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+        M.MAVLINK_MSG_ID_BATTERY_STATUS: 2.0, M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
+        M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 0.2, M.MAVLINK_MSG_ID_VFR_HUD: 0.25,
+    },
+)
