@@ -76,7 +76,9 @@ def ned_to_enu_xyz(x: float, y: float, z: float) -> tuple[float, float, float]:
 
 
 @functools.lru_cache(maxsize=16)
-def _ned_gather(starts: tuple[int, ...]) -> tuple[NDArray[np.intp], FloatArray]:
+def ned_gather(starts: tuple[int, ...]) -> tuple[NDArray[np.intp], FloatArray]:
+    """(columns, signs) such that ``rows[:, columns] * signs`` is :func:`enu_columns_to_ned` of
+    ``rows``: for a hot path that applies the same gather on every call (read-only arrays)."""
     columns = np.concatenate([start + _SWAP_XY for start in starts])
     signs = np.tile(_FLIP_Z, len(starts))
     columns.setflags(write=False)
@@ -91,7 +93,7 @@ def enu_columns_to_ned(rows: FloatArray, starts: tuple[int, ...]) -> FloatArray:
     One gather and one multiply for the whole fleet (a fleet's positions and velocities for
     LOCAL_POSITION_NED are ``starts=(0, 6)`` of its model states).
     """
-    columns, signs = _ned_gather(starts)
+    columns, signs = ned_gather(starts)
     return rows[:, columns] * signs
 
 

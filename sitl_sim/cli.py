@@ -27,7 +27,7 @@ from protocol.link import Direction
 from protocol.signing import signing_key_argument
 from protocol.tlog import TlogError, TlogWriter
 from sitl_sim.autopilot import AUTOPILOTS
-from sitl_sim.endpoint import STREAMED
+from sitl_sim.telemetry import STREAMED
 from sitl_sim.fleet import DEFAULT_LOOP_HZ, FleetConfig, FleetError, Fault, SitlFleet
 from sitl_sim.links import LinkGroup
 from sitl_sim.lockstep import DEFAULT_LEAD_S, DEFAULT_TIMEOUT_S

@@ -13,7 +13,7 @@ run on whole ticks, so no message comes faster than the loop rate.
 Speed: the tick is per-vehicle Python only where the state machines need it (the autopilots
 at the loop rate, 40 Hz); the physics of the whole fleet is one compiled call, and the
 telemetry of all vehicles is converted once per tick from the fleet's arrays
-(:class:`sitl_sim.endpoint.FleetTelemetry`).
+(:class:`sitl_sim.telemetry.FleetTelemetry`).
 
 Signing: with ``signing_key`` every vehicle signs all it sends (MAVLink 2, link id 0) and
 accepts unsigned only :data:`protocol.signing.READ_ONLY_MESSAGES`, so a ground station
@@ -37,12 +37,14 @@ from protocol.link import Link, LinkOpenError, UdpLink, open_link
 from protocol.dialect import mavlink
 from protocol.signing import KEY_BYTES, READ_ONLY_MESSAGES, SigningConfig, share_replay_window
 from sitl_sim.autopilot import Behaviour, ReferenceRow, VehicleView, make_autopilot
+from sitl_sim.battery import battery_current_a
 from sitl_sim.control import BacksteppingGains
-from sitl_sim.endpoint import FleetTelemetry, VehicleEndpoint, battery_current_a
+from sitl_sim.endpoint import VehicleEndpoint
 from sitl_sim.links import LinkGroup
-from sitl_sim.param_table import ParamRejected
 from sitl_sim.lockstep import DEFAULT_LEAD_S, DEFAULT_TIMEOUT_S, LockstepGate
+from sitl_sim.param_table import ParamRejected
 from sitl_sim.sim import MIN_STEPS_PER_FASTEST_TIME_CONSTANT, QuadrotorFleet, hover_state
+from sitl_sim.telemetry import FleetTelemetry
 
 logger = logging.getLogger(__name__)
 
@@ -255,7 +257,7 @@ class SitlFleet:
                                        default_intervals_s=None if cfg.streams_hz is None else
                                        {msg_id: 1.0 / hz for msg_id, hz in cfg.streams_hz.items()},
                                        read_consumed_mah=lambda i=i: float(self.consumed_mah[i]))
-            endpoint.validate_param = self._param_validator(i)
+            endpoint.param_server.validate = self._param_validator(i)
             if signing is not None:
                 endpoint.count_signing_rejects = lambda links=links: sum(one.stats.signing_rejects for one in links)
             self.endpoints.append(endpoint)
@@ -280,7 +282,7 @@ class SitlFleet:
         """Lock-step: the sim time a setpoint arriving now counts for, see :mod:`sitl_sim.lockstep`: the
         vehicle's last position report if it went out in the last tick, else now."""
         now = self.sim.t_s
-        report_s = self.endpoints[index].position_report_s
+        report_s = self.endpoints[index].streams.position_report_s
         return report_s if report_s is not None and report_s >= now - self.dt_s - 1e-9 else now
 
     def _param_validator(self, index: int):
@@ -329,7 +331,7 @@ class SitlFleet:
             self.sim.motors_on[i] = motors and not self._killed[i]
             armed.append(ap.armed)
             if row is not rows[i]:  # in OFFBOARD/GUIDED, once per setpoint
-                rows[i] = self.endpoints[i].reference = row
+                rows[i] = self.endpoints[i].telemetry.reference = row
                 ref.pos_m[i], ref.vel_mps[i], ref.acc_mps2[i] = row.pos_m, row.vel_mps, row.acc_mps2
                 ref.track_pos[i], ref.track_yaw[i] = row.track_pos, row.track_yaw
                 ref.yaw_rad[i], ref.yaw_rate_radps[i] = row.yaw_rad, row.yaw_rate_radps

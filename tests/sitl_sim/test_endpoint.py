@@ -6,7 +6,8 @@ import numpy as np
 from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint, position_target_type_mask
 from sitl_sim.autopilot import make_autopilot
-from sitl_sim.endpoint import FleetTelemetry, VehicleEndpoint
+from sitl_sim.endpoint import VehicleEndpoint
+from sitl_sim.telemetry import FleetTelemetry
 
 ORIGIN = GeoPoint(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0)
 HOME_M = np.array([30.0, 40.0, 0.0])

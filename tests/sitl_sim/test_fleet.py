@@ -11,7 +11,7 @@ import pytest
 from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint, enu_to_geodetic, enu_to_ned, euler_enu_to_ned
 from sitl_sim.cli import build_parser
-from sitl_sim.endpoint import FleetTelemetry
+from sitl_sim.telemetry import FleetTelemetry
 from sitl_sim.fleet import FleetConfig, SetpointStream, SitlFleet
 
 ORIGIN = GeoPoint(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0)
@@ -185,7 +185,7 @@ def test_an_armed_vehicle_drains_its_battery_and_a_disarmed_one_does_not():
             assert fleet.autopilots[0].takeoff(float("nan"), fleet.endpoints[0].home.alt_m) == M.MAV_RESULT_ACCEPTED
             for _ in range(int(20.0 * fleet.config.loop_hz)):
                 fleet.tick()
-            status = [fleet.endpoints[i]._sys_status(fleet.now_s, fleet._telemetry.row(i)) for i in (0, 1)]
+            status = [fleet.endpoints[i].telemetry.sys_status(fleet.now_s, fleet._telemetry.row(i)) for i in (0, 1)]
             return fleet.consumed_mah.tolist(), [(s.current_battery, s.battery_remaining) for s in status]
         finally:
             await fleet.close()

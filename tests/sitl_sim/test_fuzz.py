@@ -33,7 +33,8 @@ from protocol.link import open_link
 from protocol.modes import copter_mode_number, px4_custom_mode, px4_mode_from_command
 from protocol.param_protocol import ParamEncoding, fetch_all_params
 from sitl_sim.autopilot import make_autopilot
-from sitl_sim.endpoint import FleetTelemetry, VehicleEndpoint
+from sitl_sim.endpoint import VehicleEndpoint
+from sitl_sim.telemetry import FleetTelemetry
 from sitl_sim.fleet import FleetConfig, SitlFleet
 from tests.fleet_process import GcsClient, free_udp_base, sim_sleep, sitl_fleet
 from tests.fuzz_packets import COMMAND_IDS, SETPOINT_IDS, FuzzTotals, PacketFuzzer
@@ -60,7 +61,7 @@ def _vehicle_state(fleet: SitlFleet, index: int) -> dict:
         "armed": ap.armed, "mode": ap.mode, "behaviour": ap.behaviour, "landed": ap.landed_state,
         "target": ap.target, "last_setpoint_s": ap._last_setpoint_s,
         "params": {name: ap.params[name] for name in ap.params.names()},
-        "intervals_s": dict(endpoint.intervals_s),
+        "intervals_s": dict(endpoint.streams.intervals_s),
     }
 
 

@@ -139,17 +139,17 @@ def test_a_setpoint_counts_for_the_position_report_it_answers():
             ap.arm(True, force=False)
             for _ in range(3):  # past the first tick, which sends every stream
                 fleet.tick()
-            while endpoint.position_report_s != fleet.now_s:  # 20 Hz reports on 40 Hz ticks
+            while endpoint.streams.position_report_s != fleet.now_s:  # 20 Hz reports on 40 Hz ticks
                 fleet.tick()
             report_s = fleet.now_s
             fleet._on_message(0, _setpoint())
             assert gate.setpoint_s[0] == report_s
             fleet.tick()
-            assert endpoint.position_report_s == report_s  # no report on this tick
+            assert endpoint.streams.position_report_s == report_s  # no report on this tick
             fleet._on_message(0, _setpoint())  # late, but still the answer to report_s
             assert gate.setpoint_s[0] == report_s
             fleet.tick()
-            assert endpoint.position_report_s == fleet.now_s == pytest.approx(report_s + 2 * TICK_S)
+            assert endpoint.streams.position_report_s == fleet.now_s == pytest.approx(report_s + 2 * TICK_S)
             assert gate.holding(fleet.now_s, fleet._gated()) == [0]  # waits for the answer to this report
             endpoint.on_message(M.MAVLink_command_long_message(  # position reports off
                 1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, -1, 0, 0, 0, 0, 0))

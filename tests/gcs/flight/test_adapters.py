@@ -110,7 +110,7 @@ def test_px4_refusal_names_the_result_and_the_vehicles_reason():
 def test_ardupilot_falls_back_to_request_data_stream():
     async def body() -> None:
         async with sitl(("ardupilot",), [[0.0, 0.0, 0.0]]) as sim:
-            sim.endpoints[0]._set_interval = lambda msg_id, interval_us: M.MAV_RESULT_UNSUPPORTED  # an old ArduPilot
+            sim.endpoints[0].streams.set_interval = lambda msg_id, interval_us: M.MAV_RESULT_UNSUPPORTED  # an old ArduPilot
             async with await connect(sim) as fleet:
                 adapter = adapter_for(fleet[0])
                 await adapter.prepare()
