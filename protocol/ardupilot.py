@@ -45,10 +45,6 @@ def _mode_from_command(params: tuple[float, ...]) -> str:
     return _mode_from_set_mode(int(params[1]))
 
 
-def _base_mode(name: str, armed: bool) -> int:
-    return modes.copter_base_mode(name, armed=armed)
-
-
 ARDUCOPTER = AutopilotFamily(
     name="ardupilot",
     label="ArduPilot",
@@ -60,7 +56,7 @@ ARDUCOPTER = AutopilotFamily(
     mode_names=frozenset(modes.COPTER_MODES),
     custom_mode=modes.copter_mode_number,
     mode_name=modes.copter_mode_name,
-    base_mode=_base_mode,
+    base_mode=modes.copter_base_mode,
     do_set_mode_params=modes.copter_do_set_mode_params,
     mode_from_set_mode=_mode_from_set_mode,
     mode_from_command=_mode_from_command,

@@ -48,7 +48,7 @@ class AutopilotFamily:
         mode_names: every mode name the family has.
         custom_mode: HEARTBEAT ``custom_mode`` of a mode name (ValueError if unknown).
         mode_name: name of a ``custom_mode`` (a descriptive name if unknown, never an error).
-        base_mode: HEARTBEAT ``base_mode`` flags in a mode, armed or not.
+        base_mode: HEARTBEAT ``base_mode`` flags in a mode: ``base_mode(name, armed=...)``.
         do_set_mode_params: MAV_CMD_DO_SET_MODE params that select a mode.
         mode_from_set_mode: the mode a SET_MODE's ``custom_mode`` asks for; ValueError if none.
         mode_from_command: the mode MAV_CMD_DO_SET_MODE params (param1..param7) ask for; ValueError.
@@ -77,7 +77,7 @@ class AutopilotFamily:
     mode_names: frozenset[str]
     custom_mode: Callable[[str], int]
     mode_name: Callable[[int], str]
-    base_mode: Callable[[str, bool], int]
+    base_mode: Callable[..., int]
     do_set_mode_params: Callable[[str], tuple[float, ...]]
     mode_from_set_mode: Callable[[int], str]
     mode_from_command: Callable[[tuple[float, ...]], str]

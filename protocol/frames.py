@@ -119,12 +119,12 @@ def yaw_ned_to_enu(yaw_ned_rad: ArrayLike) -> FloatArray:
 
 def yaw_enu_to_ned_float(yaw_enu_rad: float) -> float:
     """:func:`yaw_enu_to_ned` of one float."""
-    return wrap_pi_float(math.pi / 2.0 - yaw_enu_rad)
+    return (math.pi / 2.0 - yaw_enu_rad + math.pi) % (2.0 * math.pi) - math.pi  # wrap_pi_float, inline: per message
 
 
 def yaw_ned_to_enu_float(yaw_ned_rad: float) -> float:
     """:func:`yaw_ned_to_enu` of one float."""
-    return wrap_pi_float(math.pi / 2.0 - yaw_ned_rad)
+    return yaw_enu_to_ned_float(yaw_ned_rad)  # the reflection is its own inverse
 
 
 def yaw_rate_enu_to_ned(yaw_rate_enu_radps: float) -> float:

@@ -35,10 +35,6 @@ def _mode_from_command(params: tuple[float, ...]) -> str:
     return modes.px4_mode_from_command(params[1], params[2])
 
 
-def _base_mode(name: str, armed: bool) -> int:
-    return modes.px4_base_mode(name, armed=armed)
-
-
 PX4 = AutopilotFamily(
     name="px4",
     label="PX4",
@@ -50,7 +46,7 @@ PX4 = AutopilotFamily(
     mode_names=frozenset(modes.PX4_MODES),
     custom_mode=modes.px4_custom_mode,
     mode_name=modes.px4_mode_name,
-    base_mode=_base_mode,
+    base_mode=modes.px4_base_mode,
     do_set_mode_params=modes.px4_do_set_mode_params,
     mode_from_set_mode=_mode_from_set_mode,
     mode_from_command=_mode_from_command,

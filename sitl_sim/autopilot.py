@@ -170,7 +170,8 @@ def _common_specs(facts: AutopilotFamily) -> list[ParamSpec]:
              for i, lam in enumerate(DEFAULT_LAMBDAS, start=1)]
     scale = facts.tilt_units_per_deg
     specs.append(ParamSpec(facts.tilt.name, facts.tilt.default, 5.0 * scale, 70.0 * scale, doc="tilt limit"))
-    specs.append(ParamSpec(facts.sysid_param, 1, 1, 255, INT32, doc="system id (read-only here; set with --sysid-base)"))
+    specs.append(ParamSpec(facts.sysid_param, 1, 1, 255, INT32,
+                           doc="system id (read-only here; set with --sysid-base)"))
     return specs
 
 
@@ -220,7 +221,7 @@ class Autopilot(abc.ABC):
 
     def base_mode(self) -> int:
         """HEARTBEAT.base_mode flags, as the family sets them."""
-        return self.facts.base_mode(self.mode, self.armed)
+        return self.facts.base_mode(self.mode, armed=self.armed)
 
     @property
     def tilt_limit_rad(self) -> float:
@@ -581,7 +582,8 @@ class Px4Autopilot(Autopilot):
     def mode_change_problem(self, mode: str) -> str | None:
         if mode not in PX4.mode_names:
             return f"Unknown mode {mode}"
-        if mode == PX4.external_mode and self._now_s - self._last_setpoint_s > self.params[px4.OFFBOARD_LOSS_TIMEOUT.name]:
+        silence_s = self._now_s - self._last_setpoint_s
+        if mode == PX4.external_mode and silence_s > self.params[px4.OFFBOARD_LOSS_TIMEOUT.name]:
             return "Offboard denied: no setpoint stream"
         if mode == px4.TAKEOFF_MODE and self.landed_state != LandedState.ON_GROUND:
             return "Takeoff mode denied: in air"

@@ -27,7 +27,7 @@ from sitl_sim.ftp import ftp_reply
 from sitl_sim.links import LinkGroup
 from sitl_sim.param_server import ParamServer
 from sitl_sim.setpoints import BadCoordinates, global_target, local_target
-from sitl_sim.streams import StreamSchedule
+from sitl_sim.streams import DUE_TOLERANCE_S, StreamSchedule
 from sitl_sim.telemetry import PhysicalState, VehicleTelemetry
 
 # At most one STATUSTEXT about packets dropped for their signature per this much sim time
@@ -155,7 +155,7 @@ class VehicleEndpoint:
         if msg.coordinate_frame not in ap.facts.local_frames:
             self._refuse_setpoint(f"Setpoint frame {msg.coordinate_frame} unsupported")
             return
-        target = local_target(msg, used_fields(msg.type_mask), home_enu_m=self.home_enu_m, read_state=self.read_state)
+        target = local_target(msg, used_fields(msg.type_mask), self.home_enu_m, self.read_state)
         if not ap.offer_target(target):
             self._refuse_setpoint(None)
 
@@ -235,7 +235,10 @@ class VehicleEndpoint:
             self._say_signing_rejects(now_s)
         if self.autopilot.events:
             self.flush_events()
-        self.streams.send_due(now_s, state, self.link.send, reports_only=reports_only)
+        streams = self.streams
+        # The schedule's own test, inline: on every other tick nothing is due, and a call costs more than the test.
+        if now_s >= streams.next_due_s - DUE_TOLERANCE_S:
+            streams.send_due(now_s, state, self.link.send, reports_only)
 
     def _say_signing_rejects(self, now_s: float) -> None:
         """Say how many unsigned, wrongly signed or replayed packets were dropped since the last report."""

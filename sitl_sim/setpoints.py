@@ -26,7 +26,7 @@ class BadCoordinates(ValueError):
     """A global setpoint's latitude, longitude or altitude is off the globe or not a number."""
 
 
-def local_target(msg: M.MAVLink_message, use: UsedFields, *, home_enu_m: np.ndarray,
+def local_target(msg: M.MAVLink_message, use: UsedFields, home_enu_m: np.ndarray,
                  read_state: Callable[[], PhysicalState]) -> Target:
     """The target of a SET_POSITION_TARGET_LOCAL_NED in a local or body frame (``use``: its type_mask's groups)."""
     frame = msg.coordinate_frame

@@ -30,7 +30,6 @@ MIN_INTERVAL_S = 0.001
 _SEND_RANK = {M.MAVLINK_MSG_ID_HEARTBEAT: 0, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1,
               M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1}
 REPORT_RANK = 1
-_POSITION_REPORT_IDS = frozenset(m for m, rank in _SEND_RANK.items() if rank == REPORT_RANK)  # LPN, GPI
 
 
 def aligned_due(now_s: float, interval_s: float) -> float:
@@ -59,15 +58,17 @@ class StreamSchedule:
         self._stream_groups = stream_groups
         self.intervals_s: dict[int, float] = dict(defaults_s)
         self._next_due_s: dict[int, float] = {msg_id: 0.0 for msg_id in self.intervals_s}
-        self._next_any_due_s = 0.0  # the earliest of _next_due_s; -inf after a rate change
-        self._stream_order: list[tuple[int, float]] | None = None  # intervals_s in _SEND_RANK order
+        self.next_due_s = 0.0
+        """When the earliest stream is due, s of sim time (-inf after a rate change: now)."""
+        self._stream_order: list[tuple[int, float, int]] | None = None  # (id, interval, rank) in rank order
         self.position_report_s: float | None = None
         """Sim time of the last LOCAL_POSITION_NED/GLOBAL_POSITION_INT sent."""
 
     def set_interval(self, msg_id: int, interval_us: float) -> int:
         """MAV_CMD_SET_MESSAGE_INTERVAL: stream ``msg_id`` every ``interval_us`` µs (< 0: stop,
         0: the default); returns the MAV_RESULT."""
-        if msg_id not in self._builders or msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION or not math.isfinite(interval_us):
+        if (msg_id not in self._builders or msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+                or not math.isfinite(interval_us)):
             self._say(f"Message interval denied for id {msg_id}")
             return DENIED
         if interval_us < 0:
@@ -110,31 +111,33 @@ class StreamSchedule:
         self._rates_changed()
 
     def _rates_changed(self) -> None:
-        self._next_any_due_s = -math.inf
+        self.next_due_s = -math.inf
         self._stream_order = None
 
-    def send_due(self, now_s: float, state: PhysicalState, send: Callable[[M.MAVLink_message], None], *,
+    def send_due(self, now_s: float, state: PhysicalState, send: Callable[[M.MAVLink_message], None],
                  reports_only: bool = False) -> None:
         """Build and ``send`` every stream whose interval has elapsed at ``now_s``; with
         ``reports_only``, only the HEARTBEAT and the position reports (a later call sends the rest)."""
         # Sim time is a sum of physics steps: a stream due on a tick may read a rounding error late.
-        if now_s < self._next_any_due_s - DUE_TOLERANCE_S:
+        if now_s < self.next_due_s - DUE_TOLERANCE_S:
             return  # nothing due (at 40 Hz and 20 Hz streams, every other tick)
         next_due = self._next_due_s
         builders = self._builders
         earliest = math.inf
         order = self._stream_order
         if order is None:
-            order = self._stream_order = sorted(self.intervals_s.items(),
-                                                key=lambda item: _SEND_RANK.get(item[0], REPORT_RANK + 1))
-        for msg_id, interval in order:
-            if reports_only and _SEND_RANK.get(msg_id, REPORT_RANK + 1) > REPORT_RANK:
-                return  # the rest is still due, so _next_any_due_s lets the full call through
+            ranked = ((msg_id, interval, _SEND_RANK.get(msg_id, REPORT_RANK + 1))
+                      for msg_id, interval in self.intervals_s.items())
+            order = self._stream_order = sorted(ranked, key=lambda stream: stream[2])
+        for msg_id, interval, rank in order:
+            if reports_only and rank > REPORT_RANK:
+                return  # the rest is still due, so next_due_s lets the full call through
             due = next_due.get(msg_id, 0.0)
             if now_s >= due - DUE_TOLERANCE_S:
                 send(builders[msg_id](now_s, state))
                 due = next_due[msg_id] = max(due + interval, now_s - interval)
-                if msg_id in _POSITION_REPORT_IDS:
+                if rank == REPORT_RANK:  # LOCAL_POSITION_NED, GLOBAL_POSITION_INT
                     self.position_report_s = now_s
-            earliest = min(earliest, due)
-        self._next_any_due_s = earliest
+            if due < earliest:
+                earliest = due
+        self.next_due_s = earliest
