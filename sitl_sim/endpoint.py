@@ -71,6 +71,8 @@ class VehicleEndpoint:
         self._signing_rejects_reported = 0
         self._next_signing_report_s = 0.0
         facts = autopilot.facts
+        self._local_frames = facts.local_frames  # read on every setpoint
+        self._global_frames = facts.global_frames
         self.telemetry = VehicleTelemetry(autopilot=autopilot, home=self.home, home_enu_m=self.home_enu_m,
                                           battery=Battery(read_consumed_mah))
         builders = self.telemetry.builders
@@ -151,17 +153,15 @@ class VehicleEndpoint:
         self.flush_events()
 
     def _on_local_target(self, msg: M.MAVLink_message) -> None:
-        ap = self.autopilot
-        if msg.coordinate_frame not in ap.facts.local_frames:
+        if msg.coordinate_frame not in self._local_frames:
             self._refuse_setpoint(f"Setpoint frame {msg.coordinate_frame} unsupported")
             return
         target = local_target(msg, used_fields(msg.type_mask), self.home_enu_m, self.read_state)
-        if not ap.offer_target(target):
+        if not self.autopilot.offer_target(target):
             self._refuse_setpoint(None)
 
     def _on_global_target(self, msg: M.MAVLink_message) -> None:
-        ap = self.autopilot
-        if msg.coordinate_frame not in ap.facts.global_frames:
+        if msg.coordinate_frame not in self._global_frames:
             self._refuse_setpoint(f"Setpoint frame {msg.coordinate_frame} unsupported")
             return
         try:
@@ -170,7 +170,7 @@ class VehicleEndpoint:
         except BadCoordinates:
             self._refuse_setpoint("Setpoint rejected: bad coordinates")
             return
-        if not ap.offer_target(target):
+        if not self.autopilot.offer_target(target):
             self._refuse_setpoint(None)
 
     def _refuse_setpoint(self, text: str | None) -> None:
