@@ -3,7 +3,10 @@
 No I/O: the MAVLink endpoint decodes packets into calls on an :class:`Autopilot` and turns
 its events into STATUSTEXT. Positions here are in the fleet frame of the paper (ENU, m).
 
-Two personalities follow their family's documented behaviour:
+Two personalities follow their family's documented behaviour; what the ground station relies
+on (modes, frames, refusal results, parameter names and defaults) is each family's
+:class:`protocol.autopilot_family.AutopilotFamily` (:data:`protocol.px4.PX4`,
+:data:`protocol.ardupilot.ARDUCOPTER`), the personality's :attr:`Autopilot.facts`:
 
 * :class:`Px4Autopilot`: PX4 modes (POSCTL, AUTO.*, OFFBOARD). OFFBOARD is refused with
   MAV_RESULT_TEMPORARILY_REJECTED unless a setpoint arrived within COM_OF_LOSS_T (PX4's

@@ -43,7 +43,7 @@ from protocol.link import LinkError
 logger = logging.getLogger(__name__)
 
 DEFAULT_SETPOINT_RATE_HZ = 20.0
-DEFAULT_CLIMB_SPEED_MPS = px4.TAKEOFF_SPEED.default
+DEFAULT_CLIMB_SPEED_MPS = px4.TAKEOFF_SPEED.default  # PX4's MPC_TKO_SPEED default
 DEFAULT_ALTITUDE_TOLERANCE_M = 0.2
 DEFAULT_VERTICAL_SPEED_TOLERANCE_MPS = 0.1
 DEFAULT_PREFLIGHT_TIMEOUT_S = 120.0  # ArduPilot SITL sets its EKF origin some 30 s after boot
