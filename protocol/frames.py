@@ -10,7 +10,7 @@ body rates (p, q, r) become MAVLink's roll = φ, pitch = −θ, yaw = π/2 − �
 (p, −q, −r). Latitudes and longitudes ride in MAVLink as degrees × 1e7 (degE7).
 
 Every conversion has an array form (numpy, any leading shape, for a fleet's arrays) and,
-where one message's handling needs it, a float form (``*_xyz``, ``*_float``): a numpy call
+where one message's handling needs it, a float form (``ned_to_enu_xyz``, ``*_float``): a numpy call
 on a 3-vector costs more than the rest of a setpoint's handling.
 
 Geodetic <-> local tangent plane goes exactly through ECEF on the WGS-84 ellipsoid. The
@@ -65,11 +65,6 @@ def ned_to_enu(v: ArrayLike) -> FloatArray:
     return enu_to_ned(v)  # the swap is its own inverse
 
 
-def enu_to_ned_xyz(x: float, y: float, z: float) -> tuple[float, float, float]:
-    """One ENU vector as floats to NED: (e, n, u) -> (n, e, -u)."""
-    return y, x, -z
-
-
 def ned_to_enu_xyz(x: float, y: float, z: float) -> tuple[float, float, float]:
     """One NED vector as floats to ENU: (n, e, d) -> (e, n, -d)."""
     return y, x, -z
@@ -102,11 +97,6 @@ def wrap_pi(angle_rad: ArrayLike) -> FloatArray:
     return np.mod(np.asarray(angle_rad, dtype=np.float64) + np.pi, 2.0 * np.pi) - np.pi
 
 
-def wrap_pi_float(angle_rad: float) -> float:
-    """One angle wrapped to [-pi, pi), rad (NaN for a non-finite angle)."""
-    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
-
-
 def yaw_enu_to_ned(yaw_enu_rad: ArrayLike) -> FloatArray:
     """ENU heading (from east, counter-clockwise) to NED yaw (from north, clockwise)."""
     return wrap_pi(np.pi / 2.0 - np.asarray(yaw_enu_rad, dtype=np.float64))
@@ -118,8 +108,8 @@ def yaw_ned_to_enu(yaw_ned_rad: ArrayLike) -> FloatArray:
 
 
 def yaw_enu_to_ned_float(yaw_enu_rad: float) -> float:
-    """:func:`yaw_enu_to_ned` of one float."""
-    return (math.pi / 2.0 - yaw_enu_rad + math.pi) % (2.0 * math.pi) - math.pi  # wrap_pi_float, inline: per message
+    """:func:`yaw_enu_to_ned` of one float (NaN for a non-finite yaw)."""
+    return (math.pi / 2.0 - yaw_enu_rad + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def yaw_ned_to_enu_float(yaw_ned_rad: float) -> float:

@@ -20,7 +20,6 @@ from protocol.frames import (
     enu_columns_to_ned,
     enu_to_geodetic,
     enu_to_ned,
-    enu_to_ned_xyz,
     euler_enu_to_ned,
     geodetic_to_enu,
     heading_cdeg,
@@ -29,7 +28,6 @@ from protocol.frames import (
     position_target_type_mask,
     used_fields,
     wrap_pi,
-    wrap_pi_float,
     yaw_enu_to_ned,
     yaw_enu_to_ned_float,
     yaw_ned_to_enu,
@@ -101,9 +99,8 @@ def test_enu_ned_round_trip_is_exact(v: np.ndarray) -> None:
 
 @given(FINITE, FINITE, FINITE)
 def test_float_forms_match_the_array_forms(x: float, y: float, z: float) -> None:
-    assert enu_to_ned_xyz(x, y, z) == tuple(enu_to_ned([x, y, z]).tolist())
     assert ned_to_enu_xyz(x, y, z) == tuple(ned_to_enu([x, y, z]).tolist())
-    assert ned_to_enu_xyz(*enu_to_ned_xyz(x, y, z)) == (x, y, z)
+    assert tuple(enu_to_ned(ned_to_enu_xyz(x, y, z)).tolist()) == (x, y, z)
 
 
 @given(hnp.arrays(np.float64, st.tuples(st.integers(1, 5), st.just(12)), elements=FINITE))
@@ -121,14 +118,13 @@ def test_yaw_round_trips_wrap_to_minus_pi_pi(yaw: float) -> None:
         twice = back(once)
         assert -math.pi <= twice < math.pi
         assert math.cos(twice - yaw) == pytest.approx(1.0, abs=1e-9)  # the same heading
-        assert twice == pytest.approx(wrap_pi_float(yaw), abs=1e-9) or abs(abs(twice) - math.pi) < 1e-9
+        assert twice == pytest.approx(float(wrap_pi(yaw)), abs=1e-9) or abs(abs(twice) - math.pi) < 1e-9
 
 
 @given(ANGLE)
 def test_float_yaw_matches_the_array_yaw(yaw: float) -> None:
     assert yaw_enu_to_ned_float(yaw) == float(yaw_enu_to_ned(yaw))
     assert yaw_ned_to_enu_float(yaw) == float(yaw_ned_to_enu(yaw))
-    assert wrap_pi_float(yaw) == float(wrap_pi(yaw))
 
 
 @given(FINITE)
