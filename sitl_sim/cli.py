@@ -47,7 +47,7 @@ def _home(text: str) -> GeoPoint:
 
 def _stream(text: str) -> tuple[int, float]:
     from protocol.dialect import mavlink
-    from sitl_sim.endpoint import STREAMED
+    from sitl_sim.telemetry import STREAMED
 
     name, _, rate = text.partition("=")
     msg_id = getattr(mavlink, f"MAVLINK_MSG_ID_{name.strip().upper()}", None)

@@ -27,7 +27,8 @@ from pathlib import Path
 from typing import Any
 
 from gcs.defaults import DEFAULT_REPLAY_SPEED
-from gcs.flight.adapters import AutopilotAdapter, adapter_for
+from gcs.flight.adapters import adapter_for
+from gcs.flight.adapters.base import AutopilotAdapter
 from gcs.flight.fleet_view import FlightStatus
 from gcs.flight.flight_log import Note, parse_note
 from gcs.record.metrics import MetricsRecorder, scenario_fields

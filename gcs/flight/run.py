@@ -33,8 +33,10 @@ from typing import Any, Protocol, TypeVar
 
 import numpy as np
 
-from gcs.defaults import DEFAULT_COMMAND_RETRIES, DEFAULT_HEARTBEAT_TIMEOUT_S, DEFAULT_LOST_AFTER_S, DEFAULT_RATE_HZ
-from gcs.flight.adapters import AutopilotAdapter, FlightSettings, adapter_for
+from gcs.defaults import (DEFAULT_COMMAND_RETRIES, DEFAULT_HEARTBEAT_TIMEOUT_S, DEFAULT_LOST_AFTER_S, DEFAULT_PX4_TAKEOFF,
+                          DEFAULT_RATE_HZ)
+from gcs.flight.adapters import adapter_for
+from gcs.flight.adapters.base import AutopilotAdapter, FlightSettings
 from gcs.formation.controller import FormationController, warm_up
 from gcs.flight.events import SetpointGapWarning
 from gcs.flight.fleet_view import FlightStatus
@@ -90,7 +92,7 @@ class RunConfig:
         gcs_system_id: the ground station's own system id.
         signing_key: sign every link with this 32-byte key (None: unsigned); left out of the repr.
         leader_system_id: the vehicle that leads (None: the scenario's leader).
-        px4_takeoff: how PX4 vehicles take off, see :class:`gcs.flight.adapters.FlightSettings`.
+        px4_takeoff: how PX4 vehicles take off, see :class:`gcs.flight.adapters.base.FlightSettings`.
         lost_after_s: a vehicle unheard this long (vehicle time) is lost, see :mod:`gcs.flight.health`.
         command_retries: resends of a command that got no ACK.
         busy_poll: poll the links instead of sleeping while waiting, see :mod:`protocol.busy_poll`.
@@ -104,7 +106,7 @@ class RunConfig:
     gcs_system_id: int = GCS_SYSTEM_ID
     signing_key: bytes | None = field(default=None, repr=False)
     leader_system_id: int | None = None
-    px4_takeoff: str = "offboard"
+    px4_takeoff: str = DEFAULT_PX4_TAKEOFF
     lost_after_s: float = DEFAULT_LOST_AFTER_S
     command_retries: int = DEFAULT_COMMAND_RETRIES
     busy_poll: bool = False

@@ -26,7 +26,7 @@ import numpy as np
 
 from gcs.flight.vehicle_clock import VehicleClock
 from protocol.dialect import mavlink
-from protocol.frames import GeoPoint, geodetic_to_enu, ned_to_enu
+from protocol.frames import GeoPoint, deg_from_e7, geodetic_to_enu, ned_to_enu
 from protocol.link import Message
 
 logger = logging.getLogger(__name__)
@@ -181,7 +181,7 @@ class VehicleTelemetry:
             self._reject(msg, "position off the globe")
             return
         self.global_position = GlobalPosition(time_s=self.clock.advance(msg.time_boot_ms, self.last_heard_wall_s),
-                                              lat_deg=msg.lat * 1e-7, lon_deg=msg.lon * 1e-7, alt_m=msg.alt * 1e-3,
+                                              lat_deg=deg_from_e7(msg.lat), lon_deg=deg_from_e7(msg.lon), alt_m=msg.alt * 1e-3,
                                               relative_alt_m=msg.relative_alt * 1e-3)
 
     def decode_attitude(self, msg: Message) -> None:
@@ -257,6 +257,6 @@ def _finite(*values: float) -> bool:
 def _geo_point(lat_e7: int, lon_e7: int, alt_mm: int) -> GeoPoint | None:
     """The GeoPoint of MAVLink's integer position (degE7, degE7, mm), None if it is off the globe."""
     try:
-        return GeoPoint(lat_e7 * 1e-7, lon_e7 * 1e-7, alt_mm * 1e-3)
+        return GeoPoint(deg_from_e7(lat_e7), deg_from_e7(lon_e7), alt_mm * 1e-3)
     except ValueError:
         return None

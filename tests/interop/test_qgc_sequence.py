@@ -17,7 +17,7 @@ from protocol.commands import request_message, send_command
 from protocol.defaults import GCS_SYSTEM_ID
 from protocol.dialect import mavlink as M
 from protocol.link import Link, open_link
-from protocol.params import ParamEncoding, fetch_all_params
+from protocol.param_protocol import ParamEncoding, fetch_all_params
 
 QGC_COMPONENT = M.MAV_COMP_ID_MISSIONPLANNER
 MISSION_TYPES = (M.MAV_MISSION_TYPE_MISSION, M.MAV_MISSION_TYPE_FENCE, M.MAV_MISSION_TYPE_RALLY)

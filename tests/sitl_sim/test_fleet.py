@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from protocol.dialect import mavlink as M
-from protocol.frames import GeoPoint, enu_to_geodetic, enu_to_ned
+from protocol.frames import GeoPoint, enu_to_geodetic, enu_to_ned, euler_enu_to_ned
 from sitl_sim.cli import build_parser
-from sitl_sim.endpoint import FleetTelemetry, enu_euler_to_ned
+from sitl_sim.telemetry import FleetTelemetry
 from sitl_sim.fleet import FleetConfig, SetpointStream, SitlFleet
 
 ORIGIN = GeoPoint(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0)
@@ -32,7 +32,7 @@ def test_fleet_telemetry_equals_the_per_vehicle_conversions():
         phi, theta, psi = s.euler_rad
         wrapped = (math.pi / 2 - psi + math.pi) % (2 * math.pi) - math.pi  # NED yaw from north, clockwise
         assert (roll, pitch) == (phi, -theta) and yaw == pytest.approx(wrapped, abs=1e-12)
-        assert tuple(map(float, enu_euler_to_ned(s.euler_rad))) == (roll, pitch, yaw)
+        assert tuple(map(float, euler_enu_to_ned(s.euler_rad))) == (roll, pitch, yaw)
         assert (p, q, r) == (s.rates_radps[0], -s.rates_radps[1], -s.rates_radps[2])
         assert tel.heading_cdeg[i] == int(round(math.degrees(yaw) * 100)) % 36000
         lat, lon, alt = enu_to_geodetic(s.pos_m, ORIGIN)
@@ -185,7 +185,7 @@ def test_an_armed_vehicle_drains_its_battery_and_a_disarmed_one_does_not():
             assert fleet.autopilots[0].takeoff(float("nan"), fleet.endpoints[0].home.alt_m) == M.MAV_RESULT_ACCEPTED
             for _ in range(int(20.0 * fleet.config.loop_hz)):
                 fleet.tick()
-            status = [fleet.endpoints[i]._sys_status(fleet.now_s, fleet._telemetry.row(i)) for i in (0, 1)]
+            status = [fleet.endpoints[i].telemetry.sys_status(fleet.now_s, fleet._telemetry.row(i)) for i in (0, 1)]
             return fleet.consumed_mah.tolist(), [(s.current_battery, s.battery_remaining) for s in status]
         finally:
             await fleet.close()

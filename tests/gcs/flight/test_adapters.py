@@ -17,9 +17,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from gcs.flight.adapters import (OFFBOARD_ATTEMPTS, ArduCopterAdapter, CommandRefused, FlightSettings, Px4Adapter,
-                          UnsupportedAutopilot,
-                          adapter_for, climb_source)
+from gcs.flight.adapters import adapter_for
+from gcs.flight.adapters.ardupilot import ArduCopterAdapter
+from gcs.flight.adapters.base import CommandRefused, FlightSettings, UnsupportedAutopilot, climb_source
+from gcs.flight.adapters.px4 import OFFBOARD_ATTEMPTS, Px4Adapter
 from gcs.flight.fleet import Fleet
 from gcs.flight.setpoints import SETPOINT_FRAME, SETPOINT_TYPE_MASK
 from gcs.flight.vehicle import DuplicateSystemId, NoHeartbeat, Vehicle, VehicleError, VehicleTimeout
@@ -110,7 +111,7 @@ def test_px4_refusal_names_the_result_and_the_vehicles_reason():
 def test_ardupilot_falls_back_to_request_data_stream():
     async def body() -> None:
         async with sitl(("ardupilot",), [[0.0, 0.0, 0.0]]) as sim:
-            sim.endpoints[0]._set_interval = lambda msg_id, interval_us: M.MAV_RESULT_UNSUPPORTED  # an old ArduPilot
+            sim.endpoints[0].streams.set_interval = lambda msg_id, interval_us: M.MAV_RESULT_UNSUPPORTED  # an old ArduPilot
             async with await connect(sim) as fleet:
                 adapter = adapter_for(fleet[0])
                 await adapter.prepare()
