@@ -62,7 +62,47 @@ class Hop:
     does: str
 
 
-SETPOINT_PATH: tuple[Hop, ...] = ()
+SETPOINT_PATH: tuple[Hop, ...] = (
+    Hop("gcs.flight.run:FormationFlight._formation",
+        "at each tick due in vehicle time, samples the fleet (every vehicle's latest state in the fleet frame, "
+        "ENU, m) and asks the controller for setpoints."),
+    Hop("gcs.formation.controller:FormationController.tick",
+        "evaluates the law on the measured state at formation time t, with the scenario's target and obstacles."),
+    Hop("gcs.formation.law:formation_forces",
+        "the total force on each vehicle: the leader's eq. (13), the members' eq. (24), from the forces of "
+        "`gcs.formation.potential` (eq. 6-23, as the errata reads them)."),
+    Hop("gcs.formation.reference:ReferenceIntegrator.step",
+        "steps each vehicle's reference point mass, model (1) with a_ref = u/m, exactly over one period (with its "
+        "leash): the setpoint (p_ref, v_ref, a_ref) in the fleet frame."),
+    Hop("gcs.flight.fleet:Fleet.send_setpoints", "hands every active vehicle its row."),
+    Hop("gcs.flight.setpoints:setpoint_local_ned",
+        "moves each row from the fleet frame into the vehicle's own local NED frame (its EKF origin), with "
+        "`protocol.frames.enu_to_ned`."),
+    Hop("gcs.flight.setpoints:SetpointStream.send_local_ned",
+        "packs SET_POSITION_TARGET_LOCAL_NED (MAV_FRAME_LOCAL_NED, the type_mask `SETPOINT_TYPE_MASK` built from "
+        "named ignore bits) and sends it; notes the gap since the last one."),
+    Hop("protocol.link:Link.send",
+        "packs it as MAVLink 2 with pymavlink (the link's ids and sequence; signed when the link signs) and writes "
+        "the datagram."),
+    Hop("protocol.link:UdpLink.datagram_received",
+        "on the vehicle's port in `sitl-fleet`: parses it with pymavlink and hands it to the vehicle."),
+    Hop("sitl_sim.endpoint:VehicleEndpoint.on_message", "dispatches it by message id."),
+    Hop("sitl_sim.endpoint:VehicleEndpoint._on_local_target", "checks the frame the family accepts."),
+    Hop("sitl_sim.setpoints:local_target",
+        "decodes the fields the type_mask uses back into the fleet's ENU frame (`protocol.frames`), as a "
+        "`Target`."),
+    Hop("sitl_sim.autopilot:Autopilot.offer_target",
+        "the personality takes it only in OFFBOARD / GUIDED and within its fence, or refuses it."),
+    Hop("sitl_sim.autopilot:Autopilot.update",
+        "each autopilot tick (40 Hz) turns the mode and the target into the reference the controller tracks "
+        "(`ReferenceRow`)."),
+    Hop("sitl_sim.fleet:SitlFleet.tick", "writes every changed row into the fleet's reference arrays and steps the physics."),
+    Hop("sitl_sim.sim:QuadrotorFleet.advance", "runs the compiled loop over every vehicle at 400 Hz."),
+    Hop("sitl_sim.control:control_one",
+        "backstepping altitude, position and attitude loops, eq. (36)-(43): thrust and torques."),
+    Hop("sitl_sim.model:rotor_speeds_one", "inverts the mixer, eq. (35): the four rotor speeds, within their limits."),
+    Hop("sitl_sim.model:rk4_one", "integrates the nonlinear model, eq. (32)-(34), one RK4 step."),
+)
 
 
 def layer_of(module: str) -> str | None:
