@@ -47,7 +47,7 @@ from pathlib import Path
 
 from protocol.dialect import mavlink
 from protocol.link import Link, open_link
-from tests.peers.launch import DEFAULT_HOME, Home, PeerSet
+from tests.peers.launch import DEFAULT_HOME, Home, PeerNotFound, PeerSet, PeerStartError
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OUTPUT = ROOT / "docs" / "autopilot-fidelity.md"
@@ -419,7 +419,8 @@ async def _fly(s: Session, f: Findings) -> None:
         f.put("c", "mode after the takeoff below home", await s.mode_now())
         await asyncio.sleep(5.0)
         f.put("d", "height above home 5 s after the takeoff below home, m", f"{s.height_m:.1f}")
-        texts = s.texts_since(below_at)
+        # Not the arm's (arriving late) nor PX4's logger announcing a new log file.
+        texts = [t for t in s.texts_since(below_at) if not t.startswith(("Armed", "[logger]"))]
         f.put("d", "what the vehicle said after the takeoff below home", repr(texts[0]) if texts else "nothing")
         if s.height_m < TAKEOFF_HEIGHT_M - 0.5:
             # PX4 "Already higher than takeoff altitude": it stays on the ground, or hops up and
@@ -751,7 +752,21 @@ def render(results: Sequence[FamilyResult], command: str) -> str:
              "LOCAL_POSITION_NED 20 Hz, ATTITUDE 10 Hz, GLOBAL_POSITION_INT 5 Hz and SYS_STATUS 1 Hz, read "
              "the parameters, send commands on the ground, arm until accepted, wait for the self-disarm, "
              "take off, command in the air, land, and take off once more to disarm in the air with force. "
-             "Rates count as the same within 25 % (0.3/s), times within 25 % (2 s).", ""]
+             "Rates count as the same within 25 % (0.3/s), times within 25 % (2 s).", "",
+             "How to read it:", "",
+             "- The probe's schedule is the same for both, not its timing: a parameter the vehicle lacks costs "
+             f"{PARAM_TIMEOUT_S:g} s of waiting, so the personality (which lacks more) reaches its first arm "
+             "attempt later. Where that first attempt is accepted, the time is an upper bound (≤); the pre-arm "
+             "bit's time is the better measure of when it became armable.",
+             "- STATUSTEXT, PARAM_VALUE and TIMESYNC counted in a window are one-off messages (boot texts, "
+             "parameters the firmware sets itself, time sync), not streams.",
+             "- Heights are GLOBAL_POSITION_INT.relative_alt; PX4 SIH's ground estimate drifts by up to a "
+             "metre or two, so a PX4 on the ground may show -1.7 m.",
+             "- The firmware is not deterministic where it is undecided: PX4 after a NAV_TAKEOFF below home "
+             "(\"Already higher than takeoff altitude\") stayed on the ground in one run, hopped up and landed "
+             "in another, and climbed late in a third; and armed in OFFBOARD on a hold setpoint at ground "
+             "level it sometimes detects a takeoff, refuses to disarm (\"not landed\") and never disarms "
+             "itself.", ""]
     all_differences = []
     for r in results:
         body, differences = render_family(r)
@@ -770,7 +785,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     families = FAMILIES if args.family == "both" else (args.family,)
     started = time.monotonic()
-    results = probe_family_pair(families)
+    try:
+        results = probe_family_pair(families)
+    except (PeerNotFound, PeerStartError) as exc:
+        print(f"autopilot_fidelity: {exc}", file=sys.stderr)
+        return 2
     command = "python -m benchmarks.autopilot_fidelity " + shlex.join(
         (["--family", args.family] if args.family != "both" else [])
         + (["--output", str(args.output)] if args.output != DEFAULT_OUTPUT else []))
