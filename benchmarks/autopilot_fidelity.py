@@ -3,7 +3,7 @@
 ``python -m benchmarks.autopilot_fidelity [--family ardupilot|px4|both] [--output docs/autopilot-fidelity.md]``
 
 For each family it starts the real firmware (ArduCopter SITL or PX4 SITL with SIH, found and
-run by :mod:`tests.peers.launch`) and our personality of it (``sitl-fleet --count 1
+run by :mod:`benchmarks.peers`) and our personality of it (``sitl-fleet --count 1
 --autopilot ardupilot|px4``), both at speed-up 1 and at the same home, and runs
 :func:`probe` on each at the same time, over the link a ground station uses (ArduCopter: TCP
 SERIAL0; PX4: the offboard/API UDP link, bound as ``udpin:127.0.0.1:14540+I``; the
@@ -47,7 +47,7 @@ from pathlib import Path
 
 from protocol.dialect import mavlink
 from protocol.link import Link, open_link
-from tests.peers.launch import DEFAULT_HOME, Home, PeerNotFound, PeerSet, PeerStartError
+from benchmarks.peers import DEFAULT_HOME, Home, PeerNotFound, PeerSet, PeerStartError
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OUTPUT = ROOT / "docs" / "autopilot-fidelity.md"
@@ -55,7 +55,8 @@ FAMILIES = ("ardupilot", "px4")
 
 GCS_SYSID = 255
 GCS_COMPID = mavlink.MAV_COMP_ID_MISSIONPLANNER
-STREAM_WINDOW_S = 4.0  # how long each stream measurement counts messages
+STREAM_WINDOW_S = 4.0  # how long, in the vehicle's time, each stream measurement counts messages
+RATE_WALL_LIMIT = 4.0  # a measurement waits at most this many windows of wall time
 SETTLE_S = 0.5  # after the interval requests, before counting
 COMMAND_TIMEOUT_S = 3.0
 PARAM_TIMEOUT_S = 1.5  # no PARAM_VALUE within this long: "absent"
@@ -312,13 +313,40 @@ class Session:
         return await self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz)
 
     async def rates(self, window_s: float = STREAM_WINDOW_S) -> dict[str, float]:
-        """Messages per second of each type over the next ``window_s``."""
+        """Messages per second of each type over the next ``window_s`` of the vehicle's own time.
+
+        Counted on the vehicle's clock (``time_boot_ms``), not the wall's: PX4 SIH runs lock-step
+        and, on a loaded machine, slower than real time, sending fewer messages per wall second but
+        as many per second of its own. Waits at most :data:`RATE_WALL_LIMIT` windows of wall time;
+        a vehicle that sends no timestamp is counted on the wall clock.
+        """
         start = len(self.log)
-        await asyncio.sleep(window_s)
+        wall0 = time.monotonic()
+        t0 = self._vehicle_time_s()
+        while time.monotonic() - wall0 < RATE_WALL_LIMIT * window_s:
+            await asyncio.sleep(0.05)
+            t = self._vehicle_time_s()
+            if t0 is None:
+                t0 = t
+            elif t is not None and t - t0 >= window_s:
+                break
+            elif t is None and time.monotonic() - wall0 >= window_s:
+                break
+        end = len(self.log)
+        t = self._vehicle_time_s()
+        span_s = t - t0 if t is not None and t0 is not None and t > t0 else time.monotonic() - wall0
         counts: dict[str, int] = defaultdict(int)
-        for _t, msg in self.log[start:]:
+        for _t, msg in self.log[start:end]:
             counts[msg.get_type()] += 1
-        return {name: n / window_s for name, n in sorted(counts.items())}
+        return {name: n / span_s for name, n in sorted(counts.items())}
+
+    def _vehicle_time_s(self) -> float | None:
+        """The vehicle time (s) of the newest logged message that carries ``time_boot_ms``."""
+        for _t, msg in reversed(self.log):
+            stamp = getattr(msg, "time_boot_ms", None)
+            if isinstance(stamp, int):
+                return stamp / 1000.0
+        return None
 
     def texts_since(self, t: float) -> list[str]:
         return [text for when, text in self.statustexts if when >= t]
@@ -701,8 +729,10 @@ def render_family(r: FamilyResult) -> tuple[list[str], list[str]]:
     differences = []
     windows = [w for w in ("by default", "after the requests", "once armable")
                if w in r.firmware.streams or w in r.personality.streams]
-    lines += [f"### {PART_TITLES['a']}", "", f"Messages per second over {STREAM_WINDOW_S:g} s (2 s once armable), "
-              "firmware / personality; – for none.", "",
+    lines += [f"### {PART_TITLES['a']}", "",
+              "Messages per second of the vehicle's own time (its time_boot_ms; the wall's for a vehicle that "
+              f"sends none), over {STREAM_WINDOW_S:g} s of it (2 s once armable), firmware / personality; – for none.",
+              "",
               "| message | " + " | ".join(windows) + " | same |", "|---|" + "---|" * len(windows) + "---|"]
     names = sorted(set().union(*(r.firmware.streams.get(w, {}).keys() | r.personality.streams.get(w, {}).keys()
                                  for w in windows)))
@@ -745,7 +775,7 @@ def render(results: Sequence[FamilyResult], command: str) -> str:
     now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     lines = ["# Autopilot fidelity: our personalities beside the firmware", "",
              f"Generated by `{command}` on {now} ({platform.system()} {platform.machine()}); do not edit, "
-             "run it again. Each family's firmware (`../shared/peers`, started by `tests.peers.launch`) and "
+             "run it again. Each family's firmware (`../shared/peers`, started by `benchmarks.peers`) and "
              "our personality of it (`sitl-fleet --count 1 --autopilot FAMILY`) were probed at the same time, "
              "at speed-up 1 and the same home, with the same sequence (`benchmarks/autopilot_fidelity.py`): "
              "connect as a ground station (HEARTBEAT at 1 Hz, system 255), count the streams, ask for "

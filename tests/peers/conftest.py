@@ -1,8 +1,8 @@
-"""Fixtures that start real ArduCopter and PX4 SITL (``tests.peers.launch``) and always stop them.
+"""Fixtures that start real ArduCopter and PX4 SITL (``benchmarks.peers``) and always stop them.
 
 ``arducopter(count, homes=..., sysids=..., speedup=...)`` and ``px4(count, homes=..., speed=...)``
 start instances on free ports and instance numbers, each in its own temporary folder, and
-return their :class:`~tests.peers.launch.Peer` records; every instance a test started is
+return their :class:`~benchmarks.peers.Peer` records; every instance a test started is
 stopped when it ends, passed, failed or interrupted. A test that asks for a family whose
 launcher is not found (``FORMATION_ARDUCOPTER`` / ``FORMATION_PX4``, else ``../shared/peers``)
 is skipped, the reason naming where it looked.
@@ -19,7 +19,7 @@ from collections.abc import Callable, Iterator
 
 import pytest
 
-from tests.peers.launch import Peer, PeerNotFound, PeerSet, find_launcher
+from benchmarks.peers import Peer, PeerNotFound, PeerSet, find_launcher
 
 ASYNC_TEST_TIMEOUT_S = 20.0
 

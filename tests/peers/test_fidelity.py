@@ -10,7 +10,7 @@ from __future__ import annotations
 import pytest
 
 from benchmarks.autopilot_fidelity import STREAM_WINDOW_S, TAKEOFF_BELOW_HOME, Findings, probe_family_pair
-from tests.peers.launch import PeerNotFound, find_launcher
+from benchmarks.peers import PeerNotFound, find_launcher
 
 
 def _probe(family: str) -> tuple[Findings, Findings]:

@@ -8,8 +8,8 @@ import pytest
 
 from protocol.dialect import mavlink
 from protocol.link import open_link
-from tests.peers import launch
-from tests.peers.launch import PeerNotFound, PeerSet, bound_ports, find_launcher
+from benchmarks import peers
+from benchmarks.peers import PeerNotFound, PeerSet, bound_ports, find_launcher
 
 GCS_SYSID = 255
 HEARTBEAT_TIMEOUT_S = 10.0
@@ -96,6 +96,6 @@ def test_a_missing_launcher_says_where_it_was_looked_for(monkeypatch, tmp_path) 
     with pytest.raises(PeerNotFound, match=f"FORMATION_PX4={tmp_path} is not an executable run-px4"):
         find_launcher("px4")
     monkeypatch.delenv("FORMATION_ARDUCOPTER", raising=False)
-    monkeypatch.setattr(launch, "SHARED_PEERS", tmp_path)
+    monkeypatch.setattr(peers, "SHARED_PEERS", tmp_path)
     with pytest.raises(PeerNotFound, match="FORMATION_ARDUCOPTER unset and .*/arducopter/run-arducopter"):
         find_launcher("arducopter")

@@ -41,7 +41,7 @@ from typing import Literal
 
 Family = Literal["arducopter", "px4"]
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[1]
 SHARED_PEERS = ROOT.parent / "shared" / "peers"
 ENVIRONMENT_VARIABLES: dict[Family, str] = {"arducopter": "FORMATION_ARDUCOPTER", "px4": "FORMATION_PX4"}
 LAUNCHERS: dict[Family, str] = {"arducopter": "run-arducopter", "px4": "run-px4"}
