@@ -83,7 +83,7 @@ def render(rep: Reproduction) -> str:
 
     out += ["# Reproducing Dang & Horn, section VI", ""]
     para("This file is generated; do not edit it. It was written by "
-         f"`{cfg.command}` (also `python -m gcs.paper.reproduce`), which flies every scenario below, checks it against "
+         f"`{cfg.command}` (also `python -m gcs reproduce`), which flies every scenario below, checks it against "
          "the paper's words and writes this text and the figures under `figures/`. Every number here comes from "
          "the runs of that generation. The paper is `/work/shared/paper/dang-horn-formation-control.txt`, the "
          "readings of its OCR-damaged equations `ERRATA.md` beside it.")
