@@ -47,6 +47,7 @@ from pathlib import Path
 
 from protocol.dialect import mavlink
 from protocol.link import Link, open_link
+from benchmarks.common import reap
 from benchmarks.peers import DEFAULT_HOME, Home, PeerNotFound, PeerSet, PeerStartError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -647,12 +648,7 @@ def personality(family: str, *, sysid: int, home: Home, log_dir: Path):
         url = f"tcp:127.0.0.1:{tcp}" if family == "ardupilot" else f"udpout:127.0.0.1:{udp}"
         yield url, started
     finally:
-        process.terminate()
-        try:
-            process.wait(10)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
+        reap(process)
         log.close()
 
 

@@ -5,6 +5,7 @@ import argparse
 import os
 import platform
 import statistics
+import subprocess
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -55,6 +56,20 @@ def machine() -> str:
     versions = ", ".join(f"{name} {metadata.version(name)}" for name in ("numpy", "numba", "scipy", "pymavlink"))
     return (f"{os.cpu_count()} cores ({_cpu_model()}), {platform.system()} {platform.machine()}, "
             f"Python {platform.python_version()}, {versions}")
+
+
+REAP_TIMEOUT_S = 10.0  # a stopped sitl-fleet, gcs run or MAVProxy exits well within this
+
+
+def reap(process: subprocess.Popen, timeout_s: float = REAP_TIMEOUT_S) -> None:
+    """Stop a child the benchmarks or tests started: SIGTERM, wait, SIGKILL if it does not exit in ``timeout_s``."""
+    if process.poll() is None:
+        process.terminate()
+        try:
+            process.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
 
 
 def median_of(repeats: int, measure: Callable[[], float]) -> float:

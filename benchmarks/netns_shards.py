@@ -18,7 +18,6 @@ import argparse
 import os
 import re
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -28,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.common import reap
 from gcs.flight.demo import SITL_HEARTBEAT_TIMEOUT_S, SITL_STARTUP_TIMEOUT_S
 from gcs.scenarios.grid import grid_scenario_toml
 from protocol.defaults import DEFAULT_BASE_PORT
@@ -87,16 +87,6 @@ class Namespaces:
         return ["ip", "netns", "exec", ns, *argv]
 
 
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-
-
 def fly(count: int, duration_s: float, speedup: float, workdir: Path) -> tuple[int, str]:
     """Fly the sharded fleet; the ground station's exit code and the output of every process."""
     scenario = workdir / "grid.toml"
@@ -132,7 +122,7 @@ def fly(count: int, duration_s: float, speedup: float, workdir: Path) -> tuple[i
             code = gcs.wait(timeout=3 * (duration_s + 200.0) / min(speedup, 1.0))
         finally:
             for proc in procs:
-                _stop(proc)
+                reap(proc)
     return code, "\n".join(f"--- {log.stem}\n{log.read_text().strip()}" for log in logs)
 
 

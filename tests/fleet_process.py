@@ -7,6 +7,7 @@ import subprocess
 import sys
 from collections import defaultdict
 
+from benchmarks.common import reap
 from gcs.flight.demo import free_udp_base
 from protocol.defaults import GCS_SYSTEM_ID
 from protocol.dialect import mavlink
@@ -31,12 +32,7 @@ def sitl_fleet(*args: str, count: int):
         proc.stdout.readline()
         yield proc, base
     finally:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        reap(proc)
 
 
 GCS_HEARTBEAT = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)

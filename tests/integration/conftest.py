@@ -15,9 +15,9 @@ from typing import Any
 
 import pytest
 
+from benchmarks.common import REAP_TIMEOUT_S, reap
 from tests.fleet_process import free_udp_base
 
-REAP_TIMEOUT_S = 10.0
 
 
 @dataclass
@@ -36,17 +36,6 @@ class GcsRun:
     stdout: str
     stderr: str
     metrics: dict[str, Any] | None
-
-
-def reap(process: subprocess.Popen[Any]) -> None:
-    """Terminate, wait, kill if it does not exit."""
-    if process.poll() is None:
-        process.terminate()
-        try:
-            process.wait(REAP_TIMEOUT_S)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
 
 
 @pytest.fixture

@@ -20,7 +20,8 @@ from gcs.flight.demo import SitlFleetProcess
 from gcs.scenarios.scenario import load_scenario
 from protocol.dialect import mavlink as M
 from tests.fleet_process import GCS_RUN_TIMEOUT_S, GcsClient
-from tests.integration.conftest import reap, run_gcs, start_sitl
+from benchmarks.common import reap
+from tests.integration.conftest import run_gcs, start_sitl
 
 pytestmark = pytest.mark.slow  # loopback flights: tens of seconds each
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from gcs.scenarios.scenario import load_scenario
-from tests.integration.conftest import reap
+from benchmarks.common import reap
 
 pytestmark = pytest.mark.slow  # loopback flights: tens of seconds each
 

@@ -23,7 +23,8 @@ from pymavlink import mavutil
 from gcs.cli.main import main
 from protocol.tlog import read_tlog
 from tests.fleet_process import GCS_RUN_TIMEOUT_S
-from tests.integration.conftest import reap, run_gcs, start_sitl
+from benchmarks.common import reap
+from tests.integration.conftest import run_gcs, start_sitl
 
 pytestmark = pytest.mark.slow  # a loopback flight, 10-20 s
 

@@ -17,7 +17,7 @@ import pytest
 from protocol.dialect import mavlink as M
 from protocol.modes import copter_mode_number
 from tests.fleet_process import GcsClient
-from tests.integration.conftest import reap
+from benchmarks.common import reap
 from tests.interop.mavproxy_guided_takeoff import TAKEOFF_ALT_M
 
 pytestmark = pytest.mark.slow
