@@ -13,9 +13,11 @@ from typing import Literal
 # The formation's tick and setpoint rate, Hz of vehicle time (offline: of sim time).
 DEFAULT_RATE_HZ = 20.0
 
-# The MAVLink flight (gcs.flight): wall time to wait for each autopilot's first heartbeat; a
-# vehicle unheard this long (vehicle time) is lost (gcs.flight.health).
-DEFAULT_HEARTBEAT_TIMEOUT_S = 10.0
+# The MAVLink flight (gcs.flight): the start-up limit, wall time from the start of the run by which
+# every autopilot must be heard, ready and armed (ArduCopter SITL arms some 43 s after boot, so a
+# ground station started with it needs more than that); a vehicle unheard this long (vehicle
+# time) is lost (gcs.flight.health).
+DEFAULT_HEARTBEAT_TIMEOUT_S = 60.0
 DEFAULT_LOST_AFTER_S = 3.0
 # Resends of a command without an ACK. Under 20 % loss each way a command and its ACK both get
 # through with p = 0.64, so 9 attempts all fail with p = 1e-4 (4 would with p = 0.02); a vehicle

@@ -40,7 +40,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--sysid-base", type=system_id, default=DEFAULT_SYSID_BASE,
                         help=f"system id of vehicle 0 for the default links (default {DEFAULT_SYSID_BASE})")
     parser.add_argument("--heartbeat-timeout", type=positive_float, default=DEFAULT_HEARTBEAT_TIMEOUT_S,
-                        metavar="S", help=f"wait this long for each autopilot (default {DEFAULT_HEARTBEAT_TIMEOUT_S:g} s)")
+                        metavar="S", help="the start-up limit: every autopilot heard, ready to fly (GPS fix, EKF origin, "
+                        f"position estimate) and armed within S s of the start (default {DEFAULT_HEARTBEAT_TIMEOUT_S:g})")
     parser.add_argument("--gcs-sysid", type=system_id, default=GCS_SYSTEM_ID, metavar="SYSID",
                         help=f"the ground station's own system id (default {GCS_SYSTEM_ID})")
     parser.add_argument("--leader", type=system_id, metavar="SYSID",

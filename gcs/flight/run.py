@@ -36,7 +36,7 @@ import numpy as np
 from gcs.defaults import (DEFAULT_COMMAND_RETRIES, DEFAULT_HEARTBEAT_TIMEOUT_S, DEFAULT_LOST_AFTER_S, DEFAULT_PX4_TAKEOFF,
                           DEFAULT_RATE_HZ)
 from gcs.flight.adapters import adapter_for
-from gcs.flight.adapters.base import AutopilotAdapter, FlightSettings
+from gcs.flight.adapters.base import AutopilotAdapter, FlightSettings, StartupTimeout
 from gcs.formation.controller import FormationController, warm_up
 from gcs.flight.events import SetpointGapWarning
 from gcs.flight.fleet_view import FlightStatus
@@ -45,6 +45,7 @@ from gcs.flight.health import FleetHealth
 from gcs.flight.lag import AnswerLag
 from gcs.record.metrics import MetricsRecorder, scenario_fields
 from gcs.flight.sampling import FormationSampler
+from gcs.flight.startup import STARTUP_REPORT_INTERVAL_S, ReadinessStep, describe_progress, not_ready
 from gcs.scenarios.scenario import Scenario
 from gcs.flight.fleet import Fleet
 from gcs.flight.vehicle import Vehicle, VehicleError
@@ -88,7 +89,9 @@ class RunConfig:
         expected_system_ids: bind link i only to this system id (None entries: any autopilot).
         duration_s: formation time to fly, s (None: the scenario's).
         rate_hz: formation tick and setpoint rate, Hz of vehicle time.
-        heartbeat_timeout_s: wall time to wait for each autopilot's first heartbeat.
+        heartbeat_timeout_s: the start-up limit: wall time, from the start of the run, by which every
+            autopilot must be heard, ready to fly (GPS fix, EKF origin, position estimate: see
+            :mod:`gcs.flight.startup`) and armed.
         gcs_system_id: the ground station's own system id.
         signing_key: sign every link with this 32-byte key (None: unsigned); left out of the repr.
         leader_system_id: the vehicle that leads (None: the scenario's leader).
@@ -171,6 +174,7 @@ class FormationFlight:
         self._autopilots: list[str] = []
         self._fleet: Fleet | None = None
         self._phase_task: asyncio.Task[Any] | None = None
+        self._startup_deadline_s = math.inf  # event-loop time; set when the flight starts
         self._landing = False
         self._interrupts = 0
         self.health: FleetHealth | None = None
@@ -188,6 +192,7 @@ class FormationFlight:
             FlightFailed: a vehicle could not be reached, refused, or failed, or landing failed.
         """
         wall0 = time.perf_counter()
+        self._startup_deadline_s = asyncio.get_running_loop().time() + self.config.heartbeat_timeout_s
         status = self.status
         status.phase = "connecting"
         warm_up(self.scenario, rate_hz=self.config.rate_hz)  # compile before any vehicle waits on us
@@ -275,12 +280,35 @@ class FormationFlight:
     async def _take_off_and_fly(self, fleet: Fleet, adapters: list[AutopilotAdapter]) -> None:
         status = self.status
         status.phase = "preparing"
-        await _all(a.prepare() for a in adapters)
-        status.phase = "taking off"
-        await _all(a.take_off(self.scenario.z_d_m) for a in adapters)
+        for adapter in adapters:
+            adapter.startup_deadline_s = self._startup_deadline_s
+        fleet_steps = [(a.vehicle, a.readiness) for a in adapters]
+        reporter = asyncio.get_running_loop().create_task(self._report_startup(fleet_steps))
+        try:
+            try:
+                await _all(a.prepare() for a in adapters)
+            except StartupTimeout:
+                raise StartupTimeout(not_ready(fleet_steps, self.config.heartbeat_timeout_s)) from None
+            status.phase = "taking off"
+            await _all(a.take_off(self.scenario.z_d_m) for a in adapters)
+        finally:
+            reporter.cancel()
         status.phase = "formation"
         await self._formation(fleet, adapters)
         status.phase = "formation done"
+
+    async def _report_startup(self, fleet_steps: list[tuple[Vehicle, tuple[ReadinessStep, ...]]]) -> None:
+        """Say how far the fleet is every :data:`STARTUP_REPORT_INTERVAL_S` until every vehicle is armed
+        (on the dashboard's phase line while preparing; logged when it changed)."""
+        said = None
+        while not all(vehicle.armed for vehicle, _ in fleet_steps):
+            await asyncio.sleep(STARTUP_REPORT_INTERVAL_S)
+            text = describe_progress(fleet_steps)
+            if self.status.phase.startswith("preparing"):
+                self.status.phase = f"preparing: {text}"
+            if text != said:
+                logger.warning("start-up: %s", text)
+                said = text
 
     async def _formation(self, fleet: Fleet, adapters: list[AutopilotAdapter]) -> None:
         scenario = self.scenario

@@ -4,8 +4,10 @@ Commands in Guided Mode" and "Pre-Arm Safety Checks".
 ArduCopter sends only HEARTBEAT until streams are requested, so ask for each message with
 MAV_CMD_SET_MESSAGE_INTERVAL (ArduPilot 4.0+, from AUTOPILOT_VERSION), falling back to
 REQUEST_DATA_STREAM groups if that is refused; wait for the EKF origin (GPS_GLOBAL_ORIGIN,
-re-requested) and a 3D fix (GPS_RAW_INT.fix_type ≥ 3), showing the "PreArm:" STATUSTEXTs
-meanwhile; then GUIDED (mode 4), arm, MAV_CMD_NAV_TAKEOFF with param7 the altitude above
+re-requested), a 3D fix (GPS_RAW_INT.fix_type ≥ 3) and LOCAL_POSITION_NED, which ArduCopter sends
+only once it has the origin (some 20 s after boot), showing the "PreArm:" STATUSTEXTs meanwhile;
+then GUIDED (mode 4), arm (retried while it says "PreArm: Need Position Estimate", about 20 s
+more), MAV_CMD_NAV_TAKEOFF with param7 the altitude above
 home (home is where it armed), wait for z_d, and only then stream position targets (GUIDED
 takes them once airborne). LOCAL_POSITION_NED and SET_POSITION_TARGET_LOCAL_NED are relative
 to the EKF origin, not home, so an ArduPilot vehicle is placed only from GPS_GLOBAL_ORIGIN.
@@ -18,6 +20,7 @@ import numpy as np
 
 from gcs.flight.adapters.base import (STREAM_START_TIMEOUT_S, TAKEOFF_MARGIN_S, VERTICAL_SPEED_FLOOR_MPS,
                                       AutopilotAdapter, forget_wait, hold_source)
+from gcs.flight.startup import ReadinessStep, position_estimate, telemetry_arrived
 from protocol.ardupilot import ARDUCOPTER, MESSAGE_INTERVAL_SINCE
 from protocol.dialect import mavlink
 
@@ -59,13 +62,13 @@ class ArduCopterAdapter(AutopilotAdapter):
                 logger.info("%s: %s; requesting data streams instead", self.vehicle.name, result)
                 await self._request_data_streams()
                 return
-        await self.wait_position_stream()
 
     async def _request_data_streams(self) -> None:
-        """REQUEST_DATA_STREAM for the groups that carry our messages (no ACK: wait for the data)."""
+        """REQUEST_DATA_STREAM for the groups that carry our messages (no ACK: wait for ATTITUDE, which
+        comes before the EKF has an origin and sends LOCAL_POSITION_NED)."""
         v = self.vehicle
-        arrived = v.when(lambda v: v.local_position is not None, timeout_s=STREAM_START_TIMEOUT_S,
-                         what="LOCAL_POSITION_NED after REQUEST_DATA_STREAM")
+        arrived = v.when(telemetry_arrived, timeout_s=STREAM_START_TIMEOUT_S,
+                         what="ATTITUDE after REQUEST_DATA_STREAM")
         position_hz = max(1, round(1.0 / self.settings.position_interval_s))
         groups = ((mavlink.MAV_DATA_STREAM_POSITION, position_hz),
                   (mavlink.MAV_DATA_STREAM_EXTRA1, round(1.0 / ATTITUDE_INTERVAL_S)),
@@ -77,12 +80,14 @@ class ArduCopterAdapter(AutopilotAdapter):
         finally:
             forget_wait(arrived)
 
-    async def wait_preflight(self) -> None:
-        """Wait for the EKF origin (GPS_GLOBAL_ORIGIN) and a 3D fix; ArduCopter will not arm without."""
-        await self._fetch_origin(
-            lambda v: (v.gps_origin is not None and v.pos_m is not None
-                       and v.gps_fix_type >= mavlink.GPS_FIX_TYPE_3D_FIX),
-            "the EKF origin (GPS_GLOBAL_ORIGIN) and a 3D GPS fix", self.settings.preflight_timeout_s)
+    @property
+    def readiness(self) -> tuple[ReadinessStep, ...]:
+        """ATTITUDE, a 3D fix, the EKF origin (GPS_GLOBAL_ORIGIN: LOCAL_POSITION_NED is relative to it and
+        comes only after it), then LOCAL_POSITION_NED; ArduCopter arms some 20 s later still."""
+        return (ReadinessStep("telemetry", telemetry_arrived),
+                ReadinessStep("GPS 3D fix", lambda v: v.gps_fix_type >= mavlink.GPS_FIX_TYPE_3D_FIX),
+                ReadinessStep("EKF origin", lambda v: v.gps_origin is not None),
+                ReadinessStep("position estimate", position_estimate))
 
     async def take_off(self, z_d_m: float) -> None:
         v = self.vehicle

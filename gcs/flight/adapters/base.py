@@ -32,6 +32,7 @@ import numpy as np
 
 from gcs.defaults import DEFAULT_COMMAND_RETRIES, DEFAULT_PX4_TAKEOFF, DEFAULT_RATE_HZ, PX4_TAKEOFF_METHODS
 from gcs.flight.setpoints import SETPOINT_FRAME, SetpointSource
+from gcs.flight.startup import ReadinessStep, pending_step, position_estimate, telemetry_arrived
 from gcs.flight.vehicle import Condition, Problem, Vehicle, VehicleError, VehicleTimeout
 from protocol import px4
 from protocol.ardupilot import PREARM_PREFIX
@@ -46,12 +47,12 @@ logger = logging.getLogger(__name__)
 DEFAULT_CLIMB_SPEED_MPS = px4.TAKEOFF_SPEED.default  # PX4's MPC_TKO_SPEED default
 DEFAULT_ALTITUDE_TOLERANCE_M = 0.2
 DEFAULT_VERTICAL_SPEED_TOLERANCE_MPS = 0.1
-DEFAULT_PREFLIGHT_TIMEOUT_S = 120.0  # ArduPilot SITL sets its EKF origin some 30 s after boot
 # How long to wait for each ACK, in vehicle time: at --speedup 10 a lost ACK must not cost 10 s
 # of the vehicle's time (PX4 disarms 10 s after arming without a takeoff, COM_DISARM_PRFLT).
 COMMAND_ACK_TIMEOUT_S = 1.0
 MODE_CHANGE_TIMEOUT_S = 5.0  # vehicle time; HEARTBEAT comes at 1 Hz
 ARM_TIMEOUT_S = 5.0
+ARM_RETRY_S = 1.0  # vehicle time between two arming attempts while the vehicle refuses
 STREAM_START_TIMEOUT_S = 5.0
 ORIGIN_REQUEST_INTERVAL_S = 2.0  # wall time between GPS_GLOBAL_ORIGIN requests while waiting for it
 TAKEOFF_MARGIN_S = 30.0
@@ -74,6 +75,10 @@ class CommandRefused(VehicleError):
         self.result = result
 
 
+class StartupTimeout(VehicleTimeout):
+    """A vehicle was not ready to fly (or not armed) by the start-up limit."""
+
+
 class UnsupportedAutopilot(VehicleError):
     """No adapter flies this vehicle (autopilot family or vehicle type)."""
 
@@ -87,7 +92,6 @@ class FlightSettings:
         climb_speed_mps: speed of the PX4 climb ramp, m/s.
         altitude_tolerance_m: a vehicle is at z_d within this, m.
         vertical_speed_tolerance_mps: ... and moving vertically slower than this, m/s.
-        preflight_timeout_s: vehicle time to wait for the EKF origin and a 3D fix, s.
         px4_takeoff: "offboard" (climb in OFFBOARD) or "auto" (AUTO.TAKEOFF, then OFFBOARD).
         command_retries: resends of a command that got no ACK, each after 1 s of vehicle time.
     """
@@ -96,7 +100,6 @@ class FlightSettings:
     climb_speed_mps: float = DEFAULT_CLIMB_SPEED_MPS
     altitude_tolerance_m: float = DEFAULT_ALTITUDE_TOLERANCE_M
     vertical_speed_tolerance_mps: float = DEFAULT_VERTICAL_SPEED_TOLERANCE_MPS
-    preflight_timeout_s: float = DEFAULT_PREFLIGHT_TIMEOUT_S
     px4_takeoff: str = DEFAULT_PX4_TAKEOFF
     command_retries: int = DEFAULT_COMMAND_RETRIES
 
@@ -104,8 +107,7 @@ class FlightSettings:
         if not (isinstance(self.command_retries, int) and self.command_retries >= 0):
             raise ValueError(f"FlightSettings.command_retries must be a whole number >= 0, got "
                              f"{self.command_retries!r}")
-        for name in ("setpoint_rate_hz", "climb_speed_mps", "altitude_tolerance_m", "vertical_speed_tolerance_mps",
-                     "preflight_timeout_s"):
+        for name in ("setpoint_rate_hz", "climb_speed_mps", "altitude_tolerance_m", "vertical_speed_tolerance_mps"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"FlightSettings.{name} must be a positive number, got {value!r}")
@@ -206,6 +208,10 @@ class AutopilotAdapter(abc.ABC):
         self.vehicle = vehicle
         self.settings = settings
         self.firmware_version: tuple[int, int, int] | None = None
+        self.startup_deadline_s = math.inf
+        """Event-loop time by which the vehicle must be ready (:meth:`wait_preflight`) and armed; the run
+        sets it from ``--heartbeat-timeout``. Infinite (an adapter used on its own): the readiness wait
+        has no limit and a refused arming is final."""
         self.capabilities: int | None = None
         vehicle.origin_from_home = self.origin_from_home
         vehicle.setpoint_timeout_s = self.setpoint_timeout_s
@@ -274,10 +280,20 @@ class AutopilotAdapter(abc.ABC):
     async def configure_streams(self) -> None:
         """Make LOCAL_POSITION_NED, ATTITUDE, ... arrive at the rates the formation needs."""
 
+    @property
+    def readiness(self) -> tuple[ReadinessStep, ...]:
+        """What the vehicle must have before it can fly, in the order it comes (:mod:`gcs.flight.startup`)."""
+        return (ReadinessStep("telemetry", telemetry_arrived),
+                ReadinessStep("local origin", lambda v: v.origin_enu_m is not None),
+                ReadinessStep("position estimate", position_estimate))
+
     async def wait_preflight(self) -> None:
-        """Wait until the vehicle can be placed in the fleet frame (its local origin is known)."""
-        await self._fetch_origin(lambda v: v.origin_enu_m is not None and v.pos_m is not None,
-                                 "GPS_GLOBAL_ORIGIN or HOME_POSITION", STREAM_START_TIMEOUT_S)
+        """Wait until the vehicle has every step of :attr:`readiness`, asking for its origin meanwhile.
+
+        No limit of its own: the run bounds the whole start-up (:mod:`gcs.flight.startup`); a
+        vehicle that goes silent still fails the wait.
+        """
+        await self._fetch_origin(self.readiness)
 
     @abc.abstractmethod
     async def take_off(self, z_d_m: float) -> None:
@@ -378,9 +394,29 @@ class AutopilotAdapter(abc.ABC):
                                  timeout_s=MODE_CHANGE_TIMEOUT_S)
 
     async def arm(self) -> None:
-        """Arm, then wait for the HEARTBEAT showing the vehicle armed."""
-        await self.command_until("arming", mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), lambda v: v.armed,
-                                 what_state="armed in HEARTBEAT", timeout_s=ARM_TIMEOUT_S)
+        """Arm, then wait for the HEARTBEAT showing the vehicle armed.
+
+        A refusal is retried every :data:`ARM_RETRY_S` of vehicle time until the start-up limit
+        (:attr:`startup_deadline_s`): ArduCopter refuses for some 20 s after its EKF origin
+        ("PreArm: Need Position Estimate"), PX4 while its estimator settles. Each new reason is logged.
+        """
+        loop = asyncio.get_running_loop()
+        said: set[str] = set()
+        while True:
+            try:
+                await self.command_until("arming", mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), lambda v: v.armed,
+                                         what_state="armed in HEARTBEAT", timeout_s=ARM_TIMEOUT_S)
+                return
+            except CommandRefused as exc:
+                if not (loop.time() + self.vehicle.wall_timeout_s(ARM_RETRY_S) < self.startup_deadline_s < math.inf):
+                    if not said:
+                        raise
+                    raise StartupTimeout(f"{exc} (retried until the start-up limit)") from None
+                reason = str(exc)
+                if reason not in said:
+                    said.add(reason)
+                    logger.info("%s; retrying every %g s", reason, ARM_RETRY_S)
+            await self.wait_vehicle_time(ARM_RETRY_S)
 
     def _flight_problem(self, vehicle: Vehicle) -> str | None:
         if not vehicle.armed:
@@ -404,11 +440,6 @@ class AutopilotAdapter(abc.ABC):
         await self.vehicle.when(arrived, timeout_s=timeout_s, what=f"altitude {z_d_m:g} m",
                                 problem=problem or self._flight_problem)
 
-    async def wait_position_stream(self) -> None:
-        """Wait for LOCAL_POSITION_NED to arrive."""
-        await self.vehicle.when(lambda v: v.local_position is not None, timeout_s=STREAM_START_TIMEOUT_S,
-                                what="LOCAL_POSITION_NED telemetry")
-
     async def wait_vehicle_time(self, duration_s: float) -> None:
         """Let ``duration_s`` of the vehicle's own time pass."""
         v = self.vehicle
@@ -417,16 +448,22 @@ class AutopilotAdapter(abc.ABC):
         await v.when(lambda v: v.time_s is not None and v.time_s >= until_s,
                      timeout_s=duration_s + STREAM_START_TIMEOUT_S, what=f"{duration_s:g} s of vehicle time")
 
-    async def _fetch_origin(self, ready: Condition, what: str, timeout_s: float) -> None:
+    async def _fetch_origin(self, steps: tuple[ReadinessStep, ...]) -> None:
         """Ask for GPS_GLOBAL_ORIGIN and HOME_POSITION (again every ``ORIGIN_REQUEST_INTERVAL_S``)
-        until ``ready(vehicle)``; new "PreArm:" STATUSTEXTs are logged meanwhile."""
+        until the vehicle has every one of ``steps``; new "PreArm:" STATUSTEXTs are logged meanwhile.
+
+        Raises:
+            StartupTimeout: not there by :attr:`startup_deadline_s`.
+        """
         v = self.vehicle
         assert v.link is not None and v.system_id is not None and v.component_id is not None
+        loop = asyncio.get_running_loop()
         since = v.statustext_count
         shown = since
-        placed = v.when(ready, timeout_s=timeout_s, what=what)
+        placed = v.when(lambda v: pending_step(steps, v) is None, timeout_s=math.inf,
+                        what=", ".join(step.name for step in steps))
         try:
-            while not placed.done():
+            while not placed.done() and loop.time() < self.startup_deadline_s:
                 for message_id in (mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, mavlink.MAVLINK_MSG_ID_HOME_POSITION):
                     try:
                         await request_message(v.link, target_system=v.system_id, target_component=v.component_id,
@@ -438,11 +475,15 @@ class AutopilotAdapter(abc.ABC):
                 for text in self._prearm_texts(shown):
                     logger.warning("%s: %s", v.name, text)
                 shown = v.statustext_count
-                await asyncio.wait([placed], timeout=ORIGIN_REQUEST_INTERVAL_S)
+                await asyncio.wait([placed], timeout=min(ORIGIN_REQUEST_INTERVAL_S,
+                                                         max(self.startup_deadline_s - loop.time(), 0.0)))
+            if not placed.done():
+                step = pending_step(steps, v)
+                texts = self._prearm_texts(since)
+                raise StartupTimeout(f"{v.name}: no {step.name if step else 'readiness'} within the start-up "
+                                     f"limit{v.status_hint()}"
+                                     + (f"; pre-arm checks: {'; '.join(texts)}" if texts else ""))
             await placed
-        except VehicleTimeout as exc:
-            texts = self._prearm_texts(since)
-            raise VehicleTimeout(f"{exc}" + (f"; pre-arm checks: {'; '.join(texts)}" if texts else "")) from None
         finally:
             forget_wait(placed)
 

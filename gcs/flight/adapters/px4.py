@@ -60,7 +60,6 @@ class Px4Adapter(AutopilotAdapter):
                                            mavlink.MAV_RESULT_FAILED))
         if not result.accepted:
             logger.warning("%s: %s; flying on PX4's default LOCAL_POSITION_NED rate", self.vehicle.name, result)
-        await self.wait_position_stream()
 
     async def enter_offboard(self, hold_m: np.ndarray) -> None:
         """Stream a hold setpoint at ``hold_m`` (fleet frame), then OFFBOARD; the stream goes on.

@@ -19,11 +19,13 @@ import pytest
 
 from gcs.flight.adapters import adapter_for
 from gcs.flight.adapters.ardupilot import ArduCopterAdapter
-from gcs.flight.adapters.base import CommandRefused, FlightSettings, UnsupportedAutopilot, climb_source
+from gcs.flight.adapters.base import CommandRefused, FlightSettings, StartupTimeout, UnsupportedAutopilot, climb_source
 from gcs.flight.adapters.px4 import OFFBOARD_ATTEMPTS, Px4Adapter
 from gcs.flight.fleet import Fleet
+from gcs.flight.run import FlightFailed, FormationFlight, RunConfig
 from gcs.flight.setpoints import SETPOINT_FRAME, SETPOINT_TYPE_MASK
 from gcs.flight.vehicle import DuplicateSystemId, NoHeartbeat, Vehicle, VehicleError, VehicleTimeout
+from gcs.scenarios.scenario import load_scenario
 from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint, TypeMask, enu_to_geodetic
 from protocol.link import open_link
@@ -342,8 +344,9 @@ class _Rewriting:
 
 class _VehicleWithoutFix(_Rewriting):
     """Before ``fix_at_s`` (sim time) the vehicle has no 3D fix and no EKF origin, as ArduPilot
-    after boot: GPS_RAW_INT says NO_FIX, GPS_GLOBAL_ORIGIN is not sent, and ArduPilot's pre-arm
-    check text goes out instead."""
+    after boot: GPS_RAW_INT says NO_FIX, neither GPS_GLOBAL_ORIGIN nor LOCAL_POSITION_NED is
+    sent (ArduCopter sends no local position before its origin), and ArduPilot's pre-arm check
+    text goes out instead."""
 
     def __init__(self, sim: SitlFleet, index: int, fix_at_s: float) -> None:
         super().__init__(sim, index, self._before_the_fix)
@@ -353,7 +356,7 @@ class _VehicleWithoutFix(_Rewriting):
     def _before_the_fix(self, msg: Any) -> Any:
         if self.sim.now_s < self.fix_at_s:
             kind = msg.get_type()
-            if kind == "GPS_GLOBAL_ORIGIN":
+            if kind in ("GPS_GLOBAL_ORIGIN", "LOCAL_POSITION_NED"):
                 return None
             if kind == "GPS_RAW_INT":
                 msg.fix_type = M.GPS_FIX_TYPE_NO_FIX
@@ -424,11 +427,63 @@ def test_ardupilot_without_a_fix_names_its_pre_arm_checks():
         async with sitl(("ardupilot",), [[0.0, 0.0, 0.0]]) as sim:
             _VehicleWithoutFix(sim, 0, fix_at_s=math.inf)
             async with await connect(sim) as fleet:
-                adapter = adapter_for(fleet[0], FlightSettings(preflight_timeout_s=3.0))
-                with pytest.raises(VehicleTimeout, match=r"EKF origin .* not reached within 3 s .*"
+                adapter = adapter_for(fleet[0])
+                adapter.startup_deadline_s = asyncio.get_running_loop().time() + 3.0
+                with pytest.raises(StartupTimeout, match=r"\(system 1\): no GPS 3D fix within the start-up limit; "
+                                                         r"vehicle says: 'PreArm: Need 3D Fix'; "
                                                          r"pre-arm checks: PreArm: Need 3D Fix$"):
                     await adapter.prepare()
     run(body())
+
+
+def test_a_run_whose_vehicle_never_gets_an_origin_fails_at_the_start_up_limit_naming_it():
+    async def body() -> None:
+        async with sitl(("ardupilot",) * 3, [[0.0, 0.0, 0.0], [20.0, 0.0, 0.0], [0.0, 20.0, 0.0]]) as sim:
+            _VehicleWithoutFix(sim, 2, fix_at_s=math.inf)
+            flight = FormationFlight(load_scenario("paper-three-continuous"),
+                                     RunConfig(urls=tuple(urls(sim)), duration_s=1.0, heartbeat_timeout_s=4.0))
+            with pytest.raises(FlightFailed, match=r"^not ready to fly within the start-up limit of 4 s "
+                                                   r"\(--heartbeat-timeout\): \S+ \(system 3\): no GPS 3D fix; "
+                                                   r"vehicle says: 'PreArm: Need 3D Fix'$"):
+                await flight.fly()
+            assert not any(a.armed for a in sim.autopilots)
+    run(body())
+
+
+def test_arming_refused_while_the_estimate_settles_is_retried_until_accepted(caplog):
+    """ArduCopter refuses to arm for some 20 s after its EKF origin ("Need Position Estimate"): a
+    run's adapter retries until the start-up limit, a lone adapter's refusal is final."""
+    async def body() -> None:
+        async with sitl(("ardupilot",), [[0.0, 0.0, 0.0]]) as sim:
+            autopilot = sim.autopilots[0]
+            armable_at_s = [math.inf]
+            real_arm = autopilot.arm
+
+            def arm(arm: bool, *, force: bool) -> int:
+                if arm and sim.now_s < armable_at_s[0]:
+                    autopilot.say(M.MAV_SEVERITY_CRITICAL, "Arm: Need Position Estimate")
+                    return M.MAV_RESULT_FAILED
+                return real_arm(arm, force=force)
+
+            autopilot.arm = arm
+            async with await connect(sim) as fleet:
+                adapter = adapter_for(fleet[0])
+                await adapter.prepare()
+                await adapter.set_mode("GUIDED")
+                with pytest.raises(CommandRefused, match="'Arm: Need Position Estimate'$"):
+                    await adapter.arm()
+                adapter.startup_deadline_s = asyncio.get_running_loop().time() + 2.0
+                with pytest.raises(StartupTimeout, match=r"arming refused: MAV_RESULT_FAILED; vehicle says: "
+                                                         r"'Arm: Need Position Estimate' \(retried until the "
+                                                         r"start-up limit\)$"):
+                    await adapter.arm()
+                armable_at_s[0] = sim.now_s + 4.0
+                adapter.startup_deadline_s = asyncio.get_running_loop().time() + 30.0
+                await adapter.arm()
+                assert fleet[0].armed and sim.now_s >= armable_at_s[0]
+    with caplog.at_level("INFO", logger="gcs.flight.adapters"):
+        run(body())
+    assert any("retrying every 1 s" in record.getMessage() for record in caplog.records)
 
 
 def test_ardupilot_refusal_shows_what_the_vehicle_said():
