@@ -1,26 +1,35 @@
-"""Which vehicles of a flying formation are alive, on the fleet's own clock, and who leads.
+"""Which vehicles of a flying formation are alive, on the formation's clock, and who leads.
 
-Lost vehicles (issue #7). A vehicle is *lost* when neither a HEARTBEAT nor a position report
-from it is younger than ``lost_after_s`` (default 3 s) of fleet time. Either proves it alive:
-the 1 Hz heartbeat alone would flap on a lossy link (at 20 % loss two heartbeats in a row go
-missing every 25 s or so) while 20-50 Hz of telemetry says the same far more surely. A lost
-vehicle is inactive: it feels no force and belongs to no neighbour set (:mod:`gcs.formation.law`),
-and the others fly on. It *rejoins* as soon as it is heard again; it then flies in the
-formation again if it is still armed in its external mode and not released, with fresh
-positions (:mod:`gcs.flight.sampling` decides that part).
+Lost vehicles (issue #7). A vehicle is *lost* when neither a new HEARTBEAT nor a new position
+report has come from it for ``lost_after_s`` (default 3 s) of formation time. Either proves it
+alive: the 1 Hz heartbeat alone would flap on a lossy link (at 20 % loss two heartbeats in a
+row go missing every 25 s or so) while 20-50 Hz of telemetry says the same far more surely. A
+lost vehicle is inactive: it feels no force and belongs to no neighbour set
+(:mod:`gcs.formation.law`), and the others fly on. It *rejoins* as soon as it is heard
+again; it then flies in the formation again if it is still armed in its external mode and not
+released, with fresh positions (:mod:`gcs.flight.sampling` decides that part).
 
-Fleet time. Each vehicle stamps its telemetry with its own boot clock. When the formation
-starts, each clock's offset from the leader's is taken from the vehicles' latest position
-reports; fleet time is then max_j (t_j + offset_j), which keeps running as long as any vehicle
-reports, so the silence of one vehicle, the leader included, is measured by the others. The
-offsets are wrong by at most one report period, nothing next to a timeout of seconds.
+Ages by arrival, not by timestamps. Each vehicle stamps its telemetry with its own boot clock,
+and separate simulations (or real vehicles) keep their own clocks, which start at different
+times and, sped up, run at different rates. So a vehicle's age is not read off its timestamps
+against the others': it is the formation time since a tick first saw something new from it
+(:meth:`FleetHealth.update`, once per tick). A vehicle whose packets keep arriving is never
+lost, however its clock runs; replaying a log at the recorded ticks gives the same ages. Whether
+the clocks run at one rate is :mod:`gcs.flight.clocks`' business.
+
+Fleet time, for pacing the ticks (:meth:`gcs.flight.run.FormationFlight._tick_due`). When the
+formation starts, each clock's offset from the leader's is taken from the vehicles' latest
+position reports; fleet time is then max_j (t_j + offset_j), which keeps running as long as
+any vehicle reports, so the ticks go on while the leader is silent.
 
 Leader failover (the weakness the paper's conclusion names). When the leader is lost, its
 positions are older than ``lost_after_s``, or it no longer flies under the ground station
-(released, disarmed), the healthy vehicle with the
-lowest system id leads from the next tick on: it feels the target, eq. (6)-(9), and the
-members follow it, eq. (22)-(23). The new leader keeps the lead when the old one rejoins: a
-lead handed back and forth would drag the formation between two vehicles.
+(released, disarmed), the healthy vehicle with the lowest system id leads from the next tick
+on: it feels the target, eq. (6)-(9), and the members follow it, eq. (22)-(23). A brief loss
+does not move the lead for good: once the scenario's leader can lead again, its positions
+never older than :data:`STALE_AFTER_S`, for ``lost_after_s`` without a break, it takes the lead
+back (the hold keeps a leader on a flapping link from dragging the formation between two
+vehicles). Only a leader really gone leaves it elsewhere.
 """
 from __future__ import annotations
 
@@ -32,6 +41,8 @@ import numpy as np
 
 from gcs.defaults import DEFAULT_LOST_AFTER_S
 from gcs.flight.vehicle import Vehicle
+
+STALE_AFTER_S = 1.0  # a position older than this (formation time) leaves its vehicle inactive (gcs.flight.sampling)
 
 
 @dataclass(frozen=True)
@@ -55,7 +66,7 @@ class HealthEvent:
 
 
 class FleetHealth:
-    """Heartbeat and position ages of every vehicle on the fleet's clock, and the current leader.
+    """Heartbeat and position ages of every vehicle by arrival, on the formation clock, and the current leader.
 
     Args:
         vehicles: the fleet, in scenario order.
@@ -69,19 +80,28 @@ class FleetHealth:
         if not (math.isfinite(lost_after_s) and lost_after_s > 0):
             raise ValueError(f"lost_after_s must be a positive number of seconds, got {lost_after_s!r}")
         self.vehicles = list(vehicles)
+        self.scenario_leader = leader
         self.leader = leader
         self.lost_after_s = lost_after_s
         self._eligible = eligible or (lambda i: True)
-        self.offsets_s = [0.0] * len(self.vehicles)  # added to each vehicle's clock to read the leader's, s
-        self.lost = np.zeros(len(self.vehicles), dtype=bool)
+        n = len(self.vehicles)
+        self.offsets_s = [0.0] * n  # added to each vehicle's clock to read the leader's, s
+        self.lost = np.zeros(n, dtype=bool)
         self.events: list[HealthEvent] = []
+        self.t_s = 0.0  # formation time of the latest update
         self._index = {id(v): i for i, v in enumerate(self.vehicles)}
+        self._seen: list[tuple[float | None, float]] = [(None, -math.inf)] * n  # (heartbeat, position) times
+        self._heard_at_s = [0.0] * n  # formation time a tick first saw something new from vehicle i
+        self._position_at_s = [0.0] * n  # ... a new position report
+        self._leader_back_since_s: float | None = None  # the scenario's leader can lead again since then
 
     def start(self) -> None:
-        """Take each vehicle's clock offset from the leader's, from their latest position reports."""
+        """Take each vehicle's clock offset from the leader's, from their latest position reports;
+        what each vehicle sent so far counts as heard at formation time 0."""
         leader_time = self._position_time(self.leader)
         self.offsets_s = [leader_time - t if math.isfinite(t) and math.isfinite(leader_time) else 0.0
                           for t in map(self._position_time, range(len(self.vehicles)))]
+        self._seen = [(v.heartbeat_time_s, self._position_time(i)) for i, v in enumerate(self.vehicles)]
 
     def _position_time(self, i: int) -> float:
         position = self.vehicles[i].local_position
@@ -110,50 +130,72 @@ class FleetHealth:
         """The current leader's latest position time on the fleet clock, s (-inf before any)."""
         return self.position_clock_s(self.leader)
 
-    # Each check below takes fleet time ``now_s`` (default: now): an update over the whole fleet
-    # takes it once, as it is a max over the fleet (once per vehicle made an update cost N²).
-    def age_s(self, i: int, now_s: float | None = None) -> float:
-        """Fleet time since vehicle i's latest HEARTBEAT or position report, whichever is newer, s."""
-        vehicle = self.vehicles[i]
-        heard = max(-math.inf if vehicle.heartbeat_time_s is None else vehicle.heartbeat_time_s,
-                    self._position_time(i))
-        return (self.now_s if now_s is None else now_s) - (heard + self.offsets_s[i])
+    def age_s(self, i: int) -> float:
+        """Formation time, at the latest update, since a tick first saw a new HEARTBEAT or position from vehicle i, s."""
+        return self.t_s - self._heard_at_s[i]
 
-    def position_age_s(self, i: int, now_s: float | None = None) -> float:
-        """Fleet time since vehicle i's latest position report, s."""
-        return (self.now_s if now_s is None else now_s) - (self._position_time(i) + self.offsets_s[i])
+    def position_age_s(self, i: int) -> float:
+        """Formation time, at the latest update, since a tick first saw a new position report from vehicle i, s."""
+        return self.t_s - self._position_at_s[i]
 
-    def alive(self, i: int, now_s: float | None = None) -> bool:
+    def position_time_s(self, i: int) -> float:
+        """Vehicle i's latest position time on its own clock, s (-inf before any)."""
+        return self._position_time(i)
+
+    def position_arrival_s(self, i: int) -> float:
+        """Formation time at which a tick first saw vehicle i's latest position report, s."""
+        return self._position_at_s[i]
+
+    def alive(self, i: int) -> bool:
         """Whether vehicle i was heard (a heartbeat or a position) within ``lost_after_s``."""
-        return self.age_s(i, now_s) < self.lost_after_s
+        return self.age_s(i) < self.lost_after_s
 
-    def can_lead(self, i: int, now_s: float | None = None) -> bool:
+    def can_lead(self, i: int) -> bool:
         """Alive, with positions younger than ``lost_after_s``, and flying under the ground station."""
-        return (self.position_age_s(i, now_s) < self.lost_after_s and self.alive(i, now_s)
-                and self._eligible(i))
+        return self.position_age_s(i) < self.lost_after_s and self.alive(i) and self._eligible(i)
 
-    def leader_failed(self, now_s: float | None = None) -> bool:
+    def leader_failed(self) -> bool:
         """Whether the current leader is lost or may no longer lead."""
-        return not self.can_lead(self.leader, now_s)
+        return not self.can_lead(self.leader)
 
     def update(self, t_s: float) -> list[HealthEvent]:
-        """Mark lost and rejoined vehicles and fail the lead over if needed, at formation time ``t_s``.
+        """Note what is new from each vehicle, mark lost and rejoined vehicles, and fail the lead over
+        (or hand it back) if needed, at formation time ``t_s``.
 
         Returns the events of this update (also appended to :attr:`events`).
         """
+        self.t_s = t_s
+        for i, vehicle in enumerate(self.vehicles):
+            seen = (vehicle.heartbeat_time_s, self._position_time(i))
+            if seen != self._seen[i]:
+                if seen[1] != self._seen[i][1]:
+                    self._position_at_s[i] = t_s
+                self._heard_at_s[i] = t_s
+                self._seen[i] = seen
         events = []
-        now = self.now_s
         was_lost = self.lost.tolist()
         for i in range(len(self.vehicles)):
-            lost = not self.alive(i, now)
+            lost = not self.alive(i)
             if lost != was_lost[i]:
                 self.lost[i] = lost
                 kind = "lost" if lost else "rejoined" if self._eligible(i) else "heard"
                 events.append(HealthEvent(t_s, kind, i, self.vehicles[i].system_id))
-        if self.leader_failed(now):
-            candidates = [i for i in range(len(self.vehicles)) if self.can_lead(i, now)]
+        if self.leader_failed():
+            candidates = [i for i in range(len(self.vehicles)) if self.can_lead(i)]
             if candidates:
-                self.leader = min(candidates, key=lambda i: self.vehicles[i].system_id or 0)
-                events.append(HealthEvent(t_s, "leader", self.leader, self.vehicles[self.leader].system_id))
+                self._lead(min(candidates, key=lambda i: self.vehicles[i].system_id or 0), t_s, events)
+        elif self.leader != self.scenario_leader:
+            back = self.scenario_leader
+            if not (self.can_lead(back) and self.position_age_s(back) < STALE_AFTER_S):
+                self._leader_back_since_s = None
+            elif self._leader_back_since_s is None:
+                self._leader_back_since_s = t_s
+            elif t_s - self._leader_back_since_s >= self.lost_after_s:
+                self._lead(self.scenario_leader, t_s, events)
         self.events.extend(events)
         return events
+
+    def _lead(self, i: int, t_s: float, events: list[HealthEvent]) -> None:
+        self.leader = i
+        self._leader_back_since_s = None
+        events.append(HealthEvent(t_s, "leader", i, self.vehicles[i].system_id))

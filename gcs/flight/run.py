@@ -9,8 +9,11 @@ Vehicle time is the clock. Formation time t = 0 when every vehicle holds z_d; ti
 when the leader's LOCAL_POSITION_NED reports vehicle time ≥ T0 + k/rate_hz, and uses the
 latest measured state of every vehicle, so a fleet simulated at any speed-up flies the same
 trajectory. Tick k evaluates the target and obstacle models at t = k/rate_hz exactly, as the
-offline run does. A vehicle counts as inactive (no force, reference held) while its
-position is older than :data:`gcs.flight.sampling.STALE_AFTER_S` of formation time or it is not
+offline run does. The vehicles' clocks need not agree: their offsets are taken at the start,
+a vehicle's age is measured by arrival (:mod:`gcs.flight.health`), and clocks that run at
+different rates (separate simulations at different speed-ups) stop the run with a clear
+message (:mod:`gcs.flight.clocks`). A vehicle counts as inactive (no force, reference held) while its
+position is older than :data:`gcs.flight.health.STALE_AFTER_S` of formation time or it is not
 armed in its external mode (OFFBOARD / GUIDED).
 
 Metrics (:attr:`RunResult.metrics`) have the schema of :func:`gcs.offline.simulate.simulate`, from
@@ -38,6 +41,7 @@ from gcs.defaults import (DEFAULT_COMMAND_RETRIES, DEFAULT_HEARTBEAT_TIMEOUT_S, 
 from gcs.flight.adapters import adapter_for
 from gcs.flight.adapters.base import AutopilotAdapter, FlightSettings, StartupTimeout
 from gcs.formation.controller import FormationController, warm_up
+from gcs.flight.clocks import ClockEvent, ClockMismatch
 from gcs.flight.events import SetpointGapWarning
 from gcs.flight.fleet_view import FlightStatus
 from gcs.flight.flight_log import FlightLog
@@ -178,6 +182,7 @@ class FormationFlight:
         self._landing = False
         self._interrupts = 0
         self.health: FleetHealth | None = None
+        self._sampler: FormationSampler | None = None
 
     def interrupt(self) -> None:
         """Stop: the first call ends the flight and lands every vehicle, a second one abandons the landing."""
@@ -329,6 +334,7 @@ class FormationFlight:
         controller.start(0.0, pos, vel)
         sampler = FormationSampler(scenario, fleet, adapters, recorder, rate_hz=rate_hz,
                                    lost_after_s=self.config.lost_after_s)
+        self._sampler = sampler
         health = self.health = sampler.health
         self.status.lost = health.lost
         log = self.log
@@ -344,6 +350,9 @@ class FormationFlight:
                 sample = self.status.tick = sampler.sample(k)
                 for event in sample.events:
                     logger.warning("%s", event)
+                    if isinstance(event, ClockEvent) and event.stop:
+                        sampler.record(sample)
+                        raise ClockMismatch(str(event))
                 if log is not None:
                     log.note_tick(k, time_s=max(health.leader_clock_s(), due))
                 if k == ticks:
@@ -416,7 +425,9 @@ class FormationFlight:
             metrics = self.recorder.result()
         except ValueError:  # no sample yet
             return None
+        clocks = self._sampler.clocks if self._sampler is not None else None
         metrics.update(model="mavlink", rate_hz=self.config.rate_hz, autopilots=self._autopilots,
+                       clock_rate_spread=clocks.worst_spread if clocks is not None else None,
                        links=list(self.config.urls),
                        released={v.name: v.released for v in self._fleet or () if v.released is not None},
                        **scenario_fields(self.scenario))

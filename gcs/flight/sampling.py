@@ -21,12 +21,12 @@ import numpy as np
 
 from gcs.flight.adapters.base import AutopilotAdapter
 from gcs.defaults import DEFAULT_LOST_AFTER_S
-from gcs.flight.health import FleetHealth, HealthEvent
+from gcs.flight.clocks import ClockEvent, ClockRates
+from gcs.flight.health import STALE_AFTER_S, FleetHealth, HealthEvent
 from gcs.record.metrics import MetricsRecorder
 from gcs.scenarios.scenario import Scenario
 from gcs.flight.fleet import Fleet
 
-STALE_AFTER_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -34,7 +34,7 @@ class TickSample:
     """One tick's fleet state: formation time (s), positions and velocities (N, 3; fleet frame,
     m and m/s), which vehicles are active (N,), target (3,) and obstacle positions (M, 3), m,
     the leader's index, each vehicle's tilt (N,), rad (0 if not reported yet) and what changed
-    in the fleet's health at this tick."""
+    in the fleet's health at this tick, or in its clocks (:mod:`gcs.flight.clocks`)."""
 
     t_s: float
     pos_m: np.ndarray
@@ -44,7 +44,7 @@ class TickSample:
     obstacles_m: np.ndarray
     leader: int
     tilt_rad: np.ndarray
-    events: tuple[HealthEvent, ...] = ()
+    events: tuple[HealthEvent | ClockEvent, ...] = ()
 
 
 class FormationSampler:
@@ -77,6 +77,7 @@ class FormationSampler:
         self.health = FleetHealth(list(fleet), leader=scenario.leader, lost_after_s=lost_after_s,
                                   eligible=self._flying)
         self.health.start()
+        self.clocks = ClockRates([v.system_id for v in fleet], period_s=self.dt_s)
 
     def _flying(self, i: int) -> bool:
         """Vehicle i flies under the ground station: armed in its external mode, not released."""
@@ -90,7 +91,12 @@ class FormationSampler:
         recorder = self.recorder
         active, tilt, updates, fresh_at = self._active, self._tilt, self._updates, self._fresh_at
         health = self.health
-        events = health.update(t)
+        events: list[HealthEvent | ClockEvent] = list(health.update(t))
+        n = len(self.fleet)
+        clock_event = self.clocks.note(t, [health.position_time_s(i) for i in range(n)],
+                                       [health.position_arrival_s(i) for i in range(n)])
+        if clock_event is not None:
+            events.append(clock_event)
         for event in events:
             recorder.note_event(event.as_dict())
         lost = health.lost

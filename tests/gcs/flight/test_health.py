@@ -1,4 +1,4 @@
-"""Lost vehicles and leader failover on the fleet's clock (gcs.flight.health), with vehicles faked as plain state."""
+"""Lost vehicles and leader failover by arrival on the formation clock (gcs.flight.health), with vehicles faked as plain state."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -82,12 +82,35 @@ def test_the_lowest_healthy_system_id_takes_the_lead_and_keeps_it():
     events = fly(vehicles, health, 0.0, 4.0, silent={12})
     assert events == [("lost", 12), ("leader", 10)]
     assert health.leader == 0
-    # The old leader comes back: it rejoins as a member, the lead stays.
-    events = fly(vehicles, health, 4.05, 6.0)
-    assert events == [("rejoined", 12)] and health.leader == 0
     # The new leader is lost too: the next lowest system id.
-    events = fly(vehicles, health, 6.05, 10.0, silent={10})
+    events = fly(vehicles, health, 4.05, 8.0, silent={10, 12})
     assert events == [("lost", 10), ("leader", 11)]
+
+
+def test_a_brief_loss_of_the_leader_does_not_move_the_lead_for_good():
+    vehicles, health = fleet(n=4, leader=2)
+    assert fly(vehicles, health, 0.0, 4.0, silent={12}) == [("lost", 12), ("leader", 10)]
+    # Back, but on a flapping link (gaps over a second): the lead waits for 3 s without one.
+    assert fly(vehicles, health, 4.05, 5.5) == [("rejoined", 12)]
+    assert fly(vehicles, health, 5.55, 6.8, silent={12}) == []
+    assert fly(vehicles, health, 6.85, 8.5) == []
+    assert health.leader == 0
+    assert fly(vehicles, health, 8.55, 12.0) == [("leader", 12)] and health.leader == 2
+    assert health.events[-1].t_s == pytest.approx(6.85 + 3.0, abs=0.06)
+
+
+def test_a_vehicle_whose_packets_keep_coming_is_never_lost_whatever_its_clock():
+    """Separate simulations keep their own clocks: here one runs at 0.7x the others' rate and one
+    at 1.4x, from boots 100 s apart; each sends every 50 ms of wall time."""
+    vehicles, health = fleet(n=3)
+    rates = {10: 1.0, 11: 0.7, 12: 1.4}
+    events = []
+    for k in range(1, 400):
+        wall_s = 0.05 * k
+        for v in vehicles:
+            v.report(wall_s * rates[v.system_id])
+        events += health.update(0.05 * k)
+    assert events == [] and not health.lost.any() and health.leader == 0
 
 
 def test_a_leader_that_no_longer_flies_under_the_gcs_hands_over():
@@ -105,10 +128,10 @@ def test_a_leader_that_no_longer_flies_under_the_gcs_hands_over():
     assert fly(vehicles, health, 5.05, 5.1) == [("heard", 1)]
 
 
-def test_no_candidate_keeps_the_leader_and_says_nothing():
+def test_no_candidate_keeps_the_leader():
     vehicles, health = fleet(n=2)
     events = fly(vehicles, health, 0.0, 5.0, silent={10, 11})
-    assert events == [] and health.leader == 0  # no clock ran: nothing can be measured
+    assert events == [("lost", 10), ("lost", 11)] and health.leader == 0
 
 
 def test_bad_timeout_is_refused():
