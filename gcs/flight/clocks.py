@@ -8,29 +8,36 @@ at 0.8x the others' flies its velocities 20 % slower than the law assumes: the f
 (three PX4 SIH at ``--speed 5`` here came to 6.25 m of each other, under the 10 m safety
 distance). No setpoint can make up for it, so the run must not fly on.
 
-:class:`ClockRates` measures, at every tick, each vehicle's clock rate over the last
-:data:`CLOCK_WINDOW_S` of formation time: how far the time stamp of its latest position report
-advanced, per second of formation time between the ticks that first saw those two reports
-(:meth:`gcs.flight.health.FleetHealth.position_arrival_s`). Measured between arrivals, a report
-lost or late shortens both, so a lossy link does not look like a slow clock. It judges the
-spread, the fastest rate over the slowest: beyond :data:`CLOCK_WARN_SPREAD` it says so once,
-beyond :data:`CLOCK_STOP_SPREAD` it tells the run to stop (once). A vehicle heard over less than half
-the window is left out. The judgement reads only what the ticks saw, so a replayed log gives
-the same events. No I/O.
+:class:`ClockRates` measures, once a second, each vehicle's clock rate over the last
+:data:`CLOCK_WINDOW_S` of formation time, from how its offset from the formation clock drifts:
+at every tick where its latest position report is fresh (seen within :data:`FRESH_WITHIN_S`),
+the report's time stamp minus the tick's formation time; the median of those offsets over the
+window's last third, minus their median over its first third, per second between the two. A
+clock at another rate drifts without bound; a lost report, jitter, or the ground station
+stalling for a few seconds (after which each link's backlog is read at its own pace, so the
+vehicles' reports reach the ticks unevenly) only moves some offsets for a while, which the
+medians leave out. It judges the spread, the fastest rate over the slowest: beyond
+:data:`CLOCK_WARN_SPREAD` it says so once, beyond :data:`CLOCK_STOP_SPREAD` it tells the run to
+stop (once). A vehicle fresh at fewer than half the ticks of either third is left out. The
+judgement reads only what the ticks saw, so a replayed log gives the same events. No I/O.
 """
 from __future__ import annotations
 
-import collections
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from gcs.flight.vehicle import VehicleError
 
-CLOCK_WINDOW_S = 10.0  # formation time over which the clocks' advances are compared
-# One report period (50 ms at 20 Hz) of timing error over 10 s is 0.5 %: well under these.
-CLOCK_WARN_SPREAD = 0.02
+CLOCK_WINDOW_S = 30.0  # formation time over which the clocks' drifts are measured
+CLOCK_JUDGE_EVERY_S = 1.0  # formation time between two judgements
+# One sitl-fleet (one clock) under 20 % loss, 100 +- 30 ms of latency and a ground station that
+# stalls for seconds at a time stays far under these.
+CLOCK_WARN_SPREAD = 0.03
 CLOCK_STOP_SPREAD = 0.10
+FRESH_WITHIN_S = 0.25  # a tick counts a vehicle's offset only if it saw its report this recently
 
 
 class ClockMismatch(VehicleError):
@@ -82,10 +89,14 @@ class ClockRates:
 
     def __init__(self, system_ids: Sequence[int | None], *, period_s: float) -> None:
         self.system_ids = list(system_ids)
-        self.window_ticks = max(1, round(CLOCK_WINDOW_S / period_s))
+        self.window_ticks = max(2, round(CLOCK_WINDOW_S / period_s))
         self.window_s = self.window_ticks * period_s
-        self._history: collections.deque[tuple[Sequence[float], Sequence[float]]] = collections.deque(
-            maxlen=self.window_ticks + 1)
+        self.judge_every_ticks = max(1, round(CLOCK_JUDGE_EVERY_S / period_s))
+        n = len(self.system_ids)
+        self._times = np.zeros(self.window_ticks + 1)
+        self._clock = np.full((self.window_ticks + 1, n), -np.inf)
+        self._arrived = np.zeros((self.window_ticks + 1, n))
+        self._ticks = 0
         self.warned = False
         self.stopped = False
         self.worst_spread = 0.0
@@ -94,15 +105,14 @@ class ClockRates:
         """Tick at formation time ``t_s``: each vehicle's latest position time on its own clock
         (``clock_s``, s; -inf before any) and the formation time its tick first saw it (``arrived_s``).
         Returns an event to say, or None."""
-        history = self._history
-        history.append((list(clock_s), list(arrived_s)))
-        if len(history) <= self.window_ticks:
+        row = self._ticks % (self.window_ticks + 1)
+        self._times[row] = t_s
+        self._clock[row] = clock_s
+        self._arrived[row] = arrived_s
+        self._ticks += 1
+        if self._ticks <= self.window_ticks or self._ticks % self.judge_every_ticks:
             return None
-        (old_clock, old_arrived), (new_clock, new_arrived) = history[0], history[-1]
-        rates = []
-        for sysid, c0, a0, c1, a1 in zip(self.system_ids, old_clock, old_arrived, new_clock, new_arrived):
-            if math.isfinite(c0) and a1 - a0 >= self.window_s / 2:
-                rates.append((sysid, (c1 - c0) / (a1 - a0)))
+        rates = self._rates(oldest=self._ticks % (self.window_ticks + 1))
         if len(rates) < 2:
             return None
         slow = min(rates, key=lambda entry: entry[1])
@@ -117,3 +127,20 @@ class ClockRates:
             self.stopped = stop
             return ClockEvent(t_s, slow, fast, self.window_s, stop)
         return None
+
+    def _rates(self, *, oldest: int) -> list[tuple[int | None, float]]:
+        """(system id, measured clock rate) of each vehicle fresh often enough in both thirds of the window."""
+        order = (np.arange(self.window_ticks + 1) + oldest) % (self.window_ticks + 1)
+        times = self._times[order]
+        clock, arrived = self._clock[order], self._arrived[order]
+        offset = np.where((times[:, None] - arrived <= FRESH_WITHIN_S) & np.isfinite(clock),
+                          clock - times[:, None], np.nan)
+        third = len(times) // 3
+        early, late = offset[:third], offset[-third:]
+        counted = ((np.isfinite(early).sum(axis=0) >= third / 2) & (np.isfinite(late).sum(axis=0) >= third / 2))
+        if not counted.any():
+            return []
+        span_s = float(np.median(times[-third:]) - np.median(times[:third]))
+        drift = (np.nanmedian(late[:, counted], axis=0) - np.nanmedian(early[:, counted], axis=0)) / span_s
+        ids = [sysid for sysid, ok in zip(self.system_ids, counted) if ok]
+        return [(sysid, 1.0 + float(d)) for sysid, d in zip(ids, drift)]

@@ -9,12 +9,15 @@ lost vehicle is inactive: it feels no force and belongs to no neighbour set
 again; it then flies in the formation again if it is still armed in its external mode and not
 released, with fresh positions (:mod:`gcs.flight.sampling` decides that part).
 
-Ages by arrival, not by timestamps. Each vehicle stamps its telemetry with its own boot clock,
+Ages by arrival, and by time stamp. Each vehicle stamps its telemetry with its own boot clock,
 and separate simulations (or real vehicles) keep their own clocks, which start at different
-times and, sped up, run at different rates. So a vehicle's age is not read off its timestamps
-against the others': it is the formation time since a tick first saw something new from it
-(:meth:`FleetHealth.update`, once per tick). A vehicle whose packets keep arriving is never
-lost, however its clock runs; replaying a log at the recorded ticks gives the same ages. Whether
+times and, sped up, run at different rates. So a vehicle's age is not only read off its time
+stamps against the others' (which a clock at another rate would age without end): it is also
+the formation time since a tick first saw something new from it (:meth:`FleetHealth.update`,
+once per tick), and the smaller of the two counts. A vehicle whose packets keep arriving is
+never lost, however its clock runs; nor is one whose newest report is recent by its stamp
+while the ground station catches up after a stall (the ticks then run back to back before the
+links' backlogs are read). Replaying a log at the recorded ticks gives the same ages. Whether
 the clocks run at one rate is :mod:`gcs.flight.clocks`' business.
 
 Fleet time, for pacing the ticks (:meth:`gcs.flight.run.FormationFlight._tick_due`). When the
@@ -89,6 +92,7 @@ class FleetHealth:
         self.lost = np.zeros(n, dtype=bool)
         self.events: list[HealthEvent] = []
         self.t_s = 0.0  # formation time of the latest update
+        self._fleet_now_s = -math.inf  # fleet time at the latest update
         self._index = {id(v): i for i, v in enumerate(self.vehicles)}
         self._seen: list[tuple[float | None, float]] = [(None, -math.inf)] * n  # (heartbeat, position) times
         self._heard_at_s = [0.0] * n  # formation time a tick first saw something new from vehicle i
@@ -131,12 +135,16 @@ class FleetHealth:
         return self.position_clock_s(self.leader)
 
     def age_s(self, i: int) -> float:
-        """Formation time, at the latest update, since a tick first saw a new HEARTBEAT or position from vehicle i, s."""
-        return self.t_s - self._heard_at_s[i]
+        """How old vehicle i's newest HEARTBEAT or position is at the latest update, s: the formation
+        time since a tick first saw it, or its age by time stamp on the fleet clock if that is less."""
+        vehicle = self.vehicles[i]
+        stamp_s = max(-math.inf if vehicle.heartbeat_time_s is None else vehicle.heartbeat_time_s,
+                      self._position_time(i)) + self.offsets_s[i]
+        return min(self.t_s - self._heard_at_s[i], self._fleet_now_s - stamp_s)
 
     def position_age_s(self, i: int) -> float:
-        """Formation time, at the latest update, since a tick first saw a new position report from vehicle i, s."""
-        return self.t_s - self._position_at_s[i]
+        """How old vehicle i's newest position report is at the latest update, s (as :meth:`age_s`)."""
+        return min(self.t_s - self._position_at_s[i], self._fleet_now_s - self.position_clock_s(i))
 
     def position_time_s(self, i: int) -> float:
         """Vehicle i's latest position time on its own clock, s (-inf before any)."""
@@ -165,6 +173,7 @@ class FleetHealth:
         Returns the events of this update (also appended to :attr:`events`).
         """
         self.t_s = t_s
+        self._fleet_now_s = self.now_s
         for i, vehicle in enumerate(self.vehicles):
             seen = (vehicle.heartbeat_time_s, self._position_time(i))
             if seen != self._seen[i]:

@@ -179,7 +179,9 @@ class FlightReplay:
             metrics = recorder.result()
         except ValueError:  # no tick yet
             return None
+        clocks = self._sampler.clocks if self._sampler is not None else None
         metrics.update(model="mavlink", rate_hz=self._rate_hz, autopilots=[a.family for a in self._adapters],
+                       clock_rate_spread=clocks.worst_spread if clocks is not None else None,
                        replayed_from=str(self.path), **scenario_fields(self.scenario))
         return metrics
 

@@ -29,7 +29,7 @@ def test_two_fleets_booted_apart_at_one_speed_fly_one_formation(sitl, gcs):
     assert flight.returncode == 0, flight.stderr
     metrics = flight.metrics
     assert metrics["events"] == [] and metrics["released"] == {}
-    assert metrics["clock_rate_spread"] < 0.02
+    assert metrics["clock_rate_spread"] < 0.03
     assert metrics["min_pair_distance_m"] >= metrics["safety_distance_m"]
 
 
@@ -44,4 +44,4 @@ def test_two_fleets_at_different_speedups_stop_with_a_clear_message(sitl, gcs):
     assert "lost" not in flight.stderr
     kinds = [event["event"] for event in flight.metrics["events"]]
     assert kinds == ["clock rates differ"]
-    assert flight.metrics["sim_time_s"] < 15.0  # judged over the first 10 s of formation, then landed
+    assert flight.metrics["sim_time_s"] < 40.0  # judged over the first 30 s of formation, then landed

@@ -98,10 +98,11 @@ def test_ardupilot_fleet_flies_the_swarm(sitl, gcs):
 
 def test_a_vehicle_that_never_answers_is_named(sitl, gcs):
     fleet = sitl("--count", "2", "--speedup", SPEEDUP, count=3)  # the third port stays silent
-    flight = gcs("run", SWARM, "--base-port", str(fleet.base_port), "--no-dashboard", timeout_s=60.0)
+    flight = gcs("run", SWARM, "--base-port", str(fleet.base_port), "--no-dashboard", "--heartbeat-timeout", "5",
+                 timeout_s=60.0)
     assert flight.returncode == 1
     assert flight.stderr.strip() == (f"gcs run: error: no autopilot heartbeat on "
-                                     f"udpout:127.0.0.1:{fleet.base_port + 2} after 10 s")
+                                     f"udpout:127.0.0.1:{fleet.base_port + 2} after 5 s")
     assert flight.metrics is None
 
 

@@ -128,12 +128,25 @@ def test_a_leader_that_no_longer_flies_under_the_gcs_hands_over():
     assert fly(vehicles, health, 5.05, 5.1) == [("heard", 1)]
 
 
-def test_no_candidate_keeps_the_leader():
+def test_no_candidate_keeps_the_leader_and_says_nothing():
     vehicles, health = fleet(n=2)
     events = fly(vehicles, health, 0.0, 5.0, silent={10, 11})
-    assert events == [("lost", 10), ("lost", 11)] and health.leader == 0
+    assert events == [] and health.leader == 0  # no clock ran: nothing can be measured
 
 
 def test_bad_timeout_is_refused():
     with pytest.raises(ValueError, match="lost_after_s"):
         FleetHealth([], leader=0, lost_after_s=0.0)
+
+
+def test_catching_up_after_a_stall_loses_no_one():
+    """The ground station stalled for 4 s: the vehicles' newest reports are 4 s ahead, and the ticks
+    that catch up run back to back, seeing nothing new; by their time stamps no one is old."""
+    vehicles, health = fleet(n=3)
+    assert fly(vehicles, health, 0.0, 10.0) == []
+    for v in vehicles:
+        v.report(14.0)
+    events = []
+    for k in range(81):  # formation time 10.05 .. 14.05 s, no new report
+        events += health.update(10.05 + 0.05 * k)
+    assert events == [] and not health.lost.any()
