@@ -3,8 +3,8 @@ adapter rely on them.
 
 Modes: the dialect's COPTER_MODE numbers (:mod:`protocol.modes`). GUIDED flies the ground
 station's targets; a velocity or acceleration target stops after GUID_TIMEOUT. The GCS
-failsafe watches the HEARTBEAT of system SYSID_MYGCS and fires after FS_GCS_TIMEOUT without
-one. Refused arm, disarm or takeoff: MAV_RESULT_FAILED. Integers ride C-cast in PARAM_VALUE.
+failsafe watches the HEARTBEAT of system MAV_GCS_SYSID (SYSID_MYGCS before 4.7) and fires
+after FS_GCS_TIMEOUT without one, if FS_GCS_ENABLE is set (the firmware ships it off). Refused arm, disarm or takeoff: MAV_RESULT_FAILED. Integers ride C-cast in PARAM_VALUE.
 On a GCS link ArduCopter sends only HEARTBEAT until streams are asked for, with
 MAV_CMD_SET_MESSAGE_INTERVAL (4.0 on) or REQUEST_DATA_STREAM groups (the SR0_* parameters);
 its pre-arm check failures come as "PreArm: ..." STATUSTEXTs.
@@ -22,8 +22,11 @@ GUIDED_TIMEOUT = ParamDefault("GUID_TIMEOUT", 3.0)
 """Guided velocity/acceleration target timeout, s."""
 GCS_FAILSAFE_TIMEOUT = ParamDefault("FS_GCS_TIMEOUT", 5.0)
 """GCS heartbeat loss before the GCS failsafe, s."""
-GCS_SYSID = ParamDefault("SYSID_MYGCS", 255)
-"""System id of the ground station whose HEARTBEAT holds the GCS failsafe off."""
+GCS_SYSID = ParamDefault("MAV_GCS_SYSID", 255)
+"""System id of the ground station whose HEARTBEAT holds the GCS failsafe off (SYSID_MYGCS before 4.7)."""
+GCS_FAILSAFE_ACTION = ParamDefault("FS_GCS_ENABLE", 5)
+"""The GCS failsafe's action: 5, land (the firmware ships 0, off; the simulated fleet lands a swarm
+whose ground station is gone, see :mod:`sitl_sim.autopilot`)."""
 MESSAGE_INTERVAL_SINCE = (4, 0, 0)
 """The first ArduPilot version that takes MAV_CMD_SET_MESSAGE_INTERVAL."""
 PREARM_PREFIX = "PreArm:"
@@ -65,7 +68,7 @@ ARDUCOPTER = AutopilotFamily(
     global_frames=frozenset({M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
                              M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT}),
     refused_result=M.MAV_RESULT_FAILED,
-    sysid_param="SYSID_THISMAV",
+    sysid_param="MAV_SYSID",  # SYSID_THISMAV before 4.7
     tilt=ParamDefault("ANGLE_MAX", 3500.0),
     tilt_units_per_deg=100.0,
     setpoint_timeout=GUIDED_TIMEOUT,

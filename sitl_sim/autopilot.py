@@ -21,7 +21,7 @@ on (modes, frames, refusal results, parameter names and defaults) is each family
   GUIDED; the velocity and acceleration of a target stop after GUID_TIMEOUT (3 s), its
   position is held. Refused arm/disarm/takeoff: MAV_RESULT_FAILED, as ArduPilot answers.
   GCS failsafe (ArduCopter events.cpp, failsafe_gcs_check): once a HEARTBEAT from system
-  SYSID_MYGCS has been heard, FS_GCS_TIMEOUT s without one trigger FS_GCS_ENABLE's action
+  MAV_GCS_SYSID has been heard, FS_GCS_TIMEOUT s without one trigger FS_GCS_ENABLE's action
   ("GCS Failsafe"): disarm if armed on the ground; LAND holds for 4 s, then descends
   (set_mode_land_with_pause); a vehicle already in LAND keeps landing. When the heartbeat
   returns the failsafe clears ("GCS Failsafe Cleared") and the mode stays. Deviation: stock
@@ -32,10 +32,8 @@ Setpoint fence (both families): a position target, or a NAV_TAKEOFF altitude, ou
 family's fence is refused with a STATUSTEXT (at most one a second): ArduCopter FENCE_ENABLE,
 FENCE_RADIUS (horizontal distance from home, m) and FENCE_ALT_MAX (height above home, m), as
 AC_Fence::check_destination_within_fence rejects GUIDED destinations; PX4 GF_MAX_HOR_DIST and
-GF_MAX_VER_DIST (0 = off, as in PX4). Deviation: stock ArduCopter ships FENCE_ENABLE=0 with
-a 300 m radius, PX4 both limits 0; here both are on, 2000 m and 100 m, wide enough for every
-packaged scenario (the paper's swarms fly up to ~500 m from home at z_d = 10 m; a
-``gcs scenario grid`` fleet a few hundred m wide). Velocity-only targets are not checked.
+GF_MAX_VER_DIST (0 = off). Both ship off, as the firmware does (FENCE_ENABLE 0 with a 150 m
+radius, both PX4 limits 0). Velocity-only targets are not checked.
 PX4's data-link-loss failsafe (NAV_DLL_ACT) is off by default in PX4 and not modelled: its
 offboard-loss failsafe covers a dead ground station.
 
@@ -59,7 +57,7 @@ from protocol.autopilot_family import AutopilotFamily
 from protocol.dialect import mavlink
 from protocol.px4 import PX4
 from sitl_sim.control import DEFAULT_LAMBDAS
-from sitl_sim.param_table import INT32, ParameterTable, ParamSpec
+from sitl_sim.param_table import INT8, INT16, INT32, REAL32, ParameterTable, ParamSpec
 
 MAX_ABS_POSITION_M = 100_000.0
 MAX_ABS_VELOCITY_MPS = 50.0
@@ -68,9 +66,6 @@ LANDED_SPEED_MPS = 0.3
 TAKEOFF_DONE_TOLERANCE_M = 0.3
 FENCE_TEXT_INTERVAL_S = 1.0  # a stream of refused setpoints says so once a second, not 20 times
 FAILSAFE_LAND_PAUSE_S = 4.0  # ArduCopter LAND_WITH_DELAY_MS: a failsafe landing holds this long first
-# Setpoint fence defaults of both families, see the module docstring.
-DEFAULT_FENCE_RADIUS_M = 2000.0
-DEFAULT_FENCE_ALT_MAX_M = 100.0
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 DENIED = mavlink.MAV_RESULT_DENIED
@@ -167,13 +162,15 @@ class ReferenceRow:
     track_yaw: bool = True
 
 
-def _common_specs(facts: AutopilotFamily) -> list[ParamSpec]:
-    """The parameters of both families: the controller's gains, the tilt limit and the system id."""
+def _common_specs(facts: AutopilotFamily, *, sysid_type: int, tilt_type: int) -> list[ParamSpec]:
+    """The parameters of both families: the controller's gains, the tilt limit and the system id,
+    the last two of the MAV_PARAM_TYPE the family's firmware gives them."""
     specs = [ParamSpec(f"BS_LAMBDA{i}", lam, 0.01, 100.0, doc="backstepping gain λ (eq. 36-43), 1/s")
              for i, lam in enumerate(DEFAULT_LAMBDAS, start=1)]
     scale = facts.tilt_units_per_deg
-    specs.append(ParamSpec(facts.tilt.name, facts.tilt.default, 5.0 * scale, 70.0 * scale, doc="tilt limit"))
-    specs.append(ParamSpec(facts.sysid_param, 1, 1, 255, INT32,
+    specs.append(ParamSpec(facts.tilt.name, facts.tilt.default, 5.0 * scale, 70.0 * scale, tilt_type,
+                           doc="tilt limit"))
+    specs.append(ParamSpec(facts.sysid_param, 1, 1, 255, sysid_type,
                            doc="system id (read-only here; set with --sysid-base)"))
     return specs
 
@@ -537,7 +534,7 @@ class Px4Autopilot(Autopilot):
 
     @staticmethod
     def parameter_specs() -> list[ParamSpec]:
-        return _common_specs(PX4) + [
+        return _common_specs(PX4, sysid_type=INT32, tilt_type=REAL32) + [
             ParamSpec(px4.OFFBOARD_LOSS_TIMEOUT.name, px4.OFFBOARD_LOSS_TIMEOUT.default, 0.1, 60.0,
                       doc="offboard setpoint loss timeout, s"),
             ParamSpec("SIM_OBL_LAND_T", 5.0, 0.0, 600.0, doc="SITL: hold after offboard loss, then land, s"),
@@ -548,11 +545,21 @@ class Px4Autopilot(Autopilot):
             ParamSpec("MPC_LAND_SPEED", 0.7, 0.1, 5.0, doc="landing descent speed, m/s"),
             ParamSpec("MPC_XY_CRUISE", 5.0, 0.5, 20.0, doc="RTL horizontal speed, m/s"),
             ParamSpec("RTL_RETURN_ALT", 30.0, 2.0, 500.0, doc="RTL altitude above home, m"),
-            # PX4 defaults both to 0 (off); on here, see the module docstring.
-            ParamSpec("GF_MAX_HOR_DIST", DEFAULT_FENCE_RADIUS_M, 0.0, 10000.0,
+            ParamSpec("GF_MAX_HOR_DIST", 0.0, 0.0, 10000.0,
                       doc="setpoint fence: max horizontal distance from home, m (0: off)"),
-            ParamSpec("GF_MAX_VER_DIST", DEFAULT_FENCE_ALT_MAX_M, 0.0, 10000.0,
+            ParamSpec("GF_MAX_VER_DIST", 0.0, 0.0, 10000.0,
                       doc="setpoint fence: max height above home, m (0: off)"),
+            # Stored with the firmware's defaults for a ground station that reads them; the simulated
+            # vehicle flies the paper's backstepping loops (sitl_sim.control), which have none of these.
+            ParamSpec("COM_OBL_RC_ACT", 0, 0, 7, INT32, doc="offboard loss action with RC (not flown here)"),
+            ParamSpec("COM_RC_IN_MODE", 1, 0, 4, INT32, doc="manual control input source (no RC here)"),
+            ParamSpec("NAV_DLL_ACT", 0, 0, 6, INT32, doc="data link loss action (0: off, as here)"),
+            ParamSpec("MPC_XY_VEL_MAX", 12.0, 0.0, 20.0, doc="max horizontal velocity, m/s (not flown here)"),
+            ParamSpec("MPC_ACC_HOR", 3.0, 2.0, 15.0, doc="horizontal acceleration (auto), m/s² (not flown here)"),
+            ParamSpec("MPC_ACC_HOR_MAX", 5.0, 2.0, 15.0, doc="max horizontal acceleration, m/s² (not flown here)"),
+            ParamSpec("MPC_JERK_AUTO", 4.0, 1.0, 80.0, doc="jerk limit (auto), m/s³ (not flown here)"),
+            ParamSpec("MPC_JERK_MAX", 8.0, 0.5, 500.0, doc="max jerk, m/s³ (not flown here)"),
+            ParamSpec("MPC_Z_VEL_MAX_UP", 3.0, 0.5, 8.0, doc="max climb rate, m/s (not flown here)"),
         ]
 
     def behaviour_of(self, mode: str) -> Behaviour:
@@ -677,32 +684,37 @@ class ArduCopterAutopilot(Autopilot):
 
     @staticmethod
     def parameter_specs() -> list[ParamSpec]:
-        return _common_specs(ARDUCOPTER) + [
+        return _common_specs(ARDUCOPTER, sysid_type=INT16, tilt_type=INT16) + [
             ParamSpec(ardupilot.GUIDED_TIMEOUT.name, ardupilot.GUIDED_TIMEOUT.default, 0.1, 5.0,
                       doc="guided velocity/accel target timeout, s"),
-            ParamSpec("DISARM_DELAY", 10.0, 0.0, 127.0, INT32, doc="disarm delay after landing, s"),
+            ParamSpec("DISARM_DELAY", 10.0, 0.0, 127.0, INT8, doc="disarm delay after landing, s"),
             ParamSpec("PILOT_TKOFF_ALT", 250.0, 0.0, 100000.0, doc="takeoff altitude when param7 is NaN, cm"),
             ParamSpec("WPNAV_SPEED_UP", 250.0, 10.0, 1000.0, doc="climb speed, cm/s"),
             ParamSpec("LAND_SPEED", 50.0, 30.0, 200.0, doc="final descent speed, cm/s"),
-            ParamSpec("WPNAV_SPEED", 500.0, 20.0, 2000.0, doc="RTL horizontal speed, cm/s"),
+            ParamSpec("WPNAV_SPEED", 1000.0, 20.0, 2000.0, doc="RTL horizontal speed, cm/s"),
+            # Stored with the firmware's defaults for a ground station that reads them; the simulated
+            # vehicle flies the paper's backstepping loops (sitl_sim.control), which have none of these.
+            ParamSpec("WPNAV_ACCEL", 250.0, 50.0, 500.0, doc="horizontal acceleration, cm/s² (not flown here)"),
+            ParamSpec("PSC_JERK_XY", 5.0, 1.0, 20.0, doc="horizontal jerk limit, m/s³ (not flown here)"),
+            ParamSpec("PSC_JERK_Z", 5.0, 5.0, 50.0, doc="vertical jerk limit, m/s³ (not flown here)"),
+            ParamSpec("PSC_POSXY_P", 1.0, 0.5, 2.0, doc="horizontal position P gain, 1/s (not flown here: BS_LAMBDA3..6)"),
             ParamSpec("RTL_ALT", 1500.0, 200.0, 300000.0, doc="RTL altitude above home, cm"),
-            ParamSpec("SR0_EXT_STAT", 0.0, 0.0, 50.0, INT32, doc="SYS_STATUS, GPS_RAW_INT, ... rate, Hz"),
-            ParamSpec("SR0_POSITION", 0.0, 0.0, 50.0, INT32, doc="GLOBAL/LOCAL_POSITION rate, Hz"),
-            ParamSpec("SR0_EXTRA1", 0.0, 0.0, 50.0, INT32, doc="ATTITUDE rate, Hz"),
-            ParamSpec("SR0_EXTRA3", 0.0, 0.0, 50.0, INT32, doc="SYSTEM_TIME, BATTERY_STATUS rate, Hz"),
+            ParamSpec("SR0_EXT_STAT", 0.0, 0.0, 50.0, INT16, doc="SYS_STATUS, GPS_RAW_INT, ... rate, Hz"),
+            ParamSpec("SR0_POSITION", 0.0, 0.0, 50.0, INT16, doc="GLOBAL/LOCAL_POSITION rate, Hz"),
+            ParamSpec("SR0_EXTRA1", 0.0, 0.0, 50.0, INT16, doc="ATTITUDE rate, Hz"),
+            ParamSpec("SR0_EXTRA3", 0.0, 0.0, 50.0, INT16, doc="SYSTEM_TIME, BATTERY_STATUS rate, Hz"),
             # Stock ArduCopter defaults FS_GCS_ENABLE to 0; 5 here, see the module docstring.
-            ParamSpec("FS_GCS_ENABLE", 5, 0, 7, INT32,
+            ParamSpec("FS_GCS_ENABLE", ardupilot.GCS_FAILSAFE_ACTION.default, 0, 7, INT8,
                       doc="GCS failsafe: 0 off, 1 RTL, 2 RTL, 3 SmartRTL/RTL, 4 SmartRTL/land, 5 land, 6 RTL, "
                           "7 brake"),
             ParamSpec(ardupilot.GCS_FAILSAFE_TIMEOUT.name, ardupilot.GCS_FAILSAFE_TIMEOUT.default, 2.0, 120.0,
                       doc="GCS heartbeat loss before the GCS failsafe, s"),
-            ParamSpec(ardupilot.GCS_SYSID.name, ardupilot.GCS_SYSID.default, 1, 255, INT32,
+            ParamSpec(ardupilot.GCS_SYSID.name, ardupilot.GCS_SYSID.default, 1, 255, INT16,
                       doc="system id of the GCS whose heartbeat counts"),
-            # Stock ArduCopter: FENCE_ENABLE 0, FENCE_RADIUS 300; see the module docstring.
-            ParamSpec("FENCE_ENABLE", 1, 0, 1, INT32, doc="setpoint fence: 0 off, 1 on"),
-            ParamSpec("FENCE_RADIUS", DEFAULT_FENCE_RADIUS_M, 30.0, 10000.0,
+            ParamSpec("FENCE_ENABLE", 0, 0, 1, INT8, doc="setpoint fence: 0 off, 1 on"),
+            ParamSpec("FENCE_RADIUS", 150.0, 30.0, 10000.0,
                       doc="setpoint fence: max horizontal distance from home, m"),
-            ParamSpec("FENCE_ALT_MAX", DEFAULT_FENCE_ALT_MAX_M, 10.0, 1000.0,
+            ParamSpec("FENCE_ALT_MAX", 100.0, 10.0, 1000.0,
                       doc="setpoint fence: max height above home, m"),
         ]
 

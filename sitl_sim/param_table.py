@@ -1,7 +1,7 @@
 """An autopilot's parameter table: names, values, types and bounds (PARAM_* protocol).
 
-Values are stored as the float the MAVLink PARAM_VALUE carries; INT32 parameters hold
-whole numbers. A set outside its bounds is refused and the old value kept.
+Values are stored as the float the MAVLink PARAM_VALUE carries; integer parameters (INT8,
+INT16, INT32, the types the firmware gives them) hold whole numbers. A set outside its bounds is refused and the old value kept.
 """
 from __future__ import annotations
 
@@ -12,7 +12,10 @@ from dataclasses import dataclass
 from protocol.dialect import mavlink
 
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
+INT8 = mavlink.MAV_PARAM_TYPE_INT8
+INT16 = mavlink.MAV_PARAM_TYPE_INT16
 INT32 = mavlink.MAV_PARAM_TYPE_INT32
+INTEGER_TYPES = frozenset({INT8, INT16, INT32})
 
 
 @dataclass(frozen=True)
@@ -79,7 +82,7 @@ class ParameterTable:
             raise ParamRejected(f"unknown parameter {name!r}")
         if not math.isfinite(value):
             raise ParamRejected(f"{name}: value must be finite, got {value!r}")
-        if spec.param_type == INT32:
+        if spec.param_type in INTEGER_TYPES:
             value = float(round(value))
         if not spec.minimum <= value <= spec.maximum:
             raise ParamRejected(f"{name}: {value:g} outside [{spec.minimum:g}, {spec.maximum:g}]")

@@ -76,7 +76,7 @@ def test_a_qgroundcontrol_like_client_on_the_out_port_gets_what_it_asks_first(si
         assert version.capabilities & M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
         assert version.capabilities & CAPABILITY[autopilot]
         assert seen["capabilities_ack"].accepted
-        sysid_param = "MAV_SYS_ID" if autopilot == M.MAV_AUTOPILOT_PX4 else "SYSID_THISMAV"
+        sysid_param = "MAV_SYS_ID" if autopilot == M.MAV_AUTOPILOT_PX4 else "MAV_SYSID"
         assert seen["params"][sysid_param] == sysid  # an INT32, read back in the family's encoding
         assert seen["home"].altitude != 0 and seen["home"].latitude != 0
         assert seen["counts"] == {t: (0, GCS_SYSTEM_ID, QGC_COMPONENT) for t in MISSION_TYPES}

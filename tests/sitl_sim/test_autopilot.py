@@ -98,6 +98,16 @@ def _above_home(east: float = 0.0, north: float = 0.0, up: float = Z_M) -> np.nd
     return HOME_M + np.array([east, north, up])
 
 
+# The fence parameters that switch each family's fence on at 2000 m and 100 m (both ship it off).
+FENCE_ON = {"ardupilot": {"FENCE_ENABLE": 1, "FENCE_RADIUS": 2000.0, "FENCE_ALT_MAX": 100.0},
+            "px4": {"GF_MAX_HOR_DIST": 2000.0, "GF_MAX_VER_DIST": 100.0}}
+
+
+def _fence_on(ap: Autopilot) -> None:
+    for name, value in FENCE_ON[ap.family].items():
+        ap.params.set(name, value)
+
+
 def test_gcs_loss_holds_the_target_for_the_timeout_then_lands_pauses_and_disarms():
     flight = Flight("ardupilot")
     target = _above_home(5.0, 5.0)
@@ -140,7 +150,7 @@ def test_no_failsafe_when_disabled_or_our_gcs_never_spoke(why):
     flight.ap.takeoff(Z_M, 0.0)
     beat = None if why == "never heard" else 1.0
     if why == "another system":
-        flight.ap.params.set("SYSID_MYGCS", 254)
+        flight.ap.params.set("MAV_GCS_SYSID", 254)
     flight.run(20.0, heartbeat_every_s=beat)
     flight.run(60.0)
     assert flight.ap.mode == "GUIDED" and flight.ap.armed and not flight.ap.gcs_failsafe
@@ -214,6 +224,7 @@ def test_px4_offboard_loss_holds_then_lands_and_disarms_on_its_timeouts():
 def test_targets_outside_the_fence_are_refused_and_said_once_a_second(family, radius, alt_max):
     flight = _airborne(family)
     ap = flight.ap
+    _fence_on(ap)
     r, h = ap.params[radius], ap.params[alt_max]
     assert (r, h) == (2000.0, 100.0)
     beat = 1.0 if family == "ardupilot" else None
@@ -238,20 +249,21 @@ def test_targets_outside_the_fence_are_refused_and_said_once_a_second(family, ra
     assert ap.offer_target(Target(pos_m=_above_home(40.0)))
 
 
-@pytest.mark.parametrize("family, off", [("ardupilot", {"FENCE_ENABLE": 0}),
-                                         ("px4", {"GF_MAX_HOR_DIST": 0, "GF_MAX_VER_DIST": 0})])
-def test_the_fence_can_be_switched_off(family, off):
+@pytest.mark.parametrize("family, defaults", [("ardupilot", {"FENCE_ENABLE": 0, "FENCE_RADIUS": 150.0}),
+                                              ("px4", {"GF_MAX_HOR_DIST": 0.0, "GF_MAX_VER_DIST": 0.0})])
+def test_the_fence_ships_off_as_the_firmware_and_switches_on(family, defaults):
     ap = _airborne(family).ap
-    assert not ap.offer_target(Target(pos_m=_above_home(9000.0, 0.0, 900.0)))
-    for name, value in off.items():
-        ap.params.set(name, value)
+    assert {name: ap.params[name] for name in defaults} == defaults
     assert ap.offer_target(Target(pos_m=_above_home(9000.0, 0.0, 900.0)))
+    _fence_on(ap)
+    assert not ap.offer_target(Target(pos_m=_above_home(9000.0, 0.0, 900.0)))
 
 
 @pytest.mark.parametrize("family", ["ardupilot", "px4"])
 def test_takeoff_above_the_fence_altitude_is_denied(family):
     flight = Flight(family)
     ap = flight.ap
+    _fence_on(ap)
     if family == "ardupilot":
         ap.set_mode("GUIDED")
     ap.arm(True, force=False)
@@ -265,10 +277,17 @@ def test_takeoff_above_the_fence_altitude_is_denied(family):
 
 def test_new_parameters_are_bounded_like_their_autopilots():
     copter = make_autopilot("ardupilot", system_id=1, home_enu_m=HOME_M).params
-    assert (copter["FS_GCS_ENABLE"], copter["FS_GCS_TIMEOUT"], copter["SYSID_MYGCS"]) == (5, 5.0, 255)
-    assert copter.spec("FS_GCS_ENABLE").param_type == M.MAV_PARAM_TYPE_INT32
+    assert (copter["FS_GCS_ENABLE"], copter["FS_GCS_TIMEOUT"], copter["MAV_GCS_SYSID"]) == (5, 5.0, 255)
+    # The firmware's types: ArduPilot's AP_Int8 and AP_Int16 parameters travel as INT8 and INT16.
+    assert {name: copter.spec(name).param_type for name in ("FS_GCS_ENABLE", "FENCE_ENABLE", "DISARM_DELAY",
+                                                            "MAV_SYSID", "MAV_GCS_SYSID", "ANGLE_MAX")} == {
+        "FS_GCS_ENABLE": M.MAV_PARAM_TYPE_INT8, "FENCE_ENABLE": M.MAV_PARAM_TYPE_INT8,
+        "DISARM_DELAY": M.MAV_PARAM_TYPE_INT8, "MAV_SYSID": M.MAV_PARAM_TYPE_INT16,
+        "MAV_GCS_SYSID": M.MAV_PARAM_TYPE_INT16, "ANGLE_MAX": M.MAV_PARAM_TYPE_INT16}
+    assert "SYSID_THISMAV" not in copter and "SYSID_MYGCS" not in copter  # ArduCopter 4.7 renamed them
+    assert copter.set("ANGLE_MAX", 3000.4) == 3000.0
     for name, bad in (("FS_GCS_TIMEOUT", 1.0), ("FS_GCS_ENABLE", 8), ("FENCE_RADIUS", 20.0),
-                      ("FENCE_ALT_MAX", 5.0), ("SYSID_MYGCS", 0)):
+                      ("FENCE_ALT_MAX", 5.0), ("MAV_GCS_SYSID", 0)):
         with pytest.raises(ValueError):
             copter.set(name, bad)
     px4 = make_autopilot("px4", system_id=1, home_enu_m=HOME_M).params

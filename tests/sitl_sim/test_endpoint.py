@@ -79,6 +79,8 @@ def test_with_signing_only_a_signed_heartbeat_holds_the_gcs_failsafe_off():
 def test_a_setpoint_outside_the_fence_is_not_applied_counted_and_said():
     endpoint, link = _endpoint("px4")
     ap = endpoint.autopilot
+    ap.params.set("GF_MAX_HOR_DIST", 2000.0)  # PX4 ships its fence off
+    ap.params.set("GF_MAX_VER_DIST", 100.0)
     endpoint.on_message(_from(_local_target(50.0, 20.0, -10.0), 255))
     assert endpoint.rejected_packets == 0
     np.testing.assert_allclose(ap.target.pos_m, HOME_M + [20.0, 50.0, 10.0])

@@ -271,6 +271,9 @@ def test_setpoints_outside_the_fence_are_refused_and_the_radius_is_a_parameter(a
         client = await connect(ardupilot_fleet[1], 3)
         try:
             await guided_at_ten_metres(client)
+            for name, value in (("FENCE_ENABLE", 1), ("FENCE_RADIUS", 2000.0)):  # ArduCopter ships it off, 150 m
+                assert await set_param(client.link, target_system=client.sysid, target_component=1,
+                                       name=name, value=value) == pytest.approx(value)
             inside = (20.0, 0.0, -10.0)
             await stream_targets(client, 8.0, POS_ONLY, pos=inside)
             assert np.linalg.norm(_ned(client) - inside) < 0.5
