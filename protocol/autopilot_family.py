@@ -16,6 +16,9 @@ from protocol.param_protocol import ParamEncoding
 
 FORCE_ARM_MAGIC = 21196
 """COMPONENT_ARM_DISARM param2 that forces arming or disarming, in both families."""
+MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME = 9
+"""COMMAND_ACK result for a COMMAND_INT in a frame the vehicle does not take (MAVLink common,
+newer than the dialect's MAV_RESULT)."""
 
 
 @dataclass(frozen=True)
@@ -65,6 +68,8 @@ class AutopilotFamily:
         flight_sw_version: AUTOPILOT_VERSION.flight_sw_version of the firmware modelled here.
         default_intervals_s: message id -> interval it streams on a GCS link unasked, s.
         stream_groups: REQUEST_DATA_STREAM groups (empty: the family ignores that message).
+        command_int_frames: the frames it takes a COMMAND_INT in, whatever the command (others get
+            MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME); None: any frame.
     """
 
     name: str
@@ -94,6 +99,7 @@ class AutopilotFamily:
     flight_sw_version: int
     default_intervals_s: Mapping[int, float]
     stream_groups: tuple[StreamGroup, ...] = ()
+    command_int_frames: frozenset[int] | None = None
 
     def __repr__(self) -> str:
         return f"<AutopilotFamily {self.name}>"

@@ -5,7 +5,8 @@ ground station's setpoints; PX4 takes it only while a setpoint stream (> 2 Hz) a
 leaves it COM_OF_LOSS_T after the stream stops. Refused arming: MAV_RESULT_TEMPORARILY_REJECTED,
 as PX4's commander answers. Integers ride bytewise in PARAM_VALUE. On a GCS link PX4
 streams telemetry unasked (its "normal" mode, intervals rounded) and ignores
-REQUEST_DATA_STREAM.
+REQUEST_DATA_STREAM. A COMMAND_INT outside its global frames is refused, whatever the
+command, with MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME (measured on PX4 main, 2026).
 """
 from __future__ import annotations
 
@@ -35,6 +36,8 @@ def _mode_from_command(params: tuple[float, ...]) -> str:
     return modes.px4_mode_from_command(params[1], params[2])
 
 
+_GLOBAL_FRAMES = frozenset({M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT})
+
 PX4 = AutopilotFamily(
     name="px4",
     label="PX4",
@@ -51,7 +54,8 @@ PX4 = AutopilotFamily(
     mode_from_set_mode=_mode_from_set_mode,
     mode_from_command=_mode_from_command,
     local_frames=frozenset({M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_NED}),
-    global_frames=frozenset({M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}),
+    global_frames=_GLOBAL_FRAMES,
+    command_int_frames=_GLOBAL_FRAMES,
     refused_result=M.MAV_RESULT_TEMPORARILY_REJECTED,
     sysid_param="MAV_SYS_ID",
     tilt=ParamDefault("MPC_TILTMAX_AIR", 35.0),

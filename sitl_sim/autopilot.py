@@ -51,7 +51,7 @@ import numpy as np
 
 from typing import ClassVar
 
-from protocol import ardupilot, px4
+from protocol import ardupilot, modes, px4
 from protocol.ardupilot import ARDUCOPTER
 from protocol.autopilot_family import AutopilotFamily
 from protocol.dialect import mavlink
@@ -204,6 +204,7 @@ class Autopilot(abc.ABC):
         self._view: VehicleView | None = None
         self._land_pause_until_s = -math.inf
         self._fence_text_s = -math.inf
+        self._spool_until_s = -math.inf
 
     # ----- the family's rules (overridden) -----
     @abc.abstractmethod
@@ -229,12 +230,12 @@ class Autopilot(abc.ABC):
         return math.radians(self.params[self.facts.tilt.name] * (1.0 / self.facts.tilt_units_per_deg))
 
     @abc.abstractmethod
-    def takeoff_altitude_m(self, param7: float, home_alt_amsl_m: float) -> float:
-        """Takeoff altitude above home from NAV_TAKEOFF's param7."""
+    def takeoff(self, param7: float, home_alt_amsl_m: float) -> int:
+        """MAV_CMD_NAV_TAKEOFF with its param7 (the family reads it), home at ``home_alt_amsl_m``: its MAV_RESULT."""
 
     @abc.abstractmethod
-    def check_takeoff(self) -> str | None:
-        """Why a takeoff is refused now, or None."""
+    def unknown_mode_result(self, params: tuple[float, ...]) -> int:
+        """The MAV_RESULT of a MAV_CMD_DO_SET_MODE (params 1..7) naming a mode the family lacks; says why."""
 
     def mode_change_problem(self, mode: str) -> str | None:
         return None
@@ -271,6 +272,11 @@ class Autopilot(abc.ABC):
     @abc.abstractmethod
     def takeoff_speed_mps(self) -> float:
         """Climb speed of a takeoff, m/s."""
+
+    @property
+    @abc.abstractmethod
+    def spool_up_s(self) -> float:
+        """How long the motors spool up on the ground before a takeoff climbs, s (landed state ON_GROUND meanwhile)."""
 
     @property
     @abc.abstractmethod
@@ -322,22 +328,14 @@ class Autopilot(abc.ABC):
         self._enter(mode)
         return ACCEPTED
 
-    def takeoff(self, param7: float, home_alt_amsl_m: float) -> int:
-        altitude = self.takeoff_altitude_m(param7, home_alt_amsl_m)
-        if not (math.isfinite(altitude) and 0.5 <= altitude <= 1000.0):
-            self.say(mavlink.MAV_SEVERITY_WARNING, "Takeoff denied: altitude out of range")
-            return DENIED
+    def _takeoff_fence_problem(self, altitude_m: float) -> str | None:
+        """Why a takeoff to ``altitude_m`` above home is outside the fence, or None."""
         alt_max_m = self.fence_limits_m()[1]
-        if altitude > alt_max_m:
-            self.say(mavlink.MAV_SEVERITY_WARNING, f"Takeoff denied: {altitude:.0f} m above fence {alt_max_m:g} m")
-            return DENIED
-        problem = self.check_takeoff()
-        if problem is not None:
-            self.say(mavlink.MAV_SEVERITY_CRITICAL, problem)
-            return self.facts.refused_result
-        self._takeoff_alt_m = altitude
-        self._start_takeoff()
-        return ACCEPTED
+        return f"Takeoff denied: {altitude_m:.0f} m above fence {alt_max_m:g} m" if altitude_m > alt_max_m else None
+
+    def _height_m(self) -> float:
+        """The vehicle's height above home now, m (0 before its first tick)."""
+        return float(self._view.pos_m[2] - self.home_enu_m[2]) if self._view is not None else 0.0
 
     def land(self) -> int:
         self._enter(self.facts.land_mode)
@@ -385,6 +383,11 @@ class Autopilot(abc.ABC):
         dt = self._tick_s
         if self.behaviour is Behaviour.TAKEOFF:
             goal = self._hold_xy_at(self._takeoff_alt_m)
+            if self.landed_state == LandedState.ON_GROUND and goal[2] - view.pos_m[2] > TAKEOFF_DONE_TOLERANCE_M:
+                if now_s < self._spool_until_s:
+                    # Spooling up: still on the ground, as the firmware's land detector says.
+                    return ReferenceRow(pos_m=np.array([view.pos_m[0], view.pos_m[1], -1.0]), yaw_rad=self._hold_yaw)
+                self.landed_state = LandedState.TAKEOFF
             speed = self.takeoff_speed_mps
             row = self._carrot_towards(goal, speed, dt)
             if abs(view.pos_m[2] - goal[2]) < TAKEOFF_DONE_TOLERANCE_M:
@@ -484,13 +487,16 @@ class Autopilot(abc.ABC):
         self.say(mavlink.MAV_SEVERITY_INFO, f"Mode {mode}")
 
     def _start_takeoff(self) -> None:
+        """Climb to ``_takeoff_alt_m``: from the ground after the spool-up (ON_GROUND, then TAKEOFF); in the
+        air at once (the landed state stays IN_AIR)."""
         self.behaviour = Behaviour.TAKEOFF
         self._carrot_m = None
-        self.landed_state = LandedState.TAKEOFF
+        self._spool_until_s = self._now_s + self.spool_up_s
         self.say(mavlink.MAV_SEVERITY_INFO, f"Takeoff to {self._takeoff_alt_m:.1f} m")
 
     def _takeoff_done(self, view: VehicleView) -> None:
-        self.landed_state = LandedState.IN_AIR
+        if not view.on_ground:
+            self.landed_state = LandedState.IN_AIR
         self._hold_m = self._hold_xy_at(self._takeoff_alt_m)
         self.behaviour = self.behaviour_of(self.mode)
         self.say(mavlink.MAV_SEVERITY_INFO, "Takeoff complete")
@@ -522,6 +528,12 @@ class Autopilot(abc.ABC):
         """Subclasses add their setpoint-loss behaviour."""
 
 
+# PX4 modes whose mode_req_prevent_arming is set (ModeUtil/mode_requirements.cpp), and AUTO.TAKEOFF: a
+# disarm does not return to these.
+PREVENTS_ARMING = frozenset({"AUTO.RTL", "AUTO.LAND", "AUTO.PRECLAND", "AUTO.FOLLOW_TARGET", "POSCTL.ORBIT",
+                             px4.TAKEOFF_MODE})
+
+
 class Px4Autopilot(Autopilot):
     facts = PX4
 
@@ -531,6 +543,7 @@ class Px4Autopilot(Autopilot):
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
         self._offboard_lost_s: float | None = None
+        self._mode_after_disarm = self.mode
 
     @staticmethod
     def parameter_specs() -> list[ParamSpec]:
@@ -542,6 +555,7 @@ class Px4Autopilot(Autopilot):
             ParamSpec("COM_DISARM_PRFLT", 10.0, 0.0, 60.0, doc="disarm delay when armed but not taking off, s"),
             ParamSpec("MIS_TAKEOFF_ALT", 2.5, 0.5, 1000.0, doc="default takeoff altitude above home, m"),
             ParamSpec(px4.TAKEOFF_SPEED.name, px4.TAKEOFF_SPEED.default, 0.1, 10.0, doc="takeoff climb speed, m/s"),
+            ParamSpec("COM_SPOOLUP_TIME", 1.0, 0.0, 5.0, doc="motor spool-up before a takeoff climbs, s"),
             ParamSpec("MPC_LAND_SPEED", 0.7, 0.1, 5.0, doc="landing descent speed, m/s"),
             ParamSpec("MPC_XY_CRUISE", 5.0, 0.5, 20.0, doc="RTL horizontal speed, m/s"),
             ParamSpec("RTL_RETURN_ALT", 30.0, 2.0, 500.0, doc="RTL altitude above home, m"),
@@ -569,44 +583,76 @@ class Px4Autopilot(Autopilot):
         horizontal, vertical = self.params["GF_MAX_HOR_DIST"], self.params["GF_MAX_VER_DIST"]
         return horizontal if horizontal > 0 else math.inf, vertical if vertical > 0 else math.inf
 
-    def takeoff_altitude_m(self, param7: float, home_alt_amsl_m: float) -> float:
+    def takeoff(self, param7: float, home_alt_amsl_m: float) -> int:
+        """Commander takes NAV_TAKEOFF in any state (AUTO.TAKEOFF as the user's intention); Navigator's
+        Takeoff::set_takeoff_position then climbs to param7 (AMSL; NaN: MIS_TAKEOFF_ALT above where the
+        vehicle is), never down: below the vehicle it stays at its altitude. Disarmed, it waits in
+        AUTO.TAKEOFF and climbs once armed."""
         if math.isnan(param7):
-            return self.params["MIS_TAKEOFF_ALT"]
-        return param7 - home_alt_amsl_m
+            height_m = self._height_m() + self.params["MIS_TAKEOFF_ALT"]
+            self.say(mavlink.MAV_SEVERITY_INFO,
+                     f"Using default takeoff altitude: {self.params['MIS_TAKEOFF_ALT']:.1f} m")
+        elif math.isfinite(param7) and abs(param7 - home_alt_amsl_m) <= MAX_ABS_POSITION_M:
+            height_m = param7 - home_alt_amsl_m
+        else:  # a sanity bound of ours, as for setpoints: PX4 would climb to (or stay below) any number
+            self.say(mavlink.MAV_SEVERITY_WARNING, "Takeoff denied: altitude out of range")
+            return DENIED
+        if height_m < self._height_m():
+            self.say(mavlink.MAV_SEVERITY_CRITICAL, "Already higher than takeoff altitude")
+            height_m = self._height_m()
+        problem = self._takeoff_fence_problem(height_m)
+        if problem is not None:
+            self.say(mavlink.MAV_SEVERITY_WARNING, problem)
+            return DENIED
+        self._takeoff_alt_m = height_m
+        self._enter(px4.TAKEOFF_MODE)
+        if self.armed:
+            self._start_takeoff()
+        return ACCEPTED
 
-    def check_takeoff(self) -> str | None:
-        if not self.armed:
-            return "Takeoff denied: disarmed"
-        if self.landed_state != LandedState.ON_GROUND:
-            return "Takeoff denied: already flying"
-        return None
+    def unknown_mode_result(self, params: tuple[float, ...]) -> int:
+        # Commander's DO_SET_MODE: an unknown AUTO sub mode is denied; an unknown main mode selects no
+        # mode, and "no change" is ACCEPTED.
+        main, sub = params[1], params[2]
+        if main == modes.PX4_MAIN_MODES["AUTO"] and sub > 0:
+            self.say(mavlink.MAV_SEVERITY_CRITICAL, "Unsupported auto mode")
+            return TEMPORARILY_REJECTED
+        self.say(mavlink.MAV_SEVERITY_CRITICAL, "Unsupported main mode")
+        return ACCEPTED
 
-    def _start_takeoff(self) -> None:
-        self.mode = px4.TAKEOFF_MODE
-        super()._start_takeoff()
+    def arm(self, arm: bool, *, force: bool) -> int:
+        result = super().arm(arm, force=force)
+        if arm and result == ACCEPTED and self.behaviour is Behaviour.TAKEOFF and \
+                self.landed_state == LandedState.ON_GROUND:
+            self._start_takeoff()  # armed in AUTO.TAKEOFF: the takeoff it was given goes ahead
+        return result
 
     def _takeoff_done(self, view: VehicleView) -> None:
         super()._takeoff_done(view)
         self._enter(px4.LOITER_MODE)
 
     def mode_change_problem(self, mode: str) -> str | None:
-        if mode not in PX4.mode_names:
-            return f"Unknown mode {mode}"
+        # UserModeIntention::change takes any mode while disarmed, and armed only one that can run.
         silence_s = self._now_s - self._last_setpoint_s
-        if mode == PX4.external_mode and silence_s > self.params[px4.OFFBOARD_LOSS_TIMEOUT.name]:
+        if mode == PX4.external_mode and self.armed and silence_s > self.params[px4.OFFBOARD_LOSS_TIMEOUT.name]:
             return "Offboard denied: no setpoint stream"
-        if mode == px4.TAKEOFF_MODE and self.landed_state != LandedState.ON_GROUND:
-            return "Takeoff mode denied: in air"
+        if mode == px4.LOITER_MODE and self.landed_state == LandedState.ON_GROUND:
+            return "Hold denied: on the ground"  # the firmware answers so (measured; the source indexed is older)
         return None
 
     def set_mode(self, mode: str) -> int:
-        if mode == px4.TAKEOFF_MODE and self.mode_change_problem(mode) is None:
-            self._takeoff_alt_m = self.params["MIS_TAKEOFF_ALT"]
-            result = super().set_mode(mode)
-            if self.armed:
-                self._start_takeoff()
-            return result
-        return super().set_mode(mode)
+        if mode == px4.TAKEOFF_MODE:
+            return self.takeoff(math.nan, 0.0)  # AUTO.TAKEOFF by itself: MIS_TAKEOFF_ALT above here
+        result = super().set_mode(mode)
+        if result == ACCEPTED and mode not in PREVENTS_ARMING:
+            self._mode_after_disarm = mode
+        return result
+
+    def _disarm(self, why: str) -> None:
+        super()._disarm(why)
+        # UserModeIntention::onDisarm: back to the last mode the user chose that allows arming.
+        self.mode = self._mode_after_disarm
+        self.behaviour = self.behaviour_of(self.mode)
 
     def _enter(self, mode: str) -> None:
         keep = self.target if mode == PX4.external_mode else None
@@ -630,6 +676,10 @@ class Px4Autopilot(Autopilot):
     @property
     def takeoff_speed_mps(self) -> float:
         return self.params[px4.TAKEOFF_SPEED.name]
+
+    @property
+    def spool_up_s(self) -> float:
+        return self.params["COM_SPOOLUP_TIME"]
 
     @property
     def land_speed_mps(self) -> float:
@@ -690,6 +740,7 @@ class ArduCopterAutopilot(Autopilot):
             ParamSpec("DISARM_DELAY", 10.0, 0.0, 127.0, INT8, doc="disarm delay after landing, s"),
             ParamSpec("PILOT_TKOFF_ALT", 250.0, 0.0, 100000.0, doc="takeoff altitude when param7 is NaN, cm"),
             ParamSpec("WPNAV_SPEED_UP", 250.0, 10.0, 1000.0, doc="climb speed, cm/s"),
+            ParamSpec("MOT_SPOOL_TIME", 0.5, 0.05, 2.0, doc="motor spool-up before a takeoff climbs, s"),
             ParamSpec("LAND_SPEED", 50.0, 30.0, 200.0, doc="final descent speed, cm/s"),
             ParamSpec("WPNAV_SPEED", 1000.0, 20.0, 2000.0, doc="RTL horizontal speed, cm/s"),
             # Stored with the firmware's defaults for a ground station that reads them; the simulated
@@ -731,17 +782,35 @@ class ArduCopterAutopilot(Autopilot):
         if system_id == self.params[ardupilot.GCS_SYSID.name]:
             self._gcs_seen_s = self._now_s
 
-    def takeoff_altitude_m(self, param7: float, home_alt_amsl_m: float) -> float:
-        return self.params["PILOT_TKOFF_ALT"] / 100.0 if math.isnan(param7) else param7
-
-    def check_takeoff(self) -> str | None:
+    def takeoff(self, param7: float, home_alt_amsl_m: float) -> int:
+        """GUIDED only, armed and landed; param7 is the height above home (NaN: PILOT_TKOFF_ALT)."""
+        altitude_m = self.params["PILOT_TKOFF_ALT"] / 100.0 if math.isnan(param7) else param7
+        if not (math.isfinite(altitude_m) and 0.5 <= altitude_m <= 1000.0):
+            self.say(mavlink.MAV_SEVERITY_WARNING, "Takeoff denied: altitude out of range")
+            return DENIED
+        problem = self._takeoff_fence_problem(altitude_m)
+        if problem is not None:
+            self.say(mavlink.MAV_SEVERITY_WARNING, problem)
+            return DENIED
         if self.mode != ARDUCOPTER.external_mode:
-            return "Takeoff failed: not in GUIDED"
-        if not self.armed:
-            return "Takeoff failed: disarmed"
-        if self.landed_state != LandedState.ON_GROUND:
-            return "Takeoff failed: already flying"
-        return None
+            problem = "Takeoff failed: not in GUIDED"
+        elif not self.armed:
+            problem = "Takeoff failed: disarmed"
+        elif self.landed_state != LandedState.ON_GROUND:
+            problem = "Takeoff failed: already flying"
+        if problem is not None:
+            self.say(mavlink.MAV_SEVERITY_CRITICAL, problem)
+            return ARDUCOPTER.refused_result
+        self._takeoff_alt_m = altitude_m
+        self._start_takeoff()
+        return ACCEPTED
+
+    def unknown_mode_result(self, params: tuple[float, ...]) -> int:
+        # GCS_MAVLINK::_set_mode_common: Copter::set_mode fails (notify_no_such_mode): MAV_RESULT_FAILED.
+        number = params[1]
+        self.say(mavlink.MAV_SEVERITY_WARNING, f"No such mode {int(number)}" if math.isfinite(number)
+                 else "No such mode")
+        return ARDUCOPTER.refused_result
 
     def arm(self, arm: bool, *, force: bool) -> int:
         if arm and not self.armed and not force and self.mode not in self._ARMABLE:
@@ -759,6 +828,10 @@ class ArduCopterAutopilot(Autopilot):
     @property
     def takeoff_speed_mps(self) -> float:
         return self.params["WPNAV_SPEED_UP"] / 100.0
+
+    @property
+    def spool_up_s(self) -> float:
+        return self.params["MOT_SPOOL_TIME"]
 
     @property
     def land_speed_mps(self) -> float:

@@ -8,8 +8,7 @@ STATUSTEXT (the autopilot's events).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Container
-from typing import Any
+from collections.abc import Container
 
 from protocol.autopilot_family import FORCE_ARM_MAGIC
 from protocol.dialect import mavlink as M
@@ -57,8 +56,14 @@ class CommandHandler:
         if command == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             return ap.return_to_launch()
         if command == M.MAV_CMD_DO_SET_MODE:
-            result = self._set_mode(ap.facts.mode_from_command, p)
-            return DENIED if result is None else result
+            if not all(map(math.isfinite, p[:3])):  # base mode and the custom (main, sub) mode
+                ap.say(M.MAV_SEVERITY_WARNING, "Mode change denied: mode must be a number")
+                return DENIED
+            try:
+                mode = ap.facts.mode_from_command(p)
+            except ValueError:
+                return ap.unknown_mode_result(p)
+            return ap.set_mode(mode)
         if command in (M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAV_CMD_REQUEST_MESSAGE) and not math.isfinite(p[0]):
             ap.say(M.MAV_SEVERITY_WARNING, "Message id must be a number")
             return DENIED
@@ -75,14 +80,9 @@ class CommandHandler:
     def run_set_mode(self, custom_mode: int) -> int | None:
         """SET_MODE to ``custom_mode``: its MAV_RESULT, or None (no ACK) for a mode the family
         does not have, which is said."""
-        return self._set_mode(self.autopilot.facts.mode_from_set_mode, custom_mode)
-
-    def _set_mode(self, parse: Callable[[Any], str], request: Any) -> int | None:
-        """Switch to the mode ``parse(request)`` names: its MAV_RESULT, or None for one the family
-        does not have, which is said."""
         ap = self.autopilot
         try:
-            mode = parse(request)
+            mode = ap.facts.mode_from_set_mode(custom_mode)
         except ValueError as exc:
             ap.say(M.MAV_SEVERITY_WARNING, f"Mode change denied: {exc}")
             return None

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from protocol.autopilot_family import MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME
 from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint, enu_to_geodetic, used_fields
 from protocol.link import Link
@@ -134,6 +135,10 @@ class VehicleEndpoint:
                                    msg.param7))
 
     def _on_command_int(self, msg: M.MAVLink_message) -> None:
+        frames = self.autopilot.facts.command_int_frames
+        if frames is not None and msg.frame not in frames:
+            self._send_ack(msg, msg.command, MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME)
+            return
         self._answer_command(msg, (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y),
                                    msg.z))
 

@@ -375,6 +375,8 @@ class PacketFuzzer:
         pick = rng.random()
         if pick < 0.45:
             command = rng.choice(STATE_CHANGING_COMMANDS)
+            if command == M.MAV_CMD_NAV_TAKEOFF:
+                params[6] = rng.choice((INF, -INF) + HUGE)  # a NaN altitude is PX4's MIS_TAKEOFF_ALT, not absurd
             if command == M.MAV_CMD_SET_MESSAGE_INTERVAL and rng.random() < 0.5:
                 params[0] = float(rng.choice(STREAMED_IDS))  # a real stream, at an interval that is no number
                 params[1] = rng.choice(NON_FINITE)

@@ -307,3 +307,77 @@ def test_the_personality_sets_the_parameters_its_family_facts_name(family):
         assert ap.params[param.name] == param.default
     for group in facts.stream_groups:
         assert group.rate_param in ap.params
+
+
+HOME_AMSL_M = 488.0  # PX4's NAV_TAKEOFF param7 is AMSL
+
+
+def test_px4_takes_off_below_home_as_the_firmware_does_staying_where_it_is():
+    # Navigator's Takeoff::set_takeoff_position: never down; Commander then holds (AUTO.LOITER).
+    flight = Flight("px4")
+    ap = flight.ap
+    assert ap.arm(True, force=False) == ACCEPTED
+    assert ap.takeoff(HOME_AMSL_M - 5.0, HOME_AMSL_M) == ACCEPTED
+    assert ap.mode == "AUTO.TAKEOFF"
+    flight.run(3.0)
+    assert "Already higher than takeoff altitude" in flight.texts
+    assert ap.mode == "AUTO.LOITER" and ap.landed_state == LandedState.ON_GROUND and flight.pos[2] == 0.0
+
+
+def test_px4_takes_a_takeoff_disarmed_and_in_the_air():
+    flight = Flight("px4")
+    ap = flight.ap
+    assert ap.takeoff(HOME_AMSL_M + 5.0, HOME_AMSL_M) == ACCEPTED  # disarmed: AUTO.TAKEOFF waits
+    flight.run(2.0)
+    assert ap.mode == "AUTO.TAKEOFF" and not ap.armed and flight.pos[2] == 0.0
+    assert ap.arm(True, force=False) == ACCEPTED
+    flight.run(20.0, until=lambda f: f.ap.mode == "AUTO.LOITER")
+    assert flight.pos[2] == pytest.approx(5.0, abs=0.35)
+    assert ap.takeoff(HOME_AMSL_M + 8.0, HOME_AMSL_M) == ACCEPTED  # in the air: climbs on
+    assert ap.landed_state == LandedState.IN_AIR
+    flight.run(20.0, until=lambda f: f.ap.mode == "AUTO.LOITER")
+    assert flight.pos[2] == pytest.approx(8.0, abs=0.35)
+
+
+@pytest.mark.parametrize("family, spool_param", [("px4", "COM_SPOOLUP_TIME"), ("ardupilot", "MOT_SPOOL_TIME")])
+def test_a_takeoff_spools_up_on_the_ground_first(family, spool_param):
+    # The firmware reports ON_GROUND, then TAKEOFF, IN_AIR, LANDING and ON_GROUND again.
+    flight = Flight(family)
+    ap = flight.ap
+    if family == "ardupilot":
+        ap.set_mode("GUIDED")
+    ap.arm(True, force=False)
+    assert ap.takeoff(HOME_AMSL_M + 5.0 if family == "px4" else 5.0, HOME_AMSL_M if family == "px4" else 0.0) \
+        == ACCEPTED
+    states = []
+    spool_s = ap.params[spool_param]
+    while flight.t < 20.0 and ap.armed:
+        if not states or states[-1][1] != ap.landed_state:
+            states.append((flight.t, ap.landed_state))
+        if ap.landed_state == LandedState.IN_AIR and ap.mode not in ("LAND", "AUTO.LAND") and \
+                flight.pos[2] > 4.7:
+            ap.land()
+        flight.step()
+    assert [state for _, state in states] == [LandedState.ON_GROUND, LandedState.TAKEOFF, LandedState.IN_AIR,
+                                              LandedState.LANDING, LandedState.ON_GROUND]
+    assert states[1][0] == pytest.approx(spool_s, abs=2 * DT_S)
+
+
+def test_px4_refuses_hold_on_the_ground_and_takes_offboard_disarmed():
+    flight = Flight("px4")
+    ap = flight.ap
+    assert ap.set_mode("AUTO.LOITER") == M.MAV_RESULT_TEMPORARILY_REJECTED  # measured on PX4 main
+    assert ap.set_mode("OFFBOARD") == ACCEPTED and ap.mode == "OFFBOARD"  # no setpoints, disarmed
+    assert ap.set_mode("POSCTL") == ACCEPTED
+    ap.arm(True, force=False)
+    assert ap.set_mode("OFFBOARD") == M.MAV_RESULT_TEMPORARILY_REJECTED  # armed: it cannot run without them
+
+
+def test_px4_returns_to_the_mode_the_user_chose_after_landing():
+    # UserModeIntention::onDisarm: after a NAV_LAND from OFFBOARD, the heartbeat shows OFFBOARD again.
+    flight = _airborne("px4")
+    ap = flight.ap
+    assert ap.mode == "OFFBOARD"
+    ap.land()
+    flight.run(60.0, target=Target(pos_m=_above_home()), until=lambda f: not f.ap.armed)
+    assert not ap.armed and ap.mode == "OFFBOARD"

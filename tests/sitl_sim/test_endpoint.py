@@ -91,3 +91,39 @@ def test_a_setpoint_outside_the_fence_is_not_applied_counted_and_said():
     np.testing.assert_allclose(ap.target.pos_m, HOME_M + [20.0, 50.0, 10.0])
     texts = [m.text for m in link.sent if m.get_type() == "STATUSTEXT"]
     assert texts == ["Target outside fence: 2500 m from home > 2000"]  # one a second of sim time
+
+
+def _command(command: int, *params: float, as_int_in_frame: int | None = None):
+    p = [float(x) for x in params] + [0.0] * (7 - len(params))
+    if as_int_in_frame is None:
+        return M.MAVLink_command_long_message(1, 1, command, 0, *p)
+    return M.MAVLink_command_int_message(1, 1, as_int_in_frame, command, 0, 0, *p[:4], 0, 0, p[6])
+
+
+def _ack_of(endpoint: VehicleEndpoint, link: _Link, msg) -> int:
+    endpoint.on_message(_from(msg, 255))
+    (ack,) = [m for m in link.sent if m.get_type() == "COMMAND_ACK"]
+    link.sent.clear()
+    return ack.result
+
+
+def test_a_mode_the_family_lacks_is_answered_as_its_firmware_does():
+    copter, link = _endpoint("ardupilot")
+    assert _ack_of(copter, link, _command(M.MAV_CMD_DO_SET_MODE, 1, 99)) == M.MAV_RESULT_FAILED
+    assert copter.autopilot.mode == "STABILIZE"
+    px4, link = _endpoint("px4")
+    # An unknown main mode selects nothing, and no change is ACCEPTED; an unknown AUTO sub mode is refused.
+    assert _ack_of(px4, link, _command(M.MAV_CMD_DO_SET_MODE, 1, 99, 0)) == M.MAV_RESULT_ACCEPTED
+    assert _ack_of(px4, link, _command(M.MAV_CMD_DO_SET_MODE, 1, 4, 42)) == M.MAV_RESULT_TEMPORARILY_REJECTED
+    assert px4.autopilot.mode == "POSCTL"
+
+
+def test_px4_takes_command_int_only_in_its_global_frames():
+    from protocol.autopilot_family import MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME
+
+    px4, link = _endpoint("px4")
+    assert _ack_of(px4, link, _command(65123, as_int_in_frame=M.MAV_FRAME_GLOBAL)) \
+        == MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME
+    assert _ack_of(px4, link, _command(65123, as_int_in_frame=M.MAV_FRAME_GLOBAL_INT)) == M.MAV_RESULT_UNSUPPORTED
+    copter, link = _endpoint("ardupilot")
+    assert _ack_of(copter, link, _command(65123, as_int_in_frame=M.MAV_FRAME_GLOBAL)) == M.MAV_RESULT_UNSUPPORTED

@@ -27,6 +27,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from protocol.autopilot_family import MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME
 from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint
 from protocol.link import open_link
@@ -229,7 +230,8 @@ def test_any_command_gets_exactly_one_ack_and_no_exception(family, command, para
         msg = M.MAVLink_command_long_message(1, 1, command, 0, *params)
     endpoint.on_message(_received(msg))
     acks = [m for m in link.sent if m.get_type() == "COMMAND_ACK"]
-    assert len(acks) == 1 and acks[0].command == command and acks[0].result in M.enums["MAV_RESULT"]
+    assert len(acks) == 1 and acks[0].command == command
+    assert acks[0].result in M.enums["MAV_RESULT"] or acks[0].result == MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME
 
 
 def test_fuzzed_packets_to_in_process_vehicles():

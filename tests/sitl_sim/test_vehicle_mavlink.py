@@ -10,7 +10,7 @@ import pytest
 from protocol.dialect import mavlink as M
 from protocol.frames import position_target_type_mask
 from protocol.modes import copter_mode_number, px4_custom_mode
-from protocol.param_protocol import fetch_all_params, set_param
+from protocol.param_protocol import ParamEncoding, fetch_all_params, set_param
 from tests.fleet_process import GcsClient, sim_sleep, sitl_fleet
 
 SPEEDUP = 5  # setpoint streams paced by wall-clock sleeps: keep gaps far from the 1 s failsafe under load
@@ -82,8 +82,11 @@ def test_commands_get_exactly_one_ack_with_the_right_result(px4_fleet):
         try:
             assert (await client.command(42424)).result == M.MAV_RESULT_UNSUPPORTED
             assert (await client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 7)).result == M.MAV_RESULT_DENIED
+            # PX4 takes a takeoff disarmed too: AUTO.TAKEOFF waits for the arming (Commander, Navigator).
             assert (await client.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, 500)).result \
-                == M.MAV_RESULT_TEMPORARILY_REJECTED  # disarmed
+                == M.MAV_RESULT_ACCEPTED
+            beat = await client.wait("HEARTBEAT", lambda m: m.custom_mode == px4_custom_mode("AUTO.TAKEOFF"))
+            assert not beat.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
             await arm_and_take_off(client)
             refused = await client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0)
             assert refused.result == M.MAV_RESULT_TEMPORARILY_REJECTED
@@ -160,9 +163,16 @@ def test_offboard_needs_a_stream_then_tracks_position_and_failsafes(px4_fleet):
         client = await connect(px4_fleet[1], 5)
         try:
             offboard = px4_custom_mode("OFFBOARD")
+            # Disarmed, PX4 takes any mode as the user's intention, OFFBOARD without setpoints too;
+            # armed, only one that can run.
+            assert (await client.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6)).result \
+                == M.MAV_RESULT_ACCEPTED
+            await client.wait("HEARTBEAT", lambda m: m.custom_mode == offboard)
+            assert (await client.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 3)).result \
+                == M.MAV_RESULT_ACCEPTED  # POSCTL
+            await arm_and_take_off(client)
             refused = await client.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6)
             assert refused.result == M.MAV_RESULT_TEMPORARILY_REJECTED
-            await arm_and_take_off(client)
             target = (8.0, -6.0, -12.0)  # NED, relative to home
             await stream_targets(client, 1.5, POS_ONLY, pos=target)
             ack = await client.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6)
@@ -209,8 +219,9 @@ def test_arming_refused_in_a_mode_that_cannot_arm(ardupilot_fleet):
         try:
             assert (await client.command(M.MAV_CMD_DO_SET_MODE, 1, 9)).result == M.MAV_RESULT_ACCEPTED  # LAND
             assert (await client.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)).result == M.MAV_RESULT_FAILED
-            assert (await client.command(M.MAV_CMD_DO_SET_MODE, 1, 77)).result == M.MAV_RESULT_DENIED
+            assert (await client.command(M.MAV_CMD_DO_SET_MODE, 1, 77)).result == M.MAV_RESULT_FAILED  # no such mode
             beat = await client.wait("HEARTBEAT", lambda m: m.custom_mode == 9)
+            assert "No such mode 77" in client.statustexts()  # sent right after its ACK
             assert not beat.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
             assert any("armable" in text for text in client.statustexts())
         finally:
@@ -271,9 +282,12 @@ def test_setpoints_outside_the_fence_are_refused_and_the_radius_is_a_parameter(a
         client = await connect(ardupilot_fleet[1], 3)
         try:
             await guided_at_ten_metres(client)
-            for name, value in (("FENCE_ENABLE", 1), ("FENCE_RADIUS", 2000.0)):  # ArduCopter ships it off, 150 m
-                assert await set_param(client.link, target_system=client.sysid, target_component=1,
-                                       name=name, value=value) == pytest.approx(value)
+            # ArduCopter ships its fence off (FENCE_ENABLE, an INT8, C-cast in the float), with 150 m.
+            for name, value, kind in (("FENCE_ENABLE", 1, M.MAV_PARAM_TYPE_INT8),
+                                      ("FENCE_RADIUS", 2000.0, M.MAV_PARAM_TYPE_REAL32)):
+                assert await set_param(client.link, target_system=client.sysid, target_component=1, name=name,
+                                       value=value, param_type=kind, encoding=ParamEncoding.C_CAST) \
+                    == pytest.approx(value)
             inside = (20.0, 0.0, -10.0)
             await stream_targets(client, 8.0, POS_ONLY, pos=inside)
             assert np.linalg.norm(_ned(client) - inside) < 0.5

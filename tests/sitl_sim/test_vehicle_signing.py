@@ -21,7 +21,8 @@ OWNER = SigningConfig(key=KEY, link_id=1)
 # Signs with another key but reads everything (a listener that lacks the key would hear nothing).
 WRONG_KEY = SigningConfig(key=bytes(32), link_id=2, allow_unsigned=frozenset(M.mavlink_map))
 POS_ONLY = position_target_type_mask(position=True, velocity=False, acceleration=False, yaw=False, yaw_rate=False)
-POSCTL, LOITER, OFFBOARD = (px4_custom_mode(name) for name in ("POSCTL", "AUTO.LOITER", "OFFBOARD"))
+# STABILIZED: a mode PX4 takes on the ground (not AUTO.LOITER, which it refuses there).
+POSCTL, STABILIZED, OFFBOARD = (px4_custom_mode(name) for name in ("POSCTL", "STABILIZED", "OFFBOARD"))
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +73,7 @@ async def assert_cannot_command(intruder: GcsClient, base: int) -> None:
     assert await read_param(intruder, "COM_OF_LOSS_T") == pytest.approx(1.0)  # and reads its parameters
     link = intruder.link
     link.send(arm_command(sysid))
-    link.send(M.MAVLink_set_mode_message(sysid, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, LOITER))
+    link.send(M.MAVLink_set_mode_message(sysid, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, STABILIZED))
     link.send(M.MAVLink_param_set_message(sysid, 1, b"COM_OF_LOSS_T", 4.0, M.MAV_PARAM_TYPE_REAL32))
     link.send(M.MAVLink_command_long_message(sysid, 1, M.MAV_CMD_DO_SET_MODE, 0,
                                              M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6, 0, 0, 0, 0, 0))
@@ -80,11 +81,13 @@ async def assert_cannot_command(intruder: GcsClient, base: int) -> None:
     owner = await GcsClient.connect(base + sysid - 1, sysid=sysid, signing=OWNER)
     try:
         # The intruder's setpoint stream ended just now, well within COM_OF_LOSS_T: had the vehicle
-        # taken it, OFFBOARD would be accepted.
+        # taken it, OFFBOARD would be accepted armed (disarmed PX4 takes any mode, streamed or not).
+        assert (await owner.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)).result == M.MAV_RESULT_ACCEPTED
         assert await offboard_result(owner) == M.MAV_RESULT_TEMPORARILY_REJECTED
+        assert (await owner.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0)).result == M.MAV_RESULT_ACCEPTED
         await sim_sleep(intruder, 1.0)
-        assert intruder.by_type["COMMAND_ACK"][-1].result == M.MAV_RESULT_TEMPORARILY_REJECTED  # the owner's
-        assert len(intruder.by_type["COMMAND_ACK"]) == 1
+        assert [ack.result for ack in intruder.by_type["COMMAND_ACK"]] == [  # the owner's, none its own
+            M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_TEMPORARILY_REJECTED, M.MAV_RESULT_ACCEPTED]
         assert len(intruder.by_type["PARAM_VALUE"]) == 1  # only the answer to the read
         beat = intruder.latest("HEARTBEAT")
         assert not beat.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED and beat.custom_mode == POSCTL
@@ -139,8 +142,8 @@ def test_a_signed_client_commands_and_a_replayed_arm_is_ignored(signed_fleet):
             changed = owner.wait("PARAM_VALUE", lambda m: m.param_id == "COM_OF_LOSS_T")
             link.send(M.MAVLink_param_set_message(3, 1, b"COM_OF_LOSS_T", 4.0, M.MAV_PARAM_TYPE_REAL32))
             assert (await changed).param_value == pytest.approx(4.0)
-            link.send(M.MAVLink_set_mode_message(3, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, LOITER))
-            await owner.wait("HEARTBEAT", lambda m: m.custom_mode == LOITER)
+            link.send(M.MAVLink_set_mode_message(3, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, STABILIZED))
+            await owner.wait("HEARTBEAT", lambda m: m.custom_mode == STABILIZED)
             await stream_setpoints(link, 3, 1.5)
             assert await offboard_result(owner) == M.MAV_RESULT_ACCEPTED
             await owner.wait("HEARTBEAT", lambda m: m.custom_mode == OFFBOARD)
