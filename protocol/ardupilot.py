@@ -74,9 +74,15 @@ ARDUCOPTER = AutopilotFamily(
     setpoint_timeout=GUIDED_TIMEOUT,
     home_is_local_origin=False,
     param_encoding=ParamEncoding.C_CAST,
-    param_capabilities=M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST,
+    # The firmware's bits (it sets no PARAM_ENCODE_* bit; ground stations know ArduPilot C-casts) less
+    # MISSION_FLOAT/INT, FTP, SET_ATTITUDE_TARGET, TERRAIN, FLIGHT_TERMINATION, COMPASS_CALIBRATION,
+    # MISSION_FENCE and MISSION_RALLY, which the personality does not do.
+    capabilities=(M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                  | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                  | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2),
     flight_sw_version=(4 << 24) | (5 << 16),  # 4.5.0
     default_intervals_s={M.MAVLINK_MSG_ID_HEARTBEAT: 1.0},
+    prearm_bit=True,
     stream_groups=(
         StreamGroup(stream_id=M.MAV_DATA_STREAM_EXTENDED_STATUS, rate_param="SR0_EXT_STAT",
                     message_ids=(M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_GPS_RAW_INT,

@@ -63,11 +63,14 @@ class AutopilotFamily:
         setpoint_timeout: how long it flies on without a setpoint (COM_OF_LOSS_T, GUID_TIMEOUT), s.
         home_is_local_origin: HOME_POSITION's x, y, z is home in the local frame, so home may
             stand in for GPS_GLOBAL_ORIGIN (PX4); else local NED is relative to the EKF origin.
-        param_encoding: how PARAM_VALUE carries integers; ``param_capabilities`` the
-            AUTOPILOT_VERSION capability bits that say so.
+        param_encoding: how PARAM_VALUE carries integers.
+        capabilities: the AUTOPILOT_VERSION capability bits the simulated personality sends: the
+            firmware's, less what the personality does not do (missions, FTP, ...).
         flight_sw_version: AUTOPILOT_VERSION.flight_sw_version of the firmware modelled here.
         default_intervals_s: message id -> interval it streams on a GCS link unasked, s.
         stream_groups: REQUEST_DATA_STREAM groups (empty: the family ignores that message).
+        prearm_bit: SYS_STATUS carries MAV_SYS_STATUS_PREARM_CHECK, healthy once it may arm in the
+            current mode (ArduCopter); PX4 never sets it present or enabled.
         command_int_frames: the frames it takes a COMMAND_INT in, whatever the command (others get
             MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME); None: any frame.
     """
@@ -95,10 +98,11 @@ class AutopilotFamily:
     setpoint_timeout: ParamDefault
     home_is_local_origin: bool
     param_encoding: ParamEncoding
-    param_capabilities: int
+    capabilities: int
     flight_sw_version: int
     default_intervals_s: Mapping[int, float]
     stream_groups: tuple[StreamGroup, ...] = ()
+    prearm_bit: bool
     command_int_frames: frozenset[int] | None = None
 
     def __repr__(self) -> str:

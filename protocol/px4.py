@@ -56,6 +56,7 @@ PX4 = AutopilotFamily(
     local_frames=frozenset({M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_NED}),
     global_frames=_GLOBAL_FRAMES,
     command_int_frames=_GLOBAL_FRAMES,
+    prearm_bit=False,
     refused_result=M.MAV_RESULT_TEMPORARILY_REJECTED,
     sysid_param="MAV_SYS_ID",
     tilt=ParamDefault("MPC_TILTMAX_AIR", 35.0),
@@ -63,7 +64,12 @@ PX4 = AutopilotFamily(
     setpoint_timeout=OFFBOARD_LOSS_TIMEOUT,
     home_is_local_origin=True,
     param_encoding=ParamEncoding.BYTEWISE,
-    param_capabilities=M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
+    # The firmware's bits less MISSION_FLOAT/INT, FTP, SET_ATTITUDE_TARGET, FLIGHT_TERMINATION, MISSION_FENCE
+    # and MISSION_RALLY, which the personality does not do. Like the firmware it takes
+    # SET_POSITION_TARGET_GLOBAL_INT without the bit saying so.
+    capabilities=(M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                  | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+                  | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2),
     flight_sw_version=(1 << 24) | (15 << 16) | (0 << 8) | 255,  # 1.15.0, FIRMWARE_VERSION_TYPE_OFFICIAL
     default_intervals_s={
         M.MAVLINK_MSG_ID_HEARTBEAT: 1.0, M.MAVLINK_MSG_ID_SYS_STATUS: 1.0, M.MAVLINK_MSG_ID_ATTITUDE: 0.1,

@@ -56,6 +56,7 @@ from protocol.ardupilot import ARDUCOPTER
 from protocol.autopilot_family import AutopilotFamily
 from protocol.dialect import mavlink
 from protocol.px4 import PX4
+from sitl_sim.boot import Boot, make_boot
 from sitl_sim.control import DEFAULT_LAMBDAS
 from sitl_sim.param_table import INT8, INT16, INT32, REAL32, ParameterTable, ParamSpec
 
@@ -180,8 +181,9 @@ class Autopilot(abc.ABC):
 
     facts: ClassVar[AutopilotFamily]
 
-    def __init__(self, *, system_id: int, home_enu_m: np.ndarray, params: ParameterTable) -> None:
+    def __init__(self, *, system_id: int, home_enu_m: np.ndarray, params: ParameterTable, boot: Boot) -> None:
         self.system_id = system_id
+        self.boot = boot
         self.home_enu_m = np.asarray(home_enu_m, float).copy()
         self.params = params
         self.armed = False
@@ -301,6 +303,9 @@ class Autopilot(abc.ABC):
         if arm:
             if self.armed:
                 return ACCEPTED
+            if not force and not self.boot.armable(self._now_s):
+                self.say(mavlink.MAV_SEVERITY_CRITICAL, self.boot.texts.arm_refused)
+                return self.facts.refused_result
             if self._view is not None and not self._view.on_ground and not force:
                 self.say(mavlink.MAV_SEVERITY_CRITICAL, "Arming denied: not landed")
                 return self.facts.refused_result
@@ -371,6 +376,8 @@ class Autopilot(abc.ABC):
         """Advance the state machine; return the reference to track and motors-on."""
         self._now_s = now_s
         self._view = view
+        if now_s >= self.boot.next_event_s:
+            self.boot.update(now_s, armed=self.armed, say=self.say)
         self._failsafes(now_s, view)
         self._landing_logic(now_s, view)
         if not self.armed:
@@ -890,15 +897,16 @@ class ArduCopterAutopilot(Autopilot):
 AUTOPILOTS: dict[str, type[Autopilot]] = {cls.facts.name: cls for cls in (Px4Autopilot, ArduCopterAutopilot)}
 
 
-def make_autopilot(family: str, *, system_id: int, home_enu_m: np.ndarray) -> Autopilot:
-    """A fresh autopilot of ``family`` ("px4" or "ardupilot") with its default parameters."""
+def make_autopilot(family: str, *, system_id: int, home_enu_m: np.ndarray, boot: str = "instant") -> Autopilot:
+    """A fresh autopilot of ``family`` ("px4" or "ardupilot") with its default parameters, booting as
+    ``boot`` says (:mod:`sitl_sim.boot`: "short", "firmware" or, by default, "instant")."""
     try:
         cls = AUTOPILOTS[family]
     except KeyError:
         raise ValueError(f"unknown autopilot {family!r}; choose from {', '.join(AUTOPILOTS)}") from None
     table = ParameterTable(cls.parameter_specs())
     table.set(cls.facts.sysid_param, system_id)
-    return cls(system_id=system_id, home_enu_m=home_enu_m, params=table)
+    return cls(system_id=system_id, home_enu_m=home_enu_m, params=table, boot=make_boot(family, boot))
 
 
 __all__ = ["Autopilot", "Px4Autopilot", "ArduCopterAutopilot", "Behaviour", "LandedState", "Target",

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 from protocol.cli_types import (OneLineParser, non_negative, port, positive_float, positive_int, probability, signing_key,
                                 system_id)
 from protocol.defaults import DEFAULT_BASE_PORT, DEFAULT_HOST, DEFAULT_REORDER_HOLD_S, DEFAULT_SPIN_S, DEFAULT_SYSID_BASE
+from sitl_sim.boot import BOOT_CHOICES, DEFAULT_BOOT
 from sitl_sim.defaults import DEFAULT_PHYSICS_HZ, DEFAULT_SPEEDUP
 from sitl_sim.lockstep import DEFAULT_LEAD_S, DEFAULT_TIMEOUT_S
 
@@ -145,6 +146,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--stream", type=_stream, action="append", metavar="NAME=HZ",
                         help="send this message at this rate before any GCS asks, instead of the autopilot's "
                              "default streams (repeatable: --stream HEARTBEAT=1 --stream LOCAL_POSITION_NED=20)")
+    parser.add_argument("--boot", choices=BOOT_CHOICES, default=DEFAULT_BOOT,
+                        help="how the autopilots boot (sitl_sim.boot): short (default), the firmware's order of "
+                             "GPS fix, EKF origin, pre-arm bit and armable within about a second; firmware, at the "
+                             "times measured on ArduCopter 4.7 SITL (fix 10 s, origin 20 s, armable 42 s) and PX4 "
+                             "SIH (armable 4.2 s); instant, ready at the first tick")
     parser.add_argument("--autopilot", type=_autopilots, default=["px4"],
                         help="px4 or ardupilot, or one per vehicle: px4,ardupilot,px4 (default px4)")
     parser.add_argument("--signing-key", type=signing_key, metavar="KEY",
@@ -279,7 +285,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                              impairment=ImpairmentConfig(loss=args.loss, latency_s=args.latency / 1e3,
                                                          jitter_s=args.jitter / 1e3, duplicate=args.duplicate,
                                                          reorder=args.reorder, seed=args.impair_seed),
-                             faults=tuple(args.kill + args.outage), signing_key=args.signing_key)
+                             faults=tuple(args.kill + args.outage), signing_key=args.signing_key, boot=args.boot)
         tlog = TlogWriter(args.tlog) if args.tlog is not None else None
         try:
             code = busy_poll.run(_serve(config, tlog), busy_poll=args.busy_poll)

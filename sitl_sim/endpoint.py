@@ -147,7 +147,9 @@ class VehicleEndpoint:
         self._send_ack(msg, msg.command, self.commands.run(msg.command, params))
         requested = follow_up_message(msg.command, params)
         if requested in self.telemetry.builders:
-            self.link.send(self.telemetry.builders[requested](self.clock(), self.read_state()))
+            reply = self.telemetry.builders[requested](self.clock(), self.read_state())
+            if reply is not None:  # asked for what it has not yet (an EKF origin before it has one): ACCEPTED, no reply
+                self.link.send(reply)
         self.flush_events()
 
     def _on_set_mode(self, msg: M.MAVLink_message) -> None:

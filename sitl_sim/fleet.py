@@ -39,6 +39,7 @@ from protocol.dialect import mavlink
 from protocol.signing import KEY_BYTES, READ_ONLY_MESSAGES, SigningConfig, share_replay_window
 from sitl_sim.autopilot import Behaviour, ReferenceRow, VehicleView, make_autopilot
 from sitl_sim.battery import battery_current_a
+from sitl_sim.boot import BOOT_CHOICES, DEFAULT_BOOT
 from sitl_sim.control import BacksteppingGains
 from sitl_sim.defaults import DEFAULT_PHYSICS_HZ, DEFAULT_SPEEDUP
 from sitl_sim.endpoint import VehicleEndpoint
@@ -111,6 +112,7 @@ class FleetConfig:
     lockstep: bool = False  # never run ahead of the GCS's setpoints, see sitl_sim.lockstep
     lockstep_lead_s: float = DEFAULT_LEAD_S  # how far past a gated vehicle's last setpoint a tick may start, s
     lockstep_timeout_s: float = DEFAULT_TIMEOUT_S  # wall time a silent GCS holds the fleet before it goes on
+    boot: str = DEFAULT_BOOT  # how the autopilots boot: sitl_sim.boot.BOOT_CHOICES
 
     def __post_init__(self) -> None:
         n = len(self.initial_positions_m)
@@ -135,6 +137,8 @@ class FleetConfig:
                              "fixed relation to wall time (--loss and --duplicate work)")
         if self.physics_hz < self.loop_hz:
             raise FleetError(f"--physics-hz {self.physics_hz} must be at least the loop rate {self.loop_hz}")
+        if self.boot not in BOOT_CHOICES:
+            raise FleetError(f"--boot {self.boot!r}: choose from {', '.join(BOOT_CHOICES)}")
         if self.signing_key is not None and len(self.signing_key) != KEY_BYTES:
             raise FleetError(f"the signing key must be {KEY_BYTES} bytes, got {len(self.signing_key)}")
         for fault in self.faults:
@@ -190,7 +194,7 @@ class SitlFleet:
         pos = np.asarray(config.initial_positions_m, float).reshape(-1, 3)
         self.sim = QuadrotorFleet(hover_state(pos), physics_hz=config.physics_hz)
         self.dt_s = 1.0 / config.loop_hz
-        self.autopilots = [make_autopilot(family, system_id=config.sysid_base + i, home_enu_m=pos[i])
+        self.autopilots = [make_autopilot(family, system_id=config.sysid_base + i, home_enu_m=pos[i], boot=config.boot)
                            for i, family in enumerate(config.autopilots)]
         for i, ap in enumerate(self.autopilots):
             ap.set_tick(self.dt_s)

@@ -134,10 +134,12 @@ class StreamSchedule:
                 return  # the rest is still due, so next_due_s lets the full call through
             due = next_due.get(msg_id, 0.0)
             if now_s >= due - DUE_TOLERANCE_S:
-                send(builders[msg_id](now_s, state))
+                msg = builders[msg_id](now_s, state)
                 due = next_due[msg_id] = max(due + interval, now_s - interval)
-                if rank == REPORT_RANK:  # LOCAL_POSITION_NED, GLOBAL_POSITION_INT
-                    self.position_report_s = now_s
+                if msg is not None:  # None: the vehicle has none yet (sitl_sim.boot)
+                    send(msg)
+                    if rank == REPORT_RANK:  # LOCAL_POSITION_NED, GLOBAL_POSITION_INT
+                        self.position_report_s = now_s
             if due < earliest:
                 earliest = due
         self.next_due_s = earliest

@@ -5,6 +5,9 @@ units) for MAVLink in a few vectorised calls, through :mod:`protocol.frames`; a
 :class:`PhysicalState` is one vehicle's row of it. :class:`VehicleTelemetry` builds one
 vehicle's messages, each a function of (sim time, that row): MAVLink local frames are NED
 relative to the vehicle's home (= its local origin, as for a freshly booted autopilot).
+A builder returns None for a message the vehicle cannot send yet (:mod:`sitl_sim.boot`: no
+LOCAL_POSITION_NED, GPS_GLOBAL_ORIGIN or HOME_POSITION before the EKF origin, GPS_RAW_INT
+without a fix until it has one).
 """
 from __future__ import annotations
 
@@ -35,16 +38,13 @@ SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | 
            | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
            | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
            | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-           | M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_SENSOR_BATTERY | M.MAV_SYS_STATUS_PREARM_CHECK)
-CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-                | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-                | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT)
+           | M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_SENSOR_BATTERY)
 # The model state's (e, n, u) and (ve, vn, vu), at columns 0 and 6, as LOCAL_POSITION_NED's (n, e, d, vn, ve, vd):
 # the gather of protocol.frames.enu_columns_to_ned, made once (this runs before every tick's reports).
 _LOCAL_NED_COLUMNS, _LOCAL_NED_SIGNS = ned_gather((0, 6))
 
-MessageBuilder = Callable[[float, "PhysicalState"], M.MAVLink_message]
-"""(sim time in s, the vehicle's row of the tick's telemetry) -> message."""
+MessageBuilder = Callable[[float, "PhysicalState"], "M.MAVLink_message | None"]
+"""(sim time in s, the vehicle's row of the tick's telemetry) -> message, or None if it has none yet."""
 
 
 @functools.lru_cache(maxsize=16)
@@ -179,6 +179,7 @@ class VehicleTelemetry:
         self.home_enu_m = home_enu_m
         self.battery = battery
         self.reference = ReferenceRow(pos_m=home_enu_m.copy())
+        self._origin_s = autopilot.boot.timeline.ekf_origin_s  # read before every position report
         self.builders: dict[int, MessageBuilder] = {
             M.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat, M.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
             M.MAVLINK_MSG_ID_ATTITUDE: self.attitude, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self.local_position,
@@ -200,14 +201,23 @@ class VehicleTelemetry:
 
     def sys_status(self, t: float, s: PhysicalState) -> M.MAVLink_message:
         volts, remaining = self.battery.voltage_and_remaining()
-        return M.MAVLink_sys_status_message(SENSORS, SENSORS, SENSORS, 200, int(volts * 1000),
+        ap = self.autopilot
+        prearm = M.MAV_SYS_STATUS_PREARM_CHECK
+        if ap.facts.prearm_bit:  # ArduCopter: present and enabled, healthy once its checks pass
+            present = SENSORS | prearm
+            health = present if ap.boot.prearm_healthy(t) else SENSORS
+        else:  # PX4: never present nor enabled, yet healthy
+            present, health = SENSORS, SENSORS | prearm
+        return M.MAVLink_sys_status_message(present, present, health, 200, int(volts * 1000),
                                             int(self.battery.current_a(s.thrust_n, self.autopilot.armed) * 100),
                                             remaining, 0, 0, 0, 0, 0, 0)
 
     def attitude(self, t: float, s: PhysicalState) -> M.MAVLink_message:
         return M.MAVLink_attitude_message(round(t * 1000), *s.fleet.attitude[s.index])
 
-    def local_position(self, t: float, s: PhysicalState) -> M.MAVLink_message:
+    def local_position(self, t: float, s: PhysicalState) -> M.MAVLink_message | None:
+        if t < self._origin_s:
+            return None
         return M.MAVLink_local_position_ned_message(round(t * 1000), *s.fleet.local_ned[s.index])
 
     def global_position(self, t: float, s: PhysicalState) -> M.MAVLink_message:
@@ -218,18 +228,25 @@ class VehicleTelemetry:
             int(vn * 100), int(ve * 100), int(vd * 100), s.fleet.heading_cdeg[s.index])
 
     def gps_raw(self, t: float, s: PhysicalState) -> M.MAVLink_message:
+        if not self.autopilot.boot.has_fix(t):
+            return M.MAVLink_gps_raw_int_message(round(t * 1e6), M.GPS_FIX_TYPE_NO_GPS, 0, 0, 0, UINT16_MAX,
+                                                 UINT16_MAX, UINT16_MAX, UINT16_MAX, 0)
         lat, lon, alt = _geodetic(s)
         speed, cog = s.fleet.ground
         return M.MAVLink_gps_raw_int_message(round(t * 1e6), M.GPS_FIX_TYPE_3D_FIX, lat, lon, int(alt * 1000),
                                              80, 120, int(speed[s.index] * 100), cog[s.index], 12)
 
-    def home_position(self, t: float, s: PhysicalState) -> M.MAVLink_message:
+    def home_position(self, t: float, s: PhysicalState) -> M.MAVLink_message | None:
+        if t < self._origin_s:
+            return None
         h = self.home
         return M.MAVLink_home_position_message(deg_e7(h.lat_deg), deg_e7(h.lon_deg),
                                                int(h.alt_m * 1000), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
                                                0.0, 0.0, 0.0, round(t * 1e6))
 
-    def gps_global_origin(self, t: float, s: PhysicalState) -> M.MAVLink_message:
+    def gps_global_origin(self, t: float, s: PhysicalState) -> M.MAVLink_message | None:
+        if t < self._origin_s:
+            return None
         h = self.home
         return M.MAVLink_gps_global_origin_message(deg_e7(h.lat_deg), deg_e7(h.lon_deg),
                                                    int(h.alt_m * 1000), round(t * 1e6))
@@ -271,6 +288,6 @@ class VehicleTelemetry:
 
     def autopilot_version(self, t: float, s: PhysicalState) -> M.MAVLink_message:
         facts = self.autopilot.facts
-        return M.MAVLink_autopilot_version_message(CAPABILITIES | facts.param_capabilities, facts.flight_sw_version,
+        return M.MAVLink_autopilot_version_message(facts.capabilities, facts.flight_sw_version,
                                                    0, 0, 0, b"formati\x00", b"\x00" * 8,
                                                    b"\x00" * 8, 0, 0, 0x1000 + self.sysid, [0] * 18)

@@ -82,7 +82,7 @@ def test_the_fleet_waits_for_its_ground_station_then_goes_on_without_it():
         from gcs.flight.demo import free_udp_base
         config = FleetConfig(initial_positions_m=np.zeros((1, 3)), origin=ORIGIN, autopilots=("px4",),
                              base_port=free_udp_base(1), speedup=float("inf"), lockstep=True,
-                             lockstep_timeout_s=0.2)
+                             lockstep_timeout_s=0.2, boot="instant")  # armed at once
         fleet = SitlFleet(config)
         await fleet.open()
         ap = fleet.autopilots[0]
@@ -130,7 +130,7 @@ def test_a_setpoint_counts_for_the_position_report_it_answers():
         streams = {M.MAVLINK_MSG_ID_HEARTBEAT: 1.0, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 20.0}
         fleet = SitlFleet(FleetConfig(initial_positions_m=np.zeros((1, 3)), origin=ORIGIN, autopilots=("px4",),
                                       base_port=free_udp_base(1), speedup=float("inf"), lockstep=True,
-                                      streams_hz=streams))
+                                      streams_hz=streams, boot="instant"))  # armed at once
         await fleet.open()
         try:
             ap, endpoint, gate = fleet.autopilots[0], fleet.endpoints[0], fleet.gate

@@ -89,7 +89,7 @@ def test_take_off_hold_and_land(family, adapter_class, external_mode):
                     assert abs(v.pos_m[2] - Z_D_M) <= a.settings.altitude_tolerance_m
                 await asyncio.gather(*(a.land() for a in adapters))
                 assert not any(v.armed for v in fleet)
-                assert all(a.mode == a.land_mode for a in adapters)
+                assert all(a.mode == (a.external_mode if a.family == "PX4" else a.land_mode) for a in adapters)  # PX4 returns to the mode chosen before
     run(body())
 
 
@@ -99,6 +99,7 @@ def test_px4_refusal_names_the_result_and_the_vehicles_reason():
             async with await connect(sim) as fleet:
                 adapter = adapter_for(fleet[0])
                 await adapter.prepare()
+                await adapter.arm()  # disarmed, PX4 takes OFFBOARD without setpoints; armed it cannot run
                 with pytest.raises(CommandRefused) as info:
                     await adapter.set_mode("OFFBOARD")  # no setpoint stream yet
                 message = str(info.value)
