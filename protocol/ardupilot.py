@@ -80,8 +80,9 @@ ARDUCOPTER = AutopilotFamily(
     capabilities=(M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                   | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                   | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2),
-    flight_sw_version=(4 << 24) | (5 << 16),  # 4.5.0
+    flight_sw_version=(4 << 24) | (7 << 16),  # 4.7.0-dev (FIRMWARE_VERSION_TYPE_DEV), whose parameter names it has
     default_intervals_s={M.MAVLINK_MSG_ID_HEARTBEAT: 1.0},
+    firmware_intervals_s={M.MAVLINK_MSG_ID_HEARTBEAT: 1.0},
     prearm_bit=True,
     stream_groups=(
         StreamGroup(stream_id=M.MAV_DATA_STREAM_EXTENDED_STATUS, rate_param="SR0_EXT_STAT",

@@ -67,7 +67,9 @@ class AutopilotFamily:
         capabilities: the AUTOPILOT_VERSION capability bits the simulated personality sends: the
             firmware's, less what the personality does not do (missions, FTP, ...).
         flight_sw_version: AUTOPILOT_VERSION.flight_sw_version of the firmware modelled here.
-        default_intervals_s: message id -> interval it streams on a GCS link unasked, s.
+        default_intervals_s: message id -> interval the simulated personality streams unasked, s.
+        firmware_intervals_s: the same at the firmware's own default rates, for the messages the
+            personality builds (``sitl-fleet --firmware-streams``).
         stream_groups: REQUEST_DATA_STREAM groups (empty: the family ignores that message).
         prearm_bit: SYS_STATUS carries MAV_SYS_STATUS_PREARM_CHECK, healthy once it may arm in the
             current mode (ArduCopter); PX4 never sets it present or enabled.
@@ -101,6 +103,7 @@ class AutopilotFamily:
     capabilities: int
     flight_sw_version: int
     default_intervals_s: Mapping[int, float]
+    firmware_intervals_s: Mapping[int, float]
     stream_groups: tuple[StreamGroup, ...] = ()
     prearm_bit: bool
     command_int_frames: frozenset[int] | None = None

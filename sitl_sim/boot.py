@@ -22,6 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from protocol.dialect import mavlink
+from sitl_sim.defaults import BOOT_CHOICES
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -66,9 +67,7 @@ TIMELINES: dict[str, dict[str, BootTimeline]] = {
         "instant": INSTANT,
     },
 }
-"""Family -> ``sitl-fleet --boot`` choice -> timeline."""
-BOOT_CHOICES = ("short", "firmware", "instant")
-DEFAULT_BOOT = "short"
+"""Family -> ``sitl-fleet --boot`` choice (:data:`sitl_sim.defaults.BOOT_CHOICES`) -> timeline."""
 
 TEXTS: dict[str, BootTexts] = {
     "ardupilot": BootTexts(milestones=(("gps_fix_s", "GPS 1: detected u-blox"),

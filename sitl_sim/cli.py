@@ -16,8 +16,7 @@ from typing import TYPE_CHECKING
 from protocol.cli_types import (OneLineParser, non_negative, port, positive_float, positive_int, probability, signing_key,
                                 system_id)
 from protocol.defaults import DEFAULT_BASE_PORT, DEFAULT_HOST, DEFAULT_REORDER_HOLD_S, DEFAULT_SPIN_S, DEFAULT_SYSID_BASE
-from sitl_sim.boot import BOOT_CHOICES, DEFAULT_BOOT
-from sitl_sim.defaults import DEFAULT_PHYSICS_HZ, DEFAULT_SPEEDUP
+from sitl_sim.defaults import BOOT_CHOICES, DEFAULT_BOOT, DEFAULT_PHYSICS_HZ, DEFAULT_SPEEDUP
 from sitl_sim.lockstep import DEFAULT_LEAD_S, DEFAULT_TIMEOUT_S
 
 if TYPE_CHECKING:
@@ -151,6 +150,11 @@ def build_parser() -> argparse.ArgumentParser:
                              "GPS fix, EKF origin, pre-arm bit and armable within about a second; firmware, at the "
                              "times measured on ArduCopter 4.7 SITL (fix 10 s, origin 20 s, armable 42 s) and PX4 "
                              "SIH (armable 4.2 s); instant, ready at the first tick")
+    parser.add_argument("--firmware-streams", action="store_true",
+                        help="PX4: stream what the personality builds at PX4's own default rates (ATTITUDE and "
+                             "GLOBAL_POSITION_INT at the 40 Hz loop rate, LOCAL_POSITION_NED 30 Hz, SYS_STATUS 5 Hz, "
+                             "...), about three times the messages of the default set (~50 a second); ArduPilot "
+                             "streams only HEARTBEAT unasked either way")
     parser.add_argument("--autopilot", type=_autopilots, default=["px4"],
                         help="px4 or ardupilot, or one per vehicle: px4,ardupilot,px4 (default px4)")
     parser.add_argument("--signing-key", type=signing_key, metavar="KEY",
@@ -285,7 +289,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                              impairment=ImpairmentConfig(loss=args.loss, latency_s=args.latency / 1e3,
                                                          jitter_s=args.jitter / 1e3, duplicate=args.duplicate,
                                                          reorder=args.reorder, seed=args.impair_seed),
-                             faults=tuple(args.kill + args.outage), signing_key=args.signing_key, boot=args.boot)
+                             faults=tuple(args.kill + args.outage), signing_key=args.signing_key, boot=args.boot,
+                             firmware_streams=args.firmware_streams)
         tlog = TlogWriter(args.tlog) if args.tlog is not None else None
         try:
             code = busy_poll.run(_serve(config, tlog), busy_poll=args.busy_poll)

@@ -7,3 +7,7 @@ Plain numbers, so that the command lines show them without loading the physics (
 DEFAULT_PHYSICS_HZ = 400.0
 # Sim time / wall time of a paced fleet.
 DEFAULT_SPEEDUP = 1.0
+# How the autopilots boot (sitl_sim.boot): the firmware's steps within about a second, at its measured
+# times, or ready at once.
+BOOT_CHOICES = ("short", "firmware", "instant")
+DEFAULT_BOOT = "short"

@@ -15,7 +15,7 @@ they reach the endpoint; the endpoint only tells the ground station, in one STAT
 """
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 from protocol.autopilot_family import MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME
 from protocol.dialect import mavlink as M
@@ -57,7 +57,7 @@ class VehicleEndpoint:
 
     def __init__(self, *, autopilot: Autopilot, link: Link | LinkGroup, fleet_origin: GeoPoint,
                  clock: Callable[[], float], read_state: Callable[[], PhysicalState],
-                 default_intervals_s: dict[int, float] | None = None,
+                 default_intervals_s: Mapping[int, float] | None = None,
                  read_consumed_mah: Callable[[], float] | None = None) -> None:
         self.autopilot = autopilot
         self.link = link

@@ -27,6 +27,7 @@ import asyncio
 import logging
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -37,11 +38,10 @@ from protocol.impairment import ImpairmentConfig
 from protocol.link import Link, LinkOpenError, UdpLink, open_link
 from protocol.dialect import mavlink
 from protocol.signing import KEY_BYTES, READ_ONLY_MESSAGES, SigningConfig, share_replay_window
-from sitl_sim.autopilot import Behaviour, ReferenceRow, VehicleView, make_autopilot
+from sitl_sim.autopilot import Autopilot, Behaviour, ReferenceRow, VehicleView, make_autopilot
 from sitl_sim.battery import battery_current_a
-from sitl_sim.boot import BOOT_CHOICES, DEFAULT_BOOT
 from sitl_sim.control import BacksteppingGains
-from sitl_sim.defaults import DEFAULT_PHYSICS_HZ, DEFAULT_SPEEDUP
+from sitl_sim.defaults import BOOT_CHOICES, DEFAULT_BOOT, DEFAULT_PHYSICS_HZ, DEFAULT_SPEEDUP
 from sitl_sim.endpoint import VehicleEndpoint
 from sitl_sim.links import LinkGroup
 from sitl_sim.lockstep import DEFAULT_LEAD_S, DEFAULT_TIMEOUT_S, LockstepGate
@@ -113,6 +113,7 @@ class FleetConfig:
     lockstep_lead_s: float = DEFAULT_LEAD_S  # how far past a gated vehicle's last setpoint a tick may start, s
     lockstep_timeout_s: float = DEFAULT_TIMEOUT_S  # wall time a silent GCS holds the fleet before it goes on
     boot: str = DEFAULT_BOOT  # how the autopilots boot: sitl_sim.boot.BOOT_CHOICES
+    firmware_streams: bool = False  # unasked, stream at the firmware's default rates (unless streams_hz is given)
 
     def __post_init__(self) -> None:
         n = len(self.initial_positions_m)
@@ -137,6 +138,8 @@ class FleetConfig:
                              "fixed relation to wall time (--loss and --duplicate work)")
         if self.physics_hz < self.loop_hz:
             raise FleetError(f"--physics-hz {self.physics_hz} must be at least the loop rate {self.loop_hz}")
+        if self.firmware_streams and self.streams_hz is not None:
+            raise FleetError("--firmware-streams and --stream both say what to stream unasked: give one")
         if self.boot not in BOOT_CHOICES:
             raise FleetError(f"--boot {self.boot!r}: choose from {', '.join(BOOT_CHOICES)}")
         if self.signing_key is not None and len(self.signing_key) != KEY_BYTES:
@@ -260,13 +263,19 @@ class SitlFleet:
             link = links[0] if len(links) == 1 else LinkGroup(links)
             endpoint = VehicleEndpoint(autopilot=ap, link=link, fleet_origin=cfg.origin,
                                        clock=lambda: self.sim.t_s, read_state=lambda i=i: self._telemetry.row(i),
-                                       default_intervals_s=None if cfg.streams_hz is None else
-                                       {msg_id: 1.0 / hz for msg_id, hz in cfg.streams_hz.items()},
+                                       default_intervals_s=self._unasked_intervals_s(ap),
                                        read_consumed_mah=lambda i=i: float(self.consumed_mah[i]))
             endpoint.param_server.validate = self._param_validator(i)
             if signing is not None:
                 endpoint.count_signing_rejects = lambda links=links: sum(one.stats.signing_rejects for one in links)
             self.endpoints.append(endpoint)
+
+    def _unasked_intervals_s(self, ap: Autopilot) -> Mapping[int, float] | None:
+        """What ``ap`` streams before a ground station asks: ``--stream``, the firmware's rates, or (None) its own."""
+        cfg = self.config
+        if cfg.streams_hz is not None:
+            return {msg_id: 1.0 / hz for msg_id, hz in cfg.streams_hz.items()}
+        return ap.facts.firmware_intervals_s if cfg.firmware_streams else None
 
     def _on_message(self, index: int, msg: mavlink.MAVLink_message) -> None:
         if not self.radio_up[index]:

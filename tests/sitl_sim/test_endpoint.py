@@ -127,3 +127,17 @@ def test_px4_takes_command_int_only_in_its_global_frames():
     assert _ack_of(px4, link, _command(65123, as_int_in_frame=M.MAV_FRAME_GLOBAL_INT)) == M.MAV_RESULT_UNSUPPORTED
     copter, link = _endpoint("ardupilot")
     assert _ack_of(copter, link, _command(65123, as_int_in_frame=M.MAV_FRAME_GLOBAL)) == M.MAV_RESULT_UNSUPPORTED
+
+
+def test_autopilot_version_claims_only_what_the_personality_does():
+    for family in ("ardupilot", "px4"):
+        endpoint, _ = _endpoint(family)
+        caps = endpoint.telemetry.autopilot_version(0.0, endpoint.read_state()).capabilities
+        # No mission protocol (MISSION_COUNT 0 is all it answers), no FTP file system, no attitude targets.
+        for missing in (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT, M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT,
+                        M.MAV_PROTOCOL_CAPABILITY_FTP, M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET,
+                        M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST):
+            assert not caps & missing, (family, missing)
+        assert caps & M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED and caps & M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+        # As the firmware: PX4 says its integers are bytewise; ArduPilot sets no encoding bit.
+        assert bool(caps & M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE) == (family == "px4")

@@ -53,3 +53,29 @@ def test_request_data_stream_sets_the_group_parameter_and_its_rate():
     schedule, _, _, table = _schedule(now)
     schedule.request_data_stream(M.MAVLink_request_data_stream_message(1, 1, M.MAV_DATA_STREAM_POSITION, 20, 1), table)
     assert table["SR0_POSITION"] == 20 and schedule.intervals_s[LPN] == pytest.approx(0.05)
+
+
+def test_firmware_streams_send_px4s_own_default_rates_within_the_loop_rate():
+    from collections import Counter
+
+    from protocol.px4 import PX4
+    from sitl_sim.fleet import DEFAULT_LOOP_HZ
+
+    now = [0.0]
+    ap = make_autopilot("px4", system_id=1, home_enu_m=np.zeros(3))
+    telemetry = VehicleTelemetry(autopilot=ap, home=ORIGIN, home_enu_m=np.zeros(3), battery=Battery())
+    schedule = StreamSchedule(defaults_s=PX4.firmware_intervals_s, builders=telemetry.builders,
+                              clock=lambda: now[0], say=lambda text: None, stream_groups=())
+    fleet = FleetTelemetry(state=np.zeros((1, 12)), thrust_n=np.zeros(1), home_enu_m=np.zeros((1, 3)), origin=ORIGIN)
+    counts: Counter[str] = Counter()
+    ticks = int(10 * DEFAULT_LOOP_HZ)
+    for k in range(ticks):
+        now[0] = k / DEFAULT_LOOP_HZ
+        schedule.send_due(now[0], fleet.row(0), lambda msg: counts.update((msg.get_type(),)))
+    rates = {name: n / 10.0 for name, n in counts.items()}
+    # PX4 mavlink_main.cpp MAVLINK_MODE_ONBOARD; ATTITUDE (100 Hz) and GLOBAL_POSITION_INT (50 Hz) at most one a tick.
+    assert rates["SYS_STATUS"] == rates["EXTENDED_SYS_STATE"] == 5.0
+    assert rates["GPS_RAW_INT"] == 8.0 and rates["VFR_HUD"] == rates["POSITION_TARGET_LOCAL_NED"] == 10.0
+    assert rates["LOCAL_POSITION_NED"] == pytest.approx(30.0, abs=0.2)
+    assert rates["ATTITUDE"] == rates["GLOBAL_POSITION_INT"] == DEFAULT_LOOP_HZ
+    assert "GPS_GLOBAL_ORIGIN" not in rates
