@@ -33,6 +33,7 @@ import contextlib
 import datetime
 import math
 import platform
+import re
 import shlex
 import socket
 import struct
@@ -57,6 +58,7 @@ FAMILIES = ("ardupilot", "px4")
 GCS_SYSID = 255
 GCS_COMPID = mavlink.MAV_COMP_ID_MISSIONPLANNER
 STREAM_WINDOW_S = 4.0  # how long, in the vehicle's time, each stream measurement counts messages
+WINDOWS_S = {"by default": STREAM_WINDOW_S, "after the requests": STREAM_WINDOW_S, "once armable": 2.0}
 RATE_WALL_LIMIT = 4.0  # a measurement waits at most this many windows of wall time
 SETTLE_S = 0.5  # after the interval requests, before counting
 COMMAND_TIMEOUT_S = 3.0
@@ -90,12 +92,74 @@ PARAMETERS = {
 QUICK_PARAMETERS = {"ardupilot": ("MAV_SYSID", "SYSID_THISMAV", "MAV_GCS_SYSID", "SYSID_MYGCS", "FENCE_ENABLE"),
                     "px4": ("MAV_SYS_ID", "MIS_TAKEOFF_ALT", "COM_OF_LOSS_T")}
 
+# Where the personality differs from the firmware on purpose, and why: (family, item) -> reason, the item
+# as the tables name it ("stream NAME" for a message's rate). The report marks such a difference
+# "explained" and gives the reason; a difference not named here is "different".
+_ONE_OFF = ("not a stream: one-off messages of the firmware's own boot (texts of sensors, EKF lanes and "
+            "loggers the personality does not have, parameters it sets itself)")
+_NOT_BUILT = ("not built: PX4 streams dozens of messages (sensors, estimator, Remote ID, mixer outputs) no "
+              "formation ground station reads; at PX4's rates they add some 300 messages a second per vehicle, "
+              "and a 250-vehicle sitl-fleet (pymavlink packs one in 5-9 µs, docs/performance.md) would lose its "
+              "real time. The personality builds the messages a ground station flies by")
+_CAPABILITIES = ("the firmware's bits less what the personality does not do: it answers no mission protocol "
+                 "beyond MISSION_COUNT 0 (MISSION_FLOAT/INT, MISSION_FENCE, MISSION_RALLY; missions are issue "
+                 "#21), no FTP file system (it NAKs), no attitude targets and no flight termination; it claims "
+                 "nothing it cannot answer")
+_TILT = ("the tilt limit of the paper's vehicle model (35°, sitl_sim.control.DEFAULT_TILT_LIMIT_RAD), which the "
+         "offline run (gcs simulate) flies too, so that a MAVLink flight and its offline twin saturate alike; the "
+         "simulated controller reads the parameter, so setting the firmware's value flies with its limit")
+_LOOP = ("at most one message per autopilot tick: sitl-fleet runs its autopilots at 40 Hz "
+         "(sitl_sim.fleet.DEFAULT_LOOP_HZ) so that reports land on a 20 Hz ground station's ticks; PX4's 100 Hz "
+         "ATTITUDE feeds an onboard computer's controller, not a formation ground station")
+EXPLAINED: dict[tuple[str, str], str] = {
+    ("ardupilot", "stream STATUSTEXT"): _ONE_OFF,
+    ("ardupilot", "stream PARAM_VALUE"): _ONE_OFF,
+    ("ardupilot", "stream TIMESYNC"): (
+        "ArduPilot starts a time synchronisation with the ground station; the personality answers a TIMESYNC "
+        "but starts none: its time_boot_ms is the vehicle clock a ground station needs"),
+    ("ardupilot", "stream GPS_GLOBAL_ORIGIN"): (
+        "the firmware sent one unasked in this window; the personality sends it when asked "
+        "(MAV_CMD_REQUEST_MESSAGE 49) once it has its EKF origin, as ArduPilot documents and as a ground station "
+        "must ask anyway (ours asks every 2 s until it has it)"),
+    ("ardupilot", "stream HOME_POSITION"): (
+        "the firmware sent one unasked in this window; the personality sends it when asked "
+        "(MAV_CMD_REQUEST_MESSAGE 242) once it has its EKF origin"),
+    ("ardupilot", "AUTOPILOT_VERSION capabilities"): _CAPABILITIES + "; nor terrain or compass calibration",
+    ("ardupilot", "FS_GCS_ENABLE"): (
+        "5 (land) instead of the firmware's 0 (off): a simulated swarm whose ground station dies lands instead of "
+        "hovering until its batteries are flat (README, 'A lost ground station'; tests/integration/"
+        "test_gcs_loss.py); set FS_GCS_ENABLE 0 to fly as the stock firmware"),
+    ("ardupilot", "ANGLE_MAX"): _TILT,
+    ("px4", "AUTOPILOT_VERSION capabilities"): _CAPABILITIES,
+    ("px4", "MPC_TILTMAX_AIR"): _TILT,
+    ("px4", "stream ATTITUDE"): _LOOP,
+    ("px4", "stream TIMESYNC"): (
+        "PX4 runs a time synchronisation at 10 Hz; the personality answers a TIMESYNC but starts none: its "
+        "time_boot_ms is the vehicle clock a ground station needs"),
+    ("px4", "stream STATUSTEXT"): _ONE_OFF,
+    ("px4", "stream PARAM_VALUE"): _ONE_OFF,
+    **{("px4", f"stream {name}"): _NOT_BUILT for name in (
+        "ALTITUDE", "ATTITUDE_QUATERNION", "ATTITUDE_TARGET", "DISTANCE_SENSOR", "ESTIMATOR_STATUS", "HIGHRES_IMU",
+        "MISSION_CURRENT", "ODOMETRY", "OPEN_DRONE_ID_LOCATION", "OPEN_DRONE_ID_SYSTEM", "PING", "SCALED_PRESSURE",
+        "SERVO_OUTPUT_RAW", "VIBRATION")},
+    ("px4", "landed states in the 10 s after the takeoff below home"): (
+        "the firmware is undecided here (see 'How to read it': on the ground in one run, a hop in another, a late "
+        "climb in a third); the personality does what Navigator's Takeoff::set_takeoff_position says, a takeoff to "
+        "where it is ('not descending'), so it stays on the ground"),
+}
+
 ARDUCOPTER_MODES = {"STABILIZE": 0, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9,
                     "BRAKE": 17}
 PX4_MODES = {"POSCTL": (3, 0), "AUTO.LOITER": (4, 3), "AUTO.TAKEOFF": (4, 2), "AUTO.LAND": (4, 6),
              "AUTO.RTL": (4, 5), "OFFBOARD": (6, 0), "STABILIZED": (7, 0)}
 BOGUS_MODE = 99
 TAKEOFF_BELOW_HOME = "NAV_TAKEOFF armed in OFFBOARD, param7 = home - 5 m (below home)"
+ARM_ATTEMPTS = "arm attempts until accepted"
+HEIGHT_TOLERANCE_M = 1.0  # PX4 SIH's ground estimate drifts by up to about a metre between boots
+# The personality as it imitates the firmware: its boot at the firmware's measured times, and PX4's
+# own default stream rates (sitl-fleet's defaults are a boot of about a second and a lighter set of
+# streams; EXPLAINED says why).
+PERSONALITY_OPTIONS = ("--boot", "firmware", "--firmware-streams")
 QUICK_ARM_TIMEOUT_S = 30.0
 
 _IGNORE_ALL_BUT_POSITION = (mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE
@@ -195,7 +259,7 @@ class Session:
         elif msg.get_type() == "SYS_STATUS" and self.prearm_at_s is None:
             bit = mavlink.MAV_SYS_STATUS_PREARM_CHECK
             if msg.onboard_control_sensors_present & bit and msg.onboard_control_sensors_health & bit:
-                self.prearm_at_s = now - self.boot_t0
+                self.prearm_at_s = self.clock_s
 
     async def _heartbeats(self) -> None:
         heartbeat = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
@@ -217,6 +281,15 @@ class Session:
         """Stream a position setpoint at the vehicle's present LOCAL_POSITION_NED, ``up_m`` higher."""
         pos = self.latest.get("LOCAL_POSITION_NED")
         self.hold_ned = (pos.x, pos.y, pos.z - up_m) if pos is not None else (0.0, 0.0, -up_m)
+
+    @property
+    def clock_s(self) -> float:
+        """The vehicle's own time since its boot (its newest time_boot_ms), s; before it sends one, the
+        wall time since its process started. Boot times and durations are read on it: PX4 SIH in
+        lock-step runs slower than the wall on a loaded machine, and sitl-fleet's clock starts only
+        after its Python start-up."""
+        stamp = self._vehicle_time_s()
+        return stamp if stamp is not None else self.since_boot_s
 
     @property
     def since_boot_s(self) -> float:
@@ -327,11 +400,12 @@ class Session:
         while time.monotonic() - wall0 < RATE_WALL_LIMIT * window_s:
             await asyncio.sleep(0.05)
             t = self._vehicle_time_s()
-            if t0 is None:
+            if t is None:  # no timestamp yet: the wall's window
+                if time.monotonic() - wall0 >= window_s:
+                    break
+            elif t0 is None:
                 t0 = t
-            elif t is not None and t - t0 >= window_s:
-                break
-            elif t is None and time.monotonic() - wall0 >= window_s:
+            elif t - t0 >= window_s:
                 break
         end = len(self.log)
         t = self._vehicle_time_s()
@@ -370,18 +444,19 @@ async def _boot_to_armable(s: Session, f: Findings) -> bool:
         if first is None:
             first = result
             texts = s.texts_since(attempted_at)
-            f.put("c", "arm on the ground, first attempt (s after boot)", f"{result} at {s.since_boot_s:.0f} s")
+            f.put("c", "arm on the ground, first attempt", result)
+            f.put("d", "first arm attempt after boot, s", f"{s.clock_s:.1f}")
             if texts and result != "ACCEPTED":
                 f.notes.append(f"first arm refused with: {texts[0]!r}")
         if result == "ACCEPTED":
             f.put("d", "boot to first accepted arm, s",
-                  f"{s.since_boot_s:.1f}" if attempts > 1 else f"≤ {s.since_boot_s:.1f} (first attempt)")
+                  f"{s.clock_s:.1f}" if attempts > 1 else f"≤ {s.clock_s:.1f} (first attempt)")
             accepted = True
             break
         await asyncio.sleep(max(0.0, ARM_RETRY_S - (time.monotonic() - attempted_at)))
     if not accepted:
         f.put("d", "boot to first accepted arm, s", f"not within {ARMABLE_TIMEOUT_S:.0f} s")
-    f.put("d", "arm attempts until accepted", attempts)
+    f.put("d", ARM_ATTEMPTS, attempts)
     status = s.latest.get("SYS_STATUS")
     if status is not None:
         bit = mavlink.MAV_SYS_STATUS_PREARM_CHECK
@@ -422,7 +497,7 @@ async def _fly(s: Session, f: Findings) -> None:
     # ArduCopter's param7 is the height above home; PX4's is AMSL (NaN: MIS_TAKEOFF_ALT).
     above = (lambda h: home_amsl_m + h) if px4 else (lambda h: h)
 
-    armed_at = time.monotonic()
+    armed_at = s.clock_s
     await asyncio.sleep(1.5)
     state = s.latest.get("EXTENDED_SYS_STATE")
     f.put("d", "landed state 1.5 s after arming on the ground" + (" (OFFBOARD, hold setpoint at ground level)"
@@ -430,7 +505,7 @@ async def _fly(s: Session, f: Findings) -> None:
           landed_name(state.landed_state) if state is not None else "no EXTENDED_SYS_STATE")
     disarmed = await s.wait_until(lambda: not s.armed, SELF_DISARM_TIMEOUT_S)
     f.put("d", "armed on the ground, disarms itself after, s",
-          f"{time.monotonic() - armed_at:.1f}" if disarmed else f"not within {SELF_DISARM_TIMEOUT_S:.0f} s")
+          f"{s.clock_s - armed_at:.1f}" if disarmed else f"not within {SELF_DISARM_TIMEOUT_S:.0f} s")
     if not disarmed:
         f.put("c", "armed on the ground: disarm without force", await s.arm(False))
         await asyncio.sleep(0.5)
@@ -440,7 +515,7 @@ async def _fly(s: Session, f: Findings) -> None:
 
     f.put("c", f"mode change to {external} on the ground" + (" after the 1 s prestream" if px4 else ""),
           await _external_mode_on_ground(s))
-    flight_t0 = time.monotonic()
+    flight_t0, flight_clock0 = time.monotonic(), s.clock_s
     f.put("c", f"arm on the ground in {external}" + (", NAV_TAKEOFF at once" if px4 else ""), await s.arm())
     if px4:
         below_at = time.monotonic()
@@ -450,7 +525,9 @@ async def _fly(s: Session, f: Findings) -> None:
         f.put("d", "height above home 5 s after the takeoff below home, m", f"{s.height_m:.1f}")
         # Not the arm's (arriving late) nor PX4's logger announcing a new log file.
         texts = [t for t in s.texts_since(below_at) if not t.startswith(("Armed", "[logger]"))]
-        f.put("d", "what the vehicle said after the takeoff below home", repr(texts[0]) if texts else "nothing")
+        # Stripped: PX4 ends a text that is also an event with a tab.
+        f.put("d", "what the vehicle said after the takeoff below home", repr(texts[0].strip()) if texts
+              else "nothing")
         if s.height_m < TAKEOFF_HEIGHT_M - 0.5:
             # PX4 "Already higher than takeoff altitude": it stays on the ground, or hops up and
             # lands, or climbs late and loiters. Land it, then a takeoff above home.
@@ -462,7 +539,7 @@ async def _fly(s: Session, f: Findings) -> None:
                 await s.wait_until(lambda: not s.armed, LANDING_TIMEOUT_S)
             await _external_mode_on_ground(s)
             await s.arm()
-            flight_t0 = time.monotonic()
+            flight_t0, flight_clock0 = time.monotonic(), s.clock_s
             f.put("c", "NAV_TAKEOFF armed, param7 = home + 5 m", await s.takeoff(above(TAKEOFF_HEIGHT_M)))
         target = TAKEOFF_HEIGHT_M - 0.5
     else:
@@ -472,7 +549,7 @@ async def _fly(s: Session, f: Findings) -> None:
     f.put("c", "mode after the takeoff command", await s.mode_now())
     climbed = await s.wait_until(lambda: s.height_m >= target, CLIMB_TIMEOUT_S)
     f.put("d", f"takeoff: time to {target:g} m above home, s",
-          f"{time.monotonic() - flight_t0:.1f}" if climbed else f"not within {CLIMB_TIMEOUT_S:.0f} s")
+          f"{s.clock_s - flight_clock0:.1f}" if climbed else f"not within {CLIMB_TIMEOUT_S:.0f} s")
     if px4:
         await asyncio.sleep(2.0)  # AUTO.TAKEOFF hands over to AUTO.LOITER at the takeoff altitude
         f.put("d", "mode once the takeoff is done", await s.mode_now())
@@ -495,7 +572,7 @@ async def _fly(s: Session, f: Findings) -> None:
     f.put("c", "in the air: NAV_LAND", await s.command(mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan,
                                                        math.nan, math.nan))
     landed = await s.wait_until(lambda: not s.armed, LANDING_TIMEOUT_S)
-    f.put("d", "NAV_LAND to disarmed, s", f"{time.monotonic() - flight_t0:.1f} after arming" if landed
+    f.put("d", "arming to disarmed after the NAV_LAND, s", f"{s.clock_s - flight_clock0:.1f}" if landed
           else f"not within {LANDING_TIMEOUT_S:.0f} s")
     await asyncio.sleep(0.5)
     f.put("d", "landed states, arm to disarm after landing", _landed_sequence(s, flight_t0, time.monotonic()))
@@ -574,7 +651,7 @@ async def probe(family: str, url: str, sysid: int, boot_t0: float, *, quick: boo
         await asyncio.sleep(0.5)
         f.put("c", "mode after that NAV_TAKEOFF", await s.mode_now())
         armable = await _boot_to_armable(s, f)
-        f.streams["once armable"] = await s.rates(2.0)
+        f.streams["once armable"] = await s.rates(WINDOWS_S["once armable"])
         if armable:
             await _fly(s, f)
     finally:
@@ -630,7 +707,8 @@ def _free_port(kind: int) -> int:
 def personality(family: str, *, sysid: int, home: Home, log_dir: Path):
     """``sitl-fleet --count 1 --autopilot FAMILY`` on free ports; yields (url, start time). Always reaped."""
     udp, tcp = _free_port(socket.SOCK_DGRAM), _free_port(socket.SOCK_STREAM)
-    argv = [sys.executable, "-m", "sitl_sim", "--count", "1", "--autopilot", family, "--base-port", str(udp),
+    argv = [sys.executable, "-m", "sitl_sim", "--count", "1", "--autopilot", family, *PERSONALITY_OPTIONS,
+            "--base-port", str(udp),
             "--tcp-base-port", str(tcp), "--sysid-base", str(sysid),
             "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_m}", "--speedup", "1"]
     log = (log_dir / f"sitl-fleet-{family}.log").open("w")
@@ -694,29 +772,52 @@ PART_TITLES = {
 FAMILY_TITLES = {"ardupilot": "ArduCopter", "px4": "PX4"}
 
 
-def _same_rate(a: float | None, b: float | None) -> bool:
+def _same_rate(a: float | None, b: float | None, window_s: float) -> bool:
+    """Within 25 %, 0.3/s, or one message of the window (a 1 Hz stream shows 1 or 2 in 2 s, by its phase)."""
     if a is None or b is None:
         return a is None and b is None
-    return abs(a - b) <= max(0.3, 0.25 * max(a, b))
+    return abs(a - b) <= max(0.3, 0.25 * max(a, b), 1.0 / window_s + 1e-9)
+
+
+_NUMBER = re.compile(r"-?\d+(?:\.\d+)?")
 
 
 def _same_value(part: str, item: str, a: str, b: str) -> bool:
-    if part == "d" and item.endswith(", s"):
-        try:
-            x, y = float(a), float(b)
-        except ValueError:
-            return a == b
-        return abs(x - y) <= max(2.0, 0.25 * max(abs(x), abs(y)))
+    """Whether two findings agree: times within 25 % (2 s), heights within HEIGHT_TOLERANCE_M, attempt
+    counts within one, anything else exactly (the words around a number must match too)."""
     if part == "a" and item.startswith("first HEARTBEAT"):
         return True  # a process start time, not a behaviour
+    if part == "d":
+        (x, rest_a), (y, rest_b) = _number_in(a), _number_in(b)
+        if x is not None and y is not None and rest_a == rest_b:
+            if item.endswith(", s"):
+                return abs(x - y) <= max(2.0, 0.25 * max(abs(x), abs(y)))
+            if item.endswith(", m"):
+                return abs(x - y) <= HEIGHT_TOLERANCE_M
+            if item == ARM_ATTEMPTS:
+                return abs(x - y) <= 1
     return a == b
+
+
+def _number_in(text: str) -> tuple[float | None, str]:
+    """The first number in ``text`` and the text around it."""
+    match = _NUMBER.search(text)
+    if match is None:
+        return None, text
+    return float(match.group()), text[:match.start()] + "#" + text[match.end():]
 
 
 def _hz(rate: float | None) -> str:
     return "–" if rate is None else f"{rate:.1f}"
 
 
-def render_family(r: FamilyResult) -> tuple[list[str], list[str]]:
+def _verdict(key: tuple[str, str], same: bool) -> str:
+    if same:
+        return "same"
+    return "explained" if key in EXPLAINED else "**different**"
+
+
+def render_family(r: FamilyResult) -> tuple[list[str], list[tuple[tuple[str, str], str]]]:
     """The Markdown of one family's tables, and its differences."""
     title = FAMILY_TITLES[r.family]
     lines = [f"## {title}", "", f"Firmware: {r.firmware.version}, on `{r.firmware_url}`. "
@@ -727,7 +828,8 @@ def render_family(r: FamilyResult) -> tuple[list[str], list[str]]:
                if w in r.firmware.streams or w in r.personality.streams]
     lines += [f"### {PART_TITLES['a']}", "",
               "Messages per second of the vehicle's own time (its time_boot_ms; the wall's for a vehicle that "
-              f"sends none), over {STREAM_WINDOW_S:g} s of it (2 s once armable), firmware / personality; – for none.",
+              f"sends none), over {STREAM_WINDOW_S:g} s of it ({WINDOWS_S['once armable']:g} s once armable), "
+              "firmware / personality; – for none.",
               "",
               "| message | " + " | ".join(windows) + " | same |", "|---|" + "---|" * len(windows) + "---|"]
     names = sorted(set().union(*(r.firmware.streams.get(w, {}).keys() | r.personality.streams.get(w, {}).keys()
@@ -737,11 +839,13 @@ def render_family(r: FamilyResult) -> tuple[list[str], list[str]]:
         for window in windows:
             a, b = r.firmware.streams.get(window, {}).get(name), r.personality.streams.get(window, {}).get(name)
             cells.append(f"{_hz(a)} / {_hz(b)}")
-            if not _same_rate(a, b):
+            if not _same_rate(a, b, WINDOWS_S[window]):
                 differing.append(f"{window} {_hz(a)} / {_hz(b)}")
-        lines.append(f"| {name} | " + " | ".join(cells) + f" | {'**different**' if differing else 'same'} |")
+        key = (r.family, f"stream {name}")
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {_verdict(key, not differing)} |")
         if differing:
-            differences.append(f"{title}, stream {name} (firmware / personality, per s): " + "; ".join(differing))
+            differences.append((key, f"{title}, stream {name} (firmware / personality, per s): "
+                                + "; ".join(differing)))
     lines.append("")
     for part in ("a", "b", "c", "d"):
         items = [key for key in {**r.firmware.values, **r.personality.values} if key[0] == part]
@@ -754,9 +858,10 @@ def render_family(r: FamilyResult) -> tuple[list[str], list[str]]:
             a = r.firmware.values.get(key, "not reached")
             b = r.personality.values.get(key, "not reached")
             same = _same_value(part, key[1], a, b)
-            lines.append(f"| {key[1]} | {a} | {b} | {'same' if same else '**different**'} |")
+            lines.append(f"| {key[1]} | {a} | {b} | {_verdict((r.family, key[1]), same)} |")
             if not same:
-                differences.append(f"{title}, {key[1]}: {a} on the firmware, {b} on the personality")
+                differences.append(((r.family, key[1]), f"{title}, {key[1]}: {a} on the firmware, {b} on the "
+                                                         "personality"))
         lines.append("")
     for who, findings in (("firmware", r.firmware), ("personality", r.personality)):
         for note in findings.notes:
@@ -772,18 +877,34 @@ def render(results: Sequence[FamilyResult], command: str) -> str:
     lines = ["# Autopilot fidelity: our personalities beside the firmware", "",
              f"Generated by `{command}` on {now} ({platform.system()} {platform.machine()}); do not edit, "
              "run it again. Each family's firmware (`../shared/peers`, started by `benchmarks.peers`) and "
-             "our personality of it (`sitl-fleet --count 1 --autopilot FAMILY`) were probed at the same time, "
+             f"our personality of it (`sitl-fleet --count 1 --autopilot FAMILY {' '.join(PERSONALITY_OPTIONS)}`) "
+             "were probed at the same time, "
              "at speed-up 1 and the same home, with the same sequence (`benchmarks/autopilot_fidelity.py`): "
              "connect as a ground station (HEARTBEAT at 1 Hz, system 255), count the streams, ask for "
              "LOCAL_POSITION_NED 20 Hz, ATTITUDE 10 Hz, GLOBAL_POSITION_INT 5 Hz and SYS_STATUS 1 Hz, read "
              "the parameters, send commands on the ground, arm until accepted, wait for the self-disarm, "
              "take off, command in the air, land, and take off once more to disarm in the air with force. "
-             "Rates count as the same within 25 % (0.3/s), times within 25 % (2 s).", "",
+             "Rates count as the same within 25 % (0.3/s), times within 25 % (2 s), heights within "
+             f"{HEIGHT_TOLERANCE_M:g} m, arm attempts within one. A difference the personality has on purpose is "
+             "*explained*: the reason (kept beside the probe in `benchmarks/autopilot_fidelity.py`, `EXPLAINED`) "
+             "is in the last section.", "",
+             "The personality's options:", "",
+             "- `--boot firmware` boots at the firmware's measured times (ArduCopter: GPS 3D fix 10 s, EKF origin "
+             "20 s and only then LOCAL_POSITION_NED, pre-arm bit 23.5 s, armable 42 s; PX4 SIH: armable 4.2 s), "
+             "with its messages (`sitl_sim/boot.py`). Without it, `sitl-fleet` boots in the same order within "
+             "about a second (ArduCopter: fix 0.5 s, origin and armable 1 s; PX4: armable 1 s), so that tests "
+             "and demos do not wait 40 s; `--boot instant` is ready at once.",
+             "- `--firmware-streams` streams what the PX4 personality builds at PX4's own default rates "
+             "(capped at the 40 Hz autopilot loop). Without it, a PX4 vehicle streams a lighter set (about 50 "
+             "messages a second: LOCAL_POSITION_NED 20 Hz, ATTITUDE 10 Hz, GLOBAL_POSITION_INT 5 Hz, SYS_STATUS, "
+             "EXTENDED_SYS_STATE and GPS_RAW_INT 1 Hz, ...), a third of PX4's, which a 250-vehicle fleet can "
+             "afford; a ground station asks for what it needs anyway (ours does). ArduCopter streams only "
+             "HEARTBEAT unasked either way, as the firmware.", "",
              "How to read it:", "",
              "- The probe's schedule is the same for both, not its timing: a parameter the vehicle lacks costs "
-             f"{PARAM_TIMEOUT_S:g} s of waiting, so the personality (which lacks more) reaches its first arm "
-             "attempt later. Where that first attempt is accepted, the time is an upper bound (≤); the pre-arm "
-             "bit's time is the better measure of when it became armable.",
+             f"{PARAM_TIMEOUT_S:g} s of waiting, so a vehicle reaches its first arm attempt when the probe gets "
+             "there. Where that first attempt is accepted, the time is an upper bound (≤); the pre-arm "
+             "bit's time is the better measure of when it became armable (PX4 never sets that bit).",
              "- STATUSTEXT, PARAM_VALUE and TIMESYNC counted in a window are one-off messages (boot texts, "
              "parameters the firmware sets itself, time sync), not streams.",
              "- Heights are GLOBAL_POSITION_INT.relative_alt; PX4 SIH's ground estimate drifts by up to a "
@@ -798,9 +919,22 @@ def render(results: Sequence[FamilyResult], command: str) -> str:
         body, differences = render_family(r)
         lines += body
         all_differences += differences
-    lines += ["## Every difference", ""]
-    lines += [f"{k}. {d}" for k, d in enumerate(all_differences, 1)] or ["None."]
-    return "\n".join(lines) + "\n"
+    explained = [(key, text) for key, text in all_differences if key in EXPLAINED]
+    unexplained = [text for key, text in all_differences if key not in EXPLAINED]
+    lines += ["## Every difference", "",
+              f"{len(all_differences)} differences: {len(explained)} explained (the personality differs on "
+              f"purpose, and why), {len(unexplained)} not.", ""]
+    if unexplained:
+        lines += ["### Not explained", ""] + [f"{k}. {text}" for k, text in enumerate(unexplained, 1)] + [""]
+    if explained:
+        lines += ["### Explained", ""] + [f"{k}. {text}. *Why:* {EXPLAINED[key]}"
+                                         for k, (key, text) in enumerate(explained, 1)] + [""]
+    probed = {r.family for r in results}
+    unused = [key for key in EXPLAINED if key[0] in probed and key not in dict(all_differences)]
+    if unused:
+        lines += ["Explanations kept for differences this run did not show (the firmware varies, or they are "
+                  "fixed): " + "; ".join(f"{FAMILY_TITLES[f]} {item}" for f, item in unused) + ".", ""]
+    return "\n".join(lines).rstrip("\n") + "\n"
 
 
 def main(argv: Sequence[str] | None = None) -> int:

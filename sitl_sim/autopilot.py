@@ -196,6 +196,7 @@ class Autopilot(abc.ABC):
         self._hold_m: np.ndarray | None = None
         self._hold_yaw = 0.0
         self._carrot_m: np.ndarray | None = None
+        self._carrot_speed_mps = 0.0
         self._target_row: tuple[Target, float, ReferenceRow] | None = None  # (target, hold yaw, its row)
         self._takeoff_alt_m = 0.0
         self._landed_since_s: float | None = None
@@ -274,6 +275,11 @@ class Autopilot(abc.ABC):
     @abc.abstractmethod
     def takeoff_speed_mps(self) -> float:
         """Climb speed of a takeoff, m/s."""
+
+    @property
+    @abc.abstractmethod
+    def takeoff_accel_mps2(self) -> float:
+        """How fast a takeoff's climb speeds up and slows down, m/s²."""
 
     @property
     @abc.abstractmethod
@@ -395,8 +401,7 @@ class Autopilot(abc.ABC):
                     # Spooling up: still on the ground, as the firmware's land detector says.
                     return ReferenceRow(pos_m=np.array([view.pos_m[0], view.pos_m[1], -1.0]), yaw_rad=self._hold_yaw)
                 self.landed_state = LandedState.TAKEOFF
-            speed = self.takeoff_speed_mps
-            row = self._carrot_towards(goal, speed, dt)
+            row = self._carrot_towards(goal, self.takeoff_speed_mps, dt, self.takeoff_accel_mps2)
             if abs(view.pos_m[2] - goal[2]) < TAKEOFF_DONE_TOLERANCE_M:
                 self._takeoff_done(view)
             return row
@@ -447,19 +452,28 @@ class Autopilot(abc.ABC):
         base = self._hold_m if self._hold_m is not None else self.home_enu_m
         return np.array([base[0], base[1], self.home_enu_m[2] + alt_above_home_m])
 
-    def _carrot_towards(self, goal: np.ndarray, speed_mps: float, dt_s: float) -> ReferenceRow:
-        """A reference moving at ``speed_mps`` towards ``goal``, with its velocity fed forward."""
+    def _carrot_towards(self, goal: np.ndarray, speed_mps: float, dt_s: float,
+                        accel_mps2: float = math.inf) -> ReferenceRow:
+        """A reference moving towards ``goal`` at up to ``speed_mps``, speeding up and slowing down to
+        stop there at ``accel_mps2`` (inf: at once), with its velocity and acceleration fed forward."""
         if self._carrot_m is None:
             self._carrot_m = self._view.pos_m.copy() if self._view is not None else goal.copy()
+            self._carrot_speed_mps = 0.0
         offset = goal - self._carrot_m
         distance = float(np.linalg.norm(offset))
-        step = speed_mps * dt_s
-        if distance <= step:
+        previous = self._carrot_speed_mps
+        speed = min(speed_mps, previous + accel_mps2 * dt_s, math.sqrt(2.0 * accel_mps2 * distance))
+        step = speed * dt_s
+        if distance <= step or distance < 1e-6:
             self._carrot_m = goal.copy()
+            self._carrot_speed_mps = 0.0
             return ReferenceRow(pos_m=goal.copy(), yaw_rad=self._hold_yaw)
         direction = offset / distance
         self._carrot_m = self._carrot_m + direction * step
-        return ReferenceRow(pos_m=self._carrot_m.copy(), vel_mps=direction * speed_mps, yaw_rad=self._hold_yaw)
+        self._carrot_speed_mps = speed
+        acc = direction * ((speed - previous) / dt_s) if math.isfinite(accel_mps2) else _ZERO_3
+        return ReferenceRow(pos_m=self._carrot_m.copy(), vel_mps=direction * speed, acc_mps2=acc,
+                            yaw_rad=self._hold_yaw)
 
     def _rtl_reference(self, view: VehicleView, dt_s: float) -> ReferenceRow:
         alt = max(self.rtl_alt_m, view.pos_m[2] - self.home_enu_m[2])
@@ -563,6 +577,7 @@ class Px4Autopilot(Autopilot):
             ParamSpec("MIS_TAKEOFF_ALT", 2.5, 0.5, 1000.0, doc="default takeoff altitude above home, m"),
             ParamSpec(px4.TAKEOFF_SPEED.name, px4.TAKEOFF_SPEED.default, 0.1, 10.0, doc="takeoff climb speed, m/s"),
             ParamSpec("COM_SPOOLUP_TIME", 1.0, 0.0, 5.0, doc="motor spool-up before a takeoff climbs, s"),
+            ParamSpec("MPC_TKO_RAMP_T", 3.0, 0.1, 1.0e3, doc="takeoff climb speed ramp-up time, s"),
             ParamSpec("MPC_LAND_SPEED", 0.7, 0.1, 5.0, doc="landing descent speed, m/s"),
             ParamSpec("MPC_XY_CRUISE", 5.0, 0.5, 20.0, doc="RTL horizontal speed, m/s"),
             ParamSpec("RTL_RETURN_ALT", 30.0, 2.0, 500.0, doc="RTL altitude above home, m"),
@@ -635,6 +650,8 @@ class Px4Autopilot(Autopilot):
         return result
 
     def _takeoff_done(self, view: VehicleView) -> None:
+        if view.on_ground:
+            return  # Navigator completes a takeoff only once airborne: a takeoff to here waits in AUTO.TAKEOFF
         super()._takeoff_done(view)
         self._enter(px4.LOITER_MODE)
 
@@ -687,6 +704,11 @@ class Px4Autopilot(Autopilot):
     @property
     def spool_up_s(self) -> float:
         return self.params["COM_SPOOLUP_TIME"]
+
+    @property
+    def takeoff_accel_mps2(self) -> float:
+        # FlightTaskAuto's takeoff ramps the climb speed up to MPC_TKO_SPEED over MPC_TKO_RAMP_T.
+        return self.params[px4.TAKEOFF_SPEED.name] / self.params["MPC_TKO_RAMP_T"]
 
     @property
     def land_speed_mps(self) -> float:
@@ -748,6 +770,7 @@ class ArduCopterAutopilot(Autopilot):
             ParamSpec("PILOT_TKOFF_ALT", 250.0, 0.0, 100000.0, doc="takeoff altitude when param7 is NaN, cm"),
             ParamSpec("WPNAV_SPEED_UP", 250.0, 10.0, 1000.0, doc="climb speed, cm/s"),
             ParamSpec("MOT_SPOOL_TIME", 0.5, 0.05, 2.0, doc="motor spool-up before a takeoff climbs, s"),
+            ParamSpec("WPNAV_ACCEL_Z", 100.0, 50.0, 500.0, doc="takeoff climb acceleration, cm/s²"),
             ParamSpec("LAND_SPEED", 50.0, 30.0, 200.0, doc="final descent speed, cm/s"),
             ParamSpec("WPNAV_SPEED", 1000.0, 20.0, 2000.0, doc="RTL horizontal speed, cm/s"),
             # Stored with the firmware's defaults for a ground station that reads them; the simulated
@@ -839,6 +862,10 @@ class ArduCopterAutopilot(Autopilot):
     @property
     def spool_up_s(self) -> float:
         return self.params["MOT_SPOOL_TIME"]
+
+    @property
+    def takeoff_accel_mps2(self) -> float:
+        return self.params["WPNAV_ACCEL_Z"] / 100.0
 
     @property
     def land_speed_mps(self) -> float:

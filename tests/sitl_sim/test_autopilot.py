@@ -313,15 +313,17 @@ HOME_AMSL_M = 488.0  # PX4's NAV_TAKEOFF param7 is AMSL
 
 
 def test_px4_takes_off_below_home_as_the_firmware_does_staying_where_it_is():
-    # Navigator's Takeoff::set_takeoff_position: never down; Commander then holds (AUTO.LOITER).
+    # Navigator's Takeoff::set_takeoff_position: never down, so a takeoff to where it stands; it waits in
+    # AUTO.TAKEOFF until COM_DISARM_PRFLT disarms it, then shows the mode chosen before (POSCTL).
     flight = Flight("px4")
     ap = flight.ap
     assert ap.arm(True, force=False) == ACCEPTED
     assert ap.takeoff(HOME_AMSL_M - 5.0, HOME_AMSL_M) == ACCEPTED
-    assert ap.mode == "AUTO.TAKEOFF"
     flight.run(3.0)
     assert "Already higher than takeoff altitude" in flight.texts
-    assert ap.mode == "AUTO.LOITER" and ap.landed_state == LandedState.ON_GROUND and flight.pos[2] == 0.0
+    assert ap.mode == "AUTO.TAKEOFF" and ap.landed_state == LandedState.ON_GROUND and flight.pos[2] == 0.0
+    flight.run(ap.params["COM_DISARM_PRFLT"])
+    assert not ap.armed and ap.mode == "POSCTL"
 
 
 def test_px4_takes_a_takeoff_disarmed_and_in_the_air():
@@ -381,3 +383,20 @@ def test_px4_returns_to_the_mode_the_user_chose_after_landing():
     ap.land()
     flight.run(60.0, target=Target(pos_m=_above_home()), until=lambda f: not f.ap.armed)
     assert not ap.armed and ap.mode == "OFFBOARD"
+
+
+@pytest.mark.parametrize("family, expected_s", [
+    # ArduCopter: 0.5 s spool-up, then WPNAV_ACCEL_Z 1 m/s² up and down to 5 m (peak sqrt(5) m/s < WPNAV_SPEED_UP).
+    ("ardupilot", 0.5 + math.sqrt(5.0) + (math.sqrt(5.0) - 1.0)),
+    # PX4: 1 s spool-up, MPC_TKO_SPEED 1.5 m/s reached over MPC_TKO_RAMP_T 3 s (0.5 m/s²), cruise, slow down.
+    ("px4", 1.0 + 3.0 + 0.5 / 1.5 + (1.5 - math.sqrt(0.5)) / 0.5)])
+def test_a_takeoff_climbs_at_the_firmware_acceleration(family, expected_s):
+    flight = Flight(family)
+    ap = flight.ap
+    if family == "ardupilot":
+        ap.set_mode("GUIDED")
+    ap.arm(True, force=False)
+    assert ap.takeoff(HOME_AMSL_M + 5.0 if family == "px4" else 5.0, HOME_AMSL_M if family == "px4" else 0.0) \
+        == ACCEPTED
+    flight.run(20.0, until=lambda f: f.pos[2] - HOME_M[2] >= 4.5)
+    assert flight.t == pytest.approx(expected_s, abs=0.1)
