@@ -89,6 +89,7 @@ PARAMETERS = {
             "MPC_Z_VEL_MAX_UP", "MPC_TKO_SPEED", "MPC_LAND_SPEED", "GF_MAX_HOR_DIST", "GF_MAX_VER_DIST",
             "NAV_DLL_ACT", "MPC_TILTMAX_AIR"),
 }
+ARM_ATTEMPTS = "arm attempts until accepted"
 QUICK_PARAMETERS = {"ardupilot": ("MAV_SYSID", "SYSID_THISMAV", "MAV_GCS_SYSID", "SYSID_MYGCS", "FENCE_ENABLE"),
                     "px4": ("MAV_SYS_ID", "MIS_TAKEOFF_ALT", "COM_OF_LOSS_T")}
 
@@ -111,7 +112,40 @@ _TILT = ("the tilt limit of the paper's vehicle model (35°, sitl_sim.control.DE
 _LOOP = ("at most one message per autopilot tick: sitl-fleet runs its autopilots at 40 Hz "
          "(sitl_sim.fleet.DEFAULT_LOOP_HZ) so that reports land on a 20 Hz ground station's ticks; PX4's 100 Hz "
          "ATTITUDE feeds an onboard computer's controller, not a formation ground station")
+_ATTEMPTS = ("the probe retries every 2 s from its first attempt, which comes when the probe gets there (its "
+             "schedule runs from the process start, and sitl-fleet's clock only starts after some 3 s of Python "
+             "start-up); when the vehicle first accepted, on its own clock, is the measure, a row above")
+_UNDECIDED = ("the firmware is undecided here (see 'How to read it'): armed in OFFBOARD on a hold setpoint at "
+              "ground level, PX4 SIH sometimes detects a takeoff, refuses to disarm and never disarms itself, and "
+              "other times disarms after COM_DISARM_PRFLT; the personality does the latter, what PX4 means to do")
+_ARDUCOPTER_CLIMB = ("the personality spools up (MOT_SPOOL_TIME 0.5 s), then climbs at WPNAV_ACCEL_Z up to "
+                     "WPNAV_SPEED_UP, its speed and acceleration fed forward to the paper's backstepping loops; "
+                     "ArduCopter then still ramps its throttle until its land detector lets go and follows a "
+                     "jerk-limited (PSC_JERK_Z) z-trajectory through its position controller, some 3 s more, which "
+                     "is the position controller's business (another option's, issue #14 item 4), not the "
+                     "personality's; a ground station waits for the altitude either way (ours with a margin)")
+_PX4_CLIMB = ("the personality spools up (COM_SPOOLUP_TIME 1 s), then ramps its climb to MPC_TKO_SPEED over "
+              "MPC_TKO_RAMP_T; PX4 also waits for its land detector's 'takeoff detected' and follows its jerk-limited "
+              "auto trajectory (MPC_JERK_AUTO), and PX4 SIH took 10.7 s in one run and 19.6 s in another on this "
+              "loaded machine: not modelled beyond that; a ground station waits for the altitude either way")
+_PX4_LANDING = ("follows from the climb above, and from PX4's land detector, which needs seconds of stillness "
+                "(and, as 'How to read it' says, has detected a takeoff mid-landing); the personality lands at "
+                "MPC_LAND_SPEED and disarms COM_DISARM_LAND after touching down")
 EXPLAINED: dict[tuple[str, str], str] = {
+    ("ardupilot", ARM_ATTEMPTS): _ATTEMPTS,
+    ("ardupilot", "takeoff: time to 4.5 m above home, s"): _ARDUCOPTER_CLIMB,
+    ("ardupilot", "arming to disarmed after the NAV_LAND, s"): "follows from the climb: " + _ARDUCOPTER_CLIMB,
+    ("px4", ARM_ATTEMPTS): _ATTEMPTS,
+    ("px4", "takeoff: time to 4.5 m above home, s"): _PX4_CLIMB,
+    ("px4", "arming to disarmed after the NAV_LAND, s"): _PX4_LANDING,
+    ("px4", "armed on the ground, disarms itself after, s"): _UNDECIDED,
+    ("px4", "armed on the ground: disarm without force"): _UNDECIDED,
+    ("px4", "armed on the ground: disarm with force"): _UNDECIDED,
+    ("px4", "stream GPS_GLOBAL_ORIGIN"): (
+        "not a stream: PX4 sends GPS_GLOBAL_ORIGIN when its origin is set or moves, one in some windows and "
+        "none in others; the personality's origin is its home from the start, and it answers "
+        "MAV_CMD_REQUEST_MESSAGE 49"),
+    ("px4", "stream GLOBAL_POSITION_INT"): _LOOP + " (PX4 asks for 50 Hz and sent 27-47 a second in these runs)",
     ("ardupilot", "stream STATUSTEXT"): _ONE_OFF,
     ("ardupilot", "stream PARAM_VALUE"): _ONE_OFF,
     ("ardupilot", "stream TIMESYNC"): (
@@ -154,7 +188,6 @@ PX4_MODES = {"POSCTL": (3, 0), "AUTO.LOITER": (4, 3), "AUTO.TAKEOFF": (4, 2), "A
              "AUTO.RTL": (4, 5), "OFFBOARD": (6, 0), "STABILIZED": (7, 0)}
 BOGUS_MODE = 99
 TAKEOFF_BELOW_HOME = "NAV_TAKEOFF armed in OFFBOARD, param7 = home - 5 m (below home)"
-ARM_ATTEMPTS = "arm attempts until accepted"
 HEIGHT_TOLERANCE_M = 1.0  # PX4 SIH's ground estimate drifts by up to about a metre between boots
 # The personality as it imitates the firmware: its boot at the firmware's measured times, and PX4's
 # own default stream rates (sitl-fleet's defaults are a boot of about a second and a lighter set of

@@ -243,6 +243,10 @@ class Autopilot(abc.ABC):
     def mode_change_problem(self, mode: str) -> str | None:
         return None
 
+    def prearm_ok(self, now_s: float) -> bool:
+        """Whether its pre-arm checks pass at ``now_s`` in the current mode (it may arm; SYS_STATUS's bit)."""
+        return self.boot.armable(now_s)
+
     def target_problem(self) -> str | None:
         """Why an external target is ignored in the current state (None: it is taken)."""
         return None
@@ -309,7 +313,7 @@ class Autopilot(abc.ABC):
         if arm:
             if self.armed:
                 return ACCEPTED
-            if not force and not self.boot.armable(self._now_s):
+            if not force and not self.prearm_ok(self._now_s):
                 self.say(mavlink.MAV_SEVERITY_CRITICAL, self.boot.texts.arm_refused)
                 return self.facts.refused_result
             if self._view is not None and not self._view.on_ground and not force:
@@ -650,7 +654,7 @@ class Px4Autopilot(Autopilot):
         return result
 
     def _takeoff_done(self, view: VehicleView) -> None:
-        if view.on_ground:
+        if self.landed_state == LandedState.ON_GROUND:
             return  # Navigator completes a takeoff only once airborne: a takeoff to here waits in AUTO.TAKEOFF
         super()._takeoff_done(view)
         self._enter(px4.LOITER_MODE)
@@ -751,6 +755,8 @@ class ArduCopterAutopilot(Autopilot):
                    ARDUCOPTER.rtl_mode: Behaviour.RTL, "SMART_RTL": Behaviour.RTL}
     _ARMABLE = frozenset({"STABILIZE", "ALT_HOLD", "LOITER", "GUIDED", "POSHOLD", "ACRO", "SPORT", "DRIFT",
                           "BRAKE", "AUTO"})
+    _NEEDS_POSITION = frozenset({"AUTO", "GUIDED", "LOITER", "RTL", "CIRCLE", "DRIFT", "POSHOLD", "BRAKE",
+                                 "THROW", "SMART_RTL", "FOLLOW", "ZIGZAG", "AUTO_RTL"})
     # FS_GCS_ENABLE -> the mode its action flies here (ArduCopter defines.h FS_GCS_*): 1 RTL, 2 RTL
     # (deprecated "continue mission"), 3 SmartRTL or RTL, 4 SmartRTL or land, 5 land, 6 auto
     # DO_LAND_START or RTL (no mission here: RTL), 7 brake or land. SMART_RTL flies as RTL here.
@@ -811,6 +817,14 @@ class ArduCopterAutopilot(Autopilot):
         # GCS_MAVLINK::handle_heartbeat: only the system id counts, whatever the sender's MAV_TYPE.
         if system_id == self.params[ardupilot.GCS_SYSID.name]:
             self._gcs_seen_s = self._now_s
+
+    def prearm_ok(self, now_s: float) -> bool:
+        # AP_Arming checks the current mode: one that needs a position (Mode::requires_GPS) waits for the
+        # EKF to use GPS, the others only for the pre-arm bit's checks (ArduCopter "sets the pre-arm bit for
+        # the current mode only").
+        if self.mode in self._NEEDS_POSITION:
+            return self.boot.armable(now_s)
+        return self.boot.prearm_healthy(now_s)
 
     def takeoff(self, param7: float, home_alt_amsl_m: float) -> int:
         """GUIDED only, armed and landed; param7 is the height above home (NaN: PILOT_TKOFF_ALT)."""

@@ -135,7 +135,9 @@ class StreamSchedule:
             due = next_due.get(msg_id, 0.0)
             if now_s >= due - DUE_TOLERANCE_S:
                 msg = builders[msg_id](now_s, state)
-                due = next_due[msg_id] = max(due + interval, now_s - interval)
+                # Next due one interval on, keeping the phase; if that is already past (an interval shorter
+                # than the tick, or a late tick), the next tick, never again in this one.
+                due = next_due[msg_id] = max(due + interval, now_s + DUE_TOLERANCE_S)
                 if msg is not None:  # None: the vehicle has none yet (sitl_sim.boot)
                     send(msg)
                     if rank == REPORT_RANK:  # LOCAL_POSITION_NED, GLOBAL_POSITION_INT

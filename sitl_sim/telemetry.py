@@ -205,7 +205,7 @@ class VehicleTelemetry:
         prearm = M.MAV_SYS_STATUS_PREARM_CHECK
         if ap.facts.prearm_bit:  # ArduCopter: present and enabled, healthy once its checks pass
             present = SENSORS | prearm
-            health = present if ap.boot.prearm_healthy(t) else SENSORS
+            health = present if ap.prearm_ok(t) else SENSORS
         else:  # PX4: never present nor enabled, yet healthy
             present, health = SENSORS, SENSORS | prearm
         return M.MAVLink_sys_status_message(present, present, health, 200, int(volts * 1000),

@@ -1,15 +1,16 @@
 """The cheap part of the fidelity probe against real firmware: the facts ../shared/peers/README.md states.
 
 Streams before and after a ground station's requests and a few parameters, on ArduCopter and on
-PX4 (plus PX4's NAV_TAKEOFF below home), each beside our personality. Only the firmware is held
-to the README here: where the personality differs (docs/autopilot-fidelity.md lists where), that
-is work still to do, not a test failure. A failure here means the firmware or the probe changed.
+PX4 (plus PX4's NAV_TAKEOFF below home), each beside our personality. The firmware is held to the
+README, and the personality (as the probe runs it, ``--boot firmware --firmware-streams``) to the
+firmware on these facts; docs/autopilot-fidelity.md has the rest, each difference explained.
 """
 from __future__ import annotations
 
 import pytest
 
-from benchmarks.autopilot_fidelity import STREAM_WINDOW_S, TAKEOFF_BELOW_HOME, Findings, probe_family_pair
+from benchmarks.autopilot_fidelity import (QUICK_PARAMETERS, STREAM_WINDOW_S, TAKEOFF_BELOW_HOME, Findings,
+                                           probe_family_pair)
 from benchmarks.peers import PeerNotFound, find_launcher
 
 
@@ -47,6 +48,10 @@ def test_arducopter_streams_only_when_asked_and_names_its_ids_the_4_7_way() -> N
     assert firmware.values[("b", "SYSID_MYGCS")] == "absent"
     assert firmware.values[("b", "FENCE_ENABLE")] == "0 (INT8)"
     assert personality.values[("a", "HEARTBEAT autopilot")] == "ARDUPILOTMEGA"
+    for name in QUICK_PARAMETERS["ardupilot"]:  # 4.7's names, types and defaults
+        assert personality.values[("b", name)] == firmware.values[("b", name)], name
+    assert _streamed(personality.streams["by default"]) - {"HEARTBEAT", "STATUSTEXT"} == set()
+    assert "LOCAL_POSITION_NED" not in personality.streams["after the requests"]  # no EKF origin yet
 
 
 def test_px4_streams_unasked_and_takes_off_below_home() -> None:
@@ -61,3 +66,6 @@ def test_px4_streams_unasked_and_takes_off_below_home() -> None:
     # Raised to home + MIS_TAKEOFF_ALT, not refused (issue 14; the personality says DENIED).
     assert firmware.values[("c", TAKEOFF_BELOW_HOME)] == "ACCEPTED"
     assert personality.values[("a", "HEARTBEAT autopilot")] == "PX4"
+    assert personality.values[("c", TAKEOFF_BELOW_HOME)] == "ACCEPTED"
+    for name in QUICK_PARAMETERS["px4"]:
+        assert personality.values[("b", name)] == firmware.values[("b", name)], name

@@ -18,9 +18,13 @@ from tests.fleet_process import GcsClient, sitl_fleet
 DT_S = 0.025
 
 
-def _boot_texts_and_first_arm(family: str, boot: str, until_s: float) -> tuple[list[tuple[float, str]], float]:
-    """The STATUSTEXTs of a vehicle on the ground trying to arm every tick, and when it first could."""
+def _boot_texts_and_first_arm(family: str, boot: str, until_s: float, mode: str | None = None
+                              ) -> tuple[list[tuple[float, str]], float]:
+    """The STATUSTEXTs of a vehicle on the ground (in ``mode``) trying to arm every tick, and when it first could."""
     ap = make_autopilot(family, system_id=1, home_enu_m=np.zeros(3), boot=boot)
+    if mode is not None:
+        ap.set_mode(mode)
+        ap.events.clear()
     texts, armed_at, t = [], None, 0.0
     view = VehicleView(pos_m=np.zeros(3), vel_mps=np.zeros(3), yaw_rad=0.0, on_ground=True)
     while t < until_s:
@@ -36,7 +40,7 @@ def _boot_texts_and_first_arm(family: str, boot: str, until_s: float) -> tuple[l
 @pytest.mark.parametrize("boot", ["short", "firmware"])
 def test_arducopter_says_its_boot_in_the_firmware_order_and_arms_only_with_a_position_estimate(boot):
     timeline = TIMELINES["ardupilot"][boot]
-    texts, armed_at = _boot_texts_and_first_arm("ardupilot", boot, timeline.armable_s + 1.0)
+    texts, armed_at = _boot_texts_and_first_arm("ardupilot", boot, timeline.armable_s + 1.0, mode="GUIDED")
     assert armed_at == pytest.approx(timeline.armable_s, abs=DT_S)
     said = list(dict.fromkeys(text for _, text in texts))
     assert said[0] == "Arm: Need Position Estimate"
@@ -45,6 +49,13 @@ def test_arducopter_says_its_boot_in_the_firmware_order_and_arms_only_with_a_pos
     prearm_at = [t for t, text in texts if text == "PreArm: Need Position Estimate"]
     assert prearm_at and max(prearm_at) < timeline.armable_s
     assert "Armed" in said and said.index("Armed") > said.index("EKF3 IMU0 is using GPS")
+
+
+def test_arducopter_arms_in_a_mode_without_position_once_its_prearm_bit_is_set():
+    # The pre-arm checks (and SYS_STATUS's bit) are the current mode's: STABILIZE needs no position estimate.
+    timeline = TIMELINES["ardupilot"]["firmware"]
+    _, armed_at = _boot_texts_and_first_arm("ardupilot", "firmware", timeline.armable_s, mode="STABILIZE")
+    assert armed_at == pytest.approx(timeline.prearm_bit_s, abs=DT_S) and armed_at < timeline.armable_s
 
 
 def test_px4_arms_after_its_heading_estimate():
