@@ -133,6 +133,15 @@ _PX4_LANDING = ("follows from the climb above, and from PX4's land detector, whi
                 "MPC_LAND_SPEED and disarms COM_DISARM_LAND after touching down")
 EXPLAINED: dict[tuple[str, str], str] = {
     ("ardupilot", ARM_ATTEMPTS): _ATTEMPTS,
+    ("ardupilot", "boot to SYS_STATUS pre-arm bit, s"): (
+        "ArduCopter sets the bit for the current mode only, and so does the personality: STABILIZE's checks pass "
+        "once its pre-arm bit's time has come (23.5 s), GUIDED's only once the EKF uses GPS (42 s); which one the "
+        "probe sees first depends on whether its switch to GUIDED comes before 23.5 s of the vehicle's clock, and "
+        "the two processes' clocks start a few seconds apart"),
+    ("ardupilot", "SYS_STATUS pre-arm bit present/enabled/healthy just after the accepted arm"): (
+        "ArduCopter runs its pre-arm checks only while disarmed, so the SYS_STATUS after an arm shows the last "
+        "check before it, healthy in some runs and not in others; the personality's bit stays healthy while its "
+        "checks pass"),
     ("ardupilot", "takeoff: time to 4.5 m above home, s"): _ARDUCOPTER_CLIMB,
     ("ardupilot", "arming to disarmed after the NAV_LAND, s"): "follows from the climb: " + _ARDUCOPTER_CLIMB,
     ("px4", ARM_ATTEMPTS): _ATTEMPTS,

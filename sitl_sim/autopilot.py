@@ -8,18 +8,24 @@ on (modes, frames, refusal results, parameter names and defaults) is each family
 :class:`protocol.autopilot_family.AutopilotFamily` (:data:`protocol.px4.PX4`,
 :data:`protocol.ardupilot.ARDUCOPTER`), the personality's :attr:`Autopilot.facts`:
 
-* :class:`Px4Autopilot`: PX4 modes (POSCTL, AUTO.*, OFFBOARD). OFFBOARD is refused with
-  MAV_RESULT_TEMPORARILY_REJECTED unless a setpoint arrived within COM_OF_LOSS_T (PX4's
-  commander makes offboard available at once and loses it after COM_OF_LOSS_T without a
-  setpoint, so MAVSDK's "one setpoint, then start()" works); when the setpoints stop for
-  COM_OF_LOSS_T it falls back to AUTO.LOITER, then lands after SIM_OBL_LAND_T.
-  NAV_TAKEOFF param7 is an AMSL altitude (NaN: MIS_TAKEOFF_ALT above home). Local targets
-  in MAV_FRAME_LOCAL_NED and MAV_FRAME_BODY_NED only. Refused arm/disarm:
-  TEMPORARILY_REJECTED, as PX4's commander answers.
+* :class:`Px4Autopilot`: PX4 modes (POSCTL, AUTO.*, OFFBOARD), as Commander's
+  UserModeIntention takes them: any mode while disarmed (OFFBOARD without setpoints too);
+  armed, OFFBOARD is refused with MAV_RESULT_TEMPORARILY_REJECTED unless a setpoint arrived
+  within COM_OF_LOSS_T (offboard is available at once and lost after COM_OF_LOSS_T without a
+  setpoint, so MAVSDK's "one setpoint, then start()" works); AUTO.LOITER is refused on the
+  ground (as measured); after a disarm the mode is the last one the user chose that allows
+  arming (a NAV_LAND from OFFBOARD ends in OFFBOARD). When the setpoints stop for
+  COM_OF_LOSS_T it falls back to AUTO.LOITER, then lands after SIM_OBL_LAND_T. NAV_TAKEOFF is
+  taken in any state (Navigator's Takeoff: param7 AMSL, NaN MIS_TAKEOFF_ALT above the vehicle,
+  never below it; disarmed it waits in AUTO.TAKEOFF for the arming). Local targets in
+  MAV_FRAME_LOCAL_NED and MAV_FRAME_BODY_NED only. Refused arm/disarm: TEMPORARILY_REJECTED,
+  as PX4's commander answers.
 * :class:`ArduCopterAutopilot`: ArduCopter mode numbers. NAV_TAKEOFF only in GUIDED while
   armed and landed, param7 relative to home; position targets accepted once airborne in
   GUIDED; the velocity and acceleration of a target stop after GUID_TIMEOUT (3 s), its
-  position is held. Refused arm/disarm/takeoff: MAV_RESULT_FAILED, as ArduPilot answers.
+  position is held. Refused arm/disarm/takeoff, and a mode it lacks ("No such mode N"):
+  MAV_RESULT_FAILED, as ArduPilot answers. Its pre-arm checks are the current mode's: one that
+  needs a position waits for the EKF to use GPS (:mod:`sitl_sim.boot`).
   GCS failsafe (ArduCopter events.cpp, failsafe_gcs_check): once a HEARTBEAT from system
   MAV_GCS_SYSID has been heard, FS_GCS_TIMEOUT s without one trigger FS_GCS_ENABLE's action
   ("GCS Failsafe"): disarm if armed on the ground; LAND holds for 4 s, then descends
@@ -36,6 +42,10 @@ GF_MAX_VER_DIST (0 = off). Both ship off, as the firmware does (FENCE_ENABLE 0 w
 radius, both PX4 limits 0). Velocity-only targets are not checked.
 PX4's data-link-loss failsafe (NAV_DLL_ACT) is off by default in PX4 and not modelled: its
 offboard-loss failsafe covers a dead ground station.
+
+Both arm only once booted (:mod:`sitl_sim.boot`), and a takeoff from the ground spools up first
+(MOT_SPOOL_TIME, COM_SPOOLUP_TIME; landed state ON_GROUND meanwhile), then climbs speeding up
+and slowing down at the family's rate (WPNAV_ACCEL_Z; MPC_TKO_SPEED over MPC_TKO_RAMP_T).
 
 Without an RC link the manual modes (STABILIZE, ALT_HOLD, POSCTL, ...) hold position, as a
 vehicle with centred sticks would.
