@@ -79,7 +79,7 @@ def test_take_off_hold_and_land(family, adapter_class, external_mode):
                 assert all(type(a) is adapter_class for a in adapters)
                 for a in adapters:
                     await a.prepare()
-                assert [a.firmware_version for a in adapters] == [(1, 15, 0) if family == "px4" else (4, 5, 0)] * 2
+                assert [a.firmware_version for a in adapters] == [(1, 15, 0) if family == "px4" else (4, 7, 0)] * 2
                 # Each vehicle's local origin is its own home, yet both land in one fleet frame.
                 pos, _ = fleet.state()
                 np.testing.assert_allclose(pos, [[0.0, 0.0, 0.0], [30.0, -20.0, 0.0]], atol=0.05)
