@@ -128,6 +128,11 @@ _PX4_CLIMB = ("the personality spools up (COM_SPOOLUP_TIME 1 s), then ramps its 
               "MPC_TKO_RAMP_T; PX4 also waits for its land detector's 'takeoff detected' and follows its jerk-limited "
               "auto trajectory (MPC_JERK_AUTO), and PX4 SIH took 10.7 s in one run and 19.6 s in another on this "
               "loaded machine: not modelled beyond that; a ground station waits for the altitude either way")
+_MODE_UNDECIDED = ("PX4 SIH answers these two both ways about 12 s after boot, disarmed and before any setpoint: "
+                   "OFFBOARD ACCEPTED and AUTO.LOITER TEMPORARILY_REJECTED in one run, the reverse in another; the "
+                   "personality does what Commander's UserModeIntention::change says, any mode while disarmed "
+                   "(armed, OFFBOARD needs setpoints), and a ground station that streams before asking for "
+                   "OFFBOARD, and retries a TEMPORARILY_REJECTED, as ours does, flies either way")
 _PX4_LANDING = ("follows from the climb above, and from PX4's land detector, which needs seconds of stillness "
                 "(and, as 'How to read it' says, has detected a takeoff mid-landing); the personality lands at "
                 "MPC_LAND_SPEED and disarms COM_DISARM_LAND after touching down")
@@ -148,6 +153,9 @@ EXPLAINED: dict[tuple[str, str], str] = {
     ("px4", "takeoff: time to 4.5 m above home, s"): _PX4_CLIMB,
     ("px4", "arming to disarmed after the NAV_LAND, s"): _PX4_LANDING,
     ("px4", "armed on the ground, disarms itself after, s"): _UNDECIDED,
+    ("px4", "landed state 1.5 s after arming on the ground (OFFBOARD, hold setpoint at ground level)"): _UNDECIDED,
+    ("px4", "on the ground: mode change to OFFBOARD, no setpoints yet"): _MODE_UNDECIDED,
+    ("px4", "on the ground: mode change to AUTO.LOITER"): _MODE_UNDECIDED,
     ("px4", "armed on the ground: disarm without force"): _UNDECIDED,
     ("px4", "armed on the ground: disarm with force"): _UNDECIDED,
     ("px4", "stream GPS_GLOBAL_ORIGIN"): (

@@ -12,8 +12,8 @@ on (modes, frames, refusal results, parameter names and defaults) is each family
   UserModeIntention takes them: any mode while disarmed (OFFBOARD without setpoints too);
   armed, OFFBOARD is refused with MAV_RESULT_TEMPORARILY_REJECTED unless a setpoint arrived
   within COM_OF_LOSS_T (offboard is available at once and lost after COM_OF_LOSS_T without a
-  setpoint, so MAVSDK's "one setpoint, then start()" works); AUTO.LOITER is refused on the
-  ground (as measured); after a disarm the mode is the last one the user chose that allows
+  setpoint, so MAVSDK's "one setpoint, then start()" works); after a disarm the mode is the
+  last one the user chose that allows
   arming (a NAV_LAND from OFFBOARD ends in OFFBOARD). When the setpoints stop for
   COM_OF_LOSS_T it falls back to AUTO.LOITER, then lands after SIM_OBL_LAND_T. NAV_TAKEOFF is
   taken in any state (Navigator's Takeoff: param7 AMSL, NaN MIS_TAKEOFF_ALT above the vehicle,
@@ -674,8 +674,6 @@ class Px4Autopilot(Autopilot):
         silence_s = self._now_s - self._last_setpoint_s
         if mode == PX4.external_mode and self.armed and silence_s > self.params[px4.OFFBOARD_LOSS_TIMEOUT.name]:
             return "Offboard denied: no setpoint stream"
-        if mode == px4.LOITER_MODE and self.landed_state == LandedState.ON_GROUND:
-            return "Hold denied: on the ground"  # the firmware answers so (measured; the source indexed is older)
         return None
 
     def set_mode(self, mode: str) -> int:

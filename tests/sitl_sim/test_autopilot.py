@@ -365,10 +365,10 @@ def test_a_takeoff_spools_up_on_the_ground_first(family, spool_param):
     assert states[1][0] == pytest.approx(spool_s, abs=2 * DT_S)
 
 
-def test_px4_refuses_hold_on_the_ground_and_takes_offboard_disarmed():
+def test_px4_takes_any_mode_disarmed_and_offboard_armed_only_with_setpoints():
     flight = Flight("px4")
     ap = flight.ap
-    assert ap.set_mode("AUTO.LOITER") == M.MAV_RESULT_TEMPORARILY_REJECTED  # measured on PX4 main
+    assert ap.set_mode("AUTO.LOITER") == ACCEPTED
     assert ap.set_mode("OFFBOARD") == ACCEPTED and ap.mode == "OFFBOARD"  # no setpoints, disarmed
     assert ap.set_mode("POSCTL") == ACCEPTED
     ap.arm(True, force=False)
