@@ -21,13 +21,16 @@ VEL_ONLY = position_target_type_mask(position=False, velocity=True, acceleration
 
 @pytest.fixture(scope="module")
 def px4_fleet():
-    with sitl_fleet("--count", str(PX4_COUNT), "--speedup", str(SPEEDUP), count=PX4_COUNT) as (proc, base):
+    # Ready at once: these tests arm as soon as they connect; the boot has tests/sitl_sim/test_boot.py.
+    with sitl_fleet("--count", str(PX4_COUNT), "--speedup", str(SPEEDUP), "--boot", "instant",
+                    count=PX4_COUNT) as (proc, base):
         yield proc, base
 
 
 @pytest.fixture(scope="module")
 def ardupilot_fleet():
-    with sitl_fleet("--count", "5", "--speedup", str(SPEEDUP), "--autopilot", "ardupilot", count=5) as (proc, base):
+    with sitl_fleet("--count", "5", "--speedup", str(SPEEDUP), "--autopilot", "ardupilot", "--boot", "instant",
+                    count=5) as (proc, base):
         yield proc, base
 
 
