@@ -16,6 +16,9 @@ from protocol.param_protocol import ParamEncoding
 
 FORCE_ARM_MAGIC = 21196
 """COMPONENT_ARM_DISARM param2 that forces arming or disarming, in both families."""
+MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME = 9
+"""COMMAND_ACK result for a COMMAND_INT in a frame the vehicle does not take (MAVLink common,
+newer than the dialect's MAV_RESULT)."""
 
 
 @dataclass(frozen=True)
@@ -60,11 +63,18 @@ class AutopilotFamily:
         setpoint_timeout: how long it flies on without a setpoint (COM_OF_LOSS_T, GUID_TIMEOUT), s.
         home_is_local_origin: HOME_POSITION's x, y, z is home in the local frame, so home may
             stand in for GPS_GLOBAL_ORIGIN (PX4); else local NED is relative to the EKF origin.
-        param_encoding: how PARAM_VALUE carries integers; ``param_capabilities`` the
-            AUTOPILOT_VERSION capability bits that say so.
+        param_encoding: how PARAM_VALUE carries integers.
+        capabilities: the AUTOPILOT_VERSION capability bits the simulated personality sends: the
+            firmware's, less what the personality does not do (missions, FTP, ...).
         flight_sw_version: AUTOPILOT_VERSION.flight_sw_version of the firmware modelled here.
-        default_intervals_s: message id -> interval it streams on a GCS link unasked, s.
+        default_intervals_s: message id -> interval the simulated personality streams unasked, s.
+        firmware_intervals_s: the same at the firmware's own default rates, for the messages the
+            personality builds (``sitl-fleet --firmware-streams``).
         stream_groups: REQUEST_DATA_STREAM groups (empty: the family ignores that message).
+        prearm_bit: SYS_STATUS carries MAV_SYS_STATUS_PREARM_CHECK, healthy once it may arm in the
+            current mode (ArduCopter); PX4 never sets it present or enabled.
+        command_int_frames: the frames it takes a COMMAND_INT in, whatever the command (others get
+            MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME); None: any frame.
     """
 
     name: str
@@ -90,10 +100,13 @@ class AutopilotFamily:
     setpoint_timeout: ParamDefault
     home_is_local_origin: bool
     param_encoding: ParamEncoding
-    param_capabilities: int
+    capabilities: int
     flight_sw_version: int
     default_intervals_s: Mapping[int, float]
+    firmware_intervals_s: Mapping[int, float]
     stream_groups: tuple[StreamGroup, ...] = ()
+    prearm_bit: bool
+    command_int_frames: frozenset[int] | None = None
 
     def __repr__(self) -> str:
         return f"<AutopilotFamily {self.name}>"

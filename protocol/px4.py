@@ -5,7 +5,8 @@ ground station's setpoints; PX4 takes it only while a setpoint stream (> 2 Hz) a
 leaves it COM_OF_LOSS_T after the stream stops. Refused arming: MAV_RESULT_TEMPORARILY_REJECTED,
 as PX4's commander answers. Integers ride bytewise in PARAM_VALUE. On a GCS link PX4
 streams telemetry unasked (its "normal" mode, intervals rounded) and ignores
-REQUEST_DATA_STREAM.
+REQUEST_DATA_STREAM. A COMMAND_INT outside its global frames is refused, whatever the
+command, with MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME (measured on PX4 main, 2026).
 """
 from __future__ import annotations
 
@@ -35,6 +36,8 @@ def _mode_from_command(params: tuple[float, ...]) -> str:
     return modes.px4_mode_from_command(params[1], params[2])
 
 
+_GLOBAL_FRAMES = frozenset({M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT})
+
 PX4 = AutopilotFamily(
     name="px4",
     label="PX4",
@@ -51,7 +54,9 @@ PX4 = AutopilotFamily(
     mode_from_set_mode=_mode_from_set_mode,
     mode_from_command=_mode_from_command,
     local_frames=frozenset({M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_NED}),
-    global_frames=frozenset({M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}),
+    global_frames=_GLOBAL_FRAMES,
+    command_int_frames=_GLOBAL_FRAMES,
+    prearm_bit=False,
     refused_result=M.MAV_RESULT_TEMPORARILY_REJECTED,
     sysid_param="MAV_SYS_ID",
     tilt=ParamDefault("MPC_TILTMAX_AIR", 35.0),
@@ -59,7 +64,12 @@ PX4 = AutopilotFamily(
     setpoint_timeout=OFFBOARD_LOSS_TIMEOUT,
     home_is_local_origin=True,
     param_encoding=ParamEncoding.BYTEWISE,
-    param_capabilities=M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
+    # The firmware's bits less MISSION_FLOAT/INT, FTP, SET_ATTITUDE_TARGET, FLIGHT_TERMINATION, MISSION_FENCE
+    # and MISSION_RALLY, which the personality does not do. Like the firmware it takes
+    # SET_POSITION_TARGET_GLOBAL_INT without the bit saying so.
+    capabilities=(M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                  | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+                  | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2),
     flight_sw_version=(1 << 24) | (15 << 16) | (0 << 8) | 255,  # 1.15.0, FIRMWARE_VERSION_TYPE_OFFICIAL
     default_intervals_s={
         M.MAVLINK_MSG_ID_HEARTBEAT: 1.0, M.MAVLINK_MSG_ID_SYS_STATUS: 1.0, M.MAVLINK_MSG_ID_ATTITUDE: 0.1,
@@ -68,5 +78,15 @@ PX4 = AutopilotFamily(
         M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: 10.0, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
         M.MAVLINK_MSG_ID_BATTERY_STATUS: 2.0, M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
         M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 0.2, M.MAVLINK_MSG_ID_VFR_HUD: 0.25,
+    },
+    # PX4's onboard/API link (mavlink_main.cpp, MAVLINK_MODE_ONBOARD), as measured on PX4 SIH; it
+    # streams GPS_GLOBAL_ORIGIN on no link.
+    firmware_intervals_s={
+        M.MAVLINK_MSG_ID_HEARTBEAT: 1.0, M.MAVLINK_MSG_ID_SYS_STATUS: 0.2, M.MAVLINK_MSG_ID_ATTITUDE: 0.01,
+        M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1 / 30, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 0.02,
+        M.MAVLINK_MSG_ID_GPS_RAW_INT: 0.125, M.MAVLINK_MSG_ID_HOME_POSITION: 2.0,
+        M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 0.2, M.MAVLINK_MSG_ID_BATTERY_STATUS: 2.0,
+        M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0, M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 0.1,
+        M.MAVLINK_MSG_ID_VFR_HUD: 0.1,
     },
 )

@@ -8,20 +8,26 @@ on (modes, frames, refusal results, parameter names and defaults) is each family
 :class:`protocol.autopilot_family.AutopilotFamily` (:data:`protocol.px4.PX4`,
 :data:`protocol.ardupilot.ARDUCOPTER`), the personality's :attr:`Autopilot.facts`:
 
-* :class:`Px4Autopilot`: PX4 modes (POSCTL, AUTO.*, OFFBOARD). OFFBOARD is refused with
-  MAV_RESULT_TEMPORARILY_REJECTED unless a setpoint arrived within COM_OF_LOSS_T (PX4's
-  commander makes offboard available at once and loses it after COM_OF_LOSS_T without a
-  setpoint, so MAVSDK's "one setpoint, then start()" works); when the setpoints stop for
-  COM_OF_LOSS_T it falls back to AUTO.LOITER, then lands after SIM_OBL_LAND_T.
-  NAV_TAKEOFF param7 is an AMSL altitude (NaN: MIS_TAKEOFF_ALT above home). Local targets
-  in MAV_FRAME_LOCAL_NED and MAV_FRAME_BODY_NED only. Refused arm/disarm:
-  TEMPORARILY_REJECTED, as PX4's commander answers.
+* :class:`Px4Autopilot`: PX4 modes (POSCTL, AUTO.*, OFFBOARD), as Commander's
+  UserModeIntention takes them: any mode while disarmed (OFFBOARD without setpoints too);
+  armed, OFFBOARD is refused with MAV_RESULT_TEMPORARILY_REJECTED unless a setpoint arrived
+  within COM_OF_LOSS_T (offboard is available at once and lost after COM_OF_LOSS_T without a
+  setpoint, so MAVSDK's "one setpoint, then start()" works); after a disarm the mode is the
+  last one the user chose that allows
+  arming (a NAV_LAND from OFFBOARD ends in OFFBOARD). When the setpoints stop for
+  COM_OF_LOSS_T it falls back to AUTO.LOITER, then lands after SIM_OBL_LAND_T. NAV_TAKEOFF is
+  taken in any state (Navigator's Takeoff: param7 AMSL, NaN MIS_TAKEOFF_ALT above the vehicle,
+  never below it; disarmed it waits in AUTO.TAKEOFF for the arming). Local targets in
+  MAV_FRAME_LOCAL_NED and MAV_FRAME_BODY_NED only. Refused arm/disarm: TEMPORARILY_REJECTED,
+  as PX4's commander answers.
 * :class:`ArduCopterAutopilot`: ArduCopter mode numbers. NAV_TAKEOFF only in GUIDED while
   armed and landed, param7 relative to home; position targets accepted once airborne in
   GUIDED; the velocity and acceleration of a target stop after GUID_TIMEOUT (3 s), its
-  position is held. Refused arm/disarm/takeoff: MAV_RESULT_FAILED, as ArduPilot answers.
+  position is held. Refused arm/disarm/takeoff, and a mode it lacks ("No such mode N"):
+  MAV_RESULT_FAILED, as ArduPilot answers. Its pre-arm checks are the current mode's: one that
+  needs a position waits for the EKF to use GPS (:mod:`sitl_sim.boot`).
   GCS failsafe (ArduCopter events.cpp, failsafe_gcs_check): once a HEARTBEAT from system
-  SYSID_MYGCS has been heard, FS_GCS_TIMEOUT s without one trigger FS_GCS_ENABLE's action
+  MAV_GCS_SYSID has been heard, FS_GCS_TIMEOUT s without one trigger FS_GCS_ENABLE's action
   ("GCS Failsafe"): disarm if armed on the ground; LAND holds for 4 s, then descends
   (set_mode_land_with_pause); a vehicle already in LAND keeps landing. When the heartbeat
   returns the failsafe clears ("GCS Failsafe Cleared") and the mode stays. Deviation: stock
@@ -32,12 +38,14 @@ Setpoint fence (both families): a position target, or a NAV_TAKEOFF altitude, ou
 family's fence is refused with a STATUSTEXT (at most one a second): ArduCopter FENCE_ENABLE,
 FENCE_RADIUS (horizontal distance from home, m) and FENCE_ALT_MAX (height above home, m), as
 AC_Fence::check_destination_within_fence rejects GUIDED destinations; PX4 GF_MAX_HOR_DIST and
-GF_MAX_VER_DIST (0 = off, as in PX4). Deviation: stock ArduCopter ships FENCE_ENABLE=0 with
-a 300 m radius, PX4 both limits 0; here both are on, 2000 m and 100 m, wide enough for every
-packaged scenario (the paper's swarms fly up to ~500 m from home at z_d = 10 m; a
-``gcs scenario grid`` fleet a few hundred m wide). Velocity-only targets are not checked.
+GF_MAX_VER_DIST (0 = off). Both ship off, as the firmware does (FENCE_ENABLE 0 with a 150 m
+radius, both PX4 limits 0). Velocity-only targets are not checked.
 PX4's data-link-loss failsafe (NAV_DLL_ACT) is off by default in PX4 and not modelled: its
 offboard-loss failsafe covers a dead ground station.
+
+Both arm only once booted (:mod:`sitl_sim.boot`), and a takeoff from the ground spools up first
+(MOT_SPOOL_TIME, COM_SPOOLUP_TIME; landed state ON_GROUND meanwhile), then climbs speeding up
+and slowing down at the family's rate (WPNAV_ACCEL_Z; MPC_TKO_SPEED over MPC_TKO_RAMP_T).
 
 Without an RC link the manual modes (STABILIZE, ALT_HOLD, POSCTL, ...) hold position, as a
 vehicle with centred sticks would.
@@ -53,13 +61,14 @@ import numpy as np
 
 from typing import ClassVar
 
-from protocol import ardupilot, px4
+from protocol import ardupilot, modes, px4
 from protocol.ardupilot import ARDUCOPTER
 from protocol.autopilot_family import AutopilotFamily
 from protocol.dialect import mavlink
 from protocol.px4 import PX4
+from sitl_sim.boot import Boot, make_boot
 from sitl_sim.control import DEFAULT_LAMBDAS
-from sitl_sim.param_table import INT32, ParameterTable, ParamSpec
+from sitl_sim.param_table import INT8, INT16, INT32, REAL32, ParameterTable, ParamSpec
 
 MAX_ABS_POSITION_M = 100_000.0
 MAX_ABS_VELOCITY_MPS = 50.0
@@ -68,9 +77,6 @@ LANDED_SPEED_MPS = 0.3
 TAKEOFF_DONE_TOLERANCE_M = 0.3
 FENCE_TEXT_INTERVAL_S = 1.0  # a stream of refused setpoints says so once a second, not 20 times
 FAILSAFE_LAND_PAUSE_S = 4.0  # ArduCopter LAND_WITH_DELAY_MS: a failsafe landing holds this long first
-# Setpoint fence defaults of both families, see the module docstring.
-DEFAULT_FENCE_RADIUS_M = 2000.0
-DEFAULT_FENCE_ALT_MAX_M = 100.0
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 DENIED = mavlink.MAV_RESULT_DENIED
@@ -167,13 +173,15 @@ class ReferenceRow:
     track_yaw: bool = True
 
 
-def _common_specs(facts: AutopilotFamily) -> list[ParamSpec]:
-    """The parameters of both families: the controller's gains, the tilt limit and the system id."""
+def _common_specs(facts: AutopilotFamily, *, sysid_type: int, tilt_type: int) -> list[ParamSpec]:
+    """The parameters of both families: the controller's gains, the tilt limit and the system id,
+    the last two of the MAV_PARAM_TYPE the family's firmware gives them."""
     specs = [ParamSpec(f"BS_LAMBDA{i}", lam, 0.01, 100.0, doc="backstepping gain λ (eq. 36-43), 1/s")
              for i, lam in enumerate(DEFAULT_LAMBDAS, start=1)]
     scale = facts.tilt_units_per_deg
-    specs.append(ParamSpec(facts.tilt.name, facts.tilt.default, 5.0 * scale, 70.0 * scale, doc="tilt limit"))
-    specs.append(ParamSpec(facts.sysid_param, 1, 1, 255, INT32,
+    specs.append(ParamSpec(facts.tilt.name, facts.tilt.default, 5.0 * scale, 70.0 * scale, tilt_type,
+                           doc="tilt limit"))
+    specs.append(ParamSpec(facts.sysid_param, 1, 1, 255, sysid_type,
                            doc="system id (read-only here; set with --sysid-base)"))
     return specs
 
@@ -183,8 +191,9 @@ class Autopilot(abc.ABC):
 
     facts: ClassVar[AutopilotFamily]
 
-    def __init__(self, *, system_id: int, home_enu_m: np.ndarray, params: ParameterTable) -> None:
+    def __init__(self, *, system_id: int, home_enu_m: np.ndarray, params: ParameterTable, boot: Boot) -> None:
         self.system_id = system_id
+        self.boot = boot
         self.home_enu_m = np.asarray(home_enu_m, float).copy()
         self.params = params
         self.armed = False
@@ -197,6 +206,7 @@ class Autopilot(abc.ABC):
         self._hold_m: np.ndarray | None = None
         self._hold_yaw = 0.0
         self._carrot_m: np.ndarray | None = None
+        self._carrot_speed_mps = 0.0
         self._target_row: tuple[Target, float, ReferenceRow] | None = None  # (target, hold yaw, its row)
         self._takeoff_alt_m = 0.0
         self._landed_since_s: float | None = None
@@ -207,6 +217,7 @@ class Autopilot(abc.ABC):
         self._view: VehicleView | None = None
         self._land_pause_until_s = -math.inf
         self._fence_text_s = -math.inf
+        self._spool_until_s = -math.inf
 
     # ----- the family's rules (overridden) -----
     @abc.abstractmethod
@@ -232,15 +243,19 @@ class Autopilot(abc.ABC):
         return math.radians(self.params[self.facts.tilt.name] * (1.0 / self.facts.tilt_units_per_deg))
 
     @abc.abstractmethod
-    def takeoff_altitude_m(self, param7: float, home_alt_amsl_m: float) -> float:
-        """Takeoff altitude above home from NAV_TAKEOFF's param7."""
+    def takeoff(self, param7: float, home_alt_amsl_m: float) -> int:
+        """MAV_CMD_NAV_TAKEOFF with its param7 (the family reads it), home at ``home_alt_amsl_m``: its MAV_RESULT."""
 
     @abc.abstractmethod
-    def check_takeoff(self) -> str | None:
-        """Why a takeoff is refused now, or None."""
+    def unknown_mode_result(self, params: tuple[float, ...]) -> int:
+        """The MAV_RESULT of a MAV_CMD_DO_SET_MODE (params 1..7) naming a mode the family lacks; says why."""
 
     def mode_change_problem(self, mode: str) -> str | None:
         return None
+
+    def prearm_ok(self, now_s: float) -> bool:
+        """Whether its pre-arm checks pass at ``now_s`` in the current mode (it may arm; SYS_STATUS's bit)."""
+        return self.boot.armable(now_s)
 
     def target_problem(self) -> str | None:
         """Why an external target is ignored in the current state (None: it is taken)."""
@@ -277,6 +292,16 @@ class Autopilot(abc.ABC):
 
     @property
     @abc.abstractmethod
+    def takeoff_accel_mps2(self) -> float:
+        """How fast a takeoff's climb speeds up and slows down, m/s²."""
+
+    @property
+    @abc.abstractmethod
+    def spool_up_s(self) -> float:
+        """How long the motors spool up on the ground before a takeoff climbs, s (landed state ON_GROUND meanwhile)."""
+
+    @property
+    @abc.abstractmethod
     def land_speed_mps(self) -> float:
         """Descent speed when landing, m/s."""
 
@@ -298,6 +323,9 @@ class Autopilot(abc.ABC):
         if arm:
             if self.armed:
                 return ACCEPTED
+            if not force and not self.prearm_ok(self._now_s):
+                self.say(mavlink.MAV_SEVERITY_CRITICAL, self.boot.texts.arm_refused)
+                return self.facts.refused_result
             if self._view is not None and not self._view.on_ground and not force:
                 self.say(mavlink.MAV_SEVERITY_CRITICAL, "Arming denied: not landed")
                 return self.facts.refused_result
@@ -325,22 +353,14 @@ class Autopilot(abc.ABC):
         self._enter(mode)
         return ACCEPTED
 
-    def takeoff(self, param7: float, home_alt_amsl_m: float) -> int:
-        altitude = self.takeoff_altitude_m(param7, home_alt_amsl_m)
-        if not (math.isfinite(altitude) and 0.5 <= altitude <= 1000.0):
-            self.say(mavlink.MAV_SEVERITY_WARNING, "Takeoff denied: altitude out of range")
-            return DENIED
+    def _takeoff_fence_problem(self, altitude_m: float) -> str | None:
+        """Why a takeoff to ``altitude_m`` above home is outside the fence, or None."""
         alt_max_m = self.fence_limits_m()[1]
-        if altitude > alt_max_m:
-            self.say(mavlink.MAV_SEVERITY_WARNING, f"Takeoff denied: {altitude:.0f} m above fence {alt_max_m:g} m")
-            return DENIED
-        problem = self.check_takeoff()
-        if problem is not None:
-            self.say(mavlink.MAV_SEVERITY_CRITICAL, problem)
-            return self.facts.refused_result
-        self._takeoff_alt_m = altitude
-        self._start_takeoff()
-        return ACCEPTED
+        return f"Takeoff denied: {altitude_m:.0f} m above fence {alt_max_m:g} m" if altitude_m > alt_max_m else None
+
+    def _height_m(self) -> float:
+        """The vehicle's height above home now, m (0 before its first tick)."""
+        return float(self._view.pos_m[2] - self.home_enu_m[2]) if self._view is not None else 0.0
 
     def land(self) -> int:
         self._enter(self.facts.land_mode)
@@ -376,6 +396,8 @@ class Autopilot(abc.ABC):
         """Advance the state machine; return the reference to track and motors-on."""
         self._now_s = now_s
         self._view = view
+        if now_s >= self.boot.next_event_s:
+            self.boot.update(now_s, armed=self.armed, say=self.say)
         self._failsafes(now_s, view)
         self._landing_logic(now_s, view)
         if not self.armed:
@@ -388,8 +410,12 @@ class Autopilot(abc.ABC):
         dt = self._tick_s
         if self.behaviour is Behaviour.TAKEOFF:
             goal = self._hold_xy_at(self._takeoff_alt_m)
-            speed = self.takeoff_speed_mps
-            row = self._carrot_towards(goal, speed, dt)
+            if self.landed_state == LandedState.ON_GROUND and goal[2] - view.pos_m[2] > TAKEOFF_DONE_TOLERANCE_M:
+                if now_s < self._spool_until_s:
+                    # Spooling up: still on the ground, as the firmware's land detector says.
+                    return ReferenceRow(pos_m=np.array([view.pos_m[0], view.pos_m[1], -1.0]), yaw_rad=self._hold_yaw)
+                self.landed_state = LandedState.TAKEOFF
+            row = self._carrot_towards(goal, self.takeoff_speed_mps, dt, self.takeoff_accel_mps2)
             if abs(view.pos_m[2] - goal[2]) < TAKEOFF_DONE_TOLERANCE_M:
                 self._takeoff_done(view)
             return row
@@ -440,19 +466,28 @@ class Autopilot(abc.ABC):
         base = self._hold_m if self._hold_m is not None else self.home_enu_m
         return np.array([base[0], base[1], self.home_enu_m[2] + alt_above_home_m])
 
-    def _carrot_towards(self, goal: np.ndarray, speed_mps: float, dt_s: float) -> ReferenceRow:
-        """A reference moving at ``speed_mps`` towards ``goal``, with its velocity fed forward."""
+    def _carrot_towards(self, goal: np.ndarray, speed_mps: float, dt_s: float,
+                        accel_mps2: float = math.inf) -> ReferenceRow:
+        """A reference moving towards ``goal`` at up to ``speed_mps``, speeding up and slowing down to
+        stop there at ``accel_mps2`` (inf: at once), with its velocity and acceleration fed forward."""
         if self._carrot_m is None:
             self._carrot_m = self._view.pos_m.copy() if self._view is not None else goal.copy()
+            self._carrot_speed_mps = 0.0
         offset = goal - self._carrot_m
         distance = float(np.linalg.norm(offset))
-        step = speed_mps * dt_s
-        if distance <= step:
+        previous = self._carrot_speed_mps
+        speed = min(speed_mps, previous + accel_mps2 * dt_s, math.sqrt(2.0 * accel_mps2 * distance))
+        step = speed * dt_s
+        if distance <= step or distance < 1e-6:
             self._carrot_m = goal.copy()
+            self._carrot_speed_mps = 0.0
             return ReferenceRow(pos_m=goal.copy(), yaw_rad=self._hold_yaw)
         direction = offset / distance
         self._carrot_m = self._carrot_m + direction * step
-        return ReferenceRow(pos_m=self._carrot_m.copy(), vel_mps=direction * speed_mps, yaw_rad=self._hold_yaw)
+        self._carrot_speed_mps = speed
+        acc = direction * ((speed - previous) / dt_s) if math.isfinite(accel_mps2) else _ZERO_3
+        return ReferenceRow(pos_m=self._carrot_m.copy(), vel_mps=direction * speed, acc_mps2=acc,
+                            yaw_rad=self._hold_yaw)
 
     def _rtl_reference(self, view: VehicleView, dt_s: float) -> ReferenceRow:
         alt = max(self.rtl_alt_m, view.pos_m[2] - self.home_enu_m[2])
@@ -487,13 +522,16 @@ class Autopilot(abc.ABC):
         self.say(mavlink.MAV_SEVERITY_INFO, f"Mode {mode}")
 
     def _start_takeoff(self) -> None:
+        """Climb to ``_takeoff_alt_m``: from the ground after the spool-up (ON_GROUND, then TAKEOFF); in the
+        air at once (the landed state stays IN_AIR)."""
         self.behaviour = Behaviour.TAKEOFF
         self._carrot_m = None
-        self.landed_state = LandedState.TAKEOFF
+        self._spool_until_s = self._now_s + self.spool_up_s
         self.say(mavlink.MAV_SEVERITY_INFO, f"Takeoff to {self._takeoff_alt_m:.1f} m")
 
     def _takeoff_done(self, view: VehicleView) -> None:
-        self.landed_state = LandedState.IN_AIR
+        if not view.on_ground:
+            self.landed_state = LandedState.IN_AIR
         self._hold_m = self._hold_xy_at(self._takeoff_alt_m)
         self.behaviour = self.behaviour_of(self.mode)
         self.say(mavlink.MAV_SEVERITY_INFO, "Takeoff complete")
@@ -525,6 +563,12 @@ class Autopilot(abc.ABC):
         """Subclasses add their setpoint-loss behaviour."""
 
 
+# PX4 modes whose mode_req_prevent_arming is set (ModeUtil/mode_requirements.cpp), and AUTO.TAKEOFF: a
+# disarm does not return to these.
+PREVENTS_ARMING = frozenset({"AUTO.RTL", "AUTO.LAND", "AUTO.PRECLAND", "AUTO.FOLLOW_TARGET", "POSCTL.ORBIT",
+                             px4.TAKEOFF_MODE})
+
+
 class Px4Autopilot(Autopilot):
     facts = PX4
 
@@ -534,10 +578,11 @@ class Px4Autopilot(Autopilot):
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
         self._offboard_lost_s: float | None = None
+        self._mode_after_disarm = self.mode
 
     @staticmethod
     def parameter_specs() -> list[ParamSpec]:
-        return _common_specs(PX4) + [
+        return _common_specs(PX4, sysid_type=INT32, tilt_type=REAL32) + [
             ParamSpec(px4.OFFBOARD_LOSS_TIMEOUT.name, px4.OFFBOARD_LOSS_TIMEOUT.default, 0.1, 60.0,
                       doc="offboard setpoint loss timeout, s"),
             ParamSpec("SIM_OBL_LAND_T", 5.0, 0.0, 600.0, doc="SITL: hold after offboard loss, then land, s"),
@@ -545,14 +590,26 @@ class Px4Autopilot(Autopilot):
             ParamSpec("COM_DISARM_PRFLT", 10.0, 0.0, 60.0, doc="disarm delay when armed but not taking off, s"),
             ParamSpec("MIS_TAKEOFF_ALT", 2.5, 0.5, 1000.0, doc="default takeoff altitude above home, m"),
             ParamSpec(px4.TAKEOFF_SPEED.name, px4.TAKEOFF_SPEED.default, 0.1, 10.0, doc="takeoff climb speed, m/s"),
+            ParamSpec("COM_SPOOLUP_TIME", 1.0, 0.0, 5.0, doc="motor spool-up before a takeoff climbs, s"),
+            ParamSpec("MPC_TKO_RAMP_T", 3.0, 0.1, 1.0e3, doc="takeoff climb speed ramp-up time, s"),
             ParamSpec("MPC_LAND_SPEED", 0.7, 0.1, 5.0, doc="landing descent speed, m/s"),
             ParamSpec("MPC_XY_CRUISE", 5.0, 0.5, 20.0, doc="RTL horizontal speed, m/s"),
             ParamSpec("RTL_RETURN_ALT", 30.0, 2.0, 500.0, doc="RTL altitude above home, m"),
-            # PX4 defaults both to 0 (off); on here, see the module docstring.
-            ParamSpec("GF_MAX_HOR_DIST", DEFAULT_FENCE_RADIUS_M, 0.0, 10000.0,
+            ParamSpec("GF_MAX_HOR_DIST", 0.0, 0.0, 10000.0,
                       doc="setpoint fence: max horizontal distance from home, m (0: off)"),
-            ParamSpec("GF_MAX_VER_DIST", DEFAULT_FENCE_ALT_MAX_M, 0.0, 10000.0,
+            ParamSpec("GF_MAX_VER_DIST", 0.0, 0.0, 10000.0,
                       doc="setpoint fence: max height above home, m (0: off)"),
+            # Stored with the firmware's defaults for a ground station that reads them; the simulated
+            # vehicle flies the paper's backstepping loops (sitl_sim.control), which have none of these.
+            ParamSpec("COM_OBL_RC_ACT", 0, 0, 7, INT32, doc="offboard loss action with RC (not flown here)"),
+            ParamSpec("COM_RC_IN_MODE", 1, 0, 4, INT32, doc="manual control input source (no RC here)"),
+            ParamSpec("NAV_DLL_ACT", 0, 0, 6, INT32, doc="data link loss action (0: off, as here)"),
+            ParamSpec("MPC_XY_VEL_MAX", 12.0, 0.0, 20.0, doc="max horizontal velocity, m/s (not flown here)"),
+            ParamSpec("MPC_ACC_HOR", 3.0, 2.0, 15.0, doc="horizontal acceleration (auto), m/s² (not flown here)"),
+            ParamSpec("MPC_ACC_HOR_MAX", 5.0, 2.0, 15.0, doc="max horizontal acceleration, m/s² (not flown here)"),
+            ParamSpec("MPC_JERK_AUTO", 4.0, 1.0, 80.0, doc="jerk limit (auto), m/s³ (not flown here)"),
+            ParamSpec("MPC_JERK_MAX", 8.0, 0.5, 500.0, doc="max jerk, m/s³ (not flown here)"),
+            ParamSpec("MPC_Z_VEL_MAX_UP", 3.0, 0.5, 8.0, doc="max climb rate, m/s (not flown here)"),
         ]
 
     def behaviour_of(self, mode: str) -> Behaviour:
@@ -562,44 +619,76 @@ class Px4Autopilot(Autopilot):
         horizontal, vertical = self.params["GF_MAX_HOR_DIST"], self.params["GF_MAX_VER_DIST"]
         return horizontal if horizontal > 0 else math.inf, vertical if vertical > 0 else math.inf
 
-    def takeoff_altitude_m(self, param7: float, home_alt_amsl_m: float) -> float:
+    def takeoff(self, param7: float, home_alt_amsl_m: float) -> int:
+        """Commander takes NAV_TAKEOFF in any state (AUTO.TAKEOFF as the user's intention); Navigator's
+        Takeoff::set_takeoff_position then climbs to param7 (AMSL; NaN: MIS_TAKEOFF_ALT above where the
+        vehicle is), never down: below the vehicle it stays at its altitude. Disarmed, it waits in
+        AUTO.TAKEOFF and climbs once armed."""
         if math.isnan(param7):
-            return self.params["MIS_TAKEOFF_ALT"]
-        return param7 - home_alt_amsl_m
+            height_m = self._height_m() + self.params["MIS_TAKEOFF_ALT"]
+            self.say(mavlink.MAV_SEVERITY_INFO,
+                     f"Using default takeoff altitude: {self.params['MIS_TAKEOFF_ALT']:.1f} m")
+        elif math.isfinite(param7) and abs(param7 - home_alt_amsl_m) <= MAX_ABS_POSITION_M:
+            height_m = param7 - home_alt_amsl_m
+        else:  # a sanity bound of ours, as for setpoints: PX4 would climb to (or stay below) any number
+            self.say(mavlink.MAV_SEVERITY_WARNING, "Takeoff denied: altitude out of range")
+            return DENIED
+        if height_m < self._height_m():
+            self.say(mavlink.MAV_SEVERITY_CRITICAL, "Already higher than takeoff altitude")
+            height_m = self._height_m()
+        problem = self._takeoff_fence_problem(height_m)
+        if problem is not None:
+            self.say(mavlink.MAV_SEVERITY_WARNING, problem)
+            return DENIED
+        self._takeoff_alt_m = height_m
+        self._enter(px4.TAKEOFF_MODE)
+        if self.armed:
+            self._start_takeoff()
+        return ACCEPTED
 
-    def check_takeoff(self) -> str | None:
-        if not self.armed:
-            return "Takeoff denied: disarmed"
-        if self.landed_state != LandedState.ON_GROUND:
-            return "Takeoff denied: already flying"
-        return None
+    def unknown_mode_result(self, params: tuple[float, ...]) -> int:
+        # Commander's DO_SET_MODE: an unknown AUTO sub mode is denied; an unknown main mode selects no
+        # mode, and "no change" is ACCEPTED.
+        main, sub = params[1], params[2]
+        if main == modes.PX4_MAIN_MODES["AUTO"] and sub > 0:
+            self.say(mavlink.MAV_SEVERITY_CRITICAL, "Unsupported auto mode")
+            return TEMPORARILY_REJECTED
+        self.say(mavlink.MAV_SEVERITY_CRITICAL, "Unsupported main mode")
+        return ACCEPTED
 
-    def _start_takeoff(self) -> None:
-        self.mode = px4.TAKEOFF_MODE
-        super()._start_takeoff()
+    def arm(self, arm: bool, *, force: bool) -> int:
+        result = super().arm(arm, force=force)
+        if arm and result == ACCEPTED and self.behaviour is Behaviour.TAKEOFF and \
+                self.landed_state == LandedState.ON_GROUND:
+            self._start_takeoff()  # armed in AUTO.TAKEOFF: the takeoff it was given goes ahead
+        return result
 
     def _takeoff_done(self, view: VehicleView) -> None:
+        if self.landed_state == LandedState.ON_GROUND:
+            return  # Navigator completes a takeoff only once airborne: a takeoff to here waits in AUTO.TAKEOFF
         super()._takeoff_done(view)
         self._enter(px4.LOITER_MODE)
 
     def mode_change_problem(self, mode: str) -> str | None:
-        if mode not in PX4.mode_names:
-            return f"Unknown mode {mode}"
+        # UserModeIntention::change takes any mode while disarmed, and armed only one that can run.
         silence_s = self._now_s - self._last_setpoint_s
-        if mode == PX4.external_mode and silence_s > self.params[px4.OFFBOARD_LOSS_TIMEOUT.name]:
+        if mode == PX4.external_mode and self.armed and silence_s > self.params[px4.OFFBOARD_LOSS_TIMEOUT.name]:
             return "Offboard denied: no setpoint stream"
-        if mode == px4.TAKEOFF_MODE and self.landed_state != LandedState.ON_GROUND:
-            return "Takeoff mode denied: in air"
         return None
 
     def set_mode(self, mode: str) -> int:
-        if mode == px4.TAKEOFF_MODE and self.mode_change_problem(mode) is None:
-            self._takeoff_alt_m = self.params["MIS_TAKEOFF_ALT"]
-            result = super().set_mode(mode)
-            if self.armed:
-                self._start_takeoff()
-            return result
-        return super().set_mode(mode)
+        if mode == px4.TAKEOFF_MODE:
+            return self.takeoff(math.nan, 0.0)  # AUTO.TAKEOFF by itself: MIS_TAKEOFF_ALT above here
+        result = super().set_mode(mode)
+        if result == ACCEPTED and mode not in PREVENTS_ARMING:
+            self._mode_after_disarm = mode
+        return result
+
+    def _disarm(self, why: str) -> None:
+        super()._disarm(why)
+        # UserModeIntention::onDisarm: back to the last mode the user chose that allows arming.
+        self.mode = self._mode_after_disarm
+        self.behaviour = self.behaviour_of(self.mode)
 
     def _enter(self, mode: str) -> None:
         keep = self.target if mode == PX4.external_mode else None
@@ -623,6 +712,15 @@ class Px4Autopilot(Autopilot):
     @property
     def takeoff_speed_mps(self) -> float:
         return self.params[px4.TAKEOFF_SPEED.name]
+
+    @property
+    def spool_up_s(self) -> float:
+        return self.params["COM_SPOOLUP_TIME"]
+
+    @property
+    def takeoff_accel_mps2(self) -> float:
+        # FlightTaskAuto's takeoff ramps the climb speed up to MPC_TKO_SPEED over MPC_TKO_RAMP_T.
+        return self.params[px4.TAKEOFF_SPEED.name] / self.params["MPC_TKO_RAMP_T"]
 
     @property
     def land_speed_mps(self) -> float:
@@ -665,6 +763,8 @@ class ArduCopterAutopilot(Autopilot):
                    ARDUCOPTER.rtl_mode: Behaviour.RTL, "SMART_RTL": Behaviour.RTL}
     _ARMABLE = frozenset({"STABILIZE", "ALT_HOLD", "LOITER", "GUIDED", "POSHOLD", "ACRO", "SPORT", "DRIFT",
                           "BRAKE", "AUTO"})
+    _NEEDS_POSITION = frozenset({"AUTO", "GUIDED", "LOITER", "RTL", "CIRCLE", "DRIFT", "POSHOLD", "BRAKE",
+                                 "THROW", "SMART_RTL", "FOLLOW", "ZIGZAG", "AUTO_RTL"})
     # FS_GCS_ENABLE -> the mode its action flies here (ArduCopter defines.h FS_GCS_*): 1 RTL, 2 RTL
     # (deprecated "continue mission"), 3 SmartRTL or RTL, 4 SmartRTL or land, 5 land, 6 auto
     # DO_LAND_START or RTL (no mission here: RTL), 7 brake or land. SMART_RTL flies as RTL here.
@@ -677,32 +777,39 @@ class ArduCopterAutopilot(Autopilot):
 
     @staticmethod
     def parameter_specs() -> list[ParamSpec]:
-        return _common_specs(ARDUCOPTER) + [
+        return _common_specs(ARDUCOPTER, sysid_type=INT16, tilt_type=INT16) + [
             ParamSpec(ardupilot.GUIDED_TIMEOUT.name, ardupilot.GUIDED_TIMEOUT.default, 0.1, 5.0,
                       doc="guided velocity/accel target timeout, s"),
-            ParamSpec("DISARM_DELAY", 10.0, 0.0, 127.0, INT32, doc="disarm delay after landing, s"),
+            ParamSpec("DISARM_DELAY", 10.0, 0.0, 127.0, INT8, doc="disarm delay after landing, s"),
             ParamSpec("PILOT_TKOFF_ALT", 250.0, 0.0, 100000.0, doc="takeoff altitude when param7 is NaN, cm"),
             ParamSpec("WPNAV_SPEED_UP", 250.0, 10.0, 1000.0, doc="climb speed, cm/s"),
+            ParamSpec("MOT_SPOOL_TIME", 0.5, 0.05, 2.0, doc="motor spool-up before a takeoff climbs, s"),
+            ParamSpec("WPNAV_ACCEL_Z", 100.0, 50.0, 500.0, doc="takeoff climb acceleration, cm/s²"),
             ParamSpec("LAND_SPEED", 50.0, 30.0, 200.0, doc="final descent speed, cm/s"),
-            ParamSpec("WPNAV_SPEED", 500.0, 20.0, 2000.0, doc="RTL horizontal speed, cm/s"),
+            ParamSpec("WPNAV_SPEED", 1000.0, 20.0, 2000.0, doc="RTL horizontal speed, cm/s"),
+            # Stored with the firmware's defaults for a ground station that reads them; the simulated
+            # vehicle flies the paper's backstepping loops (sitl_sim.control), which have none of these.
+            ParamSpec("WPNAV_ACCEL", 250.0, 50.0, 500.0, doc="horizontal acceleration, cm/s² (not flown here)"),
+            ParamSpec("PSC_JERK_XY", 5.0, 1.0, 20.0, doc="horizontal jerk limit, m/s³ (not flown here)"),
+            ParamSpec("PSC_JERK_Z", 5.0, 5.0, 50.0, doc="vertical jerk limit, m/s³ (not flown here)"),
+            ParamSpec("PSC_POSXY_P", 1.0, 0.5, 2.0, doc="horizontal position P gain, 1/s (not flown here: BS_LAMBDA3..6)"),
             ParamSpec("RTL_ALT", 1500.0, 200.0, 300000.0, doc="RTL altitude above home, cm"),
-            ParamSpec("SR0_EXT_STAT", 0.0, 0.0, 50.0, INT32, doc="SYS_STATUS, GPS_RAW_INT, ... rate, Hz"),
-            ParamSpec("SR0_POSITION", 0.0, 0.0, 50.0, INT32, doc="GLOBAL/LOCAL_POSITION rate, Hz"),
-            ParamSpec("SR0_EXTRA1", 0.0, 0.0, 50.0, INT32, doc="ATTITUDE rate, Hz"),
-            ParamSpec("SR0_EXTRA3", 0.0, 0.0, 50.0, INT32, doc="SYSTEM_TIME, BATTERY_STATUS rate, Hz"),
+            ParamSpec("SR0_EXT_STAT", 0.0, 0.0, 50.0, INT16, doc="SYS_STATUS, GPS_RAW_INT, ... rate, Hz"),
+            ParamSpec("SR0_POSITION", 0.0, 0.0, 50.0, INT16, doc="GLOBAL/LOCAL_POSITION rate, Hz"),
+            ParamSpec("SR0_EXTRA1", 0.0, 0.0, 50.0, INT16, doc="ATTITUDE rate, Hz"),
+            ParamSpec("SR0_EXTRA3", 0.0, 0.0, 50.0, INT16, doc="SYSTEM_TIME, BATTERY_STATUS rate, Hz"),
             # Stock ArduCopter defaults FS_GCS_ENABLE to 0; 5 here, see the module docstring.
-            ParamSpec("FS_GCS_ENABLE", 5, 0, 7, INT32,
+            ParamSpec("FS_GCS_ENABLE", ardupilot.GCS_FAILSAFE_ACTION.default, 0, 7, INT8,
                       doc="GCS failsafe: 0 off, 1 RTL, 2 RTL, 3 SmartRTL/RTL, 4 SmartRTL/land, 5 land, 6 RTL, "
                           "7 brake"),
             ParamSpec(ardupilot.GCS_FAILSAFE_TIMEOUT.name, ardupilot.GCS_FAILSAFE_TIMEOUT.default, 2.0, 120.0,
                       doc="GCS heartbeat loss before the GCS failsafe, s"),
-            ParamSpec(ardupilot.GCS_SYSID.name, ardupilot.GCS_SYSID.default, 1, 255, INT32,
+            ParamSpec(ardupilot.GCS_SYSID.name, ardupilot.GCS_SYSID.default, 1, 255, INT16,
                       doc="system id of the GCS whose heartbeat counts"),
-            # Stock ArduCopter: FENCE_ENABLE 0, FENCE_RADIUS 300; see the module docstring.
-            ParamSpec("FENCE_ENABLE", 1, 0, 1, INT32, doc="setpoint fence: 0 off, 1 on"),
-            ParamSpec("FENCE_RADIUS", DEFAULT_FENCE_RADIUS_M, 30.0, 10000.0,
+            ParamSpec("FENCE_ENABLE", 0, 0, 1, INT8, doc="setpoint fence: 0 off, 1 on"),
+            ParamSpec("FENCE_RADIUS", 150.0, 30.0, 10000.0,
                       doc="setpoint fence: max horizontal distance from home, m"),
-            ParamSpec("FENCE_ALT_MAX", DEFAULT_FENCE_ALT_MAX_M, 10.0, 1000.0,
+            ParamSpec("FENCE_ALT_MAX", 100.0, 10.0, 1000.0,
                       doc="setpoint fence: max height above home, m"),
         ]
 
@@ -719,17 +826,43 @@ class ArduCopterAutopilot(Autopilot):
         if system_id == self.params[ardupilot.GCS_SYSID.name]:
             self._gcs_seen_s = self._now_s
 
-    def takeoff_altitude_m(self, param7: float, home_alt_amsl_m: float) -> float:
-        return self.params["PILOT_TKOFF_ALT"] / 100.0 if math.isnan(param7) else param7
+    def prearm_ok(self, now_s: float) -> bool:
+        # AP_Arming checks the current mode: one that needs a position (Mode::requires_GPS) waits for the
+        # EKF to use GPS, the others only for the pre-arm bit's checks (ArduCopter "sets the pre-arm bit for
+        # the current mode only").
+        if self.mode in self._NEEDS_POSITION:
+            return self.boot.armable(now_s)
+        return self.boot.prearm_healthy(now_s)
 
-    def check_takeoff(self) -> str | None:
+    def takeoff(self, param7: float, home_alt_amsl_m: float) -> int:
+        """GUIDED only, armed and landed; param7 is the height above home (NaN: PILOT_TKOFF_ALT)."""
+        altitude_m = self.params["PILOT_TKOFF_ALT"] / 100.0 if math.isnan(param7) else param7
+        if not (math.isfinite(altitude_m) and 0.5 <= altitude_m <= 1000.0):
+            self.say(mavlink.MAV_SEVERITY_WARNING, "Takeoff denied: altitude out of range")
+            return DENIED
+        problem = self._takeoff_fence_problem(altitude_m)
+        if problem is not None:
+            self.say(mavlink.MAV_SEVERITY_WARNING, problem)
+            return DENIED
         if self.mode != ARDUCOPTER.external_mode:
-            return "Takeoff failed: not in GUIDED"
-        if not self.armed:
-            return "Takeoff failed: disarmed"
-        if self.landed_state != LandedState.ON_GROUND:
-            return "Takeoff failed: already flying"
-        return None
+            problem = "Takeoff failed: not in GUIDED"
+        elif not self.armed:
+            problem = "Takeoff failed: disarmed"
+        elif self.landed_state != LandedState.ON_GROUND:
+            problem = "Takeoff failed: already flying"
+        if problem is not None:
+            self.say(mavlink.MAV_SEVERITY_CRITICAL, problem)
+            return ARDUCOPTER.refused_result
+        self._takeoff_alt_m = altitude_m
+        self._start_takeoff()
+        return ACCEPTED
+
+    def unknown_mode_result(self, params: tuple[float, ...]) -> int:
+        # GCS_MAVLINK::_set_mode_common: Copter::set_mode fails (notify_no_such_mode): MAV_RESULT_FAILED.
+        number = params[1]
+        self.say(mavlink.MAV_SEVERITY_WARNING, f"No such mode {int(number)}" if math.isfinite(number)
+                 else "No such mode")
+        return ARDUCOPTER.refused_result
 
     def arm(self, arm: bool, *, force: bool) -> int:
         if arm and not self.armed and not force and self.mode not in self._ARMABLE:
@@ -747,6 +880,14 @@ class ArduCopterAutopilot(Autopilot):
     @property
     def takeoff_speed_mps(self) -> float:
         return self.params["WPNAV_SPEED_UP"] / 100.0
+
+    @property
+    def spool_up_s(self) -> float:
+        return self.params["MOT_SPOOL_TIME"]
+
+    @property
+    def takeoff_accel_mps2(self) -> float:
+        return self.params["WPNAV_ACCEL_Z"] / 100.0
 
     @property
     def land_speed_mps(self) -> float:
@@ -805,15 +946,16 @@ class ArduCopterAutopilot(Autopilot):
 AUTOPILOTS: dict[str, type[Autopilot]] = {cls.facts.name: cls for cls in (Px4Autopilot, ArduCopterAutopilot)}
 
 
-def make_autopilot(family: str, *, system_id: int, home_enu_m: np.ndarray) -> Autopilot:
-    """A fresh autopilot of ``family`` ("px4" or "ardupilot") with its default parameters."""
+def make_autopilot(family: str, *, system_id: int, home_enu_m: np.ndarray, boot: str = "instant") -> Autopilot:
+    """A fresh autopilot of ``family`` ("px4" or "ardupilot") with its default parameters, booting as
+    ``boot`` says (:mod:`sitl_sim.boot`: "short", "firmware" or, by default, "instant")."""
     try:
         cls = AUTOPILOTS[family]
     except KeyError:
         raise ValueError(f"unknown autopilot {family!r}; choose from {', '.join(AUTOPILOTS)}") from None
     table = ParameterTable(cls.parameter_specs())
     table.set(cls.facts.sysid_param, system_id)
-    return cls(system_id=system_id, home_enu_m=home_enu_m, params=table)
+    return cls(system_id=system_id, home_enu_m=home_enu_m, params=table, boot=make_boot(family, boot))
 
 
 __all__ = ["Autopilot", "Px4Autopilot", "ArduCopterAutopilot", "Behaviour", "LandedState", "Target",

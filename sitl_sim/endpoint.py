@@ -15,8 +15,9 @@ they reach the endpoint; the endpoint only tells the ground station, in one STAT
 """
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
+from protocol.autopilot_family import MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME
 from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint, enu_to_geodetic, used_fields
 from protocol.link import Link
@@ -56,7 +57,7 @@ class VehicleEndpoint:
 
     def __init__(self, *, autopilot: Autopilot, link: Link | LinkGroup, fleet_origin: GeoPoint,
                  clock: Callable[[], float], read_state: Callable[[], PhysicalState],
-                 default_intervals_s: dict[int, float] | None = None,
+                 default_intervals_s: Mapping[int, float] | None = None,
                  read_consumed_mah: Callable[[], float] | None = None) -> None:
         self.autopilot = autopilot
         self.link = link
@@ -134,6 +135,10 @@ class VehicleEndpoint:
                                    msg.param7))
 
     def _on_command_int(self, msg: M.MAVLink_message) -> None:
+        frames = self.autopilot.facts.command_int_frames
+        if frames is not None and msg.frame not in frames:
+            self._send_ack(msg, msg.command, MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME)
+            return
         self._answer_command(msg, (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y),
                                    msg.z))
 
@@ -142,7 +147,9 @@ class VehicleEndpoint:
         self._send_ack(msg, msg.command, self.commands.run(msg.command, params))
         requested = follow_up_message(msg.command, params)
         if requested in self.telemetry.builders:
-            self.link.send(self.telemetry.builders[requested](self.clock(), self.read_state()))
+            reply = self.telemetry.builders[requested](self.clock(), self.read_state())
+            if reply is not None:  # asked for what it has not yet (an EKF origin before it has one): ACCEPTED, no reply
+                self.link.send(reply)
         self.flush_events()
 
     def _on_set_mode(self, msg: M.MAVLink_message) -> None:

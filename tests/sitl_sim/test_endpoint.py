@@ -79,6 +79,8 @@ def test_with_signing_only_a_signed_heartbeat_holds_the_gcs_failsafe_off():
 def test_a_setpoint_outside_the_fence_is_not_applied_counted_and_said():
     endpoint, link = _endpoint("px4")
     ap = endpoint.autopilot
+    ap.params.set("GF_MAX_HOR_DIST", 2000.0)  # PX4 ships its fence off
+    ap.params.set("GF_MAX_VER_DIST", 100.0)
     endpoint.on_message(_from(_local_target(50.0, 20.0, -10.0), 255))
     assert endpoint.rejected_packets == 0
     np.testing.assert_allclose(ap.target.pos_m, HOME_M + [20.0, 50.0, 10.0])
@@ -89,3 +91,53 @@ def test_a_setpoint_outside_the_fence_is_not_applied_counted_and_said():
     np.testing.assert_allclose(ap.target.pos_m, HOME_M + [20.0, 50.0, 10.0])
     texts = [m.text for m in link.sent if m.get_type() == "STATUSTEXT"]
     assert texts == ["Target outside fence: 2500 m from home > 2000"]  # one a second of sim time
+
+
+def _command(command: int, *params: float, as_int_in_frame: int | None = None):
+    p = [float(x) for x in params] + [0.0] * (7 - len(params))
+    if as_int_in_frame is None:
+        return M.MAVLink_command_long_message(1, 1, command, 0, *p)
+    return M.MAVLink_command_int_message(1, 1, as_int_in_frame, command, 0, 0, *p[:4], 0, 0, p[6])
+
+
+def _ack_of(endpoint: VehicleEndpoint, link: _Link, msg) -> int:
+    endpoint.on_message(_from(msg, 255))
+    (ack,) = [m for m in link.sent if m.get_type() == "COMMAND_ACK"]
+    link.sent.clear()
+    return ack.result
+
+
+def test_a_mode_the_family_lacks_is_answered_as_its_firmware_does():
+    copter, link = _endpoint("ardupilot")
+    assert _ack_of(copter, link, _command(M.MAV_CMD_DO_SET_MODE, 1, 99)) == M.MAV_RESULT_FAILED
+    assert copter.autopilot.mode == "STABILIZE"
+    px4, link = _endpoint("px4")
+    # An unknown main mode selects nothing, and no change is ACCEPTED; an unknown AUTO sub mode is refused.
+    assert _ack_of(px4, link, _command(M.MAV_CMD_DO_SET_MODE, 1, 99, 0)) == M.MAV_RESULT_ACCEPTED
+    assert _ack_of(px4, link, _command(M.MAV_CMD_DO_SET_MODE, 1, 4, 42)) == M.MAV_RESULT_TEMPORARILY_REJECTED
+    assert px4.autopilot.mode == "POSCTL"
+
+
+def test_px4_takes_command_int_only_in_its_global_frames():
+    from protocol.autopilot_family import MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME
+
+    px4, link = _endpoint("px4")
+    assert _ack_of(px4, link, _command(65123, as_int_in_frame=M.MAV_FRAME_GLOBAL)) \
+        == MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME
+    assert _ack_of(px4, link, _command(65123, as_int_in_frame=M.MAV_FRAME_GLOBAL_INT)) == M.MAV_RESULT_UNSUPPORTED
+    copter, link = _endpoint("ardupilot")
+    assert _ack_of(copter, link, _command(65123, as_int_in_frame=M.MAV_FRAME_GLOBAL)) == M.MAV_RESULT_UNSUPPORTED
+
+
+def test_autopilot_version_claims_only_what_the_personality_does():
+    for family in ("ardupilot", "px4"):
+        endpoint, _ = _endpoint(family)
+        caps = endpoint.telemetry.autopilot_version(0.0, endpoint.read_state()).capabilities
+        # No mission protocol (MISSION_COUNT 0 is all it answers), no FTP file system, no attitude targets.
+        for missing in (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT, M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT,
+                        M.MAV_PROTOCOL_CAPABILITY_FTP, M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET,
+                        M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST):
+            assert not caps & missing, (family, missing)
+        assert caps & M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED and caps & M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+        # As the firmware: PX4 says its integers are bytewise; ArduPilot sets no encoding bit.
+        assert bool(caps & M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE) == (family == "px4")

@@ -81,7 +81,7 @@ def test_take_off_hold_and_land(family, adapter_class, external_mode):
                 assert all(type(a) is adapter_class for a in adapters)
                 for a in adapters:
                     await a.prepare()
-                assert [a.firmware_version for a in adapters] == [(1, 15, 0) if family == "px4" else (4, 5, 0)] * 2
+                assert [a.firmware_version for a in adapters] == [(1, 15, 0) if family == "px4" else (4, 7, 0)] * 2
                 # Each vehicle's local origin is its own home, yet both land in one fleet frame.
                 pos, _ = fleet.state()
                 np.testing.assert_allclose(pos, [[0.0, 0.0, 0.0], [30.0, -20.0, 0.0]], atol=0.05)
@@ -91,7 +91,7 @@ def test_take_off_hold_and_land(family, adapter_class, external_mode):
                     assert abs(v.pos_m[2] - Z_D_M) <= a.settings.altitude_tolerance_m
                 await asyncio.gather(*(a.land() for a in adapters))
                 assert not any(v.armed for v in fleet)
-                assert all(a.mode == a.land_mode for a in adapters)
+                assert all(a.mode == (a.external_mode if a.family == "PX4" else a.land_mode) for a in adapters)  # PX4 returns to the mode chosen before
     run(body())
 
 
@@ -101,6 +101,7 @@ def test_px4_refusal_names_the_result_and_the_vehicles_reason():
             async with await connect(sim) as fleet:
                 adapter = adapter_for(fleet[0])
                 await adapter.prepare()
+                await adapter.arm()  # disarmed, PX4 takes OFFBOARD without setpoints; armed it cannot run
                 with pytest.raises(CommandRefused) as info:
                     await adapter.set_mode("OFFBOARD")  # no setpoint stream yet
                 message = str(info.value)
