@@ -341,9 +341,8 @@ def test_px4_takes_a_takeoff_disarmed_and_in_the_air():
     assert flight.pos[2] == pytest.approx(8.0, abs=0.35)
 
 
-@pytest.mark.parametrize("family, spool_param", [("px4", "COM_SPOOLUP_TIME"), ("ardupilot", "MOT_SPOOL_TIME")])
-def test_a_takeoff_spools_up_on_the_ground_first(family, spool_param):
-    # The firmware reports ON_GROUND, then TAKEOFF, IN_AIR, LANDING and ON_GROUND again.
+def _taking_off_to_5_m(family: str) -> Flight:
+    """A vehicle of ``family`` armed on the ground (in GUIDED for ArduCopter) whose NAV_TAKEOFF to 5 m was accepted."""
     flight = Flight(family)
     ap = flight.ap
     if family == "ardupilot":
@@ -351,6 +350,14 @@ def test_a_takeoff_spools_up_on_the_ground_first(family, spool_param):
     ap.arm(True, force=False)
     assert ap.takeoff(HOME_AMSL_M + 5.0 if family == "px4" else 5.0, HOME_AMSL_M if family == "px4" else 0.0) \
         == ACCEPTED
+    return flight
+
+
+@pytest.mark.parametrize("family, spool_param", [("px4", "COM_SPOOLUP_TIME"), ("ardupilot", "MOT_SPOOL_TIME")])
+def test_a_takeoff_spools_up_on_the_ground_first(family, spool_param):
+    # The firmware reports ON_GROUND, then TAKEOFF, IN_AIR, LANDING and ON_GROUND again.
+    flight = _taking_off_to_5_m(family)
+    ap = flight.ap
     states = []
     spool_s = ap.params[spool_param]
     while flight.t < 20.0 and ap.armed:
@@ -391,12 +398,6 @@ def test_px4_returns_to_the_mode_the_user_chose_after_landing():
     # PX4: 1 s spool-up, MPC_TKO_SPEED 1.5 m/s reached over MPC_TKO_RAMP_T 3 s (0.5 m/s²), cruise, slow down.
     ("px4", 1.0 + 3.0 + 0.5 / 1.5 + (1.5 - math.sqrt(0.5)) / 0.5)])
 def test_a_takeoff_climbs_at_the_firmware_acceleration(family, expected_s):
-    flight = Flight(family)
-    ap = flight.ap
-    if family == "ardupilot":
-        ap.set_mode("GUIDED")
-    ap.arm(True, force=False)
-    assert ap.takeoff(HOME_AMSL_M + 5.0 if family == "px4" else 5.0, HOME_AMSL_M if family == "px4" else 0.0) \
-        == ACCEPTED
+    flight = _taking_off_to_5_m(family)
     flight.run(20.0, until=lambda f: f.pos[2] - HOME_M[2] >= 4.5)
     assert flight.t == pytest.approx(expected_s, abs=0.1)
