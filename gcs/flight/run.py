@@ -359,7 +359,7 @@ class FormationFlight:
                     sampler.record(sample)
                     completed = True
                     break
-                setpoints = controller.tick(sample.t_s, sample.pos_m, sample.vel_mps, sample.active,
+                setpoints = controller.tick(sample.t_s, sample.pos_m, sample.active,
                                             leader=sample.leader)
                 fleet.send_setpoints(setpoints.pos_m, setpoints.vel_mps, setpoints.acc_mps2)
                 said = lag.note(due + TICK_TOLERANCE_S, health.leader_clock_s())

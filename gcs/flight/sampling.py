@@ -31,14 +31,12 @@ from gcs.flight.fleet import Fleet
 
 @dataclass(frozen=True)
 class TickSample:
-    """One tick's fleet state: formation time (s), positions and velocities (N, 3; fleet frame,
-    m and m/s), which vehicles are active (N,), target (3,) and obstacle positions (M, 3), m,
+    """One tick's fleet state: formation time (s), positions (N, 3; fleet frame, m), which vehicles are active (N,), target (3,) and obstacle positions (M, 3), m,
     the leader's index, each vehicle's tilt (N,), rad (0 if not reported yet) and what changed
     in the fleet's health at this tick, or in its clocks (:mod:`gcs.flight.clocks`)."""
 
     t_s: float
     pos_m: np.ndarray
-    vel_mps: np.ndarray
     active: np.ndarray
     target_m: np.ndarray
     obstacles_m: np.ndarray
@@ -87,7 +85,7 @@ class FormationSampler:
     def sample(self, k: int) -> TickSample:
         """Sample tick ``k`` from the vehicles' latest state (health events go to the recorder now)."""
         t = k * self.dt_s
-        pos, vel = self.fleet.state()
+        pos, _ = self.fleet.state()
         recorder = self.recorder
         active, tilt, updates, fresh_at = self._active, self._tilt, self._updates, self._fresh_at
         health = self.health
@@ -109,7 +107,7 @@ class FormationSampler:
                          and not lost[i])
             tilt[i] = vehicle.tilt_rad if vehicle.tilt_rad is not None else 0.0
         scenario = self.scenario
-        return TickSample(t_s=t, pos_m=pos, vel_mps=vel, active=active.copy(), target_m=scenario.target.position_m(t),
+        return TickSample(t_s=t, pos_m=pos, active=active.copy(), target_m=scenario.target.position_m(t),
                           obstacles_m=scenario.obstacles.position_m(t), leader=health.leader, tilt_rad=tilt.copy(),
                           events=tuple(events))
 

@@ -1,9 +1,9 @@
 """One formation tick, shared by the offline run and the MAVLink ground station. Pure numpy.
 
-Each tick of period 1/rate_hz evaluates the law (13)/(24) on the *measured* fleet state,
-with the target and obstacle models at the formation time t, and steps the reference point
-masses (:mod:`gcs.formation.reference`), which give the setpoints (p_ref, v_ref, a_ref) every vehicle
-should reach at the end of the tick. Formation time is the caller's clock minus the
+Each tick of period 1/rate_hz evaluates the law (13)/(24) on the *measured* positions and the
+reference velocities (:mod:`gcs.formation.reference` says why), with the target and obstacle
+models at the formation time t, and steps the reference point masses, which give the
+setpoints (p_ref, v_ref, a_ref) every vehicle should reach at the end of the tick. Formation time is the caller's clock minus the
 ``t0_s`` given to :meth:`FormationController.start`, so t = 0 when the formation starts
 (the time origin of the target and obstacle models).
 """
@@ -96,13 +96,13 @@ class FormationController:
         self.reference.reset(pos, vel_mps)
         self._t0_s = float(t0_s)
 
-    def tick(self, t_s: float, pos_m: np.ndarray, vel_mps: np.ndarray, active: np.ndarray, *,
-             leader: int | None = None) -> Setpoints:
-        """One control period from the measured state at clock reading ``t_s``.
+    def tick(self, t_s: float, pos_m: np.ndarray, active: np.ndarray, *, leader: int | None = None) -> Setpoints:
+        """One control period from the measured positions at clock reading ``t_s``.
 
         Args:
             t_s: clock reading of this tick, s (formation time t = t_s − t0_s).
-            pos_m, vel_mps: measured positions and velocities (N, 3), fleet frame, m and m/s.
+            pos_m: measured positions (N, 3), fleet frame, m. The law's velocities are the
+                references' (v_ref, what each vehicle is flying to), not the vehicles' estimates.
             active: (N,) bool; inactive vehicles get no force and their references are held.
             leader: index of the leader at this tick (default the scenario's; a new one after a failover).
 
@@ -112,7 +112,7 @@ class FormationController:
         t = self.formation_time_s(t_s)
         scenario = self.scenario
         obstacles = scenario.obstacles
-        force = formation_forces(pos_m, vel_mps, leader=scenario.leader if leader is None else leader, active=active,
+        force = formation_forces(pos_m, self.reference.vel_mps, leader=scenario.leader if leader is None else leader, active=active,
                                  target_pos_m=scenario.target.position_m(t),
                                  target_vel_mps=scenario.target.velocity_mps(t),
                                  obstacle_pos_m=obstacles.position_m(t),
@@ -133,4 +133,4 @@ def warm_up(scenario: FormationSpec, *, rate_hz: float = DEFAULT_RATE_HZ) -> Non
     pos = np.array(scenario.initial_positions_m, dtype=float)  # writable, as a flight's: numba compiles per layout
     rest = np.zeros_like(pos)
     controller.start(0.0, pos, rest)
-    controller.tick(0.0, pos, rest, np.ones(len(pos), dtype=bool))
+    controller.tick(0.0, pos, np.ones(len(pos), dtype=bool))

@@ -6,8 +6,10 @@ desired trajectory. The ground station does the same: it keeps, per vehicle, a r
 point mass (p_ref, v_ref), initialised at the vehicle's measured position and velocity when
 the formation starts. Each control tick of period dt it
 
-1. evaluates the law on the *measured* fleet state (so neighbours react to where vehicles
-   really are, not to where their references are),
+1. evaluates the law on the *measured* positions (so neighbours react to where vehicles
+   really are, not to where their references are) and on the *reference* velocities v_ref
+   (the damping terms act on the velocities the vehicles are flying to, not on the
+   autopilots' estimates of them: see "Velocities" below),
 2. sets a_ref = u/m and integrates the reference exactly over dt with constant
    acceleration: p_ref += v_ref dt + ½ a_ref dt², v_ref += a_ref dt,
 3. sends (p_ref, v_ref, a_ref): position, velocity and acceleration feed-forward, the state
@@ -26,6 +28,17 @@ Near an obstacle or a neighbour the repulsion can ask for far more than a quadro
 to 35° can give (g·tan 35° ≈ 6.9 m/s²), and an autopilot refuses a setpoint with an absurd
 acceleration as a whole (ours above 50 m/s²), position and velocity included, just when the
 vehicle most needs to move away.
+
+Velocities: the law's damping terms integrate any error in the velocity they are given, so
+the formation's path is very sensitive to it: offline, a slowly wandering error of 0.1 m/s
+(15 s correlation) in the velocities the law sees moves the three-robot swarm 5-15 m off its
+path within 300 s, where a 0.3 m wandering error in the positions moves it 0.4-4 m. Real
+PX4 SIH reports a velocity that differs from the derivative of its own position by 0.29 m/s
+(median; ArduCopter SITL: 0.02 m/s), and its position controller tracks p_ref in position,
+so feeding the law its velocity estimate drove the PX4 swarm 6-10 m off the offline path
+(``python -m benchmarks.peer_formation --px4 3``). The reference velocity is what a vehicle
+that tracks its setpoints flies; offline (quadrotor model) the two differ by a few cm/s and
+the runs by under 0.1 m.
 
 Planar mode holds p_ref_z = z_d and v_ref_z = a_ref_z = 0 (the swarm cases fly in the
 plane z = z_d). Inactive vehicles are held: their reference stays where it is, at rest.

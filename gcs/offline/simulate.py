@@ -144,7 +144,7 @@ def simulate(scenario: Scenario, *, duration_s: float | None = None, model: Mode
     wall_start = time.perf_counter()
     for k in range(ticks + 1):
         t = k * dt
-        pos, vel = np.array(plant.pos_m), np.array(plant.vel_mps)
+        pos = np.array(plant.pos_m)
         recorder.count_telemetry(n)
         recorder.record(t, pos, target_pos_m=controller.target_pos_m(t), leader=scenario.leader,
                         tilt_rad=plant.tilt_rad, obstacle_pos_m=controller.obstacle_pos_m(t))
@@ -152,7 +152,7 @@ def simulate(scenario: Scenario, *, duration_s: float | None = None, model: Mode
             on_progress(t)
         if k == ticks:
             break
-        setpoints = controller.tick(t, pos, vel, active)
+        setpoints = controller.tick(t, pos, active)
         recorder.count_setpoints(n)
         plant.track(setpoints, dt)
     wall = time.perf_counter() - wall_start

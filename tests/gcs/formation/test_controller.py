@@ -28,9 +28,9 @@ def _point_mass_run(name: str, duration_s: float, rate_hz: float) -> dict:
                         obstacle_pos_m=controller.obstacle_pos_m(t))
         if k == ticks:
             break
-        setpoints = controller.tick(t, pos, vel, active)
+        setpoints = controller.tick(t, pos, active)
         recorder.count_setpoints(n)
-        pos, vel = setpoints.pos_m, setpoints.vel_mps
+        pos = setpoints.pos_m
     return recorder.result()
 
 
@@ -53,8 +53,8 @@ def test_formation_time_is_measured_from_the_start():
     late.start(1000.0, pos, vel)
     early.start(0.0, pos, vel)
     np.testing.assert_array_equal(late.target_pos_m(1000.0), scenario.target.position_m(0.0))
-    a = late.tick(1000.0 + 40.0, pos, vel, active)
-    b = early.tick(40.0, pos, vel, active)
+    a = late.tick(1000.0 + 40.0, pos, active)
+    b = early.tick(40.0, pos, active)
     np.testing.assert_allclose(a.pos_m, b.pos_m, rtol=0, atol=1e-9)
     np.testing.assert_allclose(a.acc_mps2, b.acc_mps2, rtol=0, atol=1e-9)
 
@@ -67,7 +67,7 @@ def test_inactive_vehicle_is_held_and_planar_stays_at_z_d():
     controller.start(0.0, pos, np.zeros_like(pos))
     active = np.array([True, False, True])
     for k in range(50):
-        setpoints = controller.tick(k * controller.dt_s, pos, np.zeros_like(pos), active)
+        setpoints = controller.tick(k * controller.dt_s, pos, active)
     np.testing.assert_allclose(setpoints.pos_m[1], [pos[1, 0], pos[1, 1], scenario.z_d_m])
     np.testing.assert_array_equal(setpoints.vel_mps[1], 0.0)
     assert np.all(setpoints.pos_m[:, 2] == scenario.z_d_m)
@@ -78,7 +78,7 @@ def test_tick_before_start_and_bad_input_raise():
     scenario = load_scenario("paper-case1")
     controller = FormationController(scenario)
     with pytest.raises(ControllerNotStarted):
-        controller.tick(0.0, np.zeros((1, 3)), np.zeros((1, 3)), np.ones(1, dtype=bool))
+        controller.tick(0.0, np.zeros((1, 3)), np.ones(1, dtype=bool))
     with pytest.raises(ValueError, match="1, 3"):
         controller.start(0.0, np.zeros((2, 3)), np.zeros((2, 3)))
     with pytest.raises(ValueError, match="rate_hz"):
@@ -102,7 +102,7 @@ after_warm_up = compiled()
 flight = FormationController(scenario)
 pos = scenario.initial_positions_m + [3.0, -2.0, 10.0]
 flight.start(0.0, pos, np.ones_like(pos))
-flight.tick(0.05, pos, np.ones_like(pos), np.ones(len(pos), dtype=bool), leader=1)
+flight.tick(0.05, pos, np.ones(len(pos), dtype=bool), leader=1)
 print(len(kernels), len(before), len(after_warm_up), compiled() == after_warm_up)
 """
 
