@@ -55,6 +55,7 @@ STARTUP_ALLOWANCE_S = 150.0
 WALL_TIME_FACTOR = 2.0
 SITL_READY_TIMEOUT_S = 60.0
 LOG_TAIL_LINES = 20
+MAX_LOSSES_SHOWN = 3  # a table cell names the first few losses and counts the rest
 
 
 class PeerFlightError(RuntimeError):
@@ -294,9 +295,10 @@ def kept_properties(scenario: Scenario, run: FlightRun) -> RunVerdict:
     """The properties the flight must keep: no pair under the safety distance, no vehicle inside the
     obstacle clearance, no vehicle lost or released, ``gcs run`` exiting 0 with metrics."""
     m = run.metrics
+    said = run.stderr.strip().splitlines()[-1:] if run.returncode else []
     checks = [Check(name="gcs run", passed=run.returncode == 0 and m is not None,
                     detail=f"exit status {run.returncode}" + ("" if m is not None else ", no metrics")
-                    + ("" if run.returncode == 0 else f": {_tail(run.stderr, 3)}"))]
+                    + "".join(f": {line}" for line in said))]
     if m is None:
         return RunVerdict(tuple(checks))
     pair, safety = m.get("min_pair_distance_m"), scenario.safety_distance_m
@@ -309,8 +311,10 @@ def kept_properties(scenario: Scenario, run: FlightRun) -> RunVerdict:
                             bound=clearance, detail=f"closest obstacle {_fmt(gap)} m vs {clearance:g} m"))
     lost = [e for e in m.get("events", []) if e.get("event") == "lost"]
     released = m.get("released", {})
-    detail = "; ".join([f"vehicle {e['vehicle']} lost at {e['t_s']:.1f} s" for e in lost]
-                       + [f"{name} released: {why}" for name, why in released.items()]) or "none lost or released"
+    losses = [f"vehicle {e['vehicle']} lost at {e['t_s']:.1f} s" for e in lost]
+    if len(losses) > MAX_LOSSES_SHOWN:
+        losses[MAX_LOSSES_SHOWN:] = [f"{len(losses) - MAX_LOSSES_SHOWN} more losses"]
+    detail = "; ".join(losses + [f"{name} released: {why}" for name, why in released.items()]) or "none lost or released"
     checks.append(Check(name="vehicles", passed=not lost and not released, measured=float(len(lost) + len(released)),
                         detail=detail))
     return RunVerdict(tuple(checks))

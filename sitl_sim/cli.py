@@ -63,6 +63,17 @@ def _stream(text: str) -> tuple[int, float]:
     return msg_id, hz
 
 
+def _shaping(text: str):
+    from sitl_sim.control import SetpointShaping
+
+    try:
+        accel, jerk = (float(v) for v in text.split(","))
+        return SetpointShaping(accel_max_mps2=accel, jerk_max_mpss=jerk)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected ACCEL,JERK (two positive numbers, m/s² and m/s³), "
+                                         f"got {text!r}") from None
+
+
 def _shard(text: str) -> tuple[int, int]:
     k, _, m = text.partition("/")
     if not (k.isdigit() and m.isdigit() and int(k) < int(m)):
@@ -140,6 +151,10 @@ def build_parser() -> argparse.ArgumentParser:
                              "two answer each other at once instead of waking a sleeping core")
     parser.add_argument("--physics-hz", type=positive_float, default=DEFAULT_PHYSICS_HZ,
                         help=f"physics and control rate (default {DEFAULT_PHYSICS_HZ:g})")
+    parser.add_argument("--setpoint-shaping", type=_shaping, metavar="ACCEL,JERK",
+                        help="shape the horizontal setpoints as ArduCopter's position controller does, with this "
+                             "acceleration (m/s²) and jerk (m/s³) limit, before the vehicle tracks them: 2.5,5 are "
+                             "ArduCopter 4.7's WPNAV_ACCEL and PSC_JERK_XY (default: none, the paper's vehicle)")
     parser.add_argument("--tlog", type=Path, metavar="PATH",
                         help="record every MAVLink packet the vehicles send and receive to this .tlog")
     parser.add_argument("--stream", type=_stream, action="append", metavar="NAME=HZ",
@@ -279,7 +294,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                              impairment=ImpairmentConfig(loss=args.loss, latency_s=args.latency / 1e3,
                                                          jitter_s=args.jitter / 1e3, duplicate=args.duplicate,
                                                          reorder=args.reorder, seed=args.impair_seed),
-                             faults=tuple(args.kill + args.outage), signing_key=args.signing_key)
+                             faults=tuple(args.kill + args.outage), signing_key=args.signing_key,
+                             setpoint_shaping=args.setpoint_shaping)
         tlog = TlogWriter(args.tlog) if args.tlog is not None else None
         try:
             code = busy_poll.run(_serve(config, tlog), busy_poll=args.busy_poll)

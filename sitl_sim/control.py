@@ -161,3 +161,84 @@ def backstepping_inputs(state: np.ndarray, ref: Reference, omega_gyro: np.ndarra
                   ref.yaw_rate_radps, ref.track_yaw, np.ascontiguousarray(omega_gyro, dtype=np.float64),
                   pack_params(params), gains.pack(), u)
     return u
+
+
+@dataclass(frozen=True, kw_only=True)
+class SetpointShaping:
+    """ArduCopter's jerk-limited shaping of horizontal position setpoints (an option; the paper's
+    vehicle tracks its setpoints as they come).
+
+    In GUIDED, ArduCopter does not track a SET_POSITION_TARGET_LOCAL_NED directly: each 400 Hz loop
+    its AC_PosControl moves a desired state (position, velocity, acceleration) toward the commanded
+    one (``input_pos_vel_accel_NE_m`` → ``shape_pos_vel_accel_xy`` of AP_Math/control.cpp): a
+    square-root position correction with gain k_v = jerk/accel, a correction acceleration bounded by
+    ``accel_max_mps2``, the commanded acceleration added as feed-forward, and the total acceleration
+    changed by at most ``jerk_max_mpss`` per second; the vehicle's PID loops then track that desired
+    state. A step in the commanded acceleration (the formation law's force jumps where a neighbour
+    enters N^α or comes close) thus reaches the vehicle over acc/jerk seconds, not at once.
+
+    Attributes:
+        accel_max_mps2: correction acceleration limit; ArduCopter WPNAV_ACCEL (250 cm/s² by default
+            in 4.7, the guided mode's horizontal limit), m/s².
+        jerk_max_mpss: jerk limit; ArduCopter PSC_JERK_XY (5 m/s³ by default), m/s³.
+    """
+
+    accel_max_mps2: float
+    jerk_max_mpss: float
+
+    def __post_init__(self) -> None:
+        for name in ("accel_max_mps2", "jerk_max_mpss"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"SetpointShaping.{name} must be a positive finite number, got {value!r}")
+
+    def pack(self) -> np.ndarray:
+        """(accel_max, jerk_max): what the kernel reads."""
+        return np.array([self.accel_max_mps2, self.jerk_max_mpss])
+
+
+ARDUCOPTER_SHAPING = SetpointShaping(accel_max_mps2=2.5, jerk_max_mpss=5.0)
+"""ArduCopter 4.7's defaults, read from the SITL (WPNAV_ACCEL 250 cm/s², PSC_JERK_XY 5 m/s³)."""
+
+SHAPED_SIZE = 6  # the shaped horizontal state of one vehicle: x, y, vx, vy, ax, ay
+
+
+@njit(cache=True)
+def _sqrt_controller(error: float, gain: float, second_order_limit: float, dt: float) -> float:
+    """AP_Math's sqrt_controller for a non-negative error: linear near zero, √ beyond, never past it in dt."""
+    linear = second_order_limit / (gain * gain)
+    correction = math.sqrt(2.0 * second_order_limit * (error - 0.5 * linear)) if error > linear else error * gain
+    return min(correction, error / dt)
+
+
+@njit(cache=True)
+def shape_one(d: np.ndarray, ref_pos: np.ndarray, ref_vel: np.ndarray, ref_acc: np.ndarray,
+              track_pos: np.ndarray, limits: np.ndarray, dt: float) -> None:
+    """One step of :class:`SetpointShaping` for one vehicle: advances its shaped state ``d`` (6,) by ``dt``
+    toward the commanded horizontal (position, velocity, acceleration); axes without a position
+    command shape velocity alone."""
+    accel_max, jerk_max = limits[0], limits[1]
+    k_v = jerk_max / accel_max
+    for k in range(2):
+        d[k] += d[2 + k] * dt + 0.5 * d[4 + k] * dt * dt
+        d[2 + k] += d[4 + k] * dt
+    ex = ref_pos[0] - d[0] if track_pos[0] else 0.0
+    ey = ref_pos[1] - d[1] if track_pos[1] else 0.0
+    error = math.hypot(ex, ey)
+    vx, vy = ref_vel[0], ref_vel[1]
+    if error > 0.0:
+        correction = _sqrt_controller(error, k_v, accel_max, dt) / error
+        vx += ex * correction
+        vy += ey * correction
+    ax, ay = (vx - d[2]) * k_v, (vy - d[3]) * k_v
+    norm = math.hypot(ax, ay)
+    if norm > accel_max:
+        ax *= accel_max / norm
+        ay *= accel_max / norm
+    dax, day = ax + ref_acc[0] - d[4], ay + ref_acc[1] - d[5]
+    step = math.hypot(dax, day)
+    if step > jerk_max * dt:
+        dax *= jerk_max * dt / step
+        day *= jerk_max * dt / step
+    d[4] += dax
+    d[5] += day

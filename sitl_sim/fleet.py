@@ -39,7 +39,7 @@ from protocol.dialect import mavlink
 from protocol.signing import KEY_BYTES, READ_ONLY_MESSAGES, SigningConfig, share_replay_window
 from sitl_sim.autopilot import Behaviour, ReferenceRow, VehicleView, make_autopilot
 from sitl_sim.battery import battery_current_a
-from sitl_sim.control import BacksteppingGains
+from sitl_sim.control import BacksteppingGains, SetpointShaping
 from sitl_sim.defaults import DEFAULT_PHYSICS_HZ, DEFAULT_SPEEDUP
 from sitl_sim.endpoint import VehicleEndpoint
 from sitl_sim.links import LinkGroup
@@ -108,6 +108,7 @@ class FleetConfig:
     impairment: ImpairmentConfig | None = None  # applied to every vehicle's UDP link, both directions
     faults: tuple[Fault, ...] = ()
     signing_key: bytes | None = field(default=None, repr=False)  # 32 bytes: sign and check, see the module
+    setpoint_shaping: SetpointShaping | None = None  # None: the paper's vehicle; see sitl_sim.control
     lockstep: bool = False  # never run ahead of the GCS's setpoints, see sitl_sim.lockstep
     lockstep_lead_s: float = DEFAULT_LEAD_S  # how far past a gated vehicle's last setpoint a tick may start, s
     lockstep_timeout_s: float = DEFAULT_TIMEOUT_S  # wall time a silent GCS holds the fleet before it goes on
@@ -188,7 +189,7 @@ class SitlFleet:
     def __init__(self, config: FleetConfig) -> None:
         self.config = config
         pos = np.asarray(config.initial_positions_m, float).reshape(-1, 3)
-        self.sim = QuadrotorFleet(hover_state(pos), physics_hz=config.physics_hz)
+        self.sim = QuadrotorFleet(hover_state(pos), physics_hz=config.physics_hz, shaping=config.setpoint_shaping)
         self.dt_s = 1.0 / config.loop_hz
         self.autopilots = [make_autopilot(family, system_id=config.sysid_base + i, home_enu_m=pos[i])
                            for i, family in enumerate(config.autopilots)]

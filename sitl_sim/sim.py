@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from sitl_sim.control import DEFAULT_GAINS, BacksteppingGains, Reference, control_one
+from sitl_sim.control import (DEFAULT_GAINS, SHAPED_SIZE, BacksteppingGains, Reference, SetpointShaping, control_one,
+                              shape_one)
 from sitl_sim.model import B, G, M, STATE_SIZE, pack_params, rk4_one, rotor_speeds_one
 from sitl_sim.defaults import DEFAULT_PHYSICS_HZ
 from sitl_sim.quad_params import DEFAULT_QUAD, QuadParams
@@ -31,16 +32,28 @@ def hover_state(pos_m: np.ndarray, yaw_rad: np.ndarray | float = 0.0) -> np.ndar
 
 @njit(cache=True)
 def _advance(state, ref_pos, ref_vel, ref_acc, track_pos, ref_yaw, ref_yaw_rate, track_yaw,
-             motors_on, omega, speeds, p, g, dt, steps) -> None:
+             motors_on, omega, speeds, p, g, dt, steps, shaped, shaping) -> None:
     work = np.empty((6, 12))
     u = np.empty(4)
     weight = p[M] * p[G]
+    shape = shaping.size > 0
     for i in range(state.shape[0]):
         s = state[i]
         w = speeds[i]
+        d = shaped[i]
+        if shape:
+            pos, vel, acc = ref_pos[i].copy(), ref_vel[i].copy(), ref_acc[i].copy()
+        else:
+            pos, vel, acc = ref_pos[i], ref_vel[i], ref_acc[i]
         for _ in range(steps):
+            if shape:
+                if not motors_on[i] or s[2] <= 0.0:  # on the ground the shaped state is the vehicle's
+                    d[0], d[1], d[2], d[3], d[4], d[5] = s[0], s[1], s[6], s[7], 0.0, 0.0
+                else:
+                    shape_one(d, ref_pos[i], ref_vel[i], ref_acc[i], track_pos[i], shaping, dt)
+                pos[0], pos[1], vel[0], vel[1], acc[0], acc[1] = d[0], d[1], d[2], d[3], d[4], d[5]
             if motors_on[i]:
-                control_one(s, ref_pos[i], ref_vel[i], ref_acc[i], track_pos[i], ref_yaw[i],
+                control_one(s, pos, vel, acc, track_pos[i], ref_yaw[i],
                             ref_yaw_rate[i], track_yaw[i], omega[i], p, g[i], u)
                 rotor_speeds_one(u, p, w)
             else:
@@ -64,11 +77,13 @@ class QuadrotorFleet:
         gains: backstepping λ and tilt limit.
         physics_hz: physics and control rate; at least 10 steps per time constant of the
             fastest closed loop (120 Hz for the default gains).
+        shaping: shape the horizontal setpoints as ArduCopter does (:class:`SetpointShaping`)
+            before the loops track them; None (the paper's vehicle): track them as they come.
     """
 
     def __init__(self, state0: np.ndarray, *, params: QuadParams = DEFAULT_QUAD,
                  gains: BacksteppingGains = DEFAULT_GAINS,
-                 physics_hz: float = DEFAULT_PHYSICS_HZ) -> None:
+                 physics_hz: float = DEFAULT_PHYSICS_HZ, shaping: SetpointShaping | None = None) -> None:
         minimum_hz = MIN_STEPS_PER_FASTEST_TIME_CONSTANT * gains.fastest_pole_radps()
         if not np.isfinite(physics_hz) or physics_hz < minimum_hz:
             raise ValueError(
@@ -86,6 +101,10 @@ class QuadrotorFleet:
         self._omega_gyro = np.zeros(n)
         self._packed_params = pack_params(params)
         self._packed_gains = np.tile(gains.pack(), (n, 1))
+        self._shaping = shaping.pack() if shaping is not None else np.empty(0)
+        self._shaped = np.zeros((n, SHAPED_SIZE))
+        self._shaped[:, 0:2] = self.state[:, 0:2]
+        self._shaped[:, 2:4] = self.state[:, 6:8]
         self._carry_s = 0.0
 
     @property
@@ -126,7 +145,8 @@ class QuadrotorFleet:
         ref = self.reference
         _advance(self.state, ref.pos_m, ref.vel_mps, ref.acc_mps2, ref.track_pos, ref.yaw_rad,
                  ref.yaw_rate_radps, ref.track_yaw, self.motors_on, self._omega_gyro,
-                 self.rotor_speeds_radps, self._packed_params, self._packed_gains, self.dt_s, steps)
+                 self.rotor_speeds_radps, self._packed_params, self._packed_gains, self.dt_s, steps,
+                 self._shaped, self._shaping)
         self.t_s += steps * self.dt_s
 
     def advance(self, duration_s: float) -> None:

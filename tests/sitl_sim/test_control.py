@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from sitl_sim.control import BacksteppingGains, Reference
+from sitl_sim.control import ARDUCOPTER_SHAPING, SHAPED_SIZE, BacksteppingGains, Reference, SetpointShaping, shape_one
 from sitl_sim.sim import QuadrotorFleet, hover_state
 
 TILT_LIMIT_DEG = 35.0
@@ -122,3 +122,64 @@ def test_bad_gains_name_themselves(kwargs, name):
 def test_physics_rate_too_low_for_attitude_loop_is_refused():
     with pytest.raises(ValueError, match="physics_hz"):
         QuadrotorFleet(hover_state(np.zeros((1, 3))), physics_hz=50.0)
+
+
+def _accelerating_reference(fleet: QuadrotorFleet, t_s: float, acc_mps2: float, until_s: float) -> None:
+    """Vehicle 0 asked to accelerate east at ``acc_mps2`` from t = 0 to ``until_s``, then to cruise."""
+    t = min(t_s, until_s)
+    cruise = acc_mps2 * until_s
+    fleet.reference.pos_m[0] = [0.5 * acc_mps2 * t * t + cruise * (t_s - t), 0.0, 10.0]
+    fleet.reference.vel_mps[0] = [acc_mps2 * t, 0.0, 0.0]
+    fleet.reference.acc_mps2[0] = [acc_mps2 if t_s < until_s else 0.0, 0.0, 0.0]
+
+
+def _along_track_error_m(shaping: SetpointShaping | None) -> np.ndarray:
+    fleet = QuadrotorFleet(hover_state(np.array([[0.0, 0.0, 10.0]])), shaping=shaping)
+    errors = []
+    for k in range(400):  # 10 s, setpoints at 40 Hz
+        _accelerating_reference(fleet, k / 40, 2.0, 2.0)
+        fleet.advance(1 / 40)
+        _accelerating_reference(fleet, (k + 1) / 40, 2.0, 2.0)
+        errors.append(fleet.reference.pos_m[0, 0] - fleet.pos_m[0, 0])
+    return np.array(errors)
+
+
+def test_arducopter_shaping_lets_an_acceleration_step_in_at_the_jerk_limit_then_catches_up():
+    plain, shaped = _along_track_error_m(None), _along_track_error_m(ARDUCOPTER_SHAPING)
+    # The feed-forward step of 2 m/s² takes 2 / 5 = 0.4 s to build up at PSC_JERK_XY = 5 m/s³: the shaped
+    # vehicle falls behind by more than the paper's one does, then closes the gap.
+    assert shaped.max() > plain.max() + 0.1
+    assert abs(shaped[-1]) < 0.1 and abs(plain[-1]) < 0.1
+
+
+def test_the_shaped_acceleration_changes_at_most_at_the_jerk_limit():
+    d = np.zeros(SHAPED_SIZE)
+    limits = ARDUCOPTER_SHAPING.pack()
+    dt = 1 / 400
+    accels = []
+    for k in range(2000):  # 5 s
+        t = (k + 1) * dt
+        shape_one(d, np.array([t * t, 0.0, 0.0]), np.array([2 * t, 0.0, 0.0]), np.array([2.0, 0.0, 0.0]),
+                  np.ones(3, bool), limits, dt)
+        accels.append(d[4])
+    jerk = np.diff(accels) / dt
+    assert jerk.max() <= ARDUCOPTER_SHAPING.jerk_max_mpss + 1e-9
+    assert accels[39] == pytest.approx(ARDUCOPTER_SHAPING.jerk_max_mpss * 40 * dt)  # 0.1 s at 5 m/s³
+    assert accels[-1] == pytest.approx(2.0, abs=0.01)  # then it follows the feed-forward
+    assert d[0] == pytest.approx(25.0, abs=0.05)  # and the commanded position (t² at 5 s)
+
+
+def test_shaping_limits_must_be_positive():
+    with pytest.raises(ValueError, match="jerk_max_mpss"):
+        SetpointShaping(accel_max_mps2=2.5, jerk_max_mpss=0.0)
+
+
+def test_the_sitl_fleet_option_gives_the_shaping_and_refuses_bad_limits(capsys):
+    from sitl_sim.cli import build_parser
+
+    assert build_parser().parse_args([]).setpoint_shaping is None
+    assert build_parser().parse_args(["--setpoint-shaping", "2.5,5"]).setpoint_shaping == ARDUCOPTER_SHAPING
+    for bad in ("2.5", "2.5,-5"):
+        with pytest.raises(SystemExit):
+            build_parser().parse_args(["--setpoint-shaping", bad])
+        assert "expected ACCEL,JERK" in capsys.readouterr().err
