@@ -115,3 +115,26 @@ def test_warm_up_compiles_everything_a_flights_first_tick_needs():
     out = subprocess.run([sys.executable, "-c", WARM_UP_CHECK], capture_output=True, text=True, timeout=300, check=True)
     kernels, before, after_warm_up, unchanged = out.stdout.split()
     assert int(after_warm_up) > int(before) and unchanged == "True", out.stdout
+
+
+def test_the_law_damps_the_reference_velocities_not_the_vehicles_estimates():
+    """The damping terms of (13)/(24) act on v_ref: a vehicle's velocity estimate (PX4 SIH's is 0.29 m/s off
+    the derivative of its own position) never reaches the law, only its measured position does."""
+    from gcs.formation.law import formation_forces
+
+    scenario = load_scenario("paper-seven-continuous")
+    controller = FormationController(scenario)
+    pos = start_positions_m(scenario)
+    vel = np.tile([0.4, -0.3, 0.0], (scenario.vehicle_count, 1))
+    active = np.ones(scenario.vehicle_count, dtype=bool)
+    controller.start(0.0, pos, vel)
+    v_ref = controller.reference.vel_mps
+    setpoints = controller.tick(0.0, pos, active)
+    force = formation_forces(pos, v_ref, leader=scenario.leader, active=active,
+                             target_pos_m=scenario.target.position_m(0.0), target_vel_mps=scenario.target.velocity_mps(0.0),
+                             obstacle_pos_m=scenario.obstacles.position_m(0.0),
+                             obstacle_vel_mps=scenario.obstacles.velocity_mps(0.0), params=scenario.field,
+                             planar=scenario.planar)
+    expected = force / scenario.field.mass_kg
+    expected[:, 2] = 0.0  # planar
+    np.testing.assert_allclose(setpoints.acc_mps2, expected, rtol=1e-12, atol=1e-12)
