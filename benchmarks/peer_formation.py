@@ -145,29 +145,41 @@ def _tail(text: str, lines: int = LOG_TAIL_LINES) -> str:
     return "\n".join(text.splitlines()[-lines:])
 
 
+def _scenario_arg(scenario: Scenario) -> str:
+    """How ``gcs run`` and ``sitl-fleet`` are told the scenario: its file, or its packaged name."""
+    return scenario.source if Path(scenario.source).is_file() else scenario.name
+
+
+def _sitl_processes(plan: FlightPlan, homes: Sequence[Home], sysid_base: int) -> list[tuple[list[str], int]]:
+    """The ``sitl-fleet`` options and vehicle count of each process: one process for a fleet of
+    ``sitl-fleet`` vehicles only (placed by the scenario), else one per vehicle at its home."""
+    if plan.mix.sitl == plan.scenario.vehicle_count:
+        return [(["--scenario", _scenario_arg(plan.scenario), "--sysid-base", str(sysid_base)], len(homes))]
+    return [(["--count", "1", "--sysid-base", str(sysid_base + k),
+              "--home", f"{home.lat_deg:.7f},{home.lon_deg:.7f},{home.alt_m:g}"], 1) for k, home in enumerate(homes)]
+
+
 @contextlib.contextmanager
 def _sitl_vehicles(homes: Sequence[Home], *, sysid_base: int, plan: FlightPlan, log_dir: Path) -> Iterator[list[str]]:
-    """One ``sitl-fleet --count 1`` process per home; yields their URLs once each has said it serves. Always reaped."""
+    """The ``sitl-fleet`` vehicles at ``homes``; yields their URLs once each process has said it serves. Always reaped."""
     processes: list[subprocess.Popen[str]] = []
     urls = []
     try:
-        for k, home in enumerate(homes):
-            port = free_udp_base(1)
-            log = open(log_dir / f"sitl-{k}.log", "w")  # noqa: SIM115 - closed with the process below
-            process = subprocess.Popen(
-                [sys.executable, "-m", "sitl_sim", "--count", "1", "--base-port", str(port),
-                 "--sysid-base", str(sysid_base + k), "--home", f"{home.lat_deg:.7f},{home.lon_deg:.7f},{home.alt_m:g}",
-                 "--speedup", f"{plan.speedup:g}", "--autopilot", plan.sitl_autopilot, *plan.sitl_args],
-                stdout=subprocess.PIPE, stderr=log, text=True)
-            log.close()
+        for k, (options, count) in enumerate(_sitl_processes(plan, homes, sysid_base)):
+            port = free_udp_base(count)
+            log_path = log_dir / f"sitl-{k}.log"
+            with open(log_path, "w") as log:
+                process = subprocess.Popen(
+                    [sys.executable, "-m", "sitl_sim", *options, "--base-port", str(port),
+                     "--speedup", f"{plan.speedup:g}", "--autopilot", plan.sitl_autopilot, *plan.sitl_args],
+                    stdout=subprocess.PIPE, stderr=log, text=True)
             processes.append(process)
             assert process.stdout is not None
             deadline = time.monotonic() + SITL_READY_TIMEOUT_S
             while "sitl-fleet:" not in process.stdout.readline():
                 if process.poll() is not None or time.monotonic() > deadline:
-                    raise PeerFlightError(f"sitl-fleet vehicle {k} did not start:\n"
-                                          f"{_tail((log_dir / f'sitl-{k}.log').read_text())}")
-            urls.append(f"udpout:127.0.0.1:{port}")
+                    raise PeerFlightError(f"sitl-fleet process {k} did not start:\n{_tail(log_path.read_text())}")
+            urls += [f"udpout:127.0.0.1:{port + i}" for i in range(count)]
         yield urls
     finally:
         for process in processes:
@@ -203,9 +215,7 @@ def fly(plan: FlightPlan, *, work_dir: Path) -> FlightRun:
                                                        plan=plan, log_dir=work_dir)) if mix.sitl else []
         urls = tuple(p.url for p in peers) + tuple(sitl_urls)
         time.sleep(plan.gcs_delay_s)
-        source = plan.scenario.source
-        argv = [sys.executable, "-m", "gcs", "run", source if Path(source).is_file() else plan.scenario.name,
-                "--connect", *urls,
+        argv = [sys.executable, "-m", "gcs", "run", _scenario_arg(plan.scenario), "--connect", *urls,
                 "--duration", f"{plan.duration_s:g}", "--metrics-json", str(metrics_path), "--no-dashboard",
                 "--heartbeat-timeout", f"{HEARTBEAT_TIMEOUT_S:g}"]
         if tlog_path is not None:
@@ -354,14 +364,16 @@ def _fmt(value: float | None, digits: int = 2) -> str:
     return "—" if value is None or not math.isfinite(value) else f"{value:.{digits}f}"
 
 
-def tables(plan: FlightPlan, run: FlightRun, comparison: FlightComparison) -> list[Table]:
-    """The comparison as tables: figures, each vehicle's deviation, the properties and checks."""
+def tables(plan: FlightPlan, run: FlightRun, comparison: FlightComparison, *, baseline: str = "offline") -> list[Table]:
+    """The comparison as tables: figures, each vehicle's deviation, the properties and checks; ``baseline``
+    names the run compared with."""
     title = (f"{plan.scenario.name} on {plan.mix} at {plan.speedup:g}x, {plan.duration_s:g} s "
              f"({run.wall_time_s:.0f} s wall)")
-    figures = Table(title, ["figure", "flight", "offline", "unit"])
+    figures = Table(title, ["figure", "flight", baseline, "unit"])
     figures.rows = [[name, _fmt(a), _fmt(b), unit] for name, a, b, unit in comparison.figures]
     figures.notes = list(comparison.notes)
-    deviation = Table("Largest distance from the offline position", ["vehicle", "kind", "link", "distance m", "at s"])
+    deviation = Table(f"Largest distance from the position in the {baseline} run",
+                      ["vehicle", "kind", "link", "distance m", "at s"])
     for i, (kind, d, t) in enumerate(zip(comparison.kinds, comparison.deviation_m, comparison.deviation_at_s)):
         deviation.rows.append([str(i), kind, run.urls[i] if i < len(run.urls) else "—", _fmt(d), _fmt(t, 0)])
     kept = Table("Properties the flight must keep", ["property", "held", "detail"])
@@ -370,7 +382,7 @@ def tables(plan: FlightPlan, run: FlightRun, comparison: FlightComparison) -> li
     if comparison.flight_checks.checks:
         offline = {c.name: c for c in comparison.offline_checks.checks}
         checks = Table("The reproduction's checks (gcs.paper.verdicts.check_run)",
-                       ["check", "flight", "offline", "flight detail"])
+                       ["check", "flight", baseline, "flight detail"])
         for c in comparison.flight_checks.checks:
             other = offline.get(c.name)
             checks.rows.append([c.name, "yes" if c.passed else "no",
@@ -395,6 +407,9 @@ def _mix_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--keep", type=Path, metavar="DIR",
                         help="keep the flight's metrics, tlog and logs in this directory")
     parser.add_argument("--metrics-out", type=Path, metavar="PATH", help="write the comparison as JSON here")
+    parser.add_argument("--against", type=Path, metavar="METRICS",
+                        help="compare with the flight of this metrics JSON (e.g. a firmware flight's metrics.json "
+                             "kept by --keep) instead of the offline run")
 
 
 def comparison_json(plan: FlightPlan, run: FlightRun, comparison: FlightComparison) -> dict[str, Any]:
@@ -422,7 +437,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                           sitl_autopilot=args.sitl_autopilot, sitl_args=tuple(args.sitl_arg),
                           gcs_delay_s=args.gcs_delay, tlog=args.keep is not None)
         print(machine(), flush=True)
-        offline = simulate(scenario, duration_s=plan.duration_s).metrics
+        baseline = (json.loads(args.against.read_text()) if args.against is not None
+                    else simulate(scenario, duration_s=plan.duration_s).metrics)
         with contextlib.ExitStack() as stack:
             if args.keep is not None:
                 args.keep.mkdir(parents=True, exist_ok=True)
@@ -430,11 +446,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             else:
                 work_dir = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="peer-formation-")))
             run = fly(plan, work_dir=work_dir)
-    except (ScenarioError, ValueError, PeerNotFound, PeerStartError, PeerFlightError) as exc:
+    except (ScenarioError, ValueError, OSError, PeerNotFound, PeerStartError, PeerFlightError) as exc:
         print(f"peer_formation: error: {exc}", file=sys.stderr)
         return 2
-    comparison = compare(plan, run, offline)
-    for table in tables(plan, run, comparison):
+    comparison = compare(plan, run, baseline)
+    for table in tables(plan, run, comparison, baseline="--against" if args.against else "offline"):
         print()
         print(table.text(), flush=True)
     if args.metrics_out is not None:

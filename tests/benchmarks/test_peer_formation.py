@@ -98,3 +98,16 @@ def test_the_cli_exits_non_zero_when_a_property_broke(monkeypatch, capsys, offli
     out, err = capsys.readouterr()
     assert code == 1 and "broke: safety" in err
     assert "closest pair 6.25 m vs 10 m" in out
+
+
+def test_sitl_fleet_vehicles_run_in_one_process_alone_and_one_process_each_beside_real_ones() -> None:
+    homes = vehicle_homes(SCENARIO)
+    alone = FlightPlan(scenario=SCENARIO, mix=FleetMix(sitl=3), duration_s=10.0)
+    ((options, count),) = peer_formation._sitl_processes(alone, homes, 201)
+    assert count == 3 and options[:2] == ["--scenario", "paper-three-continuous"]
+    beside = FlightPlan(scenario=SCENARIO, mix=FleetMix(arducopter=1, sitl=2), duration_s=10.0)
+    processes = peer_formation._sitl_processes(beside, homes[1:], 201)
+    assert [count for _, count in processes] == [1, 1]
+    assert [options[options.index("--sysid-base") + 1] for options, _ in processes] == ["201", "202"]
+    second = processes[1][0]
+    assert second[second.index("--home") + 1] == f"{homes[2].lat_deg:.7f},{homes[2].lon_deg:.7f},{homes[2].alt_m:g}"
