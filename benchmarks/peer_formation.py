@@ -161,7 +161,8 @@ def _sitl_processes(plan: FlightPlan, homes: Sequence[Home], sysid_base: int) ->
 
 @contextlib.contextmanager
 def _sitl_vehicles(homes: Sequence[Home], *, sysid_base: int, plan: FlightPlan, log_dir: Path) -> Iterator[list[str]]:
-    """The ``sitl-fleet`` vehicles at ``homes``; yields their URLs once each process has said it serves. Always reaped."""
+    """The ``sitl-fleet`` vehicles at ``homes``; yields their URLs once each process has said it serves.
+    Always reaped."""
     processes: list[subprocess.Popen[str]] = []
     urls = []
     try:
@@ -324,7 +325,8 @@ def kept_properties(scenario: Scenario, run: FlightRun) -> RunVerdict:
     losses = [f"vehicle {e['vehicle']} lost at {e['t_s']:.1f} s" for e in lost]
     if len(losses) > MAX_LOSSES_SHOWN:
         losses[MAX_LOSSES_SHOWN:] = [f"{len(losses) - MAX_LOSSES_SHOWN} more losses"]
-    detail = "; ".join(losses + [f"{name} released: {why}" for name, why in released.items()]) or "none lost or released"
+    detail = ("; ".join(losses + [f"{name} released: {why}" for name, why in released.items()])
+              or "none lost or released")
     checks.append(Check(name="vehicles", passed=not lost and not released, measured=float(len(lost) + len(released)),
                         detail=detail))
     return RunVerdict(tuple(checks))

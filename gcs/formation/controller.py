@@ -3,9 +3,9 @@
 Each tick of period 1/rate_hz evaluates the law (13)/(24) on the *measured* positions and the
 reference velocities (:mod:`gcs.formation.reference` says why), with the target and obstacle
 models at the formation time t, and steps the reference point masses, which give the
-setpoints (p_ref, v_ref, a_ref) every vehicle should reach at the end of the tick. Formation time is the caller's clock minus the
-``t0_s`` given to :meth:`FormationController.start`, so t = 0 when the formation starts
-(the time origin of the target and obstacle models).
+setpoints (p_ref, v_ref, a_ref) every vehicle should reach at the end of the tick. Formation
+time is the caller's clock minus the ``t0_s`` given to :meth:`FormationController.start`, so
+t = 0 when the formation starts (the time origin of the target and obstacle models).
 """
 from __future__ import annotations
 
@@ -112,7 +112,8 @@ class FormationController:
         t = self.formation_time_s(t_s)
         scenario = self.scenario
         obstacles = scenario.obstacles
-        force = formation_forces(pos_m, self.reference.vel_mps, leader=scenario.leader if leader is None else leader, active=active,
+        force = formation_forces(pos_m, self.reference.vel_mps, leader=scenario.leader if leader is None else leader,
+                                 active=active,
                                  target_pos_m=scenario.target.position_m(t),
                                  target_vel_mps=scenario.target.velocity_mps(t),
                                  obstacle_pos_m=obstacles.position_m(t),
