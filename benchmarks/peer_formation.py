@@ -4,14 +4,17 @@ beside its offline run.
 ``python -m benchmarks.peer_formation --arducopter 3 --px4 0 --sitl 0 --scenario paper-three-continuous
 --duration 300 --speedup 1``. The vehicles take the scenario's places in order: ArduCopter first, then
 PX4, then ``sitl-fleet``; each boots on the ground under its initial point (the scenario's fleet origin
-plus ``initial_positions_m``). The real ones come from :class:`benchmarks.peers.PeerSet`; each
-``sitl-fleet`` vehicle is its own process (``--count 1`` at its home), so that every vehicle has its own
-clock, as real ones do. ``gcs run`` is a separate process too, given one ``--connect`` per vehicle.
+plus ``initial_positions_m``). The real ones come from :class:`benchmarks.peers.PeerSet`; beside them
+each ``sitl-fleet`` vehicle is its own process (``--count 1`` at its home), with its own clock as the
+real ones have; a fleet of ``sitl-fleet`` vehicles alone is one process placed by the scenario. All
+run at one ``--speedup``. ``gcs run`` is a separate process too, started with the vehicles (it waits
+for them; ``--gcs-delay`` starts it later), given one ``--connect`` per vehicle.
 
 The flight is compared with :func:`gcs.offline.simulate` of the same scenario and duration: closest
 pair, closest obstacle, tilt, settling time, leader-target distance at the end, and each vehicle's
 largest distance from its offline position over the flight (the metrics' 1 s trajectory, the offline
-positions interpolated to the flight's sample times). The exit status is non-zero when a property the
+positions interpolated to the flight's sample times); ``--against METRICS`` compares with another
+flight instead (a firmware flight's ``metrics.json`` kept by ``--keep``, say). The exit status is non-zero when a property the
 flight must keep broke: the scenario's safety distance, its obstacle clearance, a vehicle lost or
 released, or ``gcs run`` failing. The reproduction's checks (:func:`gcs.paper.verdicts.check_run`:
 reach within 1 m, settled by 1.5x the paper's time, ...) are printed for both runs; they need the
@@ -47,7 +50,7 @@ from protocol.frames import GeoPoint, enu_to_geodetic
 # System ids: PX4 takes instance + 1 (1-10) itself, so ours start above that.
 ARDUCOPTER_SYSID_BASE = 101
 SITL_SYSID_BASE = 201
-# What `gcs run` waits for each autopilot, vehicle time: ArduCopter arms about 43 s after boot.
+# `gcs run --heartbeat-timeout`, its start-up limit: ArduCopter arms about 43 s after boot; room for a loaded machine.
 HEARTBEAT_TIMEOUT_S = 90.0
 # Wall time allowed for `gcs run` beyond the flight itself (boot, take-off, landing), s of vehicle time.
 STARTUP_ALLOWANCE_S = 150.0
