@@ -35,8 +35,10 @@ the formation's path is very sensitive to it: offline, a slowly wandering error 
 path within 300 s, where a 0.3 m wandering error in the positions moves it 0.4-4 m. Real
 PX4 SIH reports a velocity that differs from the derivative of its own position by 0.29 m/s
 (median; ArduCopter SITL: 0.02 m/s), and its position controller tracks p_ref in position,
-so feeding the law its velocity estimate drove the PX4 swarm 6-10 m off the offline path
-(``python -m benchmarks.peer_formation --px4 3``). The reference velocity is what a vehicle
+so feeding the law its velocity estimate drove three PX4 5.7-10.1 m off the offline path in
+300 s, three ArduCopter 2.0-2.9 m; on the reference velocities 1.2-1.8 m and 0.07-0.14 m
+(``python -m benchmarks.peer_formation --px4 3`` / ``--arducopter 3 --duration 300``; seven
+ArduCopter over 1000 s: within 1.5 m). The reference velocity is what a vehicle
 that tracks its setpoints flies; offline (quadrotor model) the two differ by a few cm/s and
 the runs by under 0.1 m.
 
