@@ -23,7 +23,7 @@ def _two_fleets(sitl, *, speedups: tuple[str, str], apart_s: float = 0.0):
 
 
 def test_two_fleets_booted_apart_at_one_speed_fly_one_formation(sitl, gcs):
-    urls = _two_fleets(sitl, speedups=("5", "5"), apart_s=3.0)
+    urls = _two_fleets(sitl, speedups=("2", "2"), apart_s=3.0)  # light enough to hold its rate on a busy machine
     flight = gcs("run", SCENARIO, "--duration", "40", "--no-dashboard", "--connect", *urls,
                  timeout_s=GCS_RUN_TIMEOUT_S)
     assert flight.returncode == 0, flight.stderr
