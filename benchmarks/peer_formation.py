@@ -98,7 +98,7 @@ class FlightPlan:
         speedup: ArduCopter ``--speedup``, PX4 ``--speed`` and ``sitl-fleet --speedup``, one for all (a
             formation of vehicles at different rates is what issue #14 item 2 is about, not this).
         sitl_autopilot: the ``sitl-fleet`` personality, px4 or ardupilot.
-        sitl_args: extra ``sitl-fleet`` options (e.g. a vehicle-model option).
+        sitl_args: extra ``sitl-fleet`` options (e.g. ``--setpoint-shaping=2.5,5``).
         gcs_delay_s: wall time between starting the vehicles and starting ``gcs run``, s.
         tlog: also keep ``gcs run``'s tlog beside the metrics.
     """
@@ -404,7 +404,7 @@ def _mix_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sitl-autopilot", choices=("px4", "ardupilot"), default="px4",
                         help="the sitl-fleet personality (default px4)")
     parser.add_argument("--sitl-arg", action="append", default=[], metavar="ARG",
-                        help="an extra sitl-fleet option, e.g. --sitl-arg=--vehicle-model=arducopter (repeatable)")
+                        help="an extra sitl-fleet option, e.g. --sitl-arg=--setpoint-shaping=2.5,5 (repeatable)")
     parser.add_argument("--duration", type=float, metavar="S", help="formation time, s (default: the scenario's)")
     parser.add_argument("--speedup", type=float, default=1.0, help="every vehicle's speed-up (default 1)")
     parser.add_argument("--gcs-delay", type=float, default=0.0, metavar="S",
