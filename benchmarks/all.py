@@ -13,7 +13,8 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from benchmarks import fleet_scale, formation, mavlink, offline, physics, rotorpy_compare, speedup, startup
+from benchmarks import (autopilot_cost, fleet_scale, formation, mavlink, offline, physics, rotorpy_compare, speedup,
+                        startup)
 from benchmarks.common import Table, machine
 
 DEFAULT_OUTPUT = Path(__file__).resolve().parent.parent / "docs" / "performance.md"
@@ -40,6 +41,9 @@ def suites(quick: bool) -> dict[str, Callable[[], list[Table]]]:
                                                     duration_s=10.0 if quick else 60.0)],
         "speedup": lambda: [speedup.measure(runs=("lockstep",) if quick else speedup.RUNS)],
         "startup": lambda: [startup.measure(repeats=3 if quick else 9)],
+        "autopilot_cost": lambda: [autopilot_cost.measure(autopilot_cost.QUICK_RUNS if quick else autopilot_cost.RUNS,
+                                                          window_s=2.0 if quick else autopilot_cost.DEFAULT_WINDOW_S,
+                                                          repeats=1 if quick else autopilot_cost.DEFAULT_REPEATS)],
     }
 
 

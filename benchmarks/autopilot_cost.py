@@ -35,6 +35,7 @@ from pathlib import Path
 from benchmarks import pair
 from benchmarks.common import CLOCK_TICKS_PER_S, Table, reap, run_cli
 from benchmarks.peers import DEFAULT_HOME, PeerNotFound, PeerSet, PeerStartError
+from gcs.defaults import DEFAULT_RATE_HZ
 from gcs.flight.adapters import adapter_for
 from gcs.flight.adapters.base import CommandRefused
 from gcs.flight.fleet import Fleet
@@ -296,16 +297,19 @@ def measure(runs: Sequence[str] = RUNS, *, window_s: float = DEFAULT_WINDOW_S,
                            _spread(cost, lambda w: w.cpu_per_vehicle_sim_s, 4),
                            f"{cost.median(lambda w: w.cores):.2f}",
                            f"{cost.median(lambda w: w.client_cpu_per_vehicle_sim_s):.4f}"])
+    windows = f"{repeats} consecutive windows" if repeats > 1 else "one window"
     table.notes.append(
-        f"each vehicle armed, took off {HOVER_HEIGHT_M:g} m and held there on 20 Hz setpoints from this process "
-        "(gcs.flight's Fleet and autopilot adapters, asking for the streams gcs run asks for); then "
-        f"{repeats} consecutive windows of {window_s:g} s of every vehicle's own time (time_boot_ms): median "
-        "(lowest-highest) of the vehicle processes' CPU over the vehicle-seconds simulated")
-    table.notes.append("CPU of each vehicle's whole process tree (launcher, binary, children), from /proc; "
-                       "sitl-fleet serves all N from one process, so its cost per vehicle falls with N "
-                       "(benchmarks.fleet_scale: N = 10-500), the firmware's does not (one process each)")
+        f"each vehicle armed, climbed {HOVER_HEIGHT_M:g} m and held there on {DEFAULT_RATE_HZ:g} Hz setpoints "
+        "from this process (gcs.flight's Fleet and autopilot adapters, asking for the streams gcs run asks for); then "
+        f"{windows} of {window_s:g} s of every vehicle's own time (time_boot_ms): the vehicle processes' CPU "
+        "over the vehicle-seconds simulated, median (lowest-highest) of the windows")
+    table.notes.append("CPU of each vehicle's whole process tree (launcher, binary, children) from /proc, in "
+                       f"{1000 / CLOCK_TICKS_PER_S:g} ms ticks; the firmware runs one process per vehicle, "
+                       "sitl-fleet one for all N, so its cost per vehicle falls with N (benchmarks.fleet_scale "
+                       "measures N = 10-500)")
     table.notes.append("the runs went one after another, one kind at a time, so none slowed another's figures; "
-                       "speed reached: simulated seconds per wall second of the slowest vehicle")
+                       "speed reached: simulated seconds per wall second of the slowest vehicle; ground station: "
+                       "this process's CPU over the same vehicle-seconds")
     table.notes.append(f"load average before / after: {load:.1f} / {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     return table
 
