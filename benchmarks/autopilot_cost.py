@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import math
 import os
 import resource
 import statistics
@@ -43,12 +44,14 @@ from gcs.flight.run import default_urls
 from gcs.flight.vehicle import Vehicle, VehicleError, VehicleTimeout
 from gcs.scenarios.grid import grid_scenario_toml
 from gcs.scenarios.scenario import load_scenario
+from protocol.cli_types import positive_float, positive_int
 from protocol.frames import GeoPoint
 
 KINDS = {"sitl-px4": "sitl-fleet --autopilot px4", "sitl-ardupilot": "sitl-fleet --autopilot ardupilot",
          "arducopter": "ArduCopter SITL", "px4": "PX4 SIH"}
 SITL_FLEET_AUTOPILOTS = {"sitl-px4": "px4", "sitl-ardupilot": "ardupilot"}
-RUNS = ("sitl-px4:3x1", "sitl-ardupilot:3x1", "sitl-px4:3x4", "arducopter:3x1", "arducopter:3x4", "px4:3x1", "px4:1x4")
+RUNS = ("sitl-px4:3x1", "sitl-ardupilot:3x1", "sitl-px4:3x4", "sitl-px4:100x1",
+        "arducopter:3x1", "arducopter:3x4", "px4:3x1", "px4:1x4")
 QUICK_RUNS = ("sitl-px4:1x4", "arducopter:1x4", "px4:1x4")
 DEFAULT_WINDOW_S = 20.0
 DEFAULT_REPEATS = 3
@@ -83,7 +86,7 @@ class Run:
             run = cls(kind, int(count), float(speedup))
         except ValueError:
             raise ValueError(f"expected KIND:COUNTxSPEEDUP (e.g. arducopter:3x4), got {text!r}") from None
-        if kind not in KINDS or run.count < 1 or not run.speedup > 0:
+        if kind not in KINDS or run.count < 1 or not (math.isfinite(run.speedup) and run.speedup > 0):
             raise ValueError(f"{text!r}: KIND is one of {', '.join(KINDS)}, COUNT ≥ 1, SPEEDUP > 0")
         return run
 
@@ -323,9 +326,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 raise argparse.ArgumentTypeError(str(exc)) from None
         parser.add_argument("--runs", nargs="+", type=run_spec, default=list(RUNS), metavar="KIND:NxSPEEDUP",
                             help=f"KIND one of {', '.join(KINDS)} (default {' '.join(RUNS)})")
-        parser.add_argument("--window", type=float, default=DEFAULT_WINDOW_S,
+        parser.add_argument("--window", type=positive_float, default=DEFAULT_WINDOW_S,
                             help=f"seconds of vehicle time per window (default {DEFAULT_WINDOW_S:g})")
-        parser.add_argument("--repeats", type=int, default=DEFAULT_REPEATS,
+        parser.add_argument("--repeats", type=positive_int, default=DEFAULT_REPEATS,
                             help=f"windows per run, the median is shown (default {DEFAULT_REPEATS})")
     return run_cli(__doc__.splitlines()[0], arguments,
                    lambda a: [measure(a.runs, window_s=a.window, repeats=a.repeats)], argv)

@@ -50,7 +50,7 @@ def _assert_sane(cost: RunCost, *, cores_per_vehicle_at_most: float) -> None:
 def test_a_run_is_written_kind_count_x_speedup() -> None:
     assert Run.parse("arducopter:3x4") == Run("arducopter", 3, 4.0)
     assert str(Run.parse("sitl-px4:250x1")) == "sitl-px4:250x1"
-    for bad in ("arducopter:3", "arducopter:0x1", "px4:1x0", "gazebo:1x1", "px4:ax1"):
+    for bad in ("arducopter:3", "arducopter:0x1", "px4:1x0", "px4:1xinf", "gazebo:1x1", "px4:ax1"):
         with pytest.raises(ValueError, match="KIND"):
             Run.parse(bad)
 
