@@ -102,6 +102,7 @@ class Window:
     wall_s: float
     cpu_s: float  # every vehicle process tree together
     client_cpu_s: float  # this process: the ground station
+    machine_cpu_s: float  # every core of the machine busy, whoever ran
 
     @property
     def cpu_per_vehicle_sim_s(self) -> float:
@@ -121,6 +122,11 @@ class Window:
     def cores(self) -> float:
         """CPU seconds per wall second of every vehicle process together."""
         return self.cpu_s / self.wall_s
+
+    @property
+    def other_cores(self) -> float:
+        """CPU seconds per wall second of everything else on the machine (other users' work)."""
+        return max(0.0, self.machine_cpu_s - self.cpu_s - self.client_cpu_s) / self.wall_s
 
 
 @dataclass(frozen=True)
@@ -164,6 +170,13 @@ def tree_cpu_s(root_pids: Sequence[int]) -> float:
         total_s += own_s.get(pid, 0.0)
         pending += children.get(pid, ())
     return total_s
+
+
+def machine_busy_s() -> float:
+    """CPU time every core of the machine has been busy since boot, s (/proc/stat: all but idle and iowait)."""
+    with open("/proc/stat", encoding="ascii") as f:
+        user, nice, system, _idle, _iowait, irq, softirq, steal = (int(t) for t in f.readline().split()[1:9])
+    return (user + nice + system + irq + softirq + steal) / CLOCK_TICKS_PER_S
 
 
 def _own_cpu_s() -> float:
@@ -216,7 +229,8 @@ async def measure_window(fleet: Fleet, root_pids: Sequence[int], window_s: float
     start_sim = [v.time_s for v in fleet]
     if None in start_sim:
         raise AutopilotCostError("a vehicle has sent no time-stamped message")
-    start_cpu, start_client, start_wall = tree_cpu_s(root_pids), _own_cpu_s(), time.monotonic()
+    start_cpu, start_client, start_machine = tree_cpu_s(root_pids), _own_cpu_s(), machine_busy_s()
+    start_wall = time.monotonic()
     try:
         async with asyncio.timeout(wall_limit_s):
             await fleet.when(lambda _: all(v.time_s >= t0 + window_s for v, t0 in zip(fleet, start_sim)),
@@ -224,9 +238,9 @@ async def measure_window(fleet: Fleet, root_pids: Sequence[int], window_s: float
     except TimeoutError:
         raise AutopilotCostError(f"{window_s:g} s of vehicle time did not pass within {wall_limit_s:.0f} s "
                                  f"of wall time") from None
-    cpu, client, wall = tree_cpu_s(root_pids), _own_cpu_s(), time.monotonic()
+    cpu, client, machine, wall = tree_cpu_s(root_pids), _own_cpu_s(), machine_busy_s(), time.monotonic()
     return Window(sim_s=tuple(v.time_s - t0 for v, t0 in zip(fleet, start_sim)), wall_s=wall - start_wall,
-                  cpu_s=cpu - start_cpu, client_cpu_s=client - start_client)
+                  cpu_s=cpu - start_cpu, client_cpu_s=client - start_client, machine_cpu_s=machine - start_machine)
 
 
 async def fly_and_measure(urls: Sequence[str], *, origin: GeoPoint, expected_system_ids: Sequence[int] | None,
@@ -285,21 +299,22 @@ def measure(runs: Sequence[str] = RUNS, *, window_s: float = DEFAULT_WINDOW_S,
     """Measure every run in turn; a run whose firmware is missing or fails is noted, not measured."""
     table = Table(f"Cost side by side: hovering at {HOVER_HEIGHT_M:g} m, one kind at a time",
                   ["vehicles", "N", "speed-up asked", "speed reached (slowest)", "CPU-s/vehicle/sim-s",
-                   "cores used", "ground station CPU-s/vehicle/sim-s"])
+                   "cores used", "ground station CPU-s/vehicle/sim-s", "other work, cores"])
     load = os.getloadavg()[0]
     for text in runs:
         run = Run.parse(text)
         try:
             cost = measure_run(run, window_s=window_s, repeats=repeats)
         except (PeerNotFound, PeerStartError, VehicleError, AutopilotCostError) as exc:
-            table.rows.append([KINDS[run.kind], str(run.count), f"{run.speedup:g}", "—", "—", "—", "—"])
+            table.rows.append([KINDS[run.kind], str(run.count), f"{run.speedup:g}", "—", "—", "—", "—", "—"])
             table.notes.append(f"{run}: not measured: {' '.join(str(exc).split())[:400]}")
             continue
         table.rows.append([KINDS[run.kind], str(run.count), f"{run.speedup:g}",
                            f"{cost.median(lambda w: w.slowest_speed):.2f}",
                            _spread(cost, lambda w: w.cpu_per_vehicle_sim_s, 4),
                            f"{cost.median(lambda w: w.cores):.2f}",
-                           f"{cost.median(lambda w: w.client_cpu_per_vehicle_sim_s):.4f}"])
+                           f"{cost.median(lambda w: w.client_cpu_per_vehicle_sim_s):.4f}",
+                           f"{cost.median(lambda w: w.other_cores):.2f}"])
     windows = f"{repeats} consecutive windows" if repeats > 1 else "one window"
     table.notes.append(
         f"each vehicle armed, climbed {HOVER_HEIGHT_M:g} m and held there on {DEFAULT_RATE_HZ:g} Hz setpoints "
@@ -312,7 +327,8 @@ def measure(runs: Sequence[str] = RUNS, *, window_s: float = DEFAULT_WINDOW_S,
                        "measures N = 10-500)")
     table.notes.append("the runs went one after another, one kind at a time, so none slowed another's figures; "
                        "speed reached: simulated seconds per wall second of the slowest vehicle; ground station: "
-                       "this process's CPU over the same vehicle-seconds")
+                       "this process's CPU over the same vehicle-seconds; other work: the machine's busy CPU "
+                       "(/proc/stat) less the vehicles' and the ground station's, in cores")
     table.notes.append(f"load average before / after: {load:.1f} / {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     return table
 

@@ -16,6 +16,7 @@ import pytest
 
 from benchmarks import autopilot_cost
 from benchmarks.autopilot_cost import AutopilotCostError, Run, RunCost, measure_run, tree_cpu_s
+from benchmarks.common import CLOCK_TICKS_PER_S
 from benchmarks.peers import PeerNotFound, find_launcher
 
 WINDOW_S = 2.0
@@ -36,15 +37,19 @@ def _assert_sane(cost: RunCost, *, cores_per_vehicle_at_most: float) -> None:
     assert len(cost.windows) == REPEATS
     for w in cost.windows:
         assert len(w.sim_s) == run.count
-        # Each vehicle's own clock advanced the window, and not absurdly more (one report late at most).
-        assert all(WINDOW_S <= s < WINDOW_S + 1.0 for s in w.sim_s), w.sim_s
+        # Each vehicle's own clock advanced the window, in seconds (more when the ground station was starved).
+        assert all(WINDOW_S <= s < 3 * WINDOW_S for s in w.sim_s), w.sim_s
         assert w.wall_s > 0 and w.cpu_s > 0
         per_vehicle = w.cpu_per_vehicle_sim_s
         assert math.isfinite(per_vehicle) and 0 < per_vehicle < cores_per_vehicle_at_most
         assert per_vehicle == pytest.approx(w.cpu_s / (run.count * sum(w.sim_s) / len(w.sim_s)))
         assert 0 < w.cores <= os.cpu_count()
-        assert 0 < w.slowest_speed <= run.speedup * 1.2
+        assert 0 < w.slowest_speed < 2 * run.speedup  # loose: a short window, timed by a process that may wait
         assert math.isfinite(w.client_cpu_per_vehicle_sim_s) and w.client_cpu_per_vehicle_sim_s >= 0
+        # The machine was busy at least as long as the vehicles and the ground station were: the kernel
+        # samples the machine's time by ticks, each process's more finely, hence the margin.
+        assert w.machine_cpu_s >= 0.9 * (w.cpu_s + w.client_cpu_s) - 5 / CLOCK_TICKS_PER_S
+        assert 0 <= w.other_cores <= os.cpu_count()
 
 
 def test_a_run_is_written_kind_count_x_speedup() -> None:
@@ -94,5 +99,5 @@ def test_a_missing_firmware_is_a_row_without_figures_and_a_note_saying_why(monke
     out = capsys.readouterr().out
     assert "CPU-s/vehicle/sim-s" in out
     row = next(line for line in out.splitlines() if line.strip().startswith("PX4 SIH"))
-    assert row.split()[-4:] == ["—", "—", "—", "—"]
+    assert row.split()[-5:] == ["—"] * 5
     assert "px4:1x1: not measured: px4 SITL not found" in out
