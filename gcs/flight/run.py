@@ -350,11 +350,12 @@ class FormationFlight:
                 sample = self.status.tick = sampler.sample(k)
                 for event in sample.events:
                     logger.warning("%s", event)
-                    if isinstance(event, ClockEvent) and event.stop:
-                        sampler.record(sample)
-                        raise ClockMismatch(str(event))
                 if log is not None:
                     log.note_tick(k, time_s=max(health.leader_clock_s(), due))
+                stop = next((e for e in sample.events if isinstance(e, ClockEvent) and e.stop), None)
+                if stop is not None:
+                    sampler.record(sample)
+                    raise ClockMismatch(str(stop))
                 if k == ticks:
                     sampler.record(sample)
                     completed = True
