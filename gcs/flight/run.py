@@ -352,12 +352,8 @@ class FormationFlight:
                     logger.warning("%s", event)
                 if log is not None:
                     log.note_tick(k, time_s=max(health.leader_clock_s(), due))
-                stop = next((e for e in sample.events if isinstance(e, ClockEvent) and e.stop), None)
-                if stop is not None:
-                    sampler.record(sample)
-                    raise ClockMismatch(str(stop))
                 if k == ticks:
-                    sampler.record(sample)
+                    _say_clocks(sampler.record(sample))
                     completed = True
                     break
                 setpoints = controller.tick(sample.t_s, sample.pos_m, sample.active,
@@ -366,8 +362,8 @@ class FormationFlight:
                 said = lag.note(due + TICK_TOLERANCE_S, health.leader_clock_s())
                 if said is not None:
                     logger.warning("%s", said)
-                # Metrics after the setpoints: in lock-step the fleet waits for them, not for this.
-                sampler.record(sample)
+                # Metrics and clocks after the setpoints: in lock-step the fleet waits for them, not for this.
+                _say_clocks(sampler.record(sample))
                 recorder.count_setpoints(n)
         finally:
             if log is not None:
@@ -433,6 +429,15 @@ class FormationFlight:
                        released={v.name: v.released for v in self._fleet or () if v.released is not None},
                        **scenario_fields(self.scenario))
         return metrics
+
+
+def _say_clocks(event: ClockEvent | None) -> None:
+    """Log the clocks' event; one that says stop ends the formation (:class:`ClockMismatch`)."""
+    if event is None:
+        return
+    logger.warning("%s", event)
+    if event.stop:
+        raise ClockMismatch(str(event))
 
 
 async def _all(coros: Iterable[Awaitable[None]]) -> None:

@@ -33,7 +33,7 @@ from gcs.flight.fleet import Fleet
 class TickSample:
     """One tick's fleet state: formation time (s), positions (N, 3; fleet frame, m), which vehicles are active (N,), target (3,) and obstacle positions (M, 3), m,
     the leader's index, each vehicle's tilt (N,), rad (0 if not reported yet) and what changed
-    in the fleet's health at this tick, or in its clocks (:mod:`gcs.flight.clocks`)."""
+    in the fleet's health at this tick."""
 
     t_s: float
     pos_m: np.ndarray
@@ -42,7 +42,7 @@ class TickSample:
     obstacles_m: np.ndarray
     leader: int
     tilt_rad: np.ndarray
-    events: tuple[HealthEvent | ClockEvent, ...] = ()
+    events: tuple[HealthEvent, ...] = ()
 
 
 class FormationSampler:
@@ -89,12 +89,7 @@ class FormationSampler:
         recorder = self.recorder
         active, tilt, updates, fresh_at = self._active, self._tilt, self._updates, self._fresh_at
         health = self.health
-        events: list[HealthEvent | ClockEvent] = list(health.update(t))
-        n = len(self.fleet)
-        clock_event = self.clocks.note(t, [health.position_time_s(i) for i in range(n)],
-                                       [health.position_arrival_s(i) for i in range(n)])
-        if clock_event is not None:
-            events.append(clock_event)
+        events = health.update(t)
         for event in events:
             recorder.note_event(event.as_dict())
         lost = health.lost
@@ -111,7 +106,19 @@ class FormationSampler:
                           obstacles_m=scenario.obstacles.position_m(t), leader=health.leader, tilt_rad=tilt.copy(),
                           events=tuple(events))
 
-    def record(self, sample: TickSample) -> None:
-        """Add a sample to the metrics."""
+    def record(self, sample: TickSample) -> ClockEvent | None:
+        """Add a sample to the metrics, and the fleet's clocks to their judge (:mod:`gcs.flight.clocks`).
+
+        Call it right after :meth:`sample`, with no wait between (the clocks are read from the
+        vehicles as they are now): ``gcs run`` does so once the tick's setpoints are out, since
+        judging the clocks takes milliseconds once a second. Returns the clocks' event, if any
+        (also noted in the metrics).
+        """
         self.recorder.record(sample.t_s, sample.pos_m, target_pos_m=sample.target_m, leader=sample.leader,
                              active=sample.active, tilt_rad=sample.tilt_rad, obstacle_pos_m=sample.obstacles_m)
+        health, n = self.health, len(self.fleet)
+        event = self.clocks.note(sample.t_s, [health.position_time_s(i) for i in range(n)],
+                                 [health.position_arrival_s(i) for i in range(n)])
+        if event is not None:
+            self.recorder.note_event(event.as_dict())
+        return event
