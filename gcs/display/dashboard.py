@@ -31,6 +31,7 @@ from rich.live import Live
 from rich.segment import Segment
 
 from gcs.flight.fleet_view import FORMATION_PHASE, FleetObserver, FleetSnapshot, FlightStatus, VehicleRow, status_line
+from gcs.record.definitions import DEFAULT_STEADY_WINDOW_S
 from protocol.dialect import mavlink
 
 REFRESH_HZ = 4.0
@@ -270,8 +271,8 @@ def fleet_panel(snapshot: FleetSnapshot) -> list[Line]:
     if s.obstacles_m:
         lines.append(line("min obst.", *_distance_cell(s.min_obstacle_m, s.obstacle_clearance_m),
                           (f" m (clearance {s.obstacle_clearance_m:g} m)", "")))
-    settled = ("-", "") if s.settled is None else ("yes", _OK) if s.settled else ("not yet", _WARN)
-    lines.append(line("settled", settled))
+    steady = ("-", "") if s.steady is None else ("yes", _OK) if s.steady else ("not yet", _WARN)
+    lines.append(line(f"steady ({DEFAULT_STEADY_WINDOW_S:g} s)", steady))
     lines.append(line("setpoints", (f"{_num(s.setpoint_rate_hz)} Hz per vehicle", "")))
     return _boxed(lines, width=FLEET_PANEL_WIDTH, title=s.scenario)
 

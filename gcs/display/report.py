@@ -38,7 +38,9 @@ def metrics_table(metrics: dict[str, Any], scenario: Scenario, *,
                   f"safety {scenario.safety_distance_m:g} m")
     table.add_row("closest obstacle", _limited(m["min_obstacle_distance_m"], scenario.min_obstacle_clearance_m),
                   f"clearance {scenario.min_obstacle_clearance_m:g} m")
-    table.add_row("formation settled at", _value(m["formation_settled_time_s"], "s"), "")
+    settled = m["formation_settled_time_s"]
+    table.add_row("formation settled at", "never" if settled is None and m["vehicles"] > 1 else _value(settled, "s"),
+                  f"{m['settle_band_m']:g} m band, held ≥ {m['settle_hold_s']:g} s" if "settle_hold_s" in m else "")
     table.add_row("max altitude error after reaching z_d", _value(m["max_altitude_error_m"], "m"), "")
     table.add_row("max tilt", _value(m["max_tilt_deg"], "deg"), "")
     for name, value in extra_rows:

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gcs.flight.adapters.base import AutopilotAdapter
+from gcs.record.definitions import DEFAULT_STEADY_WINDOW_S
 from gcs.record.metrics import MetricsRecorder
 from gcs.flight.sampling import TickSample
 from gcs.scenarios.scenario import Scenario
@@ -30,7 +31,6 @@ from protocol.dialect import mavlink
 from protocol.link_stats import LinkStats
 
 RATE_WINDOW_S = 2.0
-SETTLE_WINDOW_S = 20.0
 DEFAULT_ALTITUDE_TOLERANCE_M = 0.5
 FORMATION_PHASE = "formation"
 # system_status values that mean the vehicle is in trouble.
@@ -123,7 +123,7 @@ class FleetSnapshot:
     leader_target_m: float | None
     min_pair_m: float | None
     min_obstacle_m: float | None
-    settled: bool | None
+    steady: bool | None
     setpoint_rate_hz: float | None
     z_d_m: float
     altitude_tolerance_m: float
@@ -199,7 +199,7 @@ class FleetObserver:
             leader_target_m=leader_target,
             min_pair_m=recorder.min_pair_distance_m if recorder is not None else None,
             min_obstacle_m=recorder.min_obstacle_distance_m if recorder is not None else None,
-            settled=recorder.settled_over(SETTLE_WINDOW_S) if recorder is not None else None,
+            steady=recorder.steady_over(DEFAULT_STEADY_WINDOW_S) if recorder is not None else None,
             setpoint_rate_hz=setpoint_rate, z_d_m=scenario.z_d_m, altitude_tolerance_m=status.altitude_tolerance_m,
             safety_distance_m=scenario.safety_distance_m, obstacle_clearance_m=scenario.min_obstacle_clearance_m)
 

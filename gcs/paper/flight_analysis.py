@@ -4,33 +4,22 @@ shape it ended in. Pure numpy; reads only the metrics dict, so an offline run an
 flight are analysed alike.
 
 Everything is computed from the downsampled ``trajectory`` (one sample a second by default).
-The definitions, quoted by ``docs/paper-reproduction.md``:
+The words (gathered, steady, stable at, settled, reached) are those of
+:mod:`gcs.record.definitions`, applied here to the trajectory; besides them:
 
-* **gathered**: the r^α proximity graph of the whole fleet (a vertex per vehicle, the leader
-  included; an edge where two vehicles are within r^α) is connected, i.e. every member
-  reaches the leader through a chain of vehicles each within r^α of the next. This implies
-  the weaker condition that every member has another vehicle within r^α, reported beside it.
-* **steady over a window**: over ``[t, t + window_s]`` every pair distance (all pairs, the
-  leader's included) stays within ``band_m`` of its value at t.
-* **settled**: the first sample time from which every pair distance stays within ``band_m``
-  of its final value, provided that lasts at least ``hold_s`` before the end of the run
-  (otherwise the formation did not settle within the run). Unlike
-  ``metrics["formation_settled_time_s"]``, a band reached only in the last ``hold_s`` does not count.
-* **reached**: the first time the leader comes within ``reach_m`` of the target.
+* **gathered from**: the time from which the fleet stays gathered to the end.
+* **accompanied**: every member has another vehicle within r^α, weaker than gathered.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from gcs.record.metrics import DEFAULT_ALTITUDE_CAPTURE_M, DEFAULT_SETTLE_BAND_M
-
-DEFAULT_HOLD_S = 100.0  # a formation must stay settled this long before the end of the run
-DEFAULT_STEADY_WINDOW_S = 100.0
-DEFAULT_REACH_M = 1.0
+from gcs.record import definitions
+from gcs.record.definitions import (DEFAULT_ALTITUDE_CAPTURE_M, DEFAULT_REACH_M, DEFAULT_SETTLE_BAND_M,
+                                    DEFAULT_SETTLE_HOLD_S, DEFAULT_STEADY_WINDOW_S, first_time, holds_from)
 
 
 class AnalysisError(ValueError):
@@ -94,30 +83,9 @@ class Track:
         return np.linalg.norm(self.pos_m[:, self.leader] - self.target_m, axis=1)
 
 
-def first_time(t_s: np.ndarray, mask: np.ndarray) -> float | None:
-    """The first time at which ``mask`` holds (None: never)."""
-    hits = np.flatnonzero(mask)
-    return float(t_s[hits[0]]) if hits.size else None
-
-
-def holds_from(t_s: np.ndarray, mask: np.ndarray) -> float | None:
-    """The first time from which ``mask`` holds to the end (None: it does not hold at the end)."""
-    if not mask[-1]:
-        return None
-    misses = np.flatnonzero(~mask)
-    return float(t_s[misses[-1] + 1]) if misses.size else float(t_s[0])
-
-
 def connected_mask(track: Track, radius_m: float) -> np.ndarray:
-    """(T,) bool: the ``radius_m`` proximity graph of the fleet (leader included) is connected.
-
-    Reachability by repeated squaring of the adjacency matrix, all samples at once.
-    """
-    n = track.vehicles
-    reach = (track.distances_m() <= radius_m).astype(np.int64)  # includes the diagonal
-    for _ in range(max(1, math.ceil(math.log2(max(n, 2))))):
-        reach = (reach @ reach > 0).astype(np.int64)
-    return reach[:, track.leader, :].all(axis=1)
+    """(T,) bool: the fleet is gathered, its ``radius_m`` proximity graph (leader included) connected."""
+    return definitions.connected_mask(track.distances_m(), radius_m, track.leader)
 
 
 def accompanied_mask(track: Track, radius_m: float) -> np.ndarray:
@@ -131,31 +99,15 @@ def accompanied_mask(track: Track, radius_m: float) -> np.ndarray:
 
 
 def settled_time_s(track: Track, *, band_m: float = DEFAULT_SETTLE_BAND_M,
-                   hold_s: float = DEFAULT_HOLD_S) -> float | None:
-    """When the formation settled (module docstring); None without pairs or if it did not settle."""
-    pairs = track.pair_distances_m()
-    if pairs.shape[1] == 0:
-        return None
-    settled_at = holds_from(track.t_s, (np.abs(pairs - pairs[-1]) <= band_m).all(axis=1))
-    if settled_at is None or track.t_s[-1] - settled_at < hold_s:
-        return None
-    return settled_at
+                   hold_s: float = DEFAULT_SETTLE_HOLD_S) -> float | None:
+    """When the formation settled (:func:`gcs.record.definitions.settled_time_s`); None without pairs or if not."""
+    return definitions.settled_time_s(track.t_s, track.pair_distances_m(), band_m=band_m, hold_s=hold_s)
 
 
 def first_steady_time_s(track: Track, *, band_m: float = DEFAULT_SETTLE_BAND_M,
                         window_s: float = DEFAULT_STEADY_WINDOW_S) -> float | None:
-    """The first t at which the formation is steady over ``[t, t + window_s]`` (module docstring)."""
-    pairs = track.pair_distances_m()
-    t = track.t_s
-    if pairs.shape[1] == 0:
-        return None
-    # Window ends by time, not by sample count: the last sample may be closer than the interval.
-    ends = np.searchsorted(t, t + window_s - 1e-9)
-    for k in np.flatnonzero(ends < len(t)):
-        window = pairs[k:ends[k] + 1]
-        if (np.abs(window - pairs[k]) <= band_m).all():
-            return float(t[k])
-    return None
+    """When the formation was first stable (:func:`gcs.record.definitions.first_steady_time_s`)."""
+    return definitions.first_steady_time_s(track.t_s, track.pair_distances_m(), band_m=band_m, window_s=window_s)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -308,7 +260,7 @@ class FlightSummary:
     final_pos_m: np.ndarray
 
 
-def summarise(metrics: dict[str, Any], *, band_m: float = DEFAULT_SETTLE_BAND_M, hold_s: float = DEFAULT_HOLD_S,
+def summarise(metrics: dict[str, Any], *, band_m: float = DEFAULT_SETTLE_BAND_M, hold_s: float = DEFAULT_SETTLE_HOLD_S,
               window_s: float = DEFAULT_STEADY_WINDOW_S, reach_m: float = DEFAULT_REACH_M,
               altitude_band_m: float = DEFAULT_ALTITUDE_CAPTURE_M) -> FlightSummary:
     """The :class:`FlightSummary` of a run's metrics (r0^α, r^α and z_d from the metrics).

@@ -16,8 +16,7 @@ from gcs.formation.potential import DEFAULT_FIELD
 from gcs.offline.simulate import start_positions_m
 from gcs.paper.claims import ALTITUDE_TOLERANCE_M, CASES, CLAIM_SLACK, GROUPS, Group, group_of
 from gcs.paper.dynamics import leader_dynamics, reach_time_estimate_s
-from gcs.paper.flight_analysis import (DEFAULT_HOLD_S, DEFAULT_REACH_M, DEFAULT_STEADY_WINDOW_S, Track,
-                                       farthest_member)
+from gcs.paper.flight_analysis import DEFAULT_REACH_M, Track, farthest_member
 from gcs.defaults import DEFAULT_RATE_HZ, MAVLINK_SPEEDUP_BUDGET, MAX_MAVLINK_SPEEDUP
 from gcs.paper.runs import (CaseRun, MavlinkRun,
                             Reproduction)
@@ -25,7 +24,7 @@ from gcs.paper.sweeps import (DEFAULT_GRID_JITTER_M, DEFAULT_GRID_SPACING_M, DEF
                               TARGET_SPEED_GRID_MPS, SweepPoint)
 from gcs.paper.text import fmt_at, fmt_m, fmt_s, fmt_t
 from gcs.paper.verdicts import Outcome, RunVerdict
-from gcs.record.metrics import DEFAULT_ALTITUDE_CAPTURE_M, DEFAULT_SETTLE_BAND_M
+from gcs.record.definitions import DEFAULT_ALTITUDE_CAPTURE_M, DEFAULT_SETTLE_BAND_M, words
 from gcs.scenarios.scenario import DEFAULT_MIN_OBSTACLE_CLEARANCE_M, DEFAULT_SAFETY_DISTANCE_M, load_scenario
 
 _OUTCOME_WORDS = {Outcome.HOLDS: "holds", Outcome.FAILS: "**fails**", Outcome.TIMING_DIFFERS: "**timing differs**"}
@@ -179,21 +178,20 @@ def _render_summary(rep: Reproduction, out: list[str], para: Callable[[str], Non
          "includes the formation's first ticks right after the climb.")
 
 
+def _report_words() -> dict[str, str]:
+    """The words of :mod:`gcs.record.definitions` in the report's order, with the report's own beside them."""
+    w = words(r_alpha_m=DEFAULT_FIELD.r_alpha_m)
+    return {"gathered": w["gathered"] + " (stronger than \"every member within r^α of a neighbour or the leader\", "
+                                        "which is also reported)",
+            "joined (property)": "the fleet is gathered at the end of the run",
+            "steady": w["steady"], "stable at (the paper's \"starts set stable\")": w["stable at"],
+            "settled": w["settled"], "reached": w["reached"]}
+
+
 def _render_definitions(out: list[str], para: Callable[[str], None]) -> None:
     out += ["## Definitions", ""]
     out += [
-        f"* **gathered**: the r^α graph of the fleet (leader included; an edge wherever two vehicles are within "
-        f"r^α = {DEFAULT_FIELD.r_alpha_m:g} m) is connected, i.e. every member reaches the leader through a chain "
-        "of vehicles each within r^α of the next. Stronger than \"every member within r^α of a neighbour or the "
-        "leader\", which is also "
-        "reported.",
-        "* **joined** (property): the fleet is gathered at the end of the run.",
-        f"* **stable at** (the paper's \"starts set stable\"): the first t at which every pair distance stays within "
-        f"{DEFAULT_SETTLE_BAND_M:g} m of its value at t for the next {DEFAULT_STEADY_WINDOW_S:g} s.",
-        f"* **settled**: the first time from which every pair distance (leader's pairs included) stays within "
-        f"{DEFAULT_SETTLE_BAND_M:g} m of its final value, if that lasts at least {DEFAULT_HOLD_S:g} s before the "
-        f"end of the run; \"never\" otherwise.",
-        f"* **reached**: the first time the leader is within {DEFAULT_REACH_M:g} m of the target.",
+        *(f"* **{word}**: {text}." for word, text in _report_words().items()),
         f"* Properties: **safety** closest pair ≥ the scenario's safety distance ({DEFAULT_SAFETY_DISTANCE_M:g} m in "
         f"every scenario here); **clearance** closest vehicle-obstacle distance ≥ the scenario's clearance "
         f"({DEFAULT_MIN_OBSTACLE_CLEARANCE_M:g} m); **reach** leader ≤ {DEFAULT_REACH_M:g} m from the target at the "

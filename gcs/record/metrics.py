@@ -5,12 +5,12 @@ start, positions in the fleet frame) and read :meth:`MetricsRecorder.result`, a 
 dict. Distances are 3-D. Only active vehicles count: a lost vehicle's last position is
 stale, so pairs and obstacle distances involving it are skipped while it is inactive.
 
-Settling: ``formation_settled_time_s`` is the first sample time from which on *every* pair
-of vehicles (the leader's pairs included, not only neighbours in N^α) stays within
-``settle_band_m`` of its final distance. It is null without pairs, or when the band is only
-reached at the last sample. The pair distances of every sample are kept for this, which costs
-N(N−1)/2 float32 per sample (in one array that doubles when full, so that the history is a
-slice, not a copy).
+Settling: ``formation_settled_time_s`` is when the formation **settled**, as
+:mod:`gcs.record.definitions` defines the word (every pair, the leader's included, within
+``settle_band_m`` of its final distance from then on, for at least ``settle_hold_s`` before the
+end; null otherwise), on every sample. The pair distances of every sample are kept for this,
+which costs N(N−1)/2 float32 per sample (in one array that doubles when full, so that the
+history is a slice, not a copy).
 """
 from __future__ import annotations
 
@@ -20,12 +20,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from gcs.record.definitions import (DEFAULT_ALTITUDE_CAPTURE_M, DEFAULT_SETTLE_BAND_M, DEFAULT_SETTLE_HOLD_S,
+                                    settled_time_s, steady)
+
 if TYPE_CHECKING:
     from gcs.scenarios.scenario import Scenario
 
 DEFAULT_TRAJECTORY_INTERVAL_S = 1.0
-DEFAULT_SETTLE_BAND_M = 1.0
-DEFAULT_ALTITUDE_CAPTURE_M = 0.5
 INITIAL_HISTORY_ROWS = 1024
 
 
@@ -63,12 +64,13 @@ class MetricsRecorder:
         z_d_m: flight altitude for ``max_altitude_error_m``, m.
         trajectory_interval_s: period of the downsampled trajectory, s.
         settle_band_m: tolerance of ``formation_settled_time_s``, m.
+        settle_hold_s: how long it must hold before the end to count, s.
         altitude_capture_m: a vehicle counts as arrived at z_d within this, m.
     """
 
     def __init__(self, *, scenario: str, vehicles: int, z_d_m: float,
                  trajectory_interval_s: float = DEFAULT_TRAJECTORY_INTERVAL_S,
-                 settle_band_m: float = DEFAULT_SETTLE_BAND_M,
+                 settle_band_m: float = DEFAULT_SETTLE_BAND_M, settle_hold_s: float = DEFAULT_SETTLE_HOLD_S,
                  altitude_capture_m: float = DEFAULT_ALTITUDE_CAPTURE_M) -> None:
         if vehicles < 1:
             raise ValueError(f"vehicles must be at least 1, got {vehicles}")
@@ -79,6 +81,7 @@ class MetricsRecorder:
         self.z_d_m = z_d_m
         self.trajectory_interval_s = trajectory_interval_s
         self.settle_band_m = settle_band_m
+        self.settle_hold_s = settle_hold_s
         self.altitude_capture_m = altitude_capture_m
         self.setpoints_sent = 0
         self.telemetry_received = 0
@@ -193,34 +196,22 @@ class MetricsRecorder:
         """Closest distance between an active vehicle and an obstacle so far, m (None: none yet)."""
         return _json_float(self._min_obstacle)
 
-    def settled_over(self, window_s: float) -> bool | None:
-        """Whether every pair tracked now stayed within ``settle_band_m`` of its latest distance
-        over the last ``window_s`` of samples (False until that much was recorded; None without pairs)."""
+    def steady_over(self, window_s: float) -> bool | None:
+        """Whether the formation was **steady** (:mod:`gcs.record.definitions`) over the last
+        ``window_s`` of samples (False until that much was recorded; None without pairs)."""
         if self._pair_i.size == 0 or not self._times:
             return None
         times = self._times
         if times[-1] - times[0] < window_s:
             return False
-        history = self._pair_history(bisect.bisect_left(times, times[-1] - window_s))
-        latest = history[-1]
-        tracked = ~np.isnan(latest)
-        return bool(tracked.any() and (np.abs(history[:, tracked] - latest[tracked]) <= self.settle_band_m).all())
+        return steady(self._pair_history(bisect.bisect_left(times, times[-1] - window_s)), band_m=self.settle_band_m)
 
     def settled_time_s(self) -> float | None:
         """``formation_settled_time_s``, see the module docstring."""
-        if not self._times or self._pair_i.size == 0:
+        if not self._times:
             return None
-        history = self._pair_history()
-        final = history[-1]
-        tracked = ~np.isnan(final)
-        if not tracked.any():
-            return None
-        within = np.abs(history[:, tracked] - final[tracked]) <= self.settle_band_m  # NaN counts as outside
-        outside = np.flatnonzero(~within.all(axis=1))
-        first = 0 if outside.size == 0 else int(outside[-1]) + 1
-        if first == len(self._times) - 1 and len(self._times) > 1:
-            return None
-        return self._times[first]
+        return settled_time_s(np.asarray(self._times), self._pair_history(), band_m=self.settle_band_m,
+                              hold_s=self.settle_hold_s)
 
     def result(self) -> dict[str, Any]:
         """The metrics as a JSON-able dict."""
@@ -239,6 +230,8 @@ class MetricsRecorder:
             "pair_distance_final_m": {f"{i}-{j}": _json_float(float(d))
                                       for i, j, d in zip(self._pair_i, self._pair_j, self._last_pair)},
             "formation_settled_time_s": self.settled_time_s(),
+            "settle_band_m": self.settle_band_m,
+            "settle_hold_s": self.settle_hold_s,
             "max_altitude_error_m": _json_float(self._max_alt_error),
             "max_tilt_deg": _json_float(math.degrees(self._max_tilt)),
             "setpoints_sent": self.setpoints_sent,

@@ -38,7 +38,7 @@ def _snapshot(rows: tuple[VehicleRow, ...]) -> FleetSnapshot:
     return FleetSnapshot(
         scenario="paper-seven-continuous", phase="formation", vehicles=rows, formation_time_s=321.0,
         vehicle_time_s=345.6, speedup=19.7, target_m=(400.0, 300.0, 10.0), obstacles_m=((250.0, 120.0, 10.0),),
-        leader_target_m=310.2, min_pair_m=19.1, min_obstacle_m=30.4, settled=True, setpoint_rate_hz=20.0,
+        leader_target_m=310.2, min_pair_m=19.1, min_obstacle_m=30.4, steady=True, setpoint_rate_hz=20.0,
         z_d_m=10.0, altitude_tolerance_m=0.5, safety_distance_m=10.0, obstacle_clearance_m=15.0)
 
 
@@ -63,7 +63,7 @@ def test_frame_for_seven_vehicles_has_every_row_the_panel_and_the_map():
         assert line.split()[0] == str(i + 1)
         assert MODES[i] in line and f"message of {i + 1}" in line and f"{90 - i}%" in line
     assert "leader" in rows[0] and all("member" in line for line in rows[1:])
-    for needle in ("paper-seven-continuous", "19.7x", "min pair", "settled", "20.0 Hz per vehicle",
+    for needle in ("paper-seven-continuous", "19.7x", "min pair", "steady (100 s)", "20.0 Hz per vehicle",
                    "map (north up)", "L leader  X target  O obstacle"):
         assert needle in text
     assert len(text.splitlines()) <= 50
@@ -127,7 +127,7 @@ def test_an_empty_fleet_renders():
     empty = FleetSnapshot(
         scenario="paper-case1", phase="connecting", vehicles=(), formation_time_s=None, vehicle_time_s=None,
         speedup=None, target_m=(200.0, 300.0, 10.0), obstacles_m=(), leader_target_m=None, min_pair_m=None,
-        min_obstacle_m=None, settled=None, setpoint_rate_hz=None, z_d_m=10.0, altitude_tolerance_m=0.5,
+        min_obstacle_m=None, steady=None, setpoint_rate_hz=None, z_d_m=10.0, altitude_tolerance_m=0.5,
         safety_distance_m=10.0, obstacle_clearance_m=15.0)
     text = _text(render_dashboard(empty, width=120, height=30), 120, 30)
     assert "connecting" in text

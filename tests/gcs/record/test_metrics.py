@@ -21,8 +21,8 @@ def positions(t: float, *, dip: bool) -> np.ndarray:
     return np.array([[0.0, 0.0, z0], [x1, 0.0, 10.0], [0.0, y2, 10.0]])
 
 
-def run(*, dip: bool) -> dict:
-    recorder = MetricsRecorder(scenario="hand", vehicles=3, z_d_m=10.0)
+def run(*, dip: bool, settle_hold_s: float = 2.0) -> dict:
+    recorder = MetricsRecorder(scenario="hand", vehicles=3, z_d_m=10.0, settle_hold_s=settle_hold_s)
     for t in TIMES:
         recorder.count_telemetry(3)
         recorder.record(float(t), positions(float(t), dip=dip), target_pos_m=[3.0, 4.0, 10.0], leader=0,
@@ -55,6 +55,9 @@ def test_a_late_dip_delays_settling_and_sets_the_minimum():
     m = run(dip=True)
     assert m["min_pair_distance_m"] == pytest.approx(12.0)
     assert m["formation_settled_time_s"] == 7.5
+    assert m["settle_hold_s"] == 2.0
+    # Settled at 7.5 s, 2.5 s before the end: not settled when the hold must be 3 s.
+    assert run(dip=True, settle_hold_s=3.0)["formation_settled_time_s"] is None
 
 
 def test_trajectory_is_downsampled_to_one_second_and_keeps_the_end():
@@ -72,12 +75,17 @@ def test_trajectory_is_downsampled_to_one_second_and_keeps_the_end():
     assert [entry["t_s"] for entry in recorder.result()["trajectory"]] == [0.0, 1.4, 2.1]
 
 
-def test_never_settled_when_the_band_is_only_reached_at_the_end():
-    recorder = MetricsRecorder(scenario="drift", vehicles=2, z_d_m=10.0)
-    for t in range(20):
-        recorder.record(float(t), np.array([[0.0, 0.0, 10.0], [20.0 + 2.0 * t, 0.0, 10.0]]),
-                        target_pos_m=np.zeros(3), leader=0)
-    assert recorder.result()["formation_settled_time_s"] is None
+def test_settled_only_if_it_holds_long_enough_before_the_end():
+    def settled(hold_s: float) -> float | None:
+        recorder = MetricsRecorder(scenario="drift", vehicles=2, z_d_m=10.0, settle_hold_s=hold_s)
+        for t in range(20):  # closes at 2 m/s until t = 15, then holds 20 m
+            recorder.record(float(t), np.array([[0.0, 0.0, 10.0], [20.0 + 2.0 * max(0, 15 - t), 0.0, 10.0]]),
+                            target_pos_m=np.zeros(3), leader=0)
+        return recorder.result()["formation_settled_time_s"]
+
+    assert settled(4.0) == 15.0
+    assert settled(5.0) is None
+    assert settled(100.0) is None  # the default hold: a 20 s run never settles
 
 
 def test_single_vehicle_has_no_pair_metrics():
@@ -95,7 +103,7 @@ def test_single_vehicle_has_no_pair_metrics():
 
 
 def test_inactive_vehicles_are_left_out():
-    recorder = MetricsRecorder(scenario="lost", vehicles=3, z_d_m=10.0)
+    recorder = MetricsRecorder(scenario="lost", vehicles=3, z_d_m=10.0, settle_hold_s=4.0)
     lost = np.array([True, True, False])
     for t in range(5):
         # Vehicle 2 is lost and its stale position sits on vehicle 0.
