@@ -12,7 +12,7 @@ import shlex
 import sys
 
 from gcs.cli.flight import add_flight_arguments, fly_and_report
-from gcs.cli.output import EXIT_INTERRUPTED, error
+from gcs.cli.output import EXIT_INTERRUPTED, FLIGHT_EXIT_STATUS, error
 from gcs.defaults import DEMO_WALL_TIME_S
 from protocol.cli_types import positive_float
 
@@ -27,7 +27,7 @@ MANAGED_SITL_OPTIONS = frozenset({"--scenario", "--count", "--speedup", "--autop
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     """Register ``gcs demo``."""
     parser = subparsers.add_parser("demo", help="fly a scenario against a sped-up sitl-fleet in about a minute",
-                                   description=__doc__.split("\n\n")[0])
+                                   description=__doc__.split("\n\n")[0], epilog=FLIGHT_EXIT_STATUS)
     parser.add_argument("--scenario", default=DEFAULT_SCENARIO,
                         help=f"packaged scenario name or path of a .toml file (default {DEFAULT_SCENARIO})")
     parser.add_argument("--speedup", type=positive_float, metavar="S",

@@ -7,7 +7,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from gcs.cli.output import EXIT_FAILED, EXIT_INTERRUPTED, cannot_write, error, write_metrics
+from gcs.cli.output import EXIT_FAILED, EXIT_INTERRUPTED, cannot_write, error, verdict_status, write_metrics
 from gcs.defaults import DEFAULT_RATE_HZ
 from protocol.cli_types import positive_float, signing_key
 from protocol.defaults import GCS_SYSTEM_ID
@@ -109,4 +109,4 @@ def fly_and_report(prog: str, scenario: Scenario, fly: Callable[[Display | None,
     if result.interrupted:
         print(f"{prog}: interrupted; vehicles landed", file=sys.stderr)
         return EXIT_INTERRUPTED
-    return 0
+    return 0 if result.metrics is None else verdict_status(prog, result.metrics)

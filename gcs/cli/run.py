@@ -19,7 +19,7 @@ from __future__ import annotations
 import argparse
 
 from gcs.cli.flight import add_flight_arguments, fly_and_report
-from gcs.cli.output import error
+from gcs.cli.output import FLIGHT_EXIT_STATUS, error
 from gcs.defaults import (DEFAULT_COMMAND_RETRIES, DEFAULT_HEARTBEAT_TIMEOUT_S, DEFAULT_LOST_AFTER_S,
                           DEFAULT_PX4_TAKEOFF, PX4_TAKEOFF_METHODS)
 from protocol.cli_types import count, port, positive_float, system_id
@@ -29,7 +29,7 @@ from protocol.defaults import DEFAULT_BASE_PORT, DEFAULT_SPIN_S, DEFAULT_SYSID_B
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     """Register ``gcs run``."""
     parser = subparsers.add_parser("run", help="fly a scenario over MAVLink (sitl-fleet or real vehicles)",
-                                   description=__doc__.split("\n\n")[0])
+                                   description=__doc__.split("\n\n")[0], epilog=FLIGHT_EXIT_STATUS)
     parser.add_argument("scenario", help="packaged scenario name or path of a .toml file")
     parser.add_argument("--connect", action="extend", nargs="+", metavar="URL",
                         help="one connection string per vehicle, in scenario order "

@@ -15,7 +15,7 @@ from contextlib import contextmanager, nullcontext
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from gcs.cli.output import cannot_write, error, write_metrics
+from gcs.cli.output import FLIGHT_EXIT_STATUS, cannot_write, error, verdict_status, write_metrics
 from gcs.defaults import DEFAULT_MODEL, DEFAULT_RATE_HZ, MODELS
 from protocol.cli_types import positive_float
 from sitl_sim.defaults import DEFAULT_PHYSICS_HZ
@@ -29,7 +29,7 @@ PROGRESS_REFRESH_S = 0.1  # of wall time between redraws of the bar
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     """Register ``gcs simulate``."""
     parser = subparsers.add_parser("simulate", help="fly a scenario offline (no MAVLink), as fast as possible",
-                                   description=__doc__.split("\n\n")[0])
+                                   description=__doc__.split("\n\n")[0], epilog=FLIGHT_EXIT_STATUS)
     parser.add_argument("scenario", help="packaged scenario name or path of a .toml file")
     parser.add_argument("--duration", type=positive_float, metavar="S", help="seconds to fly (default: scenario's)")
     parser.add_argument("--model", choices=MODELS, default=DEFAULT_MODEL, help=f"vehicle model (default {DEFAULT_MODEL})")
@@ -101,4 +101,4 @@ def _simulate(args: argparse.Namespace) -> int:
     except plots.PlotError as exc:
         return error("gcs simulate", exc)
     report.print_summary(summary_title(result), result.metrics, scenario)
-    return 0
+    return verdict_status("gcs simulate", result.metrics)

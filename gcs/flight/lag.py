@@ -31,11 +31,16 @@ class AnswerLag:
         self.late_ticks = 0
         self.worst_s = 0.0
         self.behind = False
+        self.behind_windows = 0
         self._on_time_windows = 0
         self._windows = 0
         self._window_late = 0
         self._window_ticks = 0
         self._window_worst_s = 0.0
+
+    def figures(self) -> dict[str, float | int]:
+        """What the metrics keep of it: ticks answered late, the windows judged behind, the worst lag (s)."""
+        return {"late_ticks": self.late_ticks, "behind_windows": self.behind_windows, "worst_s": round(self.worst_s, 4)}
 
     def note(self, due_s: float, newest_report_s: float) -> str | None:
         """The tick due at ``due_s`` sent its setpoints when the newest report was of ``newest_report_s``
@@ -56,6 +61,7 @@ class AnswerLag:
         if self._windows == 1:
             return None
         if late >= LATE_FRACTION * WINDOW_TICKS:
+            self.behind_windows += 1
             self._on_time_windows = 0
             if self.behind:
                 return None

@@ -32,6 +32,7 @@ from gcs.flight.adapters.base import AutopilotAdapter
 from gcs.flight.fleet_view import FlightStatus
 from gcs.flight.flight_log import Note, parse_note
 from gcs.record.metrics import MetricsRecorder, scenario_fields
+from gcs.record.verdict import judge
 from gcs.flight.sampling import FormationSampler
 from gcs.scenarios.scenario import Scenario, ScenarioError, load_scenario
 from gcs.flight.fleet import Fleet
@@ -183,6 +184,7 @@ class FlightReplay:
         metrics.update(model="mavlink", rate_hz=self._rate_hz, autopilots=[a.family for a in self._adapters],
                        clock_rate_spread=clocks.worst_spread if clocks is not None else None,
                        replayed_from=str(self.path), **scenario_fields(self.scenario))
+        metrics["verdict"] = judge(metrics)
         return metrics
 
     async def aclose(self) -> None:

@@ -48,6 +48,7 @@ from gcs.flight.flight_log import FlightLog
 from gcs.flight.health import FleetHealth
 from gcs.flight.lag import AnswerLag
 from gcs.record.metrics import MetricsRecorder, scenario_fields
+from gcs.record.verdict import judge
 from gcs.flight.sampling import FormationSampler
 from gcs.flight.startup import STARTUP_REPORT_INTERVAL_S, ReadinessStep, describe_progress, not_ready
 from gcs.scenarios.scenario import Scenario
@@ -183,6 +184,8 @@ class FormationFlight:
         self._interrupts = 0
         self.health: FleetHealth | None = None
         self._sampler: FormationSampler | None = None
+        self._lag: AnswerLag | None = None
+        self._planned_s = math.nan
 
     def interrupt(self) -> None:
         """Stop: the first call ends the flight and lands every vehicle, a second one abandons the landing."""
@@ -341,7 +344,8 @@ class FormationFlight:
         if log is not None:
             log.note_start(rate_hz=rate_hz, system_ids=[v.system_id for v in fleet if v.system_id is not None],
                            leader_system_id=leader.system_id or 0)
-        lag = AnswerLag(dt)
+        lag = self._lag = AnswerLag(dt)
+        self._planned_s = ticks * dt
         completed = False
         try:
             for k in range(ticks + 1):
@@ -423,11 +427,16 @@ class FormationFlight:
         except ValueError:  # no sample yet
             return None
         clocks = self._sampler.clocks if self._sampler is not None else None
+        assert self._lag is not None  # the formation made it before its first sample
+        gaps = sum(1 for w in self._gap_warnings() if w.beyond_timeout)
         metrics.update(model="mavlink", rate_hz=self.config.rate_hz, autopilots=self._autopilots,
                        clock_rate_spread=clocks.worst_spread if clocks is not None else None,
                        links=list(self.config.urls),
                        released={v.name: v.released for v in self._fleet or () if v.released is not None},
+                       planned_time_s=self._planned_s,
+                       lag={**self._lag.figures(), "setpoint_gaps_beyond_timeout": gaps},
                        **scenario_fields(self.scenario))
+        metrics["verdict"] = judge(metrics)
         return metrics
 
 

@@ -29,6 +29,7 @@ import numpy as np
 from gcs.defaults import DEFAULT_MODEL, DEFAULT_RATE_HZ, MODELS, Model
 from gcs.formation.controller import FormationController
 from gcs.record.metrics import MetricsRecorder, scenario_fields
+from gcs.record.verdict import judge
 from gcs.formation.reference import Setpoints
 from gcs.scenarios.scenario import Scenario
 from sitl_sim.defaults import DEFAULT_PHYSICS_HZ
@@ -158,5 +159,6 @@ def simulate(scenario: Scenario, *, duration_s: float | None = None, model: Mode
     wall = time.perf_counter() - wall_start
 
     metrics = recorder.result()
-    metrics.update(model=model, rate_hz=rate_hz, **scenario_fields(scenario))
+    metrics.update(model=model, rate_hz=rate_hz, planned_time_s=ticks * dt, **scenario_fields(scenario))
+    metrics["verdict"] = judge(metrics)
     return SimulationResult(metrics=metrics, wall_time_s=wall)

@@ -34,7 +34,9 @@ SWARM = "paper-three-continuous"
 AUTOPILOTS = ("px4", "ardupilot", "ardupilot")
 SPEEDUP = "10"
 FORMATION_BEFORE_KILL_S = 5.0  # sim time of formation flight before the ground station dies
-HOLD_DRIFT_M = 3.0  # how far a holding vehicle may wander from where it was when the GCS died
+# How far a holding vehicle may wander from where it was when the GCS died: 0.8-1.0 m measured
+# (2026-12-23, load 5 on two cores), plus 0.5 m for the machine; the README quotes this bound.
+HOLD_DRIFT_M = 1.5
 DEADLINE_MARGIN_S = 3.0  # sim time allowed beyond the sum of the family's timeouts
 WALL_TIMEOUT_S = 45.0
 

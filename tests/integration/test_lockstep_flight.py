@@ -18,6 +18,11 @@ pytestmark = pytest.mark.slow  # two loopback flights
 
 SCENARIO = "paper-three-continuous"
 DURATION_S = 120.0
+# Lock-step repeats the paced flight: every lead ended within 0.007 m of it and its closest pair
+# within 0.0003 m (2026-12-23, load 5 on two cores); the bounds leave room for a paced
+# reference that a loaded machine delays, and the README quotes them.
+END_GAP_M = 0.25
+METRIC_GAP_M = 0.1
 STREAMS = ("--stream", "HEARTBEAT=1", "--stream", "SYS_STATUS=1", "--stream", "ATTITUDE=5",
            "--stream", "LOCAL_POSITION_NED=20")
 
@@ -47,8 +52,8 @@ def test_lockstep_flight_matches_the_paced_one(processes, tmp_path):
         assert locked["setpoints_sent"] == paced["setpoints_sent"] == 3 * round(DURATION_S * 20)
         gap_m = np.linalg.norm(np.array(locked["trajectory"][-1]["pos_m"])
                                - np.array(paced["trajectory"][-1]["pos_m"]), axis=1)
-        assert gap_m.max() < 2.0, (lead, poll, gap_m)
+        assert gap_m.max() < END_GAP_M, (lead, poll, gap_m)
         for key in ("min_pair_distance_m", "min_obstacle_distance_m"):
-            assert locked[key] == pytest.approx(paced[key], abs=0.5), (lead, poll, key)
+            assert locked[key] == pytest.approx(paced[key], abs=METRIC_GAP_M), (lead, poll, key)
         assert not locked["released"]  # no failsafe took a vehicle from the GCS
     assert not paced["released"]

@@ -19,20 +19,27 @@ pytestmark = pytest.mark.slow  # loopback flights: tens of seconds each
 
 SPEEDUP = "10"
 GCS_TIMEOUT_S = 150.0
+OFFLINE_CLOSEST_PAIR_M = 19.70  # gcs simulate paper-three-continuous --duration 400
+OFFLINE_SETTLED_S = 206.3
+LOSS_PAIR_MARGIN_M = 0.5
+LOSS_SETTLE_MARGIN_S = 10.0
 
 
 def test_swarm_flies_through_loss_and_latency(sitl, gcs, tmp_path: Path, processes):
     scenario = load_scenario("paper-three-continuous")
     fleet = sitl("--scenario", scenario.name, "--speedup", SPEEDUP, "--loss", "20%", "--latency", "100",
                  "--jitter", "30", "--impair-seed", "7", count=3)
-    flight = gcs("run", scenario.name, "--base-port", str(fleet.base_port), "--duration", "300", "--no-dashboard",
+    flight = gcs("run", scenario.name, "--base-port", str(fleet.base_port), "--duration", "400", "--no-dashboard",
                  timeout_s=GCS_TIMEOUT_S)
     assert flight.returncode == 0, flight.stderr
     m = flight.metrics
-    assert m["min_pair_distance_m"] >= scenario.safety_distance_m
-    assert m["min_obstacle_distance_m"] >= scenario.min_obstacle_clearance_m
-    # Settled (offline: 207 s) and no vehicle ever counted lost: 20-50 Hz telemetry outlives the loss.
-    assert m["formation_settled_time_s"] is not None and m["formation_settled_time_s"] < 260
+    assert m["verdict"]["passed"], m["verdict"]
+    # As on a clean link (offline: closest pair 19.70 m, settled at 206 s), within what the
+    # loss can move: LOSS_PAIR_MARGIN_M and LOSS_SETTLE_MARGIN_S, the bounds the README quotes.
+    assert m["min_pair_distance_m"] >= OFFLINE_CLOSEST_PAIR_M - LOSS_PAIR_MARGIN_M
+    assert m["formation_settled_time_s"] is not None
+    assert abs(m["formation_settled_time_s"] - OFFLINE_SETTLED_S) <= LOSS_SETTLE_MARGIN_S
+    # No vehicle ever counted lost: 20-50 Hz telemetry outlives the loss.
     assert m["events"] == []
     reap(fleet.process)
     summary = (tmp_path / f"sitl-{fleet.base_port}.err").read_text()
@@ -54,8 +61,14 @@ def test_lost_member_and_lost_leader(sitl, gcs):
                  "--kill", "5@+150", "--kill", "1@+300", "--outage", "7@+210:213.5", count=7)
     flight = gcs("run", scenario.name, "--base-port", str(fleet.base_port), "--duration", "540", "--no-dashboard",
                  timeout_s=GCS_TIMEOUT_S)
-    assert flight.returncode == 0, flight.stderr
+    # It flew to the end, but without two of its vehicles: the exit status and the verdict say so.
+    assert flight.returncode == 3, flight.stderr
     m = flight.metrics
+    verdict = m["verdict"]
+    assert {"flew_to_end", "none_lost", "none_released"} <= set(verdict["failed"]), verdict
+    assert verdict["checks"]["safety_distance"]["passed"], verdict
+    assert verdict["checks"]["none_lost"]["value"] == [0, 4, 6]
+    assert verdict["checks"]["flew_to_end"]["value"]["inactive_at_end"] == [0, 4]
     events = [(e["event"], e["system_id"]) for e in m["events"]]
     assert ("lost", 5) in events and ("rejoined", 5) not in events
     assert ("lost", 7) in events and ("rejoined", 7) in events

@@ -55,3 +55,22 @@ def test_python_dash_m_gcs():
                             check=False, timeout=60)
     assert result.returncode == 0
     assert "paper-case1" in result.stdout
+
+
+def test_a_broken_property_exits_3_naming_it(tmp_path, capsys):
+    """Closest pair 19.7 m against a safety distance of 25 m: the run completes, its verdict fails."""
+    from importlib import resources
+
+    packaged = resources.files("gcs.scenarios") / "paper-three-continuous.toml"
+    text = packaged.read_text(encoding="utf-8").replace("safety_distance_m = 10.0", "safety_distance_m = 25.0")
+    scenario = tmp_path / "tight.toml"
+    scenario.write_text(text)
+    path = tmp_path / "m.json"
+    code = main(["simulate", str(scenario), "--duration", "60", "--model", "point-mass", "--metrics-json", str(path)])
+    assert code == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("gcs simulate: error: the flight broke safety_distance (closest pair")
+    verdict = json.loads(path.read_text())["verdict"]
+    assert verdict["passed"] is False and verdict["failed"] == ["safety_distance"]
+    assert verdict["checks"]["safety_distance"]["limit"] == 25.0
+    assert verdict["checks"]["flew_to_end"]["passed"] is True
