@@ -45,6 +45,11 @@ def metrics_table(metrics: dict[str, Any], scenario: Scenario, *,
     table.add_row("max tilt", _value(m["max_tilt_deg"], "deg"), "")
     for name, value in extra_rows:
         table.add_row(name, value, "")
+    verdict = m.get("verdict")
+    if verdict is not None:
+        held = Text("passed", style="green") if verdict["passed"] else Text("failed", style="bold red")
+        table.add_row("verdict", held, f"{len(verdict['checks']) - len(verdict['failed'])} of "
+                                       f"{len(verdict['checks'])} checks held")
     return table
 
 

@@ -68,7 +68,9 @@ def test_a_broken_property_exits_3_naming_it(tmp_path, capsys):
     path = tmp_path / "m.json"
     code = main(["simulate", str(scenario), "--duration", "60", "--model", "point-mass", "--metrics-json", str(path)])
     assert code == 3
-    err = capsys.readouterr().err.strip().splitlines()
+    out, err = capsys.readouterr()
+    assert "2 of 3 checks held" in out
+    err = err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("gcs simulate: error: the flight broke safety_distance (closest pair")
     verdict = json.loads(path.read_text())["verdict"]
     assert verdict["passed"] is False and verdict["failed"] == ["safety_distance"]
