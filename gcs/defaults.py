@@ -23,6 +23,10 @@ DEFAULT_LOST_AFTER_S = 3.0
 # through with p = 0.64, so 9 attempts all fail with p = 1e-4 (4 would with p = 0.02); a vehicle
 # that never answers costs 9 s of its time instead of 4.
 DEFAULT_COMMAND_RETRIES = 8
+# The ground station is behind when this share of its ticks answered a period late: in one
+# window of ticks for the flight's warnings (gcs.flight.lag), of the whole formation for its
+# verdict (gcs.record.verdict).
+LATE_FRACTION = 0.1
 PX4_TAKEOFF_METHODS = ("offboard", "auto")
 DEFAULT_PX4_TAKEOFF = "offboard"
 # gcs demo flies the whole formation in about this much wall time.

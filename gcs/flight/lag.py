@@ -14,8 +14,9 @@ the demo's pace, its first 30 ticks or so). No I/O: :class:`AnswerLag` returns t
 """
 from __future__ import annotations
 
+from gcs.defaults import LATE_FRACTION
+
 WINDOW_TICKS = 100  # 5 s of formation time at 20 Hz
-LATE_FRACTION = 0.1  # behind when at least this share of a window's ticks answered late
 CATCH_UP_WINDOWS = 6  # caught up after this many windows in a row under LATE_FRACTION (30 s)
 
 
@@ -29,6 +30,8 @@ class AnswerLag:
     def __init__(self, period_s: float) -> None:
         self.period_s = period_s
         self.late_ticks = 0
+        self.judged_ticks = 0  # after the first window, as the warnings are
+        self.judged_late_ticks = 0
         self.worst_s = 0.0
         self.behind = False
         self.behind_windows = 0
@@ -39,14 +42,20 @@ class AnswerLag:
         self._window_worst_s = 0.0
 
     def figures(self) -> dict[str, float | int]:
-        """What the metrics keep of it: ticks answered late, the windows judged behind, the worst lag (s)."""
-        return {"late_ticks": self.late_ticks, "behind_windows": self.behind_windows, "worst_s": round(self.worst_s, 4)}
+        """What the metrics keep of it: the ticks judged (after the first window) and those of them
+        answered late, the late ticks in all, the windows judged behind, the worst lag (s)."""
+        return {"ticks": self.judged_ticks, "late_ticks": self.judged_late_ticks, "late_ticks_in_all": self.late_ticks,
+                "behind_windows": self.behind_windows, "worst_s": round(self.worst_s, 4)}
 
     def note(self, due_s: float, newest_report_s: float) -> str | None:
         """The tick due at ``due_s`` sent its setpoints when the newest report was of ``newest_report_s``
         (fleet clock, s). Returns a message when the run falls behind, or has caught up, else None."""
         lag_s = newest_report_s - due_s
-        if lag_s >= self.period_s - 1e-6:
+        late = lag_s >= self.period_s - 1e-6
+        if self._windows:
+            self.judged_ticks += 1
+            self.judged_late_ticks += late
+        if late:
             self.late_ticks += 1
             self._window_late += 1
             self.worst_s = max(self.worst_s, lag_s)

@@ -12,13 +12,17 @@ no vehicle can be lost, released or late there):
 * ``none_lost``: no vehicle went silent long enough to be dropped from the formation (a
   vehicle lost and back counts: the formation flew without it for a while).
 * ``none_released``: no vehicle was released to its pilot (disarmed, left the external mode).
-* ``lag``: the ground station never fell behind the vehicles (:mod:`gcs.flight.lag`: a window
-  with a tenth of its ticks answered a period late) and no setpoint gap passed the
-  autopilot's setpoint timeout.
+* ``lag``: the ground station kept up with the vehicles: fewer than :data:`gcs.defaults.LATE_FRACTION` of
+  the formation's ticks answered a period or more late (:mod:`gcs.flight.lag`), and no
+  setpoint gap passed the autopilot's setpoint timeout. Over the whole flight, not per
+  window: the flight's log says when a few seconds fell behind (a busy machine does that), the
+  verdict fails a flight whose formation as a whole reacted late.
 """
 from __future__ import annotations
 
 from typing import Any
+
+from gcs.defaults import LATE_FRACTION
 
 CHECKS = ("safety_distance", "obstacle_clearance", "flew_to_end", "none_lost", "none_released", "lag")
 END_TOLERANCE_S = 1e-6  # sim_time_s is a whole number of periods; this absorbs its rounding
@@ -54,8 +58,9 @@ def judge(metrics: dict[str, Any]) -> dict[str, Any]:
         checks["none_released"] = _check(not released, sorted(released), [])
     lag = metrics.get("lag")
     if lag is not None:
-        checks["lag"] = _check(lag["behind_windows"] == 0 and lag["setpoint_gaps_beyond_timeout"] == 0, lag,
-                               {"behind_windows": 0, "setpoint_gaps_beyond_timeout": 0})
+        late_ok = lag["late_ticks"] < LATE_FRACTION * max(lag["ticks"], 1)
+        checks["lag"] = _check(late_ok and lag["setpoint_gaps_beyond_timeout"] == 0, lag,
+                               {"late_fraction": LATE_FRACTION, "setpoint_gaps_beyond_timeout": 0})
     failed = [name for name, check in checks.items() if not check["passed"]]
     return {"passed": not failed, "failed": failed, "checks": checks}
 
@@ -82,5 +87,5 @@ def _describe(name: str, value: Any, limit: Any) -> str:
         return f"vehicles {', '.join(map(str, value))} lost"
     if name == "none_released":
         return f"{', '.join(value)} released"
-    return (f"behind in {value['behind_windows']} window(s), {value['late_ticks']} late ticks, "
+    return (f"{value['late_ticks']} of {value['ticks']} ticks late (≥ {limit['late_fraction']:.0%}), "
             f"{value['setpoint_gaps_beyond_timeout']} setpoint gap(s) beyond the timeout")

@@ -33,7 +33,9 @@ SPEEDUP = "10"  # at 20 a loaded machine can starve the GCS past the 1 s offboar
 DURATION_S = 20.0
 RATE_HZ = 20
 # Keys of the live metrics a replay cannot know (the link URLs) or does not hold.
-LIVE_ONLY = {"links", "released"}
+# What only the live run knows: its links, its releases, the time it planned to fly and its lag;
+# so the replay's verdict judges fewer checks (compared on its own below).
+LIVE_ONLY = {"links", "released", "planned_time_s", "lag", "verdict"}
 
 
 @dataclass
@@ -116,6 +118,10 @@ def test_replay_gives_the_live_metrics(recorded, capsys):
     replayed = json.loads(out.read_text())
     _assert_same_metrics(replayed, recorded.metrics)
     assert replayed["sim_time_s"] == pytest.approx(DURATION_S)
+    live_checks = recorded.metrics["verdict"]["checks"]
+    assert set(replayed["verdict"]["checks"]) == {"safety_distance", "obstacle_clearance", "none_lost"}
+    for name, check in replayed["verdict"]["checks"].items():
+        assert check == live_checks[name], name
 
 
 def test_truncated_log_replays_up_to_the_cut_and_says_where(recorded, capsys):

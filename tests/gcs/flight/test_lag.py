@@ -66,3 +66,12 @@ def test_a_report_less_than_a_period_ahead_is_on_time():
     lag = AnswerLag(PERIOD_S)
     _window(lag, 0, 1, lag_s=PERIOD_S / 2)  # the fleet ran one 40 Hz tick on: no report came in between
     assert lag.late_ticks == 0
+
+
+def test_figures_judge_the_ticks_after_the_first_window():
+    """The start's catch-up (the first window) is counted in all but not judged, as in the warnings."""
+    lag = AnswerLag(0.05)
+    for k in range(250):  # late on the first 50 ticks, then on every 20th
+        lag.note(k * 0.05, k * 0.05 + (0.05 if k < 50 or k % 20 == 0 else 0.0))
+    assert lag.figures() == {"ticks": 150, "late_ticks": 8, "late_ticks_in_all": 60, "behind_windows": 0,
+                             "worst_s": 0.05}

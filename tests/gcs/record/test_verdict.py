@@ -11,7 +11,7 @@ CLEAN = {
     "min_obstacle_distance_m": 26.5, "min_obstacle_clearance_m": 15.0,
     "trajectory": [{"t_s": 0.0, "active": [True, True, True]}, {"t_s": 300.0, "active": [True, True, True]}],
     "events": [], "released": {},
-    "lag": {"late_ticks": 3, "behind_windows": 0, "worst_s": 0.05, "setpoint_gaps_beyond_timeout": 0},
+    "lag": {"ticks": 6000, "late_ticks": 300, "behind_windows": 2, "worst_s": 0.05, "setpoint_gaps_beyond_timeout": 0},
 }
 
 
@@ -37,12 +37,17 @@ def test_each_broken_property_is_named():
         "none_lost": with_(events=[{"t_s": 50.0, "event": "lost", "vehicle": 2, "system_id": 3},
                                    {"t_s": 52.0, "event": "rejoined", "vehicle": 2, "system_id": 3}]),
         "none_released": with_(released={"udpout:127.0.0.1:14540 (system 1)": "disarmed"}),
-        "lag": with_(lag={"late_ticks": 40, "behind_windows": 1, "worst_s": 0.1, "setpoint_gaps_beyond_timeout": 0}),
+        "lag": with_(lag={"ticks": 6000, "late_ticks": 600, "behind_windows": 12, "worst_s": 0.1,
+                          "setpoint_gaps_beyond_timeout": 0}),
+        "lag ": with_(lag={"ticks": 6000, "late_ticks": 0, "behind_windows": 0, "worst_s": 0.0,
+                           "setpoint_gaps_beyond_timeout": 1}),
     }
-    for name, metrics in cases.items():
+    for case, metrics in cases.items():
+        name = case.strip()  # "lag " is the second way to fail lag
         verdict = judge(metrics)
-        assert verdict["failed"] == [name], (name, verdict)
+        assert verdict["failed"] == [name], (case, verdict)
         assert describe_failures(verdict).startswith(name)
+    assert "600 of 6000 ticks late" in describe_failures(judge(cases["lag"]))
     assert "vehicles 2 lost" in describe_failures(judge(cases["none_lost"]))
     assert "closest pair 9.90 m < 10 m" in describe_failures(judge(cases["safety_distance"]))
 
