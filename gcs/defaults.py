@@ -35,6 +35,13 @@ Model = Literal["point-mass", "quadrotor"]
 MODELS: tuple[str, ...] = ("point-mass", "quadrotor")
 DEFAULT_MODEL: Model = "quadrotor"
 
+# What a formation setpoint carries (gcs run, gcs simulate): "full" is position, velocity and
+# acceleration feed-forward (the extension of sitl_sim.control); "position" is the paper's own
+# form, position only, so the vehicle's loops (37)-(38) regulate to it without feed-forward.
+SetpointForm = Literal["full", "position"]
+SETPOINT_FORMS: tuple[str, ...] = ("full", "position")
+DEFAULT_SETPOINT_FORM: SetpointForm = "full"
+
 # The paper's reproduction (gcs.paper.reproduce): the report and its figures.
 DOC_NAME = "paper-reproduction.md"
 FIGURES_DIR = "figures"

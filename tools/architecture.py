@@ -79,8 +79,9 @@ SETPOINT_PATH: tuple[Hop, ...] = (
         "moves each row from the fleet frame into the vehicle's own local NED frame (its EKF origin), with "
         "`protocol.frames.enu_to_ned`."),
     Hop("gcs.flight.setpoints:SetpointStream.send_local_ned",
-        "packs SET_POSITION_TARGET_LOCAL_NED (MAV_FRAME_LOCAL_NED, the type_mask `SETPOINT_TYPE_MASK` built from "
-        "named ignore bits) and sends it; notes the gap since the last one."),
+        "packs SET_POSITION_TARGET_LOCAL_NED (MAV_FRAME_LOCAL_NED, the type_mask of the setpoints' form, "
+        "`SETPOINT_TYPE_MASKS`, built from named ignore bits: position, velocity and acceleration, or with "
+        "`--setpoints position` position only) and sends it; notes the gap since the last one."),
     Hop("protocol.link:Link.send",
         "packs it as MAVLink 2 with pymavlink (the link's ids and sequence; signed when the link signs) and writes "
         "the datagram."),

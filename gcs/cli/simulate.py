@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from gcs.cli.output import cannot_write, error, write_metrics
-from gcs.defaults import DEFAULT_MODEL, DEFAULT_RATE_HZ, MODELS
+from gcs.defaults import DEFAULT_MODEL, DEFAULT_RATE_HZ, DEFAULT_SETPOINT_FORM, MODELS, SETPOINT_FORMS
 from protocol.cli_types import positive_float
 from sitl_sim.defaults import DEFAULT_PHYSICS_HZ
 
@@ -38,6 +38,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help=f"control rate (default {DEFAULT_RATE_HZ:g})")
     parser.add_argument("--physics-hz", type=positive_float, default=DEFAULT_PHYSICS_HZ,
                         help=f"quadrotor physics and control rate (default {DEFAULT_PHYSICS_HZ:g})")
+    parser.add_argument("--setpoints", choices=SETPOINT_FORMS, default=DEFAULT_SETPOINT_FORM,
+                        help="what the quadrotors track: position, velocity and acceleration (full), or position only, "
+                             f"the paper's form, without feed-forward (default {DEFAULT_SETPOINT_FORM})")
     parser.add_argument("--plot", type=Path, metavar="DIR", help="write the paper's figures (PNG) to this directory")
     parser.set_defaults(handler=_simulate)
 
@@ -88,7 +91,7 @@ def _simulate(args: argparse.Namespace) -> int:
         duration = scenario.duration_s if args.duration is None else args.duration
         with progress_bar(duration) if sys.stdout.isatty() else nullcontext(None) as on_progress:
             result = simulate(scenario, duration_s=args.duration, model=args.model, rate_hz=args.rate_hz,
-                              physics_hz=args.physics_hz, on_progress=on_progress)
+                              physics_hz=args.physics_hz, setpoints=args.setpoints, on_progress=on_progress)
     except (ScenarioError, SimulationError, plots.PlotError) as exc:
         return error("gcs simulate", exc)
     try:

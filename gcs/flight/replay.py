@@ -8,7 +8,8 @@ GPS_GLOBAL_ORIGIN / HOME_POSITION, ATTITUDE and HEARTBEAT become fleet-frame sta
 as they did live), and samples the fleet with :class:`gcs.flight.sampling.FormationSampler` at
 each recorded tick, from the state the packets before it gave: the metrics are the live
 run's, except ``setpoints_sent``, which counts the setpoints actually recorded (the live run
-also counts those it did not send to a released vehicle).
+also counts those it did not send to a released vehicle); ``setpoints``, the form, is read from
+the type_mask of the formation's setpoints.
 
 Scenario: the one the log names, or one given (needed when it was a file that is not where
 the name finds it). A log truncated or damaged is replayed up to the damage, and the replay
@@ -26,13 +27,14 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from gcs.defaults import DEFAULT_REPLAY_SPEED
+from gcs.defaults import DEFAULT_REPLAY_SPEED, SetpointForm
 from gcs.flight.adapters import adapter_for
 from gcs.flight.adapters.base import AutopilotAdapter
 from gcs.flight.fleet_view import FlightStatus
 from gcs.flight.flight_log import Note, parse_note
 from gcs.record.metrics import MetricsRecorder, scenario_fields
 from gcs.flight.sampling import FormationSampler
+from gcs.flight.setpoints import setpoint_form
 from gcs.scenarios.scenario import Scenario, ScenarioError, load_scenario
 from gcs.flight.fleet import Fleet
 from gcs.flight.telemetry import is_autopilot_heartbeat
@@ -83,6 +85,7 @@ class FlightReplay:
         self._sampler: FormationSampler | None = None
         self._adapters: list[AutopilotAdapter] = []
         self._in_formation = False
+        self._setpoint_form: SetpointForm | None = None
 
     def feed(self, record: TlogRecord) -> None:
         """Take one record: a vehicle's packet, the ground station's, or a note.
@@ -101,7 +104,7 @@ class FlightReplay:
             return
         if sysid == self._gcs_system_id:
             if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
-                self._on_setpoint(msg.target_system)
+                self._on_setpoint(msg.target_system, msg.type_mask)
             return
         vehicle = self._vehicles.get(sysid)
         if vehicle is None:
@@ -124,12 +127,13 @@ class FlightReplay:
             self.status.vehicles = [self._vehicles[i] for i in ids]
             self.status.link_stats = [self._stats[i] for i in ids]
 
-    def _on_setpoint(self, target_system: int) -> None:
+    def _on_setpoint(self, target_system: int, type_mask: int) -> None:
         vehicle = self._vehicles.get(target_system)
         if vehicle is not None:
             vehicle.setpoints.sent += 1
         if self._in_formation and self.status.recorder is not None:
             self.status.recorder.count_setpoints(1)
+            self._setpoint_form = setpoint_form(type_mask) or self._setpoint_form
 
     def _on_note(self, note: Note) -> None:
         if note.kind == "order":
@@ -180,7 +184,7 @@ class FlightReplay:
         except ValueError:  # no tick yet
             return None
         clocks = self._sampler.clocks if self._sampler is not None else None
-        metrics.update(model="mavlink", rate_hz=self._rate_hz, autopilots=[a.family for a in self._adapters],
+        metrics.update(model="mavlink", rate_hz=self._rate_hz, setpoints=self._setpoint_form, autopilots=[a.family for a in self._adapters],
                        clock_rate_spread=clocks.worst_spread if clocks is not None else None,
                        replayed_from=str(self.path), **scenario_fields(self.scenario))
         return metrics

@@ -37,7 +37,7 @@ from typing import Any, Protocol, TypeVar
 import numpy as np
 
 from gcs.defaults import (DEFAULT_COMMAND_RETRIES, DEFAULT_HEARTBEAT_TIMEOUT_S, DEFAULT_LOST_AFTER_S, DEFAULT_PX4_TAKEOFF,
-                          DEFAULT_RATE_HZ)
+                          DEFAULT_RATE_HZ, DEFAULT_SETPOINT_FORM, SETPOINT_FORMS, SetpointForm)
 from gcs.flight.adapters import adapter_for
 from gcs.flight.adapters.base import AutopilotAdapter, FlightSettings, StartupTimeout
 from gcs.formation.controller import FormationController, warm_up
@@ -103,6 +103,8 @@ class RunConfig:
         lost_after_s: a vehicle unheard this long (vehicle time) is lost, see :mod:`gcs.flight.health`.
         command_retries: resends of a command that got no ACK.
         busy_poll: poll the links instead of sleeping while waiting, see :mod:`protocol.busy_poll`.
+        setpoints: what each formation setpoint carries: "full" (position, velocity, acceleration) or
+            "position" (the paper's form), see :attr:`gcs.flight.setpoints.SetpointStream.form`.
     """
 
     urls: tuple[str, ...]
@@ -117,10 +119,13 @@ class RunConfig:
     lost_after_s: float = DEFAULT_LOST_AFTER_S
     command_retries: int = DEFAULT_COMMAND_RETRIES
     busy_poll: bool = False
+    setpoints: SetpointForm = DEFAULT_SETPOINT_FORM
 
     def __post_init__(self) -> None:
         if not self.urls:
             raise ValueError("RunConfig.urls: at least one vehicle is needed")
+        if self.setpoints not in SETPOINT_FORMS:
+            raise ValueError(f"RunConfig.setpoints must be one of {', '.join(SETPOINT_FORMS)}, got {self.setpoints!r}")
         for url in self.urls:
             parse_connection(url)
         for name in ("rate_hz", "heartbeat_timeout_s", "lost_after_s") + (("duration_s",) if self.duration_s is not None else ()):
@@ -329,6 +334,7 @@ class FormationFlight:
         assert leader.local_position is not None
         for vehicle in fleet:
             vehicle.stream_setpoints(None)  # from now on every tick sends
+            vehicle.setpoints.form = self.config.setpoints
         t0 = leader.local_position.time_s
         pos, vel = fleet.state()
         controller.start(0.0, pos, vel)
@@ -423,7 +429,7 @@ class FormationFlight:
         except ValueError:  # no sample yet
             return None
         clocks = self._sampler.clocks if self._sampler is not None else None
-        metrics.update(model="mavlink", rate_hz=self.config.rate_hz, autopilots=self._autopilots,
+        metrics.update(model="mavlink", rate_hz=self.config.rate_hz, setpoints=self.config.setpoints, autopilots=self._autopilots,
                        clock_rate_spread=clocks.worst_spread if clocks is not None else None,
                        links=list(self.config.urls),
                        released={v.name: v.released for v in self._fleet or () if v.released is not None},

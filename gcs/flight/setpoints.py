@@ -6,6 +6,9 @@ climbs a vehicle between ticks (:meth:`SetpointStream.stream`) both send through
 them in the vehicle's own time: a gap that nears, then passes, the autopilot's setpoint timeout
 (PX4 COM_OF_LOSS_T, ArduCopter GUID_TIMEOUT) means the ground station is not keeping up. Each
 such gap is logged for a person and recorded as a :class:`gcs.flight.events.SetpointGapWarning`.
+
+A formation's setpoints take one of two forms (:attr:`SetpointStream.form`, ``gcs run --setpoints``):
+position, velocity and acceleration, or the paper's position only.
 """
 from __future__ import annotations
 
@@ -15,7 +18,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from gcs.defaults import DEFAULT_RATE_HZ
+from gcs.defaults import DEFAULT_RATE_HZ, DEFAULT_SETPOINT_FORM, SetpointForm
 from gcs.flight.events import SetpointGapWarning
 from gcs.flight.telemetry import VehicleTelemetry
 from protocol.dialect import mavlink
@@ -27,6 +30,11 @@ logger = logging.getLogger(__name__)
 # Position, velocity and acceleration used; yaw and yaw rate ignored (the vehicle holds its heading).
 SETPOINT_TYPE_MASK = position_target_type_mask(position=True, velocity=True, acceleration=True, yaw=False,
                                                yaw_rate=False)
+# The paper's form: position only. sitl_sim, PX4 and ArduCopter then track the position with no
+# velocity or acceleration feed-forward (zero desired velocity), the set-point regulator (37)-(38).
+POSITION_ONLY_TYPE_MASK = position_target_type_mask(position=True, velocity=False, acceleration=False, yaw=False,
+                                                    yaw_rate=False)
+SETPOINT_TYPE_MASKS: dict[SetpointForm, int] = {"full": SETPOINT_TYPE_MASK, "position": POSITION_ONLY_TYPE_MASK}
 # Setpoints are local NED, relative to the vehicle's EKF origin (GPS_GLOBAL_ORIGIN), in both families.
 SETPOINT_FRAME = mavlink.MAV_FRAME_LOCAL_NED
 # Warn when two setpoints are further apart in vehicle time than this share of the autopilot's
@@ -34,6 +42,11 @@ SETPOINT_FRAME = mavlink.MAV_FRAME_LOCAL_NED
 SETPOINT_GAP_WARNING_FRACTION = 0.5
 
 SetpointSource = Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+
+def setpoint_form(type_mask: int) -> SetpointForm | None:
+    """The form whose type_mask this is (None: neither, e.g. a mask another ground station sent)."""
+    return next((form for form, mask in SETPOINT_TYPE_MASKS.items() if mask == type_mask), None)
 
 
 def setpoint_local_ned(pos_m: np.ndarray, vel_mps: np.ndarray, acc_mps2: np.ndarray,
@@ -58,6 +71,8 @@ class SetpointStream:
         gap_warnings: the :class:`SetpointGapWarning` recorded, oldest first (a :class:`~gcs.flight.fleet.Fleet`
             shares one list among its vehicles, so that it holds the fleet's in the order they came).
         source: what :meth:`stream` streams (None: nothing).
+        form: what :meth:`send_local_ned` sends, see :attr:`form`; a streamed source always sends
+            position, velocity and acceleration (a climb ramp needs its velocity).
     """
 
     def __init__(self, vehicle: VehicleTelemetry, send: Callable[[Message], None]) -> None:
@@ -72,17 +87,37 @@ class SetpointStream:
         self.source: SetpointSource | None = None
         self._source_period_s = math.inf
         self._next_source_s = -math.inf
+        self._form: SetpointForm = DEFAULT_SETPOINT_FORM
+        self._type_mask = SETPOINT_TYPE_MASK
 
-    def send_local_ned(self, setpoint_ned: np.ndarray | Sequence[Sequence[float]]) -> None:
+    @property
+    def form(self) -> SetpointForm:
+        """The shape of the setpoints :meth:`send_local_ned` sends: "full" (position, velocity and
+        acceleration) or "position" (position only: velocity and acceleration ignored by the type_mask
+        and sent as zeros, so that a receiver that read them anyway would still not feed them forward)."""
+        return self._form
+
+    @form.setter
+    def form(self, form: SetpointForm) -> None:
+        if form not in SETPOINT_TYPE_MASKS:
+            raise ValueError(f"setpoint form must be one of {', '.join(SETPOINT_TYPE_MASKS)}, got {form!r}")
+        self._form, self._type_mask = form, SETPOINT_TYPE_MASKS[form]
+
+    def send_local_ned(self, setpoint_ned: np.ndarray | Sequence[Sequence[float]], *,
+                       type_mask: int | None = None) -> None:
         """SET_POSITION_TARGET_LOCAL_NED of rows (position m, velocity m/s, acceleration m/s²) in local NED,
-        a (3, 3) array or three rows of Python floats, dated with the vehicle's time; counted in
-        :attr:`sent`, its gap from the last one noted (and warned of, see the module docstring)."""
+        a (3, 3) array or three rows of Python floats, dated with the vehicle's time, in the :attr:`form`'s
+        type_mask (or ``type_mask``); counted in :attr:`sent`, its gap from the last one noted (and
+        warned of, see the module docstring)."""
         rows = setpoint_ned.tolist() if isinstance(setpoint_ned, np.ndarray) else setpoint_ned
         (n, e, d), (vn, ve, vd), (an, ae, ad) = rows
+        mask = self._type_mask if type_mask is None else type_mask
+        if mask == POSITION_ONLY_TYPE_MASK:
+            vn = ve = vd = an = ae = ad = 0.0
         time_boot_ms = int(round((self._clock.time_s or 0.0) * 1000)) & 0xFFFFFFFF
         vehicle = self.vehicle
         self._send(mavlink.MAVLink_set_position_target_local_ned_message(
-            time_boot_ms, vehicle.system_id, vehicle.component_id, SETPOINT_FRAME, SETPOINT_TYPE_MASK,
+            time_boot_ms, vehicle.system_id, vehicle.component_id, SETPOINT_FRAME, mask,
             n, e, d, vn, ve, vd, an, ae, ad, 0.0, 0.0))
         self.sent += 1
         self._note_gap()
@@ -126,4 +161,4 @@ class SetpointStream:
         # uneven intervals (a 40 Hz stream from a 50 Hz loop) that would lower the rate.
         behind = t_s - self._next_source_s
         self._next_source_s = self._next_source_s + period if behind < period else t_s + period
-        self.send_local_ned(setpoint_local_ned(*self.source(t_s), origin_enu_m))
+        self.send_local_ned(setpoint_local_ned(*self.source(t_s), origin_enu_m), type_mask=SETPOINT_TYPE_MASK)

@@ -30,6 +30,8 @@ class Group:
         no_links_at_start: "at initial time t=0 there are no communications between members".
         broken_and_reset: the formation "is broken while avoiding this obstacle and then it is reset".
         plots: figure files (of :mod:`gcs.record.plots`, or ``gathering.png``) shown for it.
+        compare_setpoint_forms: also fly it with position-only setpoints (the paper's control form)
+            beside the default form with feed-forward, to measure each one's tracking lag.
     """
 
     key: str
@@ -43,6 +45,7 @@ class Group:
     no_links_at_start: bool = False
     broken_and_reset: bool = False
     plots: tuple[str, ...] = ()
+    compare_setpoint_forms: bool = False
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -71,7 +74,7 @@ GROUPS: tuple[Group, ...] = (
           plots=("trajectory_3d.png", "altitude.png")),
     Group(key="case2", title="Case 2: moving target", figures="Fig. 9",
           quote="The trajectory of the leader is always to reach the trajectory of the target",
-          plots=("top_down.png", "leader_target.png")),
+          plots=("top_down.png", "leader_target.png"), compare_setpoint_forms=True),
     Group(key="three", title="Three robots, two obstacles", figures="Figs. 10 and 11",
           quote="At t=100s and t=150s the swarm avoided obstacles effectively, but the formation is broken while "
                 "avoiding these obstacles (distances between robots in the swarm always changes from t=0 to "

@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from gcs.formation.potential import DEFAULT_FIELD
-from gcs.offline.simulate import start_positions_m
+from gcs.offline.simulate import SETPOINT_LAG_WINDOW_S, position_loop_gains, start_positions_m
 from gcs.paper.claims import ALTITUDE_TOLERANCE_M, CASES, CLAIM_SLACK, GROUPS, Group, group_of
-from gcs.paper.dynamics import leader_dynamics, reach_time_estimate_s
+from gcs.paper.dynamics import leader_dynamics, reach_time_estimate_s, regulator_lag
 from gcs.paper.flight_analysis import (DEFAULT_HOLD_S, DEFAULT_REACH_M, DEFAULT_STEADY_WINDOW_S, Track,
                                        farthest_member)
 from gcs.defaults import DEFAULT_RATE_HZ, MAVLINK_SPEEDUP_BUDGET, MAX_MAVLINK_SPEEDUP
@@ -112,6 +112,7 @@ def render(rep: Reproduction) -> str:
         runs = [r for r in rep.runs if r.case.group == group.key]
         _render_group(rep, group, runs, out, para, doc_dir)
     _render_leader(rep, out, para)
+    _render_setpoint_forms(rep, out, para)
     _render_far_field(rep, out, para)
     _render_shape(rep, out, para)
     if rep.sweeps is not None:
@@ -285,6 +286,49 @@ def _render_leader(rep: Reproduction, out: list[str], para: Callable[[str], None
     if rep.sweeps is not None and rep.sweeps.speed:
         para("The target-speed sweep ([Sensitivity sweeps](#sensitivity-sweeps)) shows how much the reach time "
              "varies with the target speed.")
+
+
+def _render_setpoint_forms(rep: Reproduction, out: list[str], para: Callable[[str], None]) -> None:
+    runs = [r for r in rep.runs if r.position_form is not None]
+    if not runs:
+        return
+    out += ["## The paper's control form: position setpoints", ""]
+    stiffness, damping = position_loop_gains()
+    for run in runs:
+        rate_hz = run.metrics["rate_hz"]
+        speed = float(np.linalg.norm(run.scenario.target.velocity_mps(0.0)))
+        pred = regulator_lag(stiffness, damping, speed, 1.0 / rate_hz)
+        pos = run.position_form
+        assert pos is not None
+        para(f"The ground station sends every vehicle position, velocity and acceleration by default (`--setpoints "
+             f"full`), so the vehicle's position loops (37)-(38) run with feed-forward. The paper's own form sends the "
+             f"position alone (`gcs run --setpoints position`: a type_mask that ignores velocity and acceleration; "
+             f"`gcs simulate --setpoints position`: the model's reference without them), and (37) is then a "
+             f"set-point regulator, ẍ = (1+λ3λ4)(x_d − x) − (λ3+λ4)ẋ per unit U1/m. On a setpoint moving at a "
+             f"steady v (ẋ = v, ẍ = 0) it sits e = (λ3+λ4) v / (1+λ3λ4) behind it: with the model's gains "
+             f"1+λ3λ4 = {stiffness:g} 1/s² and λ3+λ4 = {damping:g} 1/s and the paper's |v_t| = {speed:.3f} m/s, "
+             f"e = {pred.lag_m:.3f} m; with feed-forward the error equation is homogeneous and e = 0. The lag "
+             f"below is measured offline on the quadrotor model (`{run.case.scenario}`, {run.metrics['sim_time_s']:g} s) "
+             f"as the mean, over the last {SETPOINT_LAG_WINDOW_S:g} s, of how far the leader is behind the position "
+             f"its previous setpoint asked for, along that setpoint's velocity. The setpoint is the state for the "
+             f"end of a {1000.0 / rate_hz:g} ms tick and is held through the tick, so it leads the continuous "
+             f"reference by v dt/2 = {pred.hold_lead_m:.3f} m on average: the reading expected is e − v dt/2.")
+        rows = []
+        for label, metrics, summary, feed_forward in (
+                ("full (default)", run.metrics, run.summary, True),
+                ("position (paper)", pos.metrics, pos.summary, False)):
+            rows.append([label, fmt_m(metrics["leader_setpoint_lag_m"], 3),
+                         f"{pred.expected_m(feed_forward=feed_forward):.3f}",
+                         f"{metrics['leader_setpoint_speed_mps']:.3f}", fmt_s(summary.reached_s),
+                         fmt_m(summary.leader_target_final_m, 3)])
+        out += _table(["setpoints", "leader lag behind its setpoint (m)", "predicted (m)", "setpoint speed (m/s)",
+                       "reached", "leader–target at end (m)"], rows)
+        out.append("")
+        para(f"The leader still ends on the target in the paper's form: the law (13) acts on the *measured* "
+             f"position, so its reference point mass runs about e ahead of the target and the vehicle, e behind "
+             f"its reference, flies on the target itself. The lag shows between the vehicle and its setpoint, "
+             f"not between the leader and the target. MAVLink flights use the default form; "
+             f"`gcs run --setpoints position` flies the paper's.")
 
 
 def _render_far_field(rep: Reproduction, out: list[str], para: Callable[[str], None]) -> None:

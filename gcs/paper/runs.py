@@ -124,9 +124,25 @@ class MavlinkRun:
         return bool(self.setpoint_gap_warnings)
 
 
+@dataclass(frozen=True, kw_only=True)
+class PositionFormRun:
+    """The case flown offline once more with position-only setpoints (the paper's control form).
+
+    Attributes:
+        metrics: the run's metrics (``setpoints`` "position"; ``leader_setpoint_lag_m`` is the lag).
+        summary: the run analysed as the default form's is.
+        wall_time_s: its wall time, s.
+    """
+
+    metrics: dict[str, Any]
+    summary: FlightSummary
+    wall_time_s: float
+
+
 @dataclass(kw_only=True)
 class CaseRun:
-    """Everything flown for one :class:`~gcs.paper.claims.Case`."""
+    """Everything flown for one :class:`~gcs.paper.claims.Case`; ``position_form`` only for a group that
+    compares the setpoint forms (on the quadrotor model: a point mass is where its setpoint is)."""
 
     case: Case
     scenario: Scenario
@@ -137,6 +153,7 @@ class CaseRun:
     point_mass: FlightSummary | None = None
     point_mass_difference_m: float | None = None
     mavlink: MavlinkRun | None = None
+    position_form: PositionFormRun | None = None
     figures: dict[str, Path] = field(default_factory=dict)
 
     @property
@@ -224,6 +241,11 @@ def run_case(case: Case, config: ReproduceConfig, *, progress: Callable[[str], N
             pm = simulate(scenario, duration_s=duration, model="point-mass")
             run.point_mass = summarise(pm.metrics)
             run.point_mass_difference_m = end_difference_m(result.metrics, pm.metrics)
+        if group.compare_setpoint_forms and config.model == "quadrotor":
+            progress(f"{case.scenario}: offline, {config.model}, position-only setpoints, {duration:g} s")
+            position = simulate(scenario, duration_s=duration, model=config.model, setpoints="position")
+            run.position_form = PositionFormRun(metrics=position.metrics, summary=summarise(position.metrics),
+                                                wall_time_s=position.wall_time_s)
     except (ScenarioError, SimulationError, AnalysisError) as exc:
         raise ReproduceError(f"{case.scenario}: {exc}") from None
     if config.mavlink and case.mavlink:

@@ -31,11 +31,22 @@ def test_simulate_writes_metrics(tmp_path, capsys):
     assert "leader-target distance" in capsys.readouterr().out
 
 
+def test_simulate_flies_the_papers_position_only_form(tmp_path):
+    path = tmp_path / "m.json"
+    assert main(["simulate", "paper-case2", "--duration", "20", "--setpoints", "position",
+                 "--metrics-json", str(path)]) == 0
+    metrics = json.loads(path.read_text())
+    assert metrics["setpoints"] == "position" and metrics["model"] == "quadrotor"
+    assert metrics["leader_setpoint_lag_m"] > 0.1  # the regulator trails the leader's moving reference
+
+
 @pytest.mark.parametrize("argv", [
     ["simulate", "paper-nine"],
     ["simulate", "paper-case1", "--duration", "-1"],
     ["simulate", "paper-case1", "--duration", "soon"],
     ["simulate", "paper-case1", "--model", "glider"],
+    ["simulate", "paper-case1", "--setpoints", "velocity"],
+    ["run", "paper-case1", "--setpoints", "velocity"],
     ["simulate", "/nonexistent/x.toml"],
     ["fly"],
     [],

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from gcs.scenarios.scenario import load_scenario
-from gcs.offline.simulate import SimulationError, simulate, start_positions_m
+from gcs.offline.simulate import SimulationError, position_loop_gains, simulate, start_positions_m
+from gcs.paper.dynamics import regulator_lag
 
 
 @functools.cache
@@ -62,6 +63,8 @@ def test_bad_settings_raise():
         simulate(scenario, duration_s=1.0, rate_hz=-1.0, model="point-mass")
     with pytest.raises(SimulationError, match="model"):
         simulate(scenario, duration_s=1.0, model="glider")  # type: ignore[arg-type]
+    with pytest.raises(SimulationError, match="setpoint form"):
+        simulate(scenario, duration_s=1.0, setpoints="velocity")  # type: ignore[arg-type]
 
 
 def test_quadrotor_short_run_tracks_the_reference():
@@ -93,3 +96,29 @@ def test_swarm_with_quadrotors(name):
 @pytest.mark.parametrize("name", ["paper-case1", "paper-case2"])
 def test_leader_alone_with_a_quadrotor(name):
     assert run(name, "quadrotor")["leader_target_distance_final_m"] < 1.0
+
+
+def test_position_setpoints_lag_the_moving_target_case_as_eq_37_predicts():
+    """Case 2 (target at 0.36 m/s) on the quadrotor: the paper's position-only form leaves the set-point
+    regulator's lag (λ3+λ4)v/(1+λ3λ4), the default form's feed-forward none; the leader ends on the
+    target either way (the law acts on the measured position)."""
+    scenario = load_scenario("paper-case2")
+    full = simulate(scenario, model="quadrotor").metrics
+    position = simulate(scenario, model="quadrotor", setpoints="position").metrics
+    assert (full["setpoints"], position["setpoints"]) == ("full", "position")
+    speed = float(np.linalg.norm(scenario.target.velocity_mps(0.0)))
+    for m in (full, position):
+        assert m["leader_setpoint_speed_mps"] == pytest.approx(speed, abs=0.005)  # the last 100 s are steady
+        assert m["leader_target_distance_final_m"] < 0.05
+    predicted = regulator_lag(*position_loop_gains(), speed, 1.0 / full["rate_hz"])
+    assert position["leader_setpoint_lag_m"] > full["leader_setpoint_lag_m"] + 0.3
+    assert position["leader_setpoint_lag_m"] == pytest.approx(predicted.expected_m(feed_forward=False), abs=0.02)
+    assert full["leader_setpoint_lag_m"] == pytest.approx(predicted.expected_m(feed_forward=True), abs=0.005)
+
+
+def test_a_point_mass_is_where_its_setpoint_is_in_either_form():
+    scenario = load_scenario("paper-case2")
+    runs = [simulate(scenario, duration_s=60.0, model="point-mass", setpoints=form).metrics
+            for form in ("full", "position")]
+    assert runs[0]["trajectory"] == runs[1]["trajectory"]
+    assert runs[0]["leader_setpoint_lag_m"] == runs[1]["leader_setpoint_lag_m"] == 0.0
