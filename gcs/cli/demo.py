@@ -69,7 +69,8 @@ def _demo(args: argparse.Namespace) -> int:
     def fly(display: Display | None, log: FlightLog | None) -> RunResult:
         return asyncio.run(fly_demo(scenario, args.scenario, speedup=speedup, autopilot=args.autopilot,
                                     duration_s=args.duration, rate_hz=args.rate_hz, display=display, log=log,
-                                    signing_key=args.signing_key, sitl_args=args.sitl_args))
+                                    signing_key=args.signing_key, sitl_args=args.sitl_args,
+                                    setpoints=args.setpoints))
 
     try:
         return fly_and_report("gcs demo", scenario, fly, args)

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from gcs.cli.output import EXIT_FAILED, EXIT_INTERRUPTED, cannot_write, error, write_metrics
-from gcs.defaults import DEFAULT_RATE_HZ
+from gcs.defaults import DEFAULT_RATE_HZ, DEFAULT_SETPOINT_FORM, SETPOINT_FORMS
 from protocol.cli_types import positive_float, signing_key
 from protocol.defaults import GCS_SYSTEM_ID
 
@@ -31,6 +31,10 @@ def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plot", type=Path, metavar="DIR", help="write the paper's figures (PNG) to this directory")
     parser.add_argument("--rate-hz", type=positive_float, default=DEFAULT_RATE_HZ,
                         help=f"formation and setpoint rate, Hz of vehicle time (default {DEFAULT_RATE_HZ:g})")
+    parser.add_argument("--setpoints", choices=SETPOINT_FORMS, default=DEFAULT_SETPOINT_FORM,
+                        help="what each formation setpoint carries: position, velocity and acceleration (full), or "
+                             "position only, the paper's form: the autopilot regulates to it without feed-forward "
+                             f"(default {DEFAULT_SETPOINT_FORM})")
     parser.add_argument("--signing-key", type=signing_key, metavar="KEY",
                         help="MAVLink 2 signing: 64 hex digits, a file holding them (keeps the key out of the process "
                              "list) or a passphrase (SHA-256, as MAVProxy); sign everything sent, accept only signed "

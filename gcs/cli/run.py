@@ -21,7 +21,7 @@ import argparse
 from gcs.cli.flight import add_flight_arguments, fly_and_report
 from gcs.cli.output import error
 from gcs.defaults import (DEFAULT_COMMAND_RETRIES, DEFAULT_HEARTBEAT_TIMEOUT_S, DEFAULT_LOST_AFTER_S,
-                          DEFAULT_PX4_TAKEOFF, DEFAULT_SETPOINT_FORM, PX4_TAKEOFF_METHODS, SETPOINT_FORMS)
+                          DEFAULT_PX4_TAKEOFF, PX4_TAKEOFF_METHODS)
 from protocol.cli_types import count, port, positive_float, system_id
 from protocol.defaults import DEFAULT_BASE_PORT, DEFAULT_SPIN_S, DEFAULT_SYSID_BASE, GCS_SYSTEM_ID
 
@@ -53,10 +53,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help=f"resend a command this many times without an ACK (default {DEFAULT_COMMAND_RETRIES})")
     parser.add_argument("--px4-takeoff", choices=PX4_TAKEOFF_METHODS, default=DEFAULT_PX4_TAKEOFF,
                         help=f"PX4: climb in OFFBOARD, or AUTO.TAKEOFF then OFFBOARD (default {DEFAULT_PX4_TAKEOFF})")
-    parser.add_argument("--setpoints", choices=SETPOINT_FORMS, default=DEFAULT_SETPOINT_FORM,
-                        help="what each formation setpoint carries: position, velocity and acceleration (full), or "
-                             "position only, the paper's form: the autopilot regulates to it without feed-forward "
-                             f"(default {DEFAULT_SETPOINT_FORM})")
     parser.add_argument("--busy-poll", action="store_true",
                         help=f"poll the links for up to {DEFAULT_SPIN_S * 1000:g} ms before sleeping in each wait "
                              "(a core kept busy): the lowest latency to a sitl-fleet --lockstep --busy-poll on the "

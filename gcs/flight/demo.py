@@ -22,7 +22,7 @@ import tempfile
 from collections.abc import Sequence
 from typing import IO
 
-from gcs.defaults import DEMO_WALL_TIME_S
+from gcs.defaults import DEFAULT_SETPOINT_FORM, DEMO_WALL_TIME_S, SetpointForm
 from gcs.flight.fleet_view import FlightStatus
 from gcs.flight.flight_log import FlightLog
 from gcs.flight.run import Display, FlightFailed, FormationFlight, RunConfig, RunResult, default_urls, watched
@@ -174,10 +174,10 @@ class SitlFleetProcess:
 async def fly_demo(scenario: Scenario, scenario_arg: str, *, speedup: float, autopilot: str,
                    duration_s: float | None, rate_hz: float, display: Display | None = None,
                    log: FlightLog | None = None, signing_key: bytes | None = None,
-                   sitl_args: Sequence[str] = ()) -> RunResult:
+                   sitl_args: Sequence[str] = (), setpoints: SetpointForm = DEFAULT_SETPOINT_FORM) -> RunResult:
     """Start the fleet, fly the scenario against it (``display`` showing it, ``log`` recording
     it), stop the fleet. ``signing_key``: both sides sign with it; ``sitl_args``: more
-    ``sitl-fleet`` options (impairment, faults).
+    ``sitl-fleet`` options (impairment, faults); ``setpoints``: the form, see :class:`RunConfig`.
 
     SIGINT/SIGTERM: before the flight they stop the start-up; during it the vehicles land.
 
@@ -214,7 +214,7 @@ async def fly_demo(scenario: Scenario, scenario_arg: str, *, speedup: float, aut
             config = RunConfig(urls=default_urls(scenario.vehicle_count, base_port=sitl.base_port),
                                expected_system_ids=tuple(DEFAULT_SYSID_BASE + i for i in range(scenario.vehicle_count)),
                                duration_s=duration_s, rate_hz=rate_hz, heartbeat_timeout_s=SITL_HEARTBEAT_TIMEOUT_S,
-                               signing_key=signing_key)
+                               signing_key=signing_key, setpoints=setpoints)
             flight = FormationFlight(scenario, config, status=status, log=log)
             try:
                 return await flight.fly()

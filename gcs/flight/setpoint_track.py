@@ -9,17 +9,19 @@ flight's lag, defined as offline.
 """
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from gcs.flight.flight_log import parse_note
-from protocol.tlog import read_tlog
+from gcs.flight.flight_log import FlightLog, parse_note
+from protocol.tlog import TlogError, TlogRecord, read_tlog
 
 
-class NoFormationInLog(ValueError):
-    """The log holds no formation: no start note, or no tick with a setpoint to the leader."""
+class TrackError(ValueError):
+    """The log cannot be written or read, or holds no formation (no start note, or no tick with a
+    setpoint to the leader); the message names the file."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -33,12 +35,18 @@ class LeaderTrack:
     type_masks: tuple[int, ...]
 
 
+def _records(path: Path) -> Iterator[TlogRecord]:
+    try:
+        yield from read_tlog(path)
+    except TlogError as exc:
+        raise TrackError(str(exc)) from None
+
+
 def leader_track(path: Path) -> LeaderTrack:
     """The :class:`LeaderTrack` of the formation in the ``.tlog`` at ``path`` (written by ``gcs run --tlog``).
 
     Raises:
-        NoFormationInLog: the log holds no formation.
-        protocol.tlog.TlogError: the log cannot be read, or is damaged.
+        TrackError: the log cannot be read, is damaged, or holds no formation.
     """
     gcs_id = leader = None
     rate_hz = 0.0
@@ -48,7 +56,7 @@ def leader_track(path: Path) -> LeaderTrack:
     sent: tuple[tuple[float, float, float], int] | None = None  # the leader's setpoint of the current tick
     position: tuple[float, float, float] | None = None
     ticking = False
-    for record in read_tlog(path):
+    for record in _records(path):
         msg = record.message
         note = parse_note(msg)
         if note is not None:
@@ -68,6 +76,18 @@ def leader_track(path: Path) -> LeaderTrack:
         elif kind == "SET_POSITION_TARGET_LOCAL_NED" and ticking and sysid == gcs_id and msg.target_system == leader:
             sent = ((msg.x, msg.y, msg.z), msg.type_mask)
     if leader is None or not setpoints:
-        raise NoFormationInLog(f"{path}: no formation with setpoints to its leader")
+        raise TrackError(f"{path}: no formation with setpoints to its leader")
     return LeaderTrack(setpoints_m=np.array(setpoints), positions_m=np.array(positions), tick_s=1.0 / rate_hz,
                        type_masks=tuple(masks))
+
+
+def recording(path: Path) -> FlightLog:
+    """A :class:`~gcs.flight.flight_log.FlightLog` at ``path``, for a flight whose track will be read back.
+
+    Raises:
+        TrackError: the file cannot be created.
+    """
+    try:
+        return FlightLog(path)
+    except TlogError as exc:
+        raise TrackError(str(exc)) from None

@@ -288,6 +288,15 @@ def _render_leader(rep: Reproduction, out: list[str], para: Callable[[str], None
              "varies with the target speed.")
 
 
+def _mavlink_lag_cell(mav: MavlinkRun | None) -> str:
+    if mav is None:
+        return "not flown"
+    if mav.setpoint_lag is None:
+        return f"– ({mav.trouble or 'no track'})"
+    lag = mav.setpoint_lag
+    return f"{lag.lag_m:.3f} at {lag.speed_mps:.3f} m/s ({mav.speedup:.3g}x{'; ' + mav.trouble if mav.trouble else ''})"
+
+
 def _render_setpoint_forms(rep: Reproduction, out: list[str], para: Callable[[str], None]) -> None:
     runs = [r for r in rep.runs if r.position_form is not None]
     if not runs:
@@ -302,33 +311,34 @@ def _render_setpoint_forms(rep: Reproduction, out: list[str], para: Callable[[st
         assert pos is not None
         para(f"The ground station sends every vehicle position, velocity and acceleration by default (`--setpoints "
              f"full`), so the vehicle's position loops (37)-(38) run with feed-forward. The paper's own form sends the "
-             f"position alone (`gcs run --setpoints position`: a type_mask that ignores velocity and acceleration; "
-             f"`gcs simulate --setpoints position`: the model's reference without them), and (37) is then a "
-             f"set-point regulator, ẍ = (1+λ3λ4)(x_d − x) − (λ3+λ4)ẋ per unit U1/m. On a setpoint moving at a "
-             f"steady v (ẋ = v, ẍ = 0) it sits e = (λ3+λ4) v / (1+λ3λ4) behind it: with the model's gains "
-             f"1+λ3λ4 = {stiffness:g} 1/s² and λ3+λ4 = {damping:g} 1/s and the paper's |v_t| = {speed:.3f} m/s, "
-             f"e = {pred.lag_m:.3f} m; with feed-forward the error equation is homogeneous and e = 0. The lag "
-             f"below is measured offline on the quadrotor model (`{run.case.scenario}`, {run.metrics['sim_time_s']:g} s) "
-             f"as the mean, over the last {SETPOINT_LAG_WINDOW_S:g} s, of how far the leader is behind the position "
-             f"its previous setpoint asked for, along that setpoint's velocity. The setpoint is the state for the "
-             f"end of a {1000.0 / rate_hz:g} ms tick and is held through the tick, so it leads the continuous "
-             f"reference by v dt/2 = {pred.hold_lead_m:.3f} m on average: the reading expected is e − v dt/2.")
+             f"position alone (`gcs run --setpoints position`: a type_mask that ignores velocity and acceleration, "
+             f"which sitl-fleet, like PX4 and ArduCopter, flies with zero desired velocity; `gcs simulate --setpoints "
+             f"position`: the model's reference without them), and (37) is then a set-point regulator, "
+             f"ẍ = (1+λ3λ4)(x_d − x) − (λ3+λ4)ẋ per unit U1/m. On a setpoint moving at a steady v (ẋ = v, ẍ = 0) it "
+             f"sits e = (λ3+λ4) v / (1+λ3λ4) behind it: with the model's gains 1+λ3λ4 = {stiffness:g} 1/s² and "
+             f"λ3+λ4 = {damping:g} 1/s and the paper's |v_t| = {speed:.3f} m/s, e = {pred.lag_m:.3f} m; with "
+             f"feed-forward the error equation is homogeneous and e = 0.")
+        para(f"Measured on `{run.case.scenario}` ({run.metrics['sim_time_s']:g} s): the mean, over the last "
+             f"{SETPOINT_LAG_WINDOW_S:g} s, of how far the leader is behind the position its setpoint asked for, "
+             f"along the setpoints' motion (`gcs.record.setpoint_lag`; negative: ahead), offline on the quadrotor "
+             f"model and over MAVLink from the flight's `.tlog`. Each setpoint is the state for the end of a "
+             f"{1000.0 / rate_hz:g} ms tick, held through the tick, so it leads the continuous reference by "
+             f"v dt/2 = {pred.hold_lead_m:.3f} m on average: the prediction is e − v dt/2, and −v dt/2 with "
+             f"feed-forward.")
         rows = []
-        for label, metrics, summary, feed_forward in (
-                ("full (default)", run.metrics, run.summary, True),
-                ("position (paper)", pos.metrics, pos.summary, False)):
-            rows.append([label, fmt_m(metrics["leader_setpoint_lag_m"], 3),
-                         f"{pred.expected_m(feed_forward=feed_forward):.3f}",
-                         f"{metrics['leader_setpoint_speed_mps']:.3f}", fmt_s(summary.reached_s),
-                         fmt_m(summary.leader_target_final_m, 3)])
-        out += _table(["setpoints", "leader lag behind its setpoint (m)", "predicted (m)", "setpoint speed (m/s)",
-                       "reached", "leader–target at end (m)"], rows)
+        for label, metrics, summary, mav, feed_forward in (
+                ("full (default)", run.metrics, run.summary, run.mavlink, True),
+                ("position (paper)", pos.metrics, pos.summary, pos.mavlink, False)):
+            rows.append([label, f"{pred.expected_m(feed_forward=feed_forward):.3f}",
+                         fmt_m(metrics["leader_setpoint_lag_m"], 3), _mavlink_lag_cell(mav),
+                         fmt_s(summary.reached_s), fmt_m(summary.leader_target_final_m, 3)])
+        out += _table(["setpoints", "predicted lag (m)", "offline lag (m)", "MAVLink lag (m)", "reached (offline)",
+                       "leader–target at end (offline, m)"], rows)
         out.append("")
-        para(f"The leader still ends on the target in the paper's form: the law (13) acts on the *measured* "
-             f"position, so its reference point mass runs about e ahead of the target and the vehicle, e behind "
-             f"its reference, flies on the target itself. The lag shows between the vehicle and its setpoint, "
-             f"not between the leader and the target. MAVLink flights use the default form; "
-             f"`gcs run --setpoints position` flies the paper's.")
+        para("The leader still ends on the target in the paper's form: the law (13) acts on the *measured* "
+             "position, so its reference point mass runs about e ahead of the target and the vehicle, e behind "
+             "its reference, flies on the target itself. The lag shows between the vehicle and its setpoint, "
+             "not between the leader and the target. The other MAVLink flights of this report use the default form.")
 
 
 def _render_far_field(rep: Reproduction, out: list[str], para: Callable[[str], None]) -> None:

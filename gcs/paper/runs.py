@@ -1,6 +1,9 @@
 """Flying the reproduction's cases: offline on the full quadrotor model and as point masses
 (:func:`gcs.offline.simulate.simulate`), over MAVLink loopback against a ``sitl-fleet`` subprocess
-(:func:`gcs.flight.demo.fly_demo`), and the sensitivity sweeps; each run judged as it lands.
+(:func:`gcs.flight.demo.fly_demo`), and the sensitivity sweeps; each run judged as it lands. A
+group that compares the setpoint forms (:attr:`gcs.paper.claims.Group.compare_setpoint_forms`) is
+flown in both, offline and over MAVLink, each MAVLink flight with a ``.tlog`` (in a temporary
+directory) that gives the leader's lag behind its setpoints.
 
 Speed-up: the ground station runs on vehicle time but must keep up with the fleet; the
 default gives each flight :data:`MAVLINK_SPEEDUP_BUDGET` vehicle-speedups (13x for three
@@ -12,22 +15,25 @@ speed-up, and the run keeps the discarded attempt.
 from __future__ import annotations
 
 import asyncio
+import functools
 import math
+import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from gcs.defaults import (DEFAULT_MODEL, DEFAULT_OUT_DIR, DEFAULT_RATE_HZ, MAVLINK_SPEEDUP_BUDGET, MAX_MAVLINK_SPEEDUP,
-                          MODELS, Model)
+                          DEFAULT_SETPOINT_FORM, MODELS, Model, SetpointForm)
 from gcs.flight.events import SetpointGapWarning
-from gcs.offline.simulate import SimulationError, simulate
+from gcs.offline.simulate import SETPOINT_LAG_WINDOW_S, SimulationError, simulate
 from gcs.paper.claims import CASES, SWARM_BASES, Case, group_of
 from gcs.paper.flight_analysis import AnalysisError, FlightSummary, end_difference_m, summarise
 from gcs.paper.sweeps import SweepPoint, fleet_size_variants, k4_variants, run_sweep, speed_variants, with_field
 from gcs.paper.verdicts import (ClaimVerdicts, K4Verdict, RunVerdict, Trouble, check_run, flight_troubles,
                                 judge_claims, judge_k4_sweep)
+from gcs.record.setpoint_lag import SetpointLag, setpoint_lag
 from gcs.scenarios.scenario import Scenario, ScenarioError, load_scenario
 
 MAVLINK_AUTOPILOT = "px4"
@@ -94,6 +100,8 @@ class MavlinkRun:
         verdict: the checks of the flight (None: it has no metrics to judge).
         end_difference_m: largest distance between a vehicle's offline and MAVLink end positions, m.
         discarded: the earlier, faster attempt this flight replaced, for its troubles.
+        setpoints: the form of its setpoints.
+        setpoint_lag: the leader's lag behind its setpoints, from the flight's ``.tlog`` (None: not recorded).
     """
 
     metrics: dict[str, Any] | None
@@ -106,6 +114,8 @@ class MavlinkRun:
     verdict: RunVerdict | None = None
     end_difference_m: float | None = None
     discarded: MavlinkRun | None = None
+    setpoints: SetpointForm = DEFAULT_SETPOINT_FORM
+    setpoint_lag: SetpointLag | None = None
 
     @property
     def troubles(self) -> tuple[Trouble, ...]:
@@ -132,11 +142,13 @@ class PositionFormRun:
         metrics: the run's metrics (``setpoints`` "position"; ``leader_setpoint_lag_m`` is the lag).
         summary: the run analysed as the default form's is.
         wall_time_s: its wall time, s.
+        mavlink: the same form over MAVLink loopback (None: not flown).
     """
 
     metrics: dict[str, Any]
     summary: FlightSummary
     wall_time_s: float
+    mavlink: MavlinkRun | None = None
 
 
 @dataclass(kw_only=True)
@@ -191,30 +203,75 @@ class Reproduction:
         return next((r for r in self.runs if r.case.scenario == scenario), None)
 
 
-def fly_mavlink(case: Case, scenario: Scenario, *, duration_s: float, speedup: float) -> MavlinkRun:
-    """Fly ``case`` over MAVLink loopback against a ``sitl-fleet`` subprocess; never raises for a
-    failed flight (the :class:`MavlinkRun` carries the error)."""
+def fly_mavlink(case: Case, scenario: Scenario, *, duration_s: float, speedup: float,
+                setpoints: SetpointForm = DEFAULT_SETPOINT_FORM, track_dir: Path | None = None) -> MavlinkRun:
+    """Fly ``case`` over MAVLink loopback against a ``sitl-fleet`` subprocess, its setpoints in form
+    ``setpoints``; with ``track_dir``, record a ``.tlog`` there and measure the leader's setpoint lag
+    from it. Never raises for a failed flight (the :class:`MavlinkRun` carries the error)."""
     from gcs.flight.demo import fly_demo  # the flight stack loads only when a flight is flown
     from gcs.flight.run import FlightFailed
+    from gcs.flight.setpoint_track import TrackError, leader_track, recording
 
     wall0 = time.perf_counter()
-    metrics: dict[str, Any] | None
+    metrics: dict[str, Any] | None = None
     error: str | None = None
     warnings: tuple[SetpointGapWarning, ...] = ()
+    lag: SetpointLag | None = None
+    log = None
     try:
+        if track_dir is not None:
+            log = recording(track_dir / f"{case.scenario}-{setpoints}-{speedup:g}x.tlog")
         result = asyncio.run(fly_demo(scenario, case.scenario, speedup=speedup, autopilot=MAVLINK_AUTOPILOT,
-                                      duration_s=duration_s, rate_hz=DEFAULT_RATE_HZ))
+                                      duration_s=duration_s, rate_hz=DEFAULT_RATE_HZ, log=log, setpoints=setpoints))
         metrics, warnings = result.metrics, result.setpoint_gap_warnings
         if result.interrupted:
             error = "interrupted"
     except FlightFailed as exc:
         metrics, error, warnings = exc.metrics, str(exc), exc.setpoint_gap_warnings
     except OSError as exc:
-        metrics, error = None, f"cannot fly over MAVLink: {exc.strerror or exc}"
+        error = f"cannot fly over MAVLink: {exc.strerror or exc}"
+    except TrackError as exc:
+        error = f"cannot record the flight: {exc}"
+    finally:
+        if log is not None:
+            log.close()
     if metrics is None and error is None:
         error = "the formation never started"
+    if log is not None and metrics is not None:
+        try:
+            track = leader_track(log.path)
+            lag = setpoint_lag(track.setpoints_m, track.positions_m, tick_s=track.tick_s,
+                               window_s=SETPOINT_LAG_WINDOW_S)
+        except TrackError as exc:
+            error = (error + "; " if error else "") + str(exc)
     return MavlinkRun(metrics=metrics, error=error, speedup=speedup, duration_s=duration_s,
-                      wall_time_s=time.perf_counter() - wall0, setpoint_gap_warnings=warnings)
+                      wall_time_s=time.perf_counter() - wall0, setpoint_gap_warnings=warnings,
+                      setpoints=setpoints, setpoint_lag=lag)
+
+
+def fly_mavlink_checked(case: Case, scenario: Scenario, *, duration_s: float, speedup: float,
+                        offline_metrics: dict[str, Any], progress: Callable[[str], None],
+                        setpoints: SetpointForm = DEFAULT_SETPOINT_FORM, track_dir: Path | None = None) -> MavlinkRun:
+    """:func:`fly_mavlink`, once more at half the speed-up if the flight had troubles, then judged
+    against the case's checks and compared with the offline run's ``offline_metrics``."""
+    label = f"{case.scenario}: MAVLink" + ("" if setpoints == DEFAULT_SETPOINT_FORM else f", {setpoints} setpoints")
+    progress(f"{label}, {duration_s:g} s at {speedup:.3g}x")
+    mav = fly_mavlink(case, scenario, duration_s=duration_s, speedup=speedup, setpoints=setpoints, track_dir=track_dir)
+    if mav.troubles and speedup / 2 >= 1.0:
+        progress(f"{label} again at {speedup / 2:.3g}x ({mav.trouble})")
+        retry = fly_mavlink(case, scenario, duration_s=duration_s, speedup=speedup / 2, setpoints=setpoints,
+                            track_dir=track_dir)
+        retry.discarded = mav
+        retry.wall_time_s += mav.wall_time_s
+        mav = retry
+    if mav.metrics is not None:
+        try:
+            mav.summary = summarise(mav.metrics)
+            mav.verdict = check_run(group_of(case.group), scenario, mav.summary)
+            mav.end_difference_m = end_difference_m(mav.metrics, offline_metrics)
+        except AnalysisError as exc:
+            mav.error = (mav.error + "; " if mav.error else "") + str(exc)
+    return mav
 
 
 def _duration(scenario: Scenario, cap_s: float | None) -> float:
@@ -251,22 +308,15 @@ def run_case(case: Case, config: ReproduceConfig, *, progress: Callable[[str], N
     if config.mavlink and case.mavlink:
         mav_duration = duration if config.mavlink_duration_s is None else min(duration, config.mavlink_duration_s)
         speedup = config.speedup if config.speedup is not None else mavlink_speedup(scenario.vehicle_count)
-        progress(f"{case.scenario}: MAVLink loopback, {mav_duration:g} s at {speedup:.3g}x")
-        mav = fly_mavlink(case, scenario, duration_s=mav_duration, speedup=speedup)
-        if mav.troubles and speedup / 2 >= 1.0:
-            progress(f"{case.scenario}: MAVLink again at {speedup / 2:.3g}x ({mav.trouble})")
-            retry = fly_mavlink(case, scenario, duration_s=mav_duration, speedup=speedup / 2)
-            retry.discarded = mav
-            retry.wall_time_s += mav.wall_time_s
-            mav = retry
-        if mav.metrics is not None:
-            try:
-                mav.summary = summarise(mav.metrics)
-                mav.verdict = check_run(group, scenario, mav.summary)
-                mav.end_difference_m = end_difference_m(mav.metrics, result.metrics)
-            except AnalysisError as exc:
-                mav.error = (mav.error + "; " if mav.error else "") + str(exc)
-        run.mavlink = mav
+        flight = functools.partial(fly_mavlink_checked, case, scenario, duration_s=mav_duration, speedup=speedup,
+                                   offline_metrics=result.metrics, progress=progress)
+        if run.position_form is None:
+            run.mavlink = flight()
+        else:  # both forms, each with its tlog for the lag
+            with tempfile.TemporaryDirectory(prefix="gcs-reproduce-") as track_dir:
+                run.mavlink = flight(track_dir=Path(track_dir))
+                run.position_form = replace(run.position_form,
+                                            mavlink=flight(setpoints="position", track_dir=Path(track_dir)))
     return run
 
 
@@ -308,8 +358,9 @@ def fly_reproduction(config: ReproduceConfig, *, progress: Callable[[str], None]
     for case in CASES:
         run = run_case(case, config, progress=progress)
         offline += run.wall_time_s
-        if run.mavlink is not None:
-            mav += run.mavlink.wall_time_s
+        for flown in (run.mavlink, run.position_form.mavlink if run.position_form is not None else None):
+            if flown is not None:
+                mav += flown.wall_time_s
         runs.append(run)
     sweeps = run_sweeps(config, progress=progress) if config.sweeps else None
     return Reproduction(config=config, runs=runs, claims=judge_claims(runs), sweeps=sweeps, offline_wall_s=offline,
