@@ -37,6 +37,7 @@ from gcs.defaults import (DEFAULT_MODEL, DEFAULT_RATE_HZ, DEFAULT_SETPOINT_FORM,
 from gcs.formation.controller import FormationController
 from gcs.record.metrics import MetricsRecorder, scenario_fields
 from gcs.record.setpoint_lag import setpoint_lag
+from gcs.record.verdict import judge
 from gcs.formation.reference import Setpoints
 from gcs.scenarios.scenario import Scenario
 from sitl_sim.defaults import DEFAULT_PHYSICS_HZ
@@ -198,7 +199,8 @@ def simulate(scenario: Scenario, *, duration_s: float | None = None, model: Mode
 
     metrics = recorder.result()
     lag = setpoint_lag(leader_setpoints_m, leader_positions_m, tick_s=dt, window_s=SETPOINT_LAG_WINDOW_S)
-    metrics.update(model=model, rate_hz=rate_hz, setpoints=setpoints,
+    metrics.update(model=model, rate_hz=rate_hz, planned_time_s=ticks * dt, setpoints=setpoints,
                    leader_setpoint_lag_m=lag.lag_m if lag is not None else None,
                    leader_setpoint_speed_mps=lag.speed_mps if lag is not None else None, **scenario_fields(scenario))
+    metrics["verdict"] = judge(metrics)
     return SimulationResult(metrics=metrics, wall_time_s=wall)
