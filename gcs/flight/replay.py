@@ -185,7 +185,8 @@ class FlightReplay:
         except ValueError:  # no tick yet
             return None
         clocks = self._sampler.clocks if self._sampler is not None else None
-        metrics.update(model="mavlink", rate_hz=self._rate_hz, setpoints=self._setpoint_form, autopilots=[a.family for a in self._adapters],
+        metrics.update(model="mavlink", rate_hz=self._rate_hz, setpoints=self._setpoint_form,
+                       autopilots=[a.family for a in self._adapters],
                        clock_rate_spread=clocks.worst_spread if clocks is not None else None,
                        replayed_from=str(self.path), **scenario_fields(self.scenario))
         metrics["verdict"] = judge(metrics)

@@ -16,7 +16,8 @@ def test_leader_dynamics_of_table_1():
 
 
 def test_the_position_loops_lag_a_moving_setpoint_as_a_regulator_does():
-    """λ3 = λ4 = 1 at the paper's 0.36 m/s: e = (λ3+λ4)v/(1+λ3λ4) = 0.36 m; a 20 Hz tick's held setpoint leads by v dt/2."""
+    """λ3 = λ4 = 1 at the paper's 0.36 m/s: e = (λ3+λ4)v/(1+λ3λ4) = 0.36 m; a 20 Hz tick's held setpoint
+    leads by v dt/2."""
     stiffness, damping = position_loop_gains()
     assert (stiffness, damping) == (2.0, 2.0)
     lag = regulator_lag(stiffness, damping, 0.3606, 0.05)

@@ -47,6 +47,7 @@ def test_the_setpoint_forms_are_shown_side_by_side_with_the_predicted_lag():
     doc = render(rep)
     assert "e = 0.361 m" in doc  # (λ3+λ4)|v_t|/(1+λ3λ4) = 2 × 0.361 / 2
     assert "v dt/2 = 0.009 m" in doc
-    assert _row(doc, "| full (default) |") == "| full (default) | -0.009 | -0.009 | 0.003 at 0.361 m/s (20x) | 300 s | 0.400 |"
+    assert _row(doc, "| full (default) |") == ("| full (default) | -0.009 | -0.009 | 0.003 at 0.361 m/s (20x) "
+                                               "| 300 s | 0.400 |")
     assert _row(doc, "| position (paper) |") == ("| position (paper) | 0.352 | 0.351 | – (sitl-fleet exited with code 1) "
                                                  "| 300 s | 0.400 |")
