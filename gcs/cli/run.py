@@ -81,7 +81,7 @@ def _run(args: argparse.Namespace) -> int:
                            rate_hz=args.rate_hz, heartbeat_timeout_s=args.heartbeat_timeout,
                            gcs_system_id=args.gcs_sysid, leader_system_id=args.leader, px4_takeoff=args.px4_takeoff,
                            lost_after_s=args.lost_after, command_retries=args.command_retries,
-                           busy_poll=args.busy_poll)
+                           busy_poll=args.busy_poll, setpoints=args.setpoints)
     except (ScenarioError, ValueError) as exc:
         return error("gcs run", exc)
     return fly_and_report("gcs run", scenario,
