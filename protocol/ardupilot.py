@@ -16,6 +16,7 @@ import math
 from protocol import modes
 from protocol.autopilot_family import AutopilotFamily, ParamDefault, StreamGroup
 from protocol.dialect import mavlink as M
+from protocol.mission import FENCE, FENCE_COMMANDS, MISSION, RALLY, RALLY_COMMANDS, MissionFacts
 from protocol.param_protocol import ParamEncoding
 
 GUIDED_TIMEOUT = ParamDefault("GUID_TIMEOUT", 3.0)
@@ -33,6 +34,60 @@ PREARM_PREFIX = "PreArm:"
 """How the STATUSTEXTs of failed pre-arm checks begin."""
 MAX_STREAM_RATE_HZ = 50.0
 """The highest REQUEST_DATA_STREAM rate taken."""
+
+
+# The commands AP_Mission::mavlink_int_to_mission_cmd takes in a mission (others: MAV_MISSION_UNSUPPORTED).
+_MISSION_COMMANDS = frozenset({
+    M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LOITER_UNLIM, M.MAV_CMD_NAV_LOITER_TURNS, M.MAV_CMD_NAV_LOITER_TIME,
+    M.MAV_CMD_NAV_RETURN_TO_LAUNCH, M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_LOITER_TO_ALT,
+    M.MAV_CMD_NAV_SPLINE_WAYPOINT, M.MAV_CMD_NAV_GUIDED_ENABLE, M.MAV_CMD_NAV_DELAY, M.MAV_CMD_NAV_PAYLOAD_PLACE,
+    M.MAV_CMD_NAV_VTOL_TAKEOFF, M.MAV_CMD_NAV_VTOL_LAND, M.MAV_CMD_CONDITION_DELAY,
+    M.MAV_CMD_CONDITION_CHANGE_ALT, M.MAV_CMD_CONDITION_DISTANCE, M.MAV_CMD_CONDITION_YAW, M.MAV_CMD_DO_JUMP,
+    M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_CMD_DO_SET_HOME, M.MAV_CMD_DO_SET_RELAY, M.MAV_CMD_DO_REPEAT_RELAY,
+    M.MAV_CMD_DO_SET_SERVO, M.MAV_CMD_DO_REPEAT_SERVO, M.MAV_CMD_DO_LAND_START, M.MAV_CMD_DO_SET_ROI,
+    M.MAV_CMD_DO_SET_ROI_LOCATION, M.MAV_CMD_DO_SET_ROI_NONE, M.MAV_CMD_DO_DIGICAM_CONFIGURE,
+    M.MAV_CMD_DO_DIGICAM_CONTROL, M.MAV_CMD_DO_MOUNT_CONTROL, M.MAV_CMD_DO_SET_CAM_TRIGG_DIST,
+    M.MAV_CMD_DO_GRIPPER, M.MAV_CMD_DO_AUTOTUNE_ENABLE, M.MAV_CMD_DO_GUIDED_LIMITS, M.MAV_CMD_DO_WINCH,
+    M.MAV_CMD_DO_VTOL_TRANSITION, M.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, M.MAV_CMD_IMAGE_START_CAPTURE,
+    M.MAV_CMD_IMAGE_STOP_CAPTURE, M.MAV_CMD_VIDEO_START_CAPTURE, M.MAV_CMD_VIDEO_STOP_CAPTURE,
+})
+
+ARDUCOPTER_MISSION = MissionFacts(
+    # num_commands_max() and the fence and rally storage of the SITL board: "Only 650 / 70 / 46 items
+    # are supported", as ArduCopter 4.7-dev SITL answers a MISSION_COUNT of 65000.
+    max_items={MISSION: 650, FENCE: 70, RALLY: 46},
+    frames=frozenset({M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                      M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+                      M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT, M.MAV_FRAME_MISSION}),
+    # MissionItemProtocol_Fence / _Rally take only their own commands.
+    commands={MISSION: _MISSION_COMMANDS, FENCE: FENCE_COMMANDS, RALLY: RALLY_COMMANDS},
+    refused_in_mission=frozenset(),
+    upload_timeout_s=8.0,  # MissionItemProtocol::upload_timeout_ms
+    rerequest_interval_s=1.0,  # wp_recv_timeout_ms (1000 + stream slowdown); 1.0 s measured
+    timeout_result=M.MAV_MISSION_OPERATION_CANCELLED,
+    timeout_text="Mission upload timeout",
+    timeout_severity=M.MAV_SEVERITY_WARNING,
+    capacity_text=True,
+    busy_result=M.MAV_MISSION_DENIED,
+    wrong_item_result=M.MAV_MISSION_INVALID_SEQUENCE,
+    bad_request_result=M.MAV_MISSION_INVALID_SEQUENCE,  # measured; older sources send MAV_MISSION_ERROR
+    bad_request_ends_download=False,
+    count_before_bad_request=True,
+    clear_all_types_result=M.MAV_MISSION_UNSUPPORTED,
+    home_is_item_zero=True,
+    atomic_upload=False,
+    requests_legacy=True,
+    download_int_frames=False,
+    legacy_warning=("got MISSION_REQUEST; use MISSION_REQUEST_INT!", "got MISSION_ITEM; GCS should send MISSION_ITEM_INT"),
+    complete_text="Flight plan received",
+    mission_current_interval_s=None,
+    fence_vertex_check_at_end=True,
+    stateful_download=False,
+    count_restarts_upload=True,
+    unknown_type_result=M.MAV_MISSION_UNSUPPORTED,
+    current_mission_mode=0,  # measured
+)
+"""ArduPilot's mission protocol (``libraries/GCS_MAVLink/MissionItemProtocol*.cpp``)."""
 
 
 def _mode_from_set_mode(custom_mode: int) -> str:
@@ -74,10 +129,14 @@ ARDUCOPTER = AutopilotFamily(
     setpoint_timeout=GUIDED_TIMEOUT,
     home_is_local_origin=False,
     param_encoding=ParamEncoding.C_CAST,
+    mission=ARDUCOPTER_MISSION,
+    unknown_param_error=False,  # a read or set of an unknown name goes unanswered (4.7-dev SITL)
     # The firmware's bits (it sets no PARAM_ENCODE_* bit; ground stations know ArduPilot C-casts) less
-    # MISSION_FLOAT/INT, FTP, SET_ATTITUDE_TARGET, TERRAIN, FLIGHT_TERMINATION, COMPASS_CALIBRATION,
-    # MISSION_FENCE and MISSION_RALLY, which the personality does not do.
-    capabilities=(M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    # FTP, SET_ATTITUDE_TARGET, TERRAIN, FLIGHT_TERMINATION and COMPASS_CALIBRATION, which the
+    # personality does not do.
+    capabilities=(M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                  | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+                  | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                   | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                   | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2),
     flight_sw_version=(4 << 24) | (7 << 16),  # 4.7.0-dev (FIRMWARE_VERSION_TYPE_DEV), whose parameter names it has

@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
+from protocol.mission import MissionFacts
 from protocol.param_protocol import ParamEncoding
 
 FORCE_ARM_MAGIC = 21196
@@ -75,6 +76,9 @@ class AutopilotFamily:
             current mode (ArduCopter); PX4 never sets it present or enabled.
         command_int_frames: the frames it takes a COMMAND_INT in, whatever the command (others get
             MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME); None: any frame.
+        mission: how it answers the mission protocol (:mod:`protocol.mission`).
+        unknown_param_error: it answers PARAM_REQUEST_READ or PARAM_SET of a parameter it lacks
+            with PARAM_ERROR MAV_PARAM_ERROR_DOES_NOT_EXIST (PX4 main); else it says nothing.
     """
 
     name: str
@@ -107,6 +111,8 @@ class AutopilotFamily:
     stream_groups: tuple[StreamGroup, ...] = ()
     prearm_bit: bool
     command_int_frames: frozenset[int] | None = None
+    mission: MissionFacts
+    unknown_param_error: bool
 
     def __repr__(self) -> str:
         return f"<AutopilotFamily {self.name}>"

@@ -3,7 +3,8 @@
 The endpoint holds the vehicle's link and hands each decoded message to the part that
 answers it: commands (:mod:`sitl_sim.commands`), setpoints (:mod:`sitl_sim.setpoints`),
 parameters (:mod:`sitl_sim.param_server`), stream requests (:mod:`sitl_sim.streams`),
-FTP (:mod:`sitl_sim.ftp`); it sends their replies, the autopilot's events as STATUSTEXT,
+missions, fences and rally points (:mod:`sitl_sim.mission_server`), FTP (:mod:`sitl_sim.ftp`);
+it sends their replies, the autopilot's events as STATUSTEXT,
 and on every tick the telemetry that is due (:mod:`sitl_sim.telemetry`, built from the
 fleet's state, which the endpoint reads and never integrates). What differs between
 autopilot families is the autopilot's :attr:`~sitl_sim.autopilot.Autopilot.facts`; the
@@ -26,6 +27,7 @@ from sitl_sim.battery import Battery
 from sitl_sim.commands import CommandHandler, follow_up_message
 from sitl_sim.ftp import ftp_reply
 from sitl_sim.links import LinkGroup
+from sitl_sim.mission_server import MissionServer
 from sitl_sim.param_server import ParamServer
 from sitl_sim.setpoints import BadCoordinates, global_target, local_target
 from sitl_sim.streams import DUE_TOLERANCE_S, StreamSchedule
@@ -84,7 +86,9 @@ class VehicleEndpoint:
         autopilot.params.on_change(self.streams.set_group_rate_from_param)
         self.commands = CommandHandler(autopilot=autopilot, home_alt_amsl_m=self.home.alt_m, streams=self.streams,
                                        buildable=builders)
-        self.param_server = ParamServer(table=autopilot.params, encoding=facts.param_encoding, warn=self._warn)
+        self.param_server = ParamServer(table=autopilot.params, encoding=facts.param_encoding, warn=self._warn,
+                                        unknown_error=facts.unknown_param_error)
+        self.mission = MissionServer(facts=facts.mission, home=self.home, say=autopilot.say)
         self._handlers: dict[int, Callable[[M.MAVLink_message], None]] = {
             M.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
             M.MAVLINK_MSG_ID_COMMAND_LONG: self._on_command_long,
@@ -97,7 +101,7 @@ class VehicleEndpoint:
             M.MAVLINK_MSG_ID_PARAM_SET: self._on_param_set,
             M.MAVLINK_MSG_ID_REQUEST_DATA_STREAM: self._on_request_data_stream,
             M.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
-            M.MAVLINK_MSG_ID_MISSION_REQUEST_LIST: self._on_mission_request_list,
+            **{msg_id: self._on_mission for msg_id in MissionServer.message_ids},
             M.MAVLINK_MSG_ID_PING: self._on_ping,
             M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: self._on_ftp,
         }
@@ -221,10 +225,10 @@ class VehicleEndpoint:
     def _on_ftp(self, msg: M.MAVLink_message) -> None:
         self.link.send(ftp_reply(msg))
 
-    def _on_mission_request_list(self, msg: M.MAVLink_message) -> None:
-        # No missions here; answering keeps ground stations from waiting for one.
-        self.link.send(M.MAVLink_mission_count_message(msg.get_srcSystem(), msg.get_srcComponent(), 0,
-                                                       getattr(msg, "mission_type", 0)))
+    def _on_mission(self, msg: M.MAVLink_message) -> None:
+        for reply in self.mission.handle(msg, self.clock()):
+            self.link.send(reply)
+        self.flush_events()
 
     # ----- sending -----
     def flush_events(self) -> None:
@@ -240,6 +244,9 @@ class VehicleEndpoint:
         The STATUSTEXTs go first so that a mode change's reason comes before the HEARTBEAT showing it."""
         if not reports_only and self.count_signing_rejects is not None and now_s >= self._next_signing_report_s:
             self._say_signing_rejects(now_s)
+        if not reports_only and now_s >= self.mission.next_poll_s:  # re-requests, timeouts, MISSION_CURRENT
+            for reply in self.mission.poll(now_s):
+                self.link.send(reply)
         if self.autopilot.events:
             self.flush_events()
         streams = self.streams

@@ -288,6 +288,8 @@ class VehicleTelemetry:
 
     def autopilot_version(self, t: float, s: PhysicalState) -> M.MAVLink_message:
         facts = self.autopilot.facts
+        # The *_custom_version fields carry the firmware's git hash as 8 binary bytes (PX4 sends its
+        # own; MAVSDK prints them as numbers): the simulated firmware has none, so they are zero.
         return M.MAVLink_autopilot_version_message(facts.capabilities, facts.flight_sw_version,
-                                                   0, 0, 0, b"formati\x00", b"\x00" * 8,
+                                                   0, 0, 0, b"\x00" * 8, b"\x00" * 8,
                                                    b"\x00" * 8, 0, 0, 0x1000 + self.sysid, [0] * 18)

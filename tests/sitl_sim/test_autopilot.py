@@ -314,7 +314,7 @@ HOME_AMSL_M = 488.0  # PX4's NAV_TAKEOFF param7 is AMSL
 
 def test_px4_takes_off_below_home_as_the_firmware_does_staying_where_it_is():
     # Navigator's Takeoff::set_takeoff_position: never down, so a takeoff to where it stands; it waits in
-    # AUTO.TAKEOFF until COM_DISARM_PRFLT disarms it, then shows the mode chosen before (POSCTL).
+    # AUTO.TAKEOFF until COM_DISARM_PRFLT disarms it, then shows the mode chosen before (its boot mode, AUTO.LOITER).
     flight = Flight("px4")
     ap = flight.ap
     assert ap.arm(True, force=False) == ACCEPTED
@@ -323,7 +323,7 @@ def test_px4_takes_off_below_home_as_the_firmware_does_staying_where_it_is():
     assert "Already higher than takeoff altitude" in flight.texts
     assert ap.mode == "AUTO.TAKEOFF" and ap.landed_state == LandedState.ON_GROUND and flight.pos[2] == 0.0
     flight.run(ap.params["COM_DISARM_PRFLT"])
-    assert not ap.armed and ap.mode == "POSCTL"
+    assert not ap.armed and ap.mode == "AUTO.LOITER"
 
 
 def test_px4_takes_a_takeoff_disarmed_and_in_the_air():

@@ -115,7 +115,7 @@ def test_a_mode_the_family_lacks_is_answered_as_its_firmware_does():
     # An unknown main mode selects nothing, and no change is ACCEPTED; an unknown AUTO sub mode is refused.
     assert _ack_of(px4, link, _command(M.MAV_CMD_DO_SET_MODE, 1, 99, 0)) == M.MAV_RESULT_ACCEPTED
     assert _ack_of(px4, link, _command(M.MAV_CMD_DO_SET_MODE, 1, 4, 42)) == M.MAV_RESULT_TEMPORARILY_REJECTED
-    assert px4.autopilot.mode == "POSCTL"
+    assert px4.autopilot.mode == "AUTO.LOITER"  # still its boot mode
 
 
 def test_px4_takes_command_int_only_in_its_global_frames():
@@ -133,9 +133,12 @@ def test_autopilot_version_claims_only_what_the_personality_does():
     for family in ("ardupilot", "px4"):
         endpoint, _ = _endpoint(family)
         caps = endpoint.telemetry.autopilot_version(0.0, endpoint.read_state()).capabilities
-        # No mission protocol (MISSION_COUNT 0 is all it answers), no FTP file system, no attitude targets.
-        for missing in (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT, M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT,
-                        M.MAV_PROTOCOL_CAPABILITY_FTP, M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET,
+        # The mission protocol for missions, fences and rally points, in both messages (sitl_sim.mission_server);
+        # no FTP file system, no attitude targets.
+        for present in (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT, M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT,
+                        M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE, M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY):
+            assert caps & present, (family, present)
+        for missing in (M.MAV_PROTOCOL_CAPABILITY_FTP, M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET,
                         M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST):
             assert not caps & missing, (family, missing)
         assert caps & M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED and caps & M.MAV_PROTOCOL_CAPABILITY_MAVLINK2

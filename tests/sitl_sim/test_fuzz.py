@@ -295,7 +295,7 @@ async def _fuzz_process(base: int, family: str, count: int, seed: int) -> tuple[
             client.link.send(M.MAVLink_request_data_stream_message(1, 1, M.MAV_DATA_STREAM_ALL, 20, 1))
             await client.wait("LOCAL_POSITION_NED")
         before = await _observed(client, family)
-        boot_mode = px4_custom_mode("POSCTL") if family == "px4" else copter_mode_number("STABILIZE")
+        boot_mode = px4_custom_mode("AUTO.LOITER") if family == "px4" else copter_mode_number("STABILIZE")
         assert before["custom_mode"] == boot_mode and not before["armed"] and before["at_home"]
         fuzzer = PacketFuzzer(seed, audience="vehicle", system_id=1)
         totals = FuzzTotals()

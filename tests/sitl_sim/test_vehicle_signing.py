@@ -22,7 +22,7 @@ OWNER = SigningConfig(key=KEY, link_id=1)
 WRONG_KEY = SigningConfig(key=bytes(32), link_id=2, allow_unsigned=frozenset(M.mavlink_map))
 POS_ONLY = position_target_type_mask(position=True, velocity=False, acceleration=False, yaw=False, yaw_rate=False)
 # STABILIZED: a mode PX4 takes on the ground (not AUTO.LOITER, which it refuses there).
-POSCTL, STABILIZED, OFFBOARD = (px4_custom_mode(name) for name in ("POSCTL", "STABILIZED", "OFFBOARD"))
+LOITER, STABILIZED, OFFBOARD = (px4_custom_mode(name) for name in ("AUTO.LOITER", "STABILIZED", "OFFBOARD"))
 
 
 @pytest.fixture(scope="module")
@@ -90,7 +90,7 @@ async def assert_cannot_command(intruder: GcsClient, base: int) -> None:
             M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_TEMPORARILY_REJECTED, M.MAV_RESULT_ACCEPTED]
         assert len(intruder.by_type["PARAM_VALUE"]) == 1  # only the answer to the read
         beat = intruder.latest("HEARTBEAT")
-        assert not beat.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED and beat.custom_mode == POSCTL
+        assert not beat.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED and beat.custom_mode == LOITER
         assert await read_param(owner, "COM_OF_LOSS_T") == pytest.approx(1.0)
         await statustext(intruder, "Signing: rejected")
     finally:
