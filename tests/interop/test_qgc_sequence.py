@@ -79,4 +79,7 @@ def test_a_qgroundcontrol_like_client_on_the_out_port_gets_what_it_asks_first(si
         sysid_param = "MAV_SYS_ID" if autopilot == M.MAV_AUTOPILOT_PX4 else "MAV_SYSID"
         assert seen["params"][sysid_param] == sysid  # an INT32, read back in the family's encoding
         assert seen["home"].altitude != 0 and seen["home"].latitude != 0
-        assert seen["counts"] == {t: (0, GCS_SYSTEM_ID, QGC_COMPONENT) for t in MISSION_TYPES}
+        # Nothing uploaded yet; ArduPilot's mission holds home as item 0 once it has one.
+        home_item = int(autopilot == M.MAV_AUTOPILOT_ARDUPILOTMEGA)
+        assert seen["counts"] == {t: (home_item if t == M.MAV_MISSION_TYPE_MISSION else 0, GCS_SYSTEM_ID, QGC_COMPONENT)
+                                  for t in MISSION_TYPES}

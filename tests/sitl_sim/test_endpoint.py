@@ -144,3 +144,39 @@ def test_autopilot_version_claims_only_what_the_personality_does():
         assert caps & M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED and caps & M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
         # As the firmware: PX4 says its integers are bytewise; ArduPilot sets no encoding bit.
         assert bool(caps & M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE) == (family == "px4")
+
+
+def test_an_unknown_parameter_is_answered_as_each_family_does():
+    # PX4 main: PARAM_ERROR DOES_NOT_EXIST for a read by name or index and for a set; ArduCopter 4.7: nothing.
+    px4, link = _endpoint("px4")
+    count = len(px4.autopilot.params)
+    px4.on_message(_from(M.MAVLink_param_request_read_message(1, 1, b"NO_SUCH_PARAM", -1), 255))
+    px4.on_message(_from(M.MAVLink_param_request_read_message(1, 1, b"", count + 5), 255))
+    px4.on_message(_from(M.MAVLink_param_set_message(1, 1, b"NO_SUCH_PARAM", 3.0, M.MAV_PARAM_TYPE_REAL32), 255))
+    errors = [m for m in link.sent if m.get_type() == "PARAM_ERROR"]
+    assert [(e.param_id, e.param_index, e.error) for e in errors] == [
+        ("NO_SUCH_PARAM", -1, M.MAV_PARAM_ERROR_DOES_NOT_EXIST), ("", count + 5, M.MAV_PARAM_ERROR_DOES_NOT_EXIST),
+        ("NO_SUCH_PARAM", -1, M.MAV_PARAM_ERROR_DOES_NOT_EXIST)]
+    assert all((e.target_system, e.target_component) == (255, M.MAV_COMP_ID_MISSIONPLANNER) for e in errors)
+    assert len(link.sent) == 3  # no STATUSTEXT beside them
+    copter, link = _endpoint("ardupilot")
+    copter.on_message(_from(M.MAVLink_param_request_read_message(1, 1, b"NO_SUCH_PARAM", -1), 255))
+    copter.on_message(_from(M.MAVLink_param_set_message(1, 1, b"NO_SUCH_PARAM", 3.0, M.MAV_PARAM_TYPE_REAL32), 255))
+    assert link.sent == []
+    # A known one is still answered with its PARAM_VALUE.
+    copter.on_message(_from(M.MAVLink_param_request_read_message(1, 1, b"MAV_SYSID", -1), 255))
+    assert [m.get_type() for m in link.sent] == ["PARAM_VALUE"]
+
+
+def test_mission_messages_reach_the_mission_server_and_its_statustexts_follow():
+    copter, link = _endpoint("ardupilot")
+    copter.on_message(_from(M.MAVLink_mission_count_message(1, 1, 1, M.MAV_MISSION_TYPE_MISSION), 255))
+    assert [m.get_type() for m in link.sent] == ["MISSION_REQUEST"]
+    copter.on_message(_from(M.MAVLink_mission_item_int_message(
+        1, 1, 0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, 0, 473977420, 85455940, 20,
+        M.MAV_MISSION_TYPE_MISSION), 255))
+    assert [m.get_type() for m in link.sent[1:]] == ["MISSION_ACK", "STATUSTEXT"]
+    assert link.sent[1].type == M.MAV_MISSION_ACCEPTED and link.sent[2].text == "Flight plan received"
+    # A message for another system is not answered.
+    copter.on_message(_from(M.MAVLink_mission_request_list_message(7, 1, M.MAV_MISSION_TYPE_MISSION), 255))
+    assert len(link.sent) == 3
