@@ -247,6 +247,11 @@ class Autopilot(abc.ABC):
         """MAV_CMD_NAV_TAKEOFF with its param7 (the family reads it), home at ``home_alt_amsl_m``: its MAV_RESULT."""
 
     @abc.abstractmethod
+    def reposition(self, goal_m: np.ndarray, speed_mps: float | None, *, change_mode: bool) -> int:
+        """MAV_CMD_DO_REPOSITION to ``goal_m`` (fleet ENU) at ``speed_mps`` (None: the family's default);
+        ``change_mode``: its MAV_DO_REPOSITION_FLAGS_CHANGE_MODE flag. Its MAV_RESULT."""
+
+    @abc.abstractmethod
     def unknown_mode_result(self, params: tuple[float, ...]) -> int:
         """The MAV_RESULT of a MAV_CMD_DO_SET_MODE (params 1..7) naming a mode the family lacks; says why."""
 
@@ -579,6 +584,8 @@ class Px4Autopilot(Autopilot):
         super().__init__(**kwargs)
         self._offboard_lost_s: float | None = None
         self._mode_after_disarm = self.mode
+        self._goto_m: np.ndarray | None = None  # where AUTO.LOITER is flying to (a reposition), fleet ENU
+        self._goto_speed_mps = 0.0
 
     @staticmethod
     def parameter_specs() -> list[ParamSpec]:
@@ -646,6 +653,18 @@ class Px4Autopilot(Autopilot):
             self._start_takeoff()
         return ACCEPTED
 
+    def reposition(self, goal_m: np.ndarray, speed_mps: float | None, *, change_mode: bool) -> int:
+        """Commander's VEHICLE_CMD_DO_REPOSITION: only with the CHANGE_MODE flag (else UNSUPPORTED), a
+        switch to AUTO.LOITER; Navigator then flies to the point at ``speed_mps`` (None: MPC_XY_CRUISE)
+        and holds there. Disarmed it only changes the mode."""
+        if not change_mode:
+            return UNSUPPORTED
+        result = self.set_mode(px4.LOITER_MODE)
+        if result == ACCEPTED and self.armed:
+            self._goto_m = np.asarray(goal_m, float).copy()
+            self._goto_speed_mps = speed_mps if speed_mps is not None else self.rtl_speed_mps
+        return result
+
     def unknown_mode_result(self, params: tuple[float, ...]) -> int:
         # Commander's DO_SET_MODE: an unknown AUTO sub mode is denied; an unknown main mode selects no
         # mode, and "no change" is ACCEPTED.
@@ -692,11 +711,19 @@ class Px4Autopilot(Autopilot):
 
     def _enter(self, mode: str) -> None:
         keep = self.target if mode == PX4.external_mode else None
+        # Hold in the middle of a takeoff climb goes on to the takeoff altitude: the takeoff is not cut short.
+        climbing = (mode == px4.LOITER_MODE and self.armed and self.behaviour is Behaviour.TAKEOFF
+                    and self._view is not None
+                    and abs(self._hold_xy_at(self._takeoff_alt_m)[2] - self._view.pos_m[2]) > TAKEOFF_DONE_TOLERANCE_M)
+        takeoff_goal = self._hold_xy_at(self._takeoff_alt_m) if climbing else None
         super()._enter(mode)
+        self._goto_m, self._goto_speed_mps = takeoff_goal, self.takeoff_speed_mps
         if mode == PX4.external_mode:
             self.target = keep  # PX4 flies the stream it already has
 
     def _reference(self, now_s: float, view: VehicleView) -> ReferenceRow:
+        if self._goto_m is not None and self.behaviour is Behaviour.HOLD:
+            return self._goto_reference(view)
         if self.behaviour is Behaviour.EXTERNAL and self.target is not None and self.landed_state == LandedState.ON_GROUND:
             # PX4 takes off straight from OFFBOARD when the setpoint is above the ground.
             goal_z = self.target.pos_m[2] if self.target.pos_m is not None else None
@@ -708,6 +735,19 @@ class Px4Autopilot(Autopilot):
                 self.landed_state = LandedState.IN_AIR
             return self._target_reference(view)
         return super()._reference(now_s, view)
+
+    def _goto_reference(self, view: VehicleView) -> ReferenceRow:
+        """AUTO.LOITER flying to a reposition's point (or a takeoff's altitude), then holding there."""
+        assert self._goto_m is not None
+        if self.landed_state in (LandedState.ON_GROUND, LandedState.TAKEOFF):
+            if self._goto_m[2] <= view.pos_m[2] + TAKEOFF_DONE_TOLERANCE_M:
+                self._goto_m = None  # a point at or below the ground: it stays where it is
+                return super()._reference(self._now_s, view)
+            self.landed_state = LandedState.TAKEOFF if view.on_ground else LandedState.IN_AIR
+        row = self._carrot_towards(self._goto_m, self._goto_speed_mps, self._tick_s, self.params["MPC_ACC_HOR"])
+        if np.array_equal(self._carrot_m, self._goto_m):
+            self._hold_m, self._goto_m = self._goto_m, None
+        return row
 
     @property
     def takeoff_speed_mps(self) -> float:
@@ -856,6 +896,18 @@ class ArduCopterAutopilot(Autopilot):
         self._takeoff_alt_m = altitude_m
         self._start_takeoff()
         return ACCEPTED
+
+    def reposition(self, goal_m: np.ndarray, speed_mps: float | None, *, change_mode: bool) -> int:
+        """GCS_MAVLINK_Copter::handle_command_int_do_reposition: outside GUIDED only with the CHANGE_MODE
+        flag (else DENIED), which switches to GUIDED; the point becomes the guided destination, flown as
+        a position target (FAILED if it is refused, e.g. on the ground). The speed is not read."""
+        if self.mode != ARDUCOPTER.external_mode:
+            if not change_mode:
+                return DENIED
+            if self.set_mode(ARDUCOPTER.external_mode) != ACCEPTED:
+                return ARDUCOPTER.refused_result
+        return ACCEPTED if self.offer_target(Target(pos_m=np.asarray(goal_m, float).copy())) \
+            else ARDUCOPTER.refused_result
 
     def unknown_mode_result(self, params: tuple[float, ...]) -> int:
         # GCS_MAVLINK::_set_mode_common: Copter::set_mode fails (notify_no_such_mode): MAV_RESULT_FAILED.

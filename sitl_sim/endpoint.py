@@ -85,7 +85,8 @@ class VehicleEndpoint:
             stream_groups=facts.stream_groups)
         autopilot.params.on_change(self.streams.set_group_rate_from_param)
         self.commands = CommandHandler(autopilot=autopilot, home_alt_amsl_m=self.home.alt_m, streams=self.streams,
-                                       buildable=builders)
+                                       buildable=builders, fleet_origin=fleet_origin,
+                                       read_pos_m=lambda: read_state().pos_m)
         self.param_server = ParamServer(table=autopilot.params, encoding=facts.param_encoding, warn=self._warn,
                                         unknown_error=facts.unknown_param_error)
         self.mission = MissionServer(facts=facts.mission, home=self.home, say=autopilot.say)
@@ -144,11 +145,11 @@ class VehicleEndpoint:
             self._send_ack(msg, msg.command, MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME)
             return
         self._answer_command(msg, (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y),
-                                   msg.z))
+                                   msg.z), frame=msg.frame)
 
-    def _answer_command(self, msg: M.MAVLink_message, params: tuple[float, ...]) -> None:
+    def _answer_command(self, msg: M.MAVLink_message, params: tuple[float, ...], *, frame: int | None = None) -> None:
         """Run the command, send its one ACK, then the message it asked for, then its STATUSTEXTs."""
-        self._send_ack(msg, msg.command, self.commands.run(msg.command, params))
+        self._send_ack(msg, msg.command, self.commands.run(msg.command, params, frame=frame))
         requested = follow_up_message(msg.command, params)
         if requested in self.telemetry.builders:
             reply = self.telemetry.builders[requested](self.clock(), self.read_state())

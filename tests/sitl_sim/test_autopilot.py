@@ -401,3 +401,47 @@ def test_a_takeoff_climbs_at_the_firmware_acceleration(family, expected_s):
     flight = _taking_off_to_5_m(family)
     flight.run(20.0, until=lambda f: f.pos[2] - HOME_M[2] >= 4.5)
     assert flight.t == pytest.approx(expected_s, abs=0.1)
+
+
+def test_px4_hold_during_a_takeoff_climb_goes_on_to_the_takeoff_altitude():
+    # MAVSDK's goto example switches to Hold a second after its takeoff: the climb must not stop there.
+    flight = Flight("px4")
+    ap = flight.ap
+    assert ap.arm(True, force=False) == ACCEPTED
+    assert ap.takeoff(HOME_AMSL_M + 10.0, HOME_AMSL_M) == ACCEPTED
+    flight.run(ap.params["COM_SPOOLUP_TIME"] + 2.0)
+    assert 0.5 < flight.pos[2] < 5.0  # climbing, far from 10 m
+    assert ap.set_mode("AUTO.LOITER") == ACCEPTED
+    flight.run(15.0)
+    assert ap.mode == "AUTO.LOITER" and flight.pos[2] == pytest.approx(10.0, abs=0.1)
+    assert ap.landed_state == LandedState.IN_AIR
+
+
+def test_px4_reposition_switches_to_hold_and_flies_to_the_point():
+    flight = Flight("px4")
+    ap = flight.ap
+    assert ap.arm(True, force=False) == ACCEPTED
+    assert ap.takeoff(HOME_AMSL_M + 5.0, HOME_AMSL_M) == ACCEPTED
+    flight.run(10.0)
+    goal = HOME_M + np.array([30.0, 40.0, 20.0])
+    assert ap.reposition(goal, None, change_mode=False) == M.MAV_RESULT_UNSUPPORTED  # Commander wants the flag
+    assert ap.reposition(goal, 4.0, change_mode=True) == ACCEPTED
+    assert ap.mode == "AUTO.LOITER"
+    flight.run(5.0)
+    assert 5.0 < np.linalg.norm(flight.pos - HOME_M) < 45.0  # on its way at about 4 m/s, not there at once
+    flight.run(15.0)
+    np.testing.assert_allclose(flight.pos, goal, atol=0.05)
+    flight.run(3.0)
+    np.testing.assert_allclose(flight.pos, goal, atol=0.05)  # and holds there
+
+
+def test_arducopter_reposition_is_a_guided_destination():
+    flight = Flight("ardupilot")
+    ap = flight.ap
+    goal = _above_home(15.0) + np.array([20.0, 0.0, 0.0])
+    assert ap.reposition(goal, None, change_mode=False) == DENIED  # not in GUIDED, no mode-change flag
+    flight.in_guided_at(_above_home())
+    assert ap.reposition(goal, None, change_mode=False) == ACCEPTED
+    flight.run(20.0, heartbeat_every_s=1.0)
+    np.testing.assert_allclose(flight.pos, goal, atol=0.05)
+    assert ap.mode == "GUIDED"

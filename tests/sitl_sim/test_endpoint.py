@@ -180,3 +180,29 @@ def test_mission_messages_reach_the_mission_server_and_its_statustexts_follow():
     # A message for another system is not answered.
     copter.on_message(_from(M.MAVLink_mission_request_list_message(7, 1, M.MAV_MISSION_TYPE_MISSION), 255))
     assert len(link.sent) == 3
+
+
+def test_do_reposition_as_mavsdk_sends_it_names_the_point_in_degrees_e7_and_amsl():
+    from protocol.frames import geodetic_to_enu
+
+    px4, link = _endpoint("px4")
+    px4.autopilot.armed = True  # the point is kept only when armed
+    lat, lon, alt = 47.398, 8.546, ORIGIN.alt_m + 20.0
+    command = M.MAVLink_command_int_message(1, 1, M.MAV_FRAME_GLOBAL_INT, M.MAV_CMD_DO_REPOSITION, 0, 0, -1,
+                                            M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, 0, float("nan"),
+                                            round(lat * 1e7), round(lon * 1e7), alt)
+    px4.on_message(_from(command, 255))
+    ack = next(m for m in link.sent if m.get_type() == "COMMAND_ACK")
+    assert (ack.command, ack.result) == (M.MAV_CMD_DO_REPOSITION, M.MAV_RESULT_ACCEPTED)
+    assert px4.autopilot.mode == "AUTO.LOITER"
+    np.testing.assert_allclose(px4.autopilot._goto_m, geodetic_to_enu(lat, lon, alt, ORIGIN).reshape(3), atol=0.02)
+    # Relative altitude: above home; NaN latitude and longitude: where it is.
+    relative = M.MAVLink_command_int_message(1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_DO_REPOSITION, 0, 0,
+                                             -1, 1, 0, float("nan"), 0x7FFFFFFF, 0x7FFFFFFF, 15.0)
+    px4.on_message(_from(relative, 255))
+    assert [m.result for m in link.sent if m.get_type() == "COMMAND_ACK"][-1] == M.MAV_RESULT_DENIED  # int32 max: bad
+    long_form = M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_REPOSITION, 0, -1, 1, 0, float("nan"),
+                                               float("nan"), float("nan"), float("nan"))
+    px4.on_message(_from(long_form, 255))
+    assert [m.result for m in link.sent if m.get_type() == "COMMAND_ACK"][-1] == M.MAV_RESULT_ACCEPTED
+    np.testing.assert_allclose(px4.autopilot._goto_m, HOME_M + [0.0, 0.0, 10.0], atol=0.02)  # NaN: here
