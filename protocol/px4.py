@@ -110,7 +110,10 @@ PX4 = AutopilotFamily(
     mode_from_command=_mode_from_command,
     local_frames=frozenset({M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_NED}),
     global_frames=_GLOBAL_FRAMES,
-    command_int_frames=_GLOBAL_FRAMES,
+    # Measured on PX4 main (SIH): COMMAND_INT in MAV_FRAME_GLOBAL_INT only; MAV_FRAME_GLOBAL and
+    # MAV_FRAME_GLOBAL_RELATIVE_ALT_INT get UNSUPPORTED_MAV_FRAME for any command, DO_REPOSITION too
+    # (so MAVSDK 4.1's goto_location, which sends MAV_FRAME_GLOBAL, is refused by the firmware).
+    command_int_frames=frozenset({M.MAV_FRAME_GLOBAL_INT}),
     prearm_bit=False,
     refused_result=M.MAV_RESULT_TEMPORARILY_REJECTED,
     sysid_param="MAV_SYS_ID",

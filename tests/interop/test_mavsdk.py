@@ -76,3 +76,4 @@ def test_mavsdk_arms_takes_off_flies_offboard_and_lands(sitl):
     assert seen["takeoff_altitude_m"] == pytest.approx(TAKEOFF_ALT_M)
     assert seen["landed_state"] == LandedState.ON_GROUND
     assert fleet.process.poll() is None  # the fleet is still serving
+

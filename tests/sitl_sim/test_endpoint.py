@@ -196,11 +196,26 @@ def test_do_reposition_as_mavsdk_sends_it_names_the_point_in_degrees_e7_and_amsl
     assert (ack.command, ack.result) == (M.MAV_CMD_DO_REPOSITION, M.MAV_RESULT_ACCEPTED)
     assert px4.autopilot.mode == "AUTO.LOITER"
     np.testing.assert_allclose(px4.autopilot._goto_m, geodetic_to_enu(lat, lon, alt, ORIGIN).reshape(3), atol=0.02)
-    # Relative altitude: above home; NaN latitude and longitude: where it is.
+    # PX4 main takes COMMAND_INT in MAV_FRAME_GLOBAL_INT only (MAVSDK 4.1's goto sends MAV_FRAME_GLOBAL: refused).
+    from protocol.autopilot_family import MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME
+    for frame in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+        other = M.MAVLink_command_int_message(1, 1, frame, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 1, 0, float("nan"),
+                                              round(lat * 1e7), round(lon * 1e7), 15.0)
+        px4.on_message(_from(other, 255))
+        assert [m.result for m in link.sent if m.get_type() == "COMMAND_ACK"][-1] == \
+            MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME
+    bad = M.MAVLink_command_int_message(1, 1, M.MAV_FRAME_GLOBAL_INT, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 1, 0,
+                                        float("nan"), 0x7FFFFFFF, 0x7FFFFFFF, 15.0)
+    px4.on_message(_from(bad, 255))
+    assert [m.result for m in link.sent if m.get_type() == "COMMAND_ACK"][-1] == M.MAV_RESULT_DENIED  # 214 deg
+    # ArduCopter takes the relative frame; outside GUIDED the mode-change flag switches to it.
+    copter, copter_link = _endpoint("ardupilot")
     relative = M.MAVLink_command_int_message(1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_DO_REPOSITION, 0, 0,
-                                             -1, 1, 0, float("nan"), 0x7FFFFFFF, 0x7FFFFFFF, 15.0)
-    px4.on_message(_from(relative, 255))
-    assert [m.result for m in link.sent if m.get_type() == "COMMAND_ACK"][-1] == M.MAV_RESULT_DENIED  # int32 max: bad
+                                             -1, 1, 0, float("nan"), round(lat * 1e7), round(lon * 1e7), 15.0)
+    copter.on_message(_from(relative, 255))
+    # Switched to GUIDED, the destination refused on the ground: FAILED, as its set_destination would be.
+    assert copter.autopilot.mode == "GUIDED"
+    assert [m.result for m in copter_link.sent if m.get_type() == "COMMAND_ACK"][-1] == M.MAV_RESULT_FAILED
     long_form = M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_REPOSITION, 0, -1, 1, 0, float("nan"),
                                                float("nan"), float("nan"), float("nan"))
     px4.on_message(_from(long_form, 255))
