@@ -12,18 +12,18 @@ from collections.abc import AsyncIterator, Callable
 from typing import Any, TypeVar
 
 import pytest
-from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.plugins.telemetry import FlightMode, LandedState
+
+from tests.interop.mavsdk_client import STEP_TIMEOUT_S, mavsdk_autopilot
 
 pytestmark = pytest.mark.slow
 
 SPEEDUP = "5"  # MAVSDK streams offboard setpoints at 20 Hz of wall time: 4 Hz of sim time
 TAKEOFF_ALT_M = 5.0
 TARGET_NED_M = (5.0, 3.0, -8.0)
-STEP_TIMEOUT_S = 30.0
 
 T = TypeVar("T")
 
@@ -39,11 +39,7 @@ async def first(stream: AsyncIterator[T], condition: Callable[[T], bool]) -> T:
 
 async def fly(port: int) -> dict[str, Any]:
     seen: dict[str, Any] = {}
-    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-    async with Mavsdk(config) as mavsdk:
-        await mavsdk.add_any_connection(f"udpout://127.0.0.1:{port}")
-        system = await mavsdk.first_autopilot(timeout_s=STEP_TIMEOUT_S)
-        assert system is not None
+    async with mavsdk_autopilot(port) as system:
         seen["system_id"] = await system.get_system_id()
         telemetry, action, offboard = TelemetryAsync(system), ActionAsync(system), OffboardAsync(system)
         seen["health"] = await first(telemetry.subscribe_health(), lambda h: (

@@ -12,7 +12,6 @@ import time
 from pathlib import Path
 
 import pytest
-from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.geofence import GeofenceAsync
 from mavsdk.asyncio.plugins.mission import MissionAsync
 from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
@@ -22,10 +21,10 @@ from mavsdk.plugins.mission_raw import MissionItem as RawItem
 from pymavlink import mavutil, mavwp
 
 from protocol.dialect import mavlink as M
+from tests.interop.mavsdk_client import STEP_TIMEOUT_S, mavsdk_autopilot
 
 pytestmark = pytest.mark.slow
 
-STEP_TIMEOUT_S = 30.0
 HOME_LAT_DEG, HOME_LON_DEG = 47.397742, 8.545594  # sitl-fleet's default origin
 NAN = float("nan")
 
@@ -39,11 +38,7 @@ def raw_waypoints(count: int, mission_type: int = M.MAV_MISSION_TYPE_MISSION,
 
 async def mavsdk_session(port: int, family: str) -> dict[str, object]:
     seen: dict[str, object] = {}
-    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-    async with Mavsdk(config) as mavsdk:
-        await mavsdk.add_any_connection(f"udpout://127.0.0.1:{port}")
-        system = await mavsdk.first_autopilot(timeout_s=STEP_TIMEOUT_S)
-        assert system is not None
+    async with mavsdk_autopilot(port) as system:
         raw, fence = MissionRawAsync(system), GeofenceAsync(system)
         async with asyncio.timeout(STEP_TIMEOUT_S):
             sent = raw_waypoints(4)
