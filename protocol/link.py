@@ -17,9 +17,21 @@ Kinds of link:
 - ``udpin``: binds HOST:PORT; every address that sends it a valid packet becomes a peer, and
   :meth:`Link.send` goes to every peer plus the fixed destinations added with
   :meth:`Link.add_destination` (how the SITL serves ``--out udp:127.0.0.1:14550``).
-- ``udpout``: sends to HOST:PORT from an ephemeral port and receives the replies.
+- ``udpout``: sends to HOST:PORT from an ephemeral port and receives the replies. Its socket
+  is connected, so the kernel discards every datagram from any other address before the link
+  sees it (a flood of them costs the link nothing, and is not counted: Linux counts it in
+  ``/proc/net/snmp``, Udp NoPorts). A peer that answers from another port than the one it
+  is sent to is not heard at all; ArduPilot and PX4 answer from the port they listen on.
 - ``tcp``: a client, parsing the byte stream.  ``tcpin``: a server, any number of clients,
   each with its own parser; sends go to all of them.
+
+Source binding (``bind_sources=True``, what the ground station opens): on a ``udpin`` link
+each sender ``(system id, component id)`` is bound to the address it was first heard from,
+on a ``tcpin`` link to its connection; a frame claiming the same ids from anywhere else is
+dropped before anyone sees it (not delivered, tapped or learnt as a peer) and counted in
+``stats.foreign_drops``, with a warning at most every :data:`DROP_REPORT_INTERVAL_S`.
+Without it (the SITL's links) a link answers whoever sends, as ArduPilot and PX4 do on an
+unsigned link. Only signing stops a sender that uses the bound address itself.
 
 Receiving: each decoded message goes first to ``on_message`` and then to the registered
 waiters and subscriptions. Exceptions from ``on_message`` are logged and counted in
@@ -71,7 +83,7 @@ from typing import Any, Literal, TypeAlias, cast
 from protocol.connection import ConnectionSpec, parse_connection
 from protocol.dialect import mavlink
 from protocol.impairment import Impairment, ImpairmentConfig
-from protocol.link_stats import LinkStats
+from protocol.link_stats import DropReport, LinkStats
 from protocol.signing import SIGNATURE_REJECTED, SigningConfig, SigningMAVLink
 
 logger = logging.getLogger(__name__)
@@ -81,6 +93,8 @@ Predicate: TypeAlias = Callable[[Message], bool]
 Address: TypeAlias = tuple[str, int]
 Direction: TypeAlias = Literal["rx", "tx"]
 PacketTap: TypeAlias = Callable[[Direction, bytes], None]
+
+DROP_REPORT_INTERVAL_S = 5.0  # at most one warning per link this often about frames from foreign sources
 
 _PARSER_RESET_LENGTH = mavlink.HEADER_LEN_V1 + 2
 _V2_OVERHEAD = mavlink.HEADER_LEN_V2 + 2  # header and CRC around the payload
@@ -214,6 +228,7 @@ class Link(abc.ABC):
         name: str,
         packet_tap: PacketTap | None = None,
         signing: SigningConfig | None = None,
+        bind_sources: bool = False,
     ) -> None:
         if not 1 <= source_system <= 255:
             raise ValueError(f"source_system must be 1..255, got {source_system}")
@@ -227,6 +242,11 @@ class Link(abc.ABC):
         self.stats = LinkStats(clock)
         self.packet_tap = packet_tap
         self._on_message = on_message
+        self._bind_sources = bind_sources
+        self._bound: dict[tuple[int, int], object] = {}  # (sysid, compid) -> the address or connection it is bound to
+        self._foreign_report = DropReport(f"link {name}: dropped {{count}} frames from a sender using a bound "
+                                          "(system, component) id from another address{{since}}",
+                                          interval_s=DROP_REPORT_INTERVAL_S)
         self._matchers: dict[int, _Waiter | Subscription] = {}
         self._keys = itertools.count()
         self._closed = False
@@ -298,12 +318,22 @@ class Link(abc.ABC):
         parser.signing = self.mav.signing
         return parser
 
-    def _dispatch(self, msgs: Iterable[Message]) -> None:
-        """Count and deliver decoded messages, dropping bad data."""
+    @property
+    def bound_sources(self) -> dict[tuple[int, int], object]:
+        """With ``bind_sources``: each sender ``(sysid, compid)`` and the address (UDP) or connection
+        (TCP) it is bound to."""
+        return dict(self._bound)
+
+    def _dispatch(self, msgs: Iterable[Message], origin: object = None) -> int:
+        """Count and deliver decoded messages that came from ``origin`` (an address or a connection),
+        dropping bad data and, with ``bind_sources``, frames from a sender bound elsewhere.
+        Returns how many were delivered."""
         stats = self.stats
         on_message = self._on_message
         matchers = self._matchers
         tap = self.packet_tap
+        bound = self._bound if self._bind_sources else None
+        delivered = 0
         for msg in msgs:
             header = msg.get_header()
             if header.msgId < 0:  # MAVLink_bad_data (-1) or MAVLink_unknown (-2)
@@ -312,6 +342,14 @@ class Link(abc.ABC):
                 else:
                     stats.parse_errors += 1
                 continue
+            if bound is not None:
+                key = (header.srcSystem, header.srcComponent)
+                home = bound.setdefault(key, origin)
+                if home != origin:
+                    stats.foreign_drops += 1
+                    self._foreign_report.count(stats.now())
+                    continue
+            delivered += 1
             stats.record(msg, header)
             if tap is not None:
                 tap("rx", msg.get_msgbuf())
@@ -324,6 +362,7 @@ class Link(abc.ABC):
             if matchers:
                 for matcher in tuple(matchers.values()):
                     matcher.offer(msg)
+        return delivered
 
     def wait_for(self, predicate: Predicate, timeout_s: float) -> asyncio.Future[Message]:
         """A future for the first message matching ``predicate``, registered immediately.
@@ -418,9 +457,10 @@ class UdpLink(Link, asyncio.DatagramProtocol):
             else:
                 infos = await loop.getaddrinfo(spec.host, spec.port, type=socket.SOCK_DGRAM)
                 family, _, _, _, sockaddr = infos[0]
-                wildcard = "::" if family == socket.AF_INET6 else "0.0.0.0"
-                await loop.create_datagram_endpoint(lambda: self, local_addr=(wildcard, 0), family=family)
-                self._destinations[(str(sockaddr[0]), int(sockaddr[1]))] = None
+                remote = (str(sockaddr[0]), int(sockaddr[1]))
+                # Connected: the kernel takes datagrams from this address only (see the module docstring).
+                await loop.create_datagram_endpoint(lambda: self, remote_addr=remote, family=family)
+                self._destinations[remote] = None
                 self._update_targets()
         except OSError as exc:
             raise LinkOpenError(f"cannot open {spec}: {exc}") from exc
@@ -456,6 +496,9 @@ class UdpLink(Link, asyncio.DatagramProtocol):
         return tuple(self._destinations)
 
     def add_destination(self, host: str, port: int) -> None:
+        if self.spec.scheme == "udpout":
+            raise LinkError(f"link {self.name}: a udpout link is connected to its one address; "
+                            f"use a udpin link to send to more")
         try:
             ipaddress.ip_address(host)
         except ValueError:
@@ -485,9 +528,11 @@ class UdpLink(Link, asyncio.DatagramProtocol):
         if self._paused:
             stats.send_errors += len(self._targets)
             return
+        connected = self.spec.scheme == "udpout"
         for address in self._targets:
             errors = stats.send_errors
-            transport.sendto(buf, address)  # reports OSError through error_received
+            # reports OSError through error_received; a connected socket takes no address
+            transport.sendto(buf, None if connected else address)
             if stats.send_errors == errors:
                 stats.tx_packets += 1
                 stats.tx_bytes += len(buf)
@@ -528,13 +573,17 @@ class UdpLink(Link, asyncio.DatagramProtocol):
             parser.expected_length = _PARSER_RESET_LENGTH
         if msgs is None:
             return
-        if self._learn_peers:
-            peer = addr[:2]
-            # Learn before dispatching, so that a reply sent from on_message reaches the peer.
-            if peer not in self._peers and any(msg.get_header().msgId >= 0 for msg in msgs):
-                self._peers[peer] = None
+        peer = addr[:2]
+        if self._learn_peers and peer not in self._peers:
+            # Learn before dispatching, so that a reply sent from on_message reaches the peer; a
+            # sender all of whose frames were dropped is forgotten again.
+            self._peers[peer] = None
+            self._update_targets()
+            if not self._dispatch(msgs, peer):
+                del self._peers[peer]
                 self._update_targets()
-        self._dispatch(msgs)
+            return
+        self._dispatch(msgs, peer)
 
     def _close_transports(self) -> None:
         assert self._transport is not None
@@ -570,7 +619,7 @@ class _TcpConnection(asyncio.Protocol):
         link.stats.rx_bytes += len(data)
         msgs = self._parser.parse_buffer(data)
         if msgs is not None:
-            link._dispatch(msgs)
+            link._dispatch(msgs, self)
 
 
 class TcpLink(Link):
@@ -659,12 +708,14 @@ async def open_link(
     name: str | None = None,
     packet_tap: PacketTap | None = None,
     signing: SigningConfig | None = None,
+    bind_sources: bool = False,
 ) -> Link:
     """Open a link for a connection string (``udpin:``, ``udpout:``, ``udp:``, ``tcp:``, ``tcpin:``).
 
     ``source_system`` / ``source_component`` are the ids this link packs with; ``clock``
     timestamps heartbeats in ``stats``; ``name`` (default: the URL) appears in logs and errors;
-    ``packet_tap`` sees every frame; ``signing`` signs the link (both in the module docstring).
+    ``packet_tap`` sees every frame; ``signing`` signs the link; ``bind_sources`` binds each sender
+    to the address or connection it was first heard on (all three in the module docstring).
     Raises ValueError for a bad URL and LinkOpenError when binding or connecting fails.
     """
     spec = parse_connection(url)
@@ -678,6 +729,7 @@ async def open_link(
         name=name or url,
         packet_tap=packet_tap,
         signing=signing,
+        bind_sources=bind_sources,
     )
     await link._open()
     return link

@@ -1,6 +1,8 @@
-"""Per-link traffic statistics: counters, loss from sequence numbers, last heartbeats."""
+"""Per-link traffic statistics: counters, loss from sequence numbers, last heartbeats; and
+:class:`DropReport`, how a count of dropped packets is told to the log without flooding it."""
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -11,6 +13,43 @@ SourceKey = tuple[int, int]
 """``(system id, component id)`` of a message's sender."""
 
 _HEARTBEAT_ID = mavlink.MAVLINK_MSG_ID_HEARTBEAT
+
+logger = logging.getLogger(__name__)
+
+
+class DropReport:
+    """A warning about dropped packets, at most once every ``interval_s``, never once per packet.
+
+    The first drop is told at once; later ones are summed and told with the next drop at least
+    ``interval_s`` after the last warning (what was not told yet stays in the counters the
+    caller keeps, e.g. :attr:`LinkStats.foreign_drops`).
+
+    Args:
+        template: the warning, with ``{count}`` (drops since the last warning), ``{since}``
+            (empty for the first, else " in the last N s") and the fields given to :meth:`count`.
+        interval_s: least time between two warnings, in the clock the caller passes to :meth:`count`.
+        log: the logger to warn on.
+    """
+
+    __slots__ = ("_template", "_interval_s", "_log", "_pending", "_last_s")
+
+    def __init__(self, template: str, *, interval_s: float, log: logging.Logger = logger) -> None:
+        self._template = template
+        self._interval_s = interval_s
+        self._log = log
+        self._pending = 0
+        self._last_s: float | None = None
+
+    def count(self, now_s: float, n: int = 1, **fields: object) -> None:
+        """Count ``n`` drops at time ``now_s``; warns if one is due (``fields``: the latest drop's, for the template)."""
+        self._pending += n
+        last = self._last_s
+        if last is not None and now_s - last < self._interval_s:
+            return
+        since = "" if last is None else f" in the last {now_s - last:.0f} s"
+        self._log.warning(self._template.format(count=self._pending, since=since, **fields))
+        self._pending = 0
+        self._last_s = now_s
 
 
 @dataclass(slots=True)
@@ -37,7 +76,9 @@ class LinkStats:
     ``signing_rejects`` frames a signed link dropped for their signature (missing, wrong key,
     replayed; see :mod:`protocol.signing`);
     ``send_errors`` socket errors and frames dropped because the send buffer was full;
-    ``callback_errors`` exceptions raised by the link's ``on_message`` callback.
+    ``callback_errors`` exceptions raised by the link's ``on_message`` callback;
+    ``foreign_drops`` frames dropped because their sender's ``(sysid, compid)`` is bound to
+    another address or connection (see :mod:`protocol.link`, ``bind_sources``).
 
     Loss follows pymavlink's rule: for each sender, a jump of the 8-bit sequence number
     from ``s`` to ``t`` counts ``(t - s - 1) mod 256`` lost packets (so a duplicate or a
@@ -47,6 +88,7 @@ class LinkStats:
     __slots__ = (
         "_clock",
         "callback_errors",
+        "foreign_drops",
         "last_heartbeat",
         "parse_errors",
         "rx_bytes",
@@ -67,9 +109,14 @@ class LinkStats:
         self.send_errors = 0
         self.callback_errors = 0
         self.signing_rejects = 0
+        self.foreign_drops = 0
         self.sources: dict[SourceKey, SourceStats] = {}
         self.last_heartbeat: dict[SourceKey, tuple[float, mavlink.MAVLink_heartbeat_message]] = {}
         self._clock = clock
+
+    def now(self) -> float:
+        """The link's clock, s."""
+        return self._clock()
 
     def record(self, msg: mavlink.MAVLink_message, header: mavlink.MAVLink_header) -> None:
         """Account for one decoded message (called by the link for each one)."""

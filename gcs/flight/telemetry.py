@@ -10,8 +10,12 @@ Time. Each time-stamped message advances the vehicle's clock
 (:class:`gcs.flight.vehicle_clock.VehicleClock`); a HEARTBEAT, which carries no timestamp, is
 dated by the newest vehicle time seen so far.
 
-Telemetry that cannot be right (NaN, a position off the globe) is ignored, the state keeping
-what it had, and counted in ``rejected_messages``.
+Telemetry that cannot be right is ignored, never acted on, the state keeping what it had, and
+counted in ``rejected_messages`` (with a warning at most every :data:`REJECT_REPORT_INTERVAL_S`):
+NaN, a position off the globe, and what :mod:`gcs.flight.plausibility` says no vehicle can
+report (a position or speed beyond its bounds, a position further from the last than the
+vehicle could have flown, a clock running backwards with no reboot evident), and a HEARTBEAT
+whose autopilot or vehicle type is not the one the vehicle was bound with.
 """
 from __future__ import annotations
 
@@ -24,14 +28,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gcs.flight.plausibility import (REORDER_TOLERANCE_S, ClockCheck, PositionCheck, attitude_problem,
+                                    position_bound_problem)
 from gcs.flight.vehicle_clock import VehicleClock
 from protocol.dialect import mavlink
 from protocol.frames import GeoPoint, deg_from_e7, geodetic_to_enu, ned_to_enu
 from protocol.link import Message
+from protocol.link_stats import DropReport
 
 logger = logging.getLogger(__name__)
 
 STATUSTEXT_HISTORY = 32
+REJECT_REPORT_INTERVAL_S = 5.0  # at most one warning per vehicle this often about telemetry it ignored, wall s
 
 # HEARTBEAT types that are never the vehicle's autopilot, even with ``autopilot`` set.
 NON_VEHICLE_TYPES = frozenset({
@@ -115,6 +123,10 @@ class VehicleTelemetry:
         self.position_updates = 0
         self.rejected_messages = 0
         self.last_heard_wall_s = time.monotonic()  # when the vehicle last sent anything we took
+        self.rx_wall_s = self.last_heard_wall_s  # when the message being decoded arrived
+        self._clock_check = ClockCheck()
+        self._position_check = PositionCheck()
+        self._reject_report: DropReport | None = None
 
     @property
     def name(self) -> str:
@@ -159,19 +171,34 @@ class VehicleTelemetry:
         self.statustexts.append(StatusText(msg.severity, msg.text))
         self.statustext_count += 1
 
-    def decode_heartbeat(self, msg: Message) -> None:
+    def decode_heartbeat(self, msg: Message) -> bool:
+        """Take a HEARTBEAT; False (rejected) if its autopilot or type is not the bound vehicle's."""
+        if self.system_id is not None and (msg.autopilot, msg.type) != (self.autopilot, self.mav_type):
+            self._reject(msg, f"autopilot {msg.autopilot} type {msg.type}, but the vehicle was bound as "
+                              f"autopilot {self.autopilot} type {self.mav_type}")
+            return False
         self.heartbeat_time_s = self.clock.time_s
         self.base_mode = msg.base_mode
         self.custom_mode = msg.custom_mode
         self.system_status = msg.system_status
+        return True
 
     def decode_local_position(self, msg: Message) -> float | None:
         """Take a LOCAL_POSITION_NED; returns its vehicle time, s (None: rejected)."""
-        if not _finite(msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz):
-            self._reject(msg, "position or velocity not finite")
+        problem = position_bound_problem((msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz))
+        if problem is not None:
+            self._reject(msg, problem)
             return None
-        t = self.clock.advance(msg.time_boot_ms, self.last_heard_wall_s)
-        self.local_position = LocalPosition(time_s=t, pos_ned_m=np.array([msg.x, msg.y, msg.z]),
+        pos_ned_m = np.array([msg.x, msg.y, msg.z])
+        t = self._stamp(msg)
+        if t is None:
+            return None
+        problem = self._position_check.problem(t, pos_ned_m)
+        if problem is not None:
+            self._reject(msg, problem)
+            return None
+        t = self.clock.advance(msg.time_boot_ms, self.rx_wall_s)
+        self.local_position = LocalPosition(time_s=t, pos_ned_m=pos_ned_m,
                                             vel_ned_mps=np.array([msg.vx, msg.vy, msg.vz]))
         self.position_updates += 1
         return t
@@ -180,15 +207,20 @@ class VehicleTelemetry:
         if _geo_point(msg.lat, msg.lon, msg.alt) is None:
             self._reject(msg, "position off the globe")
             return
-        self.global_position = GlobalPosition(time_s=self.clock.advance(msg.time_boot_ms, self.last_heard_wall_s),
+        t = self._stamp(msg)
+        if t is None:
+            return
+        self.global_position = GlobalPosition(time_s=self.clock.advance(msg.time_boot_ms, self.rx_wall_s),
                                               lat_deg=deg_from_e7(msg.lat), lon_deg=deg_from_e7(msg.lon), alt_m=msg.alt * 1e-3,
                                               relative_alt_m=msg.relative_alt * 1e-3)
 
     def decode_attitude(self, msg: Message) -> None:
-        if not _finite(msg.roll, msg.pitch):
-            self._reject(msg, "attitude not finite")
+        problem = attitude_problem(msg.roll, msg.pitch)
+        if problem is not None or self._stamp(msg) is None:
+            if problem is not None:
+                self._reject(msg, problem)
             return
-        self.clock.advance(msg.time_boot_ms, self.last_heard_wall_s)
+        self.clock.advance(msg.time_boot_ms, self.rx_wall_s)
         self.tilt_rad = math.acos(max(-1.0, min(1.0, math.cos(msg.roll) * math.cos(msg.pitch))))
 
     def decode_gps_origin(self, msg: Message) -> None:
@@ -219,11 +251,29 @@ class VehicleTelemetry:
         self.gps_fix_type = msg.fix_type
         self.satellites_visible = msg.satellites_visible if msg.satellites_visible != 255 else None
 
+    def _stamp(self, msg: Message) -> float | None:
+        """The vehicle time of a time-stamped message, s; None (rejected) if its clock ran backwards
+        with no reboot evident. A reboot evident restarts the clock and the position check."""
+        t = msg.time_boot_ms * 1e-3
+        newest_s = self.clock.time_s
+        problem = self._clock_check.problem(t, newest_s)
+        if problem is not None:
+            self._reject(msg, problem)
+            return None
+        if newest_s is not None and t < newest_s - REORDER_TOLERANCE_S:
+            logger.warning("%s: its clock went back from %.3f s to %.3f s and runs on from there: it rebooted",
+                           self.name, newest_s, t)
+            self.clock.restart()
+            self._position_check.restart()
+        return t
+
     def _reject(self, msg: Message, why: str) -> None:
-        """Ignore one impossible message (the state keeps what it had) and count it; the first one is logged."""
+        """Ignore one impossible message (the state keeps what it had) and count it; logged once in a while."""
         self.rejected_messages += 1
-        log = logger.warning if self.rejected_messages == 1 else logger.debug
-        log("%s: ignoring %s: %s (all such are counted in rejected_messages)", self.name, msg.get_type(), why)
+        if self._reject_report is None:
+            self._reject_report = DropReport("{name}: ignored {count} messages no vehicle can send{since}, the latest "
+                                             "{kind}: {why}", interval_s=REJECT_REPORT_INTERVAL_S, log=logger)
+        self._reject_report.count(self.rx_wall_s, name=self.name, kind=msg.get_type(), why=why)
 
     def _place_origin(self) -> None:
         """The local NED origin in the fleet frame: GPS_GLOBAL_ORIGIN, else (if ``origin_from_home``)

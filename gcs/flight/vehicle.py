@@ -282,14 +282,19 @@ class Vehicle(VehicleTelemetry):
             return
         if msg.get_srcSystem() != self.system_id:
             return
-        self.last_heard_wall_s = time.monotonic()
+        self.rx_wall_s = time.monotonic()
+        rejected = self.rejected_messages
         if kind == "STATUSTEXT":  # any component of the vehicle may explain a refusal
             self.decode_statustext(msg)
         elif msg.get_srcComponent() != self.component_id:
+            self.last_heard_wall_s = self.rx_wall_s
             return
         handler = self._HANDLERS.get(kind)
         if handler is not None:
             handler(self, msg)
+        if self.rejected_messages != rejected:
+            return  # implausible: it proves nothing, not even that the vehicle is alive
+        self.last_heard_wall_s = self.rx_wall_s
         t = self.clock.time_s
         if (self.gcs_heartbeat is not None and t is not None
                 and not 0.0 <= self._next_gcs_heartbeat_s - t <= GCS_HEARTBEAT_INTERVAL_S):
@@ -301,7 +306,8 @@ class Vehicle(VehicleTelemetry):
             self.on_update(self)
 
     def _on_heartbeat(self, msg: Message) -> None:
-        self.decode_heartbeat(msg)
+        if not self.decode_heartbeat(msg):
+            return
         if self.guard is not None and self.released is None:
             problem = self.guard(self)
             if problem is not None:

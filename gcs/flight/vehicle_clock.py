@@ -48,6 +48,11 @@ class VehicleClock:
                 self._rate_anchor = (wall_s, t)
         return t
 
+    def restart(self) -> None:
+        """Forget the time heard so far (the vehicle rebooted); the next :meth:`advance` sets it again."""
+        self.time_s = None
+        self._rate_anchor = None
+
     def wall_timeout_s(self, vehicle_s: float) -> float:
         """Wall seconds in which ``vehicle_s`` of this vehicle's time pass (a sped-up SITL runs faster),
         at least :data:`MIN_WALL_TIMEOUT_S`."""

@@ -23,6 +23,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gcs.flight.fleet import Fleet
+from gcs.flight.plausibility import MAX_LOCAL_HORIZONTAL_M, MAX_LOCAL_VERTICAL_M, MAX_SPEED_MPS
 from gcs.flight.vehicle import Vehicle
 from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint, geodetic_to_enu, ned_to_enu
@@ -185,12 +186,18 @@ def _from_autopilot(msg: M.MAVLink_message) -> M.MAVLink_message:
 floats = st.floats(allow_nan=True, allow_infinity=True, width=32)
 
 
+def _within_bounds(values: list[float]) -> bool:
+    north, east, down, *vel = values
+    return (all(map(math.isfinite, values)) and max(abs(north), abs(east)) <= MAX_LOCAL_HORIZONTAL_M
+            and abs(down) <= MAX_LOCAL_VERTICAL_M and math.hypot(*vel) <= MAX_SPEED_MPS)
+
+
 @settings(max_examples=300, deadline=None)
 @given(st.lists(floats, min_size=6, max_size=6), st.integers(0, 2**32 - 1))
-def test_local_position_is_taken_only_when_finite(values, time_boot_ms):
+def test_local_position_is_taken_only_when_finite_and_within_bounds(values, time_boot_ms):
     vehicle = _bound_vehicle()
     vehicle.receive(_from_autopilot(M.MAVLink_local_position_ned_message(time_boot_ms, *values)))
-    if all(map(math.isfinite, values)):
+    if _within_bounds(values):
         assert vehicle.local_position.pos_ned_m.tolist() == values[:3] and vehicle.rejected_messages == 0
         assert vehicle.time_s == time_boot_ms * 1e-3
     else:
@@ -199,10 +206,10 @@ def test_local_position_is_taken_only_when_finite(values, time_boot_ms):
 
 @settings(max_examples=300, deadline=None)
 @given(floats, floats)
-def test_attitude_is_taken_only_when_finite(roll, pitch):
+def test_attitude_is_taken_only_when_finite_and_an_angle(roll, pitch):
     vehicle = _bound_vehicle()
     vehicle.receive(_from_autopilot(M.MAVLink_attitude_message(5, roll, pitch, 0, 0, 0, 0)))
-    if math.isfinite(roll) and math.isfinite(pitch):
+    if math.isfinite(roll) and math.isfinite(pitch) and max(abs(roll), abs(pitch)) <= math.pi:
         assert 0 <= vehicle.tilt_rad <= math.pi and vehicle.rejected_messages == 0
     else:
         assert vehicle.tilt_rad is None and vehicle.rejected_messages == 1
