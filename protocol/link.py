@@ -245,8 +245,8 @@ class Link(abc.ABC):
         self._bind_sources = bind_sources
         self._bound: dict[tuple[int, int], object] = {}  # (sysid, compid) -> the address or connection it is bound to
         self._foreign_report = DropReport(f"link {name}: dropped {{count}} frames from a sender using a bound "
-                                          "(system, component) id from another address{{since}}",
-                                          interval_s=DROP_REPORT_INTERVAL_S)
+                                          "(system, component) id from another address{since}",
+                                          interval_s=DROP_REPORT_INTERVAL_S, log=logger)
         self._matchers: dict[int, _Waiter | Subscription] = {}
         self._keys = itertools.count()
         self._closed = False

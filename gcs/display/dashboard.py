@@ -119,9 +119,12 @@ def _link_cell(row: VehicleRow) -> Line:
     if age is None:
         return [("no heartbeat", _BAD)]
     loss = row.loss_pct
-    return [(f"{age:4.1f}s", _BAD if age > LINK_LOST_S else _WARN if age > LINK_STALE_S else _OK),
+    cell = [(f"{age:4.1f}s", _BAD if age > LINK_LOST_S else _WARN if age > LINK_STALE_S else _OK),
             (f" {_num(row.message_rate_hz, '.0f'):>4}/s ", ""),
             (f"{_num(loss, '.0f'):>2}%", _WARN if loss is not None and loss >= 5 else "")]
+    if row.dropped:  # someone else speaks for it, or it says the impossible: worth a look, not an alarm
+        cell.append((f" {row.dropped} dropped", _WARN))
+    return cell
 
 
 def _battery_cell(row: VehicleRow) -> Line:
@@ -201,7 +204,7 @@ def _columns(snapshot: FleetSnapshot) -> list[_Column]:
         _Column("to leader", 5, [_distance_cell(r.leader_distance_m, s.safety_distance_m) for r in rows], "right"),
         _Column("neighbours m", 4, [_neighbours_cell(r, s.safety_distance_m) for r in rows],
                 max_width=NEIGHBOURS_MAX_WIDTH),
-        _Column("link hb/rate/loss", 3, [_link_cell(r) for r in rows]),
+        _Column("link hb/rate/loss/drops", 3, [_link_cell(r) for r in rows]),
         _Column("battery", 10, [_battery_cell(r) for r in rows]),
     ]
 

@@ -5,10 +5,19 @@ A :class:`Fleet` opens one link per vehicle, sends the ground station's HEARTBEA
 autopilot that answers on it (see :mod:`gcs.flight.vehicle`). Two links reaching one system
 id, or an autopilot using the GCS's own id, are refused. With a ``signing_key`` link ``i``
 signs with link id ``i mod 256``.
+
+Shared links. A connection string given for several vehicles opens one link for all of them
+(``udpin:0.0.0.0:14550`` hearing a whole ``sitl-fleet --out udp:127.0.0.1:14550``, or a
+router): its vehicles bind to distinct autopilots heard on it, those with an expected system
+id to theirs, the others to the rest in order of system id. Each (system id, component id) is
+bound to the address it was first heard from (:mod:`protocol.link`), so another sender on the
+same link cannot speak for it.
 """
 from __future__ import annotations
 
 import asyncio
+import collections
+import functools
 import time
 from collections.abc import Callable, Iterator, Sequence
 
@@ -18,12 +27,13 @@ from gcs.defaults import DEFAULT_HEARTBEAT_TIMEOUT_S
 from gcs.flight.events import SetpointGapWarning
 from gcs.flight.ground_station import GCS_HEARTBEAT_INTERVAL_S, gcs_heartbeat
 from gcs.flight.setpoints import setpoint_local_ned
+from gcs.flight.telemetry import is_autopilot_heartbeat
 from gcs.flight.vehicle import (DEFAULT_SILENCE_TIMEOUT_S, SILENCE_CHECK_PERIOD_S, DuplicateSystemId, NoHeartbeat,
-                                TelemetryLost, Vehicle, VehicleError)
+                                TelemetryLost, Vehicle, VehicleError, open_gcs_link)
 from protocol.defaults import GCS_SYSTEM_ID
 from protocol.dialect import mavlink
 from protocol.frames import GeoPoint, ned_to_enu
-from protocol.link import Link, LinkTimeout, PacketTap
+from protocol.link import Link, LinkTimeout, Message, PacketTap
 from protocol.signing import SigningConfig
 
 
@@ -83,12 +93,28 @@ class Fleet:
         if len(expected) != len(urls):
             raise ValueError(f"{len(urls)} links but {len(expected)} expected system ids")
         fleet = cls([])
+        uses = collections.Counter(urls)
+        shared: dict[str, list[Vehicle]] = {}  # URL -> the vehicles on its one link
         try:
             for i, (url, sysid) in enumerate(zip(urls, expected)):
                 signing = None if signing_key is None else SigningConfig(key=signing_key, link_id=i % 256)
-                fleet.add(await Vehicle.open(url, fleet_origin=fleet_origin, expected_system_id=sysid,
-                                              silence_timeout_s=silence_timeout_s, packet_tap=packet_tap,
-                                              gcs_system_id=gcs_system_id, signing=signing))
+                if uses[url] == 1:
+                    fleet.add(await Vehicle.open(url, fleet_origin=fleet_origin, expected_system_id=sysid,
+                                                  silence_timeout_s=silence_timeout_s, packet_tap=packet_tap,
+                                                  gcs_system_id=gcs_system_id, signing=signing))
+                    continue
+                vehicle = Vehicle(url, fleet_origin=fleet_origin, expected_system_id=sysid,
+                                  silence_timeout_s=silence_timeout_s)
+                if url not in shared:
+                    group = shared[url] = []
+                    vehicle.link = await open_gcs_link(url, on_message=functools.partial(_deliver, group),
+                                                       packet_tap=packet_tap, gcs_system_id=gcs_system_id,
+                                                       signing=signing)
+                else:
+                    group = shared[url]
+                    vehicle.link = group[0].link
+                group.append(vehicle)
+                fleet.add(vehicle)
             await fleet._bind_all(heartbeat_timeout_s)
         except BaseException:
             await fleet.aclose()
@@ -96,22 +122,27 @@ class Fleet:
         return fleet
 
     async def _bind_all(self, timeout_s: float) -> None:
-        waits = []
+        groups: dict[int, list[Vehicle]] = {}  # id(link) -> its vehicles, in fleet order
         for vehicle in self.vehicles:
-            assert vehicle.link is not None
-            waits.append(vehicle.link.wait_for(vehicle.accepts_heartbeat, timeout_s))
+            groups.setdefault(id(vehicle.link), []).append(vehicle)
         self._heartbeat_task = asyncio.get_running_loop().create_task(self._send_heartbeats())
-        results = await asyncio.gather(*waits, return_exceptions=True)
+        results = await asyncio.gather(*(_autopilots_for(group, timeout_s) for group in groups.values()),
+                                       return_exceptions=True)
         missing = []
-        for vehicle, result in zip(self.vehicles, results):
+        heartbeats: dict[Vehicle, Message] = {}
+        for group, result in zip(groups.values(), results):
             if isinstance(result, LinkTimeout):
-                missing.append(_no_heartbeat(vehicle, timeout_s))
+                missing.append(_no_heartbeat(group[0], timeout_s) if len(group) == 1
+                               else _too_few_autopilots(group, timeout_s))
             elif isinstance(result, BaseException):
                 raise result
+            else:
+                heartbeats.update(zip(group, result))
         if missing:
             raise NoHeartbeat("; ".join(missing))
         seen: dict[int, Vehicle] = {}
-        for vehicle, heartbeat in zip(self.vehicles, results):
+        for vehicle in self.vehicles:
+            heartbeat = heartbeats[vehicle]
             sysid = heartbeat.get_srcSystem()
             assert vehicle.link is not None
             if sysid == vehicle.link.source_system:
@@ -215,6 +246,17 @@ class Fleet:
             if vehicle.released is None:
                 vehicle.setpoints.send_local_ned(rows)
 
+    def drops(self) -> dict[str, dict[str, int]]:
+        """What each link dropped, by its connection string: ``foreign`` frames claiming the ids of a
+        sender bound to another address or connection (a udpout link's socket drops those in the
+        kernel, uncounted), ``implausible`` messages of its vehicles that no vehicle can send."""
+        counts: dict[str, dict[str, int]] = {}
+        for vehicle in self.vehicles:
+            assert vehicle.link is not None
+            entry = counts.setdefault(vehicle.url, {"foreign": vehicle.link.stats.foreign_drops, "implausible": 0})
+            entry["implausible"] += vehicle.rejected_messages
+        return counts
+
     def index_of(self, system_id: int) -> int:
         """Position in the fleet of the vehicle with ``system_id``; VehicleError if there is none."""
         for i, vehicle in enumerate(self.vehicles):
@@ -235,6 +277,53 @@ class Fleet:
 
     async def __aexit__(self, *exc_info: object) -> None:
         await self.aclose()
+
+
+def _deliver(vehicles: list[Vehicle], msg: Message) -> None:
+    """A shared link's ``on_message``: every vehicle on it takes what is its own."""
+    for vehicle in vehicles:
+        vehicle.receive(msg)
+
+
+async def _autopilots_for(vehicles: list[Vehicle], timeout_s: float) -> list[Message]:
+    """The HEARTBEAT each of ``vehicles`` (all on one link) binds to; LinkTimeout if too few autopilots
+    answer within ``timeout_s``. One vehicle takes the first that it accepts; several take distinct
+    ones, those with an expected system id theirs, the others the rest in order of system id."""
+    link = vehicles[0].link
+    assert link is not None
+    if len(vehicles) == 1:
+        return [await link.wait_for(vehicles[0].accepts_heartbeat, timeout_s)]
+    heard: dict[int, Message] = {}
+    loop = asyncio.get_running_loop()
+    deadline_s = loop.time() + timeout_s
+    with link.subscribe(is_autopilot_heartbeat) as heartbeats:
+        while (chosen := _assign(vehicles, heard)) is None:
+            heartbeat = await heartbeats.get(timeout_s=max(deadline_s - loop.time(), 0.0))
+            heard.setdefault(heartbeat.get_srcSystem(), heartbeat)
+    return chosen
+
+
+def _assign(vehicles: list[Vehicle], heard: dict[int, Message]) -> list[Message] | None:
+    """Distinct heartbeats of ``heard`` (by system id) for ``vehicles``, or None while there are too few."""
+    wanted = {v.expected_system_id for v in vehicles} - {None}
+    if not wanted <= heard.keys():
+        return None
+    free = iter(sorted(heard.keys() - wanted))
+    chosen = []
+    for vehicle in vehicles:
+        sysid = vehicle.expected_system_id if vehicle.expected_system_id is not None else next(free, None)
+        if sysid is None:
+            return None
+        chosen.append(heard[sysid])
+    return chosen
+
+
+def _too_few_autopilots(vehicles: list[Vehicle], timeout_s: float) -> str:
+    heard = sorted(vehicles[0].heard_system_ids)
+    text = (f"{len(vehicles)} vehicles share {vehicles[0].url}, but {len(heard)} autopilots answered on it within "
+            f"{timeout_s:g} s" + (f" (system {', '.join(map(str, heard))})" if heard else ""))
+    hint = _signing_hint(vehicles[0].link) if vehicles[0].link is not None else None
+    return text if hint is None else f"{text}; {hint}"
 
 
 def _no_heartbeat(vehicle: Vehicle, timeout_s: float) -> str:

@@ -77,7 +77,9 @@ class VehicleRow:
     """One vehicle in a snapshot (positions in the fleet frame, m; None: not known yet).
 
     ``leader``: it leads now (after a failover, the new leader); ``lost``: unheard for the
-    lost-vehicle timeout, out of the formation (:mod:`gcs.flight.health`).
+    lost-vehicle timeout, out of the formation (:mod:`gcs.flight.health`). ``dropped``: frames
+    from another address claiming the ids of a vehicle on its link (``LinkStats.foreign_drops``)
+    plus its own telemetry no vehicle can send (``rejected_messages``).
     ``neighbours``: (label, distance m) of the vehicles within r^α; ``heartbeat_age_s`` in
     the observer's clock; ``mode_alert``: an emergency state, released to its pilot (a mode
     switch or failsafe), or not armed in the external mode while the formation flies.
@@ -102,6 +104,7 @@ class VehicleRow:
     heartbeat_age_s: float | None
     message_rate_hz: float | None
     loss_pct: float | None
+    dropped: int | None
     battery_pct: int | None
     battery_v: float | None
     statustext: str
@@ -238,13 +241,14 @@ class FleetObserver:
         in_formation = status.phase == FORMATION_PHASE
         mode_alert = vehicle.system_status in ALERT_STATES or vehicle.released is not None or (
             in_formation and not (vehicle.armed and adapter is not None and adapter.in_external_mode))
-        heartbeat_age = message_rate = loss = None
+        heartbeat_age = message_rate = loss = dropped = None
         if stats is not None and sysid is not None and compid is not None:
             age = stats.heartbeat_age_s(sysid, compid)
             heartbeat_age = age if math.isfinite(age) else None
             meter = self._message_rates.setdefault(id(stats), _RateMeter(self.window_s))
             message_rate = meter.update(now, stats.rx_packets)
             loss = 100.0 * stats.loss_fraction((sysid, compid))
+            dropped = stats.foreign_drops + vehicle.rejected_messages
         text = vehicle.last_statustext
         active = status.tick.active[i] if status.tick is not None and i < len(status.tick.active) else None
         leader = i == self._leader(status)
@@ -259,7 +263,7 @@ class FleetObserver:
             leader_distance_m=(math.dist(pos, leader_pos)
                                if pos is not None and leader_pos is not None and not leader else None),
             neighbours=tuple(sorted(neighbours, key=lambda item: item[1])),
-            heartbeat_age_s=heartbeat_age, message_rate_hz=message_rate, loss_pct=loss,
+            heartbeat_age_s=heartbeat_age, message_rate_hz=message_rate, loss_pct=loss, dropped=dropped,
             battery_pct=vehicle.battery_remaining_pct, battery_v=vehicle.battery_voltage_v,
             statustext=text.text if text is not None else "", statustext_severity=text.severity if text else None)
 

@@ -427,6 +427,7 @@ class FormationFlight:
                        clock_rate_spread=clocks.worst_spread if clocks is not None else None,
                        links=list(self.config.urls),
                        released={v.name: v.released for v in self._fleet or () if v.released is not None},
+                       drops=self._fleet.drops() if self._fleet is not None else {},
                        **scenario_fields(self.scenario))
         return metrics
 

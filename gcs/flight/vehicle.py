@@ -188,6 +188,15 @@ class StateWaits:
                     wait.future.set_exception(error)
 
 
+async def open_gcs_link(url: str, *, on_message: Callable[[Message], None], packet_tap: PacketTap | None = None,
+                        gcs_system_id: int = GCS_SYSTEM_ID, signing: SigningConfig | None = None) -> Link:
+    """The ground station's link for ``url``: its ids ``gcs_system_id``/MAV_COMP_ID_MISSIONPLANNER, and
+    every sender bound to the address or connection it was first heard on (``bind_sources``, see
+    :mod:`protocol.link`), so that nobody else can speak for a vehicle; signed with ``signing`` if given."""
+    return await open_link(url, source_system=gcs_system_id, source_component=GCS_COMPONENT_ID,
+                           on_message=on_message, packet_tap=packet_tap, signing=signing, bind_sources=True)
+
+
 class Vehicle(VehicleTelemetry):
     """One autopilot on one link: its telemetry (the base class), the waits on its state
     (:attr:`waits`), its guard, the ground station's HEARTBEAT to it and its setpoints (:attr:`setpoints`).
@@ -224,11 +233,11 @@ class Vehicle(VehicleTelemetry):
                    packet_tap: PacketTap | None = None, gcs_system_id: int = GCS_SYSTEM_ID,
                    signing: SigningConfig | None = None) -> Vehicle:
         """A vehicle with its link open (GCS ids ``gcs_system_id``/MAV_COMP_ID_MISSIONPLANNER, signed
-        with ``signing`` if given), not yet bound."""
+        with ``signing`` if given, each sender bound to its address: see :func:`open_gcs_link`), not yet bound."""
         vehicle = cls(url, fleet_origin=fleet_origin, expected_system_id=expected_system_id,
                       silence_timeout_s=silence_timeout_s)
-        vehicle.link = await open_link(url, source_system=gcs_system_id, source_component=GCS_COMPONENT_ID,
-                                       on_message=vehicle._on_message, packet_tap=packet_tap, signing=signing)
+        vehicle.link = await open_gcs_link(url, on_message=vehicle._on_message, packet_tap=packet_tap,
+                                           gcs_system_id=gcs_system_id, signing=signing)
         return vehicle
 
     def __repr__(self) -> str:

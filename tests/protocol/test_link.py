@@ -417,3 +417,94 @@ async def test_open_errors_name_the_connection() -> None:
             await open_(f"tcp:127.0.0.1:{free_port}")
         with pytest.raises(ValueError, match="source_system"):
             await open_("udpin:127.0.0.1:0", source_system=0)
+
+
+# ----- source binding (issue 20) -----
+async def test_a_udpout_link_hears_only_the_address_it_sends_to() -> None:
+    async with link_pool() as open_:
+        vehicle, gcs = await vehicle_and_gcs(open_)
+        impostor = await open_("udpin:127.0.0.2:0", source_system=VEHICLE_SYSTEM, source_component=1)
+        assert isinstance(impostor, UdpLink)
+        impostor.add_destination("127.0.0.1", gcs.local_address[1])
+        for _ in range(50):
+            impostor.send(heartbeat(custom_mode=66))
+        real = gcs.wait_for(of_type("HEARTBEAT"), WAIT_S)
+        gcs.send(heartbeat())  # makes the vehicle a peer ...
+        await eventually(lambda: bool(vehicle.peers))
+        vehicle.send(heartbeat(custom_mode=1))  # ... that answers
+        assert (await real).custom_mode == 1
+        await asyncio.sleep(0.05)
+        assert gcs.stats.rx_packets == 1  # the kernel dropped all 50 from the other address
+
+
+async def test_a_udpout_link_takes_no_second_destination() -> None:
+    async with link_pool() as open_:
+        _, gcs = await vehicle_and_gcs(open_)
+        with pytest.raises(LinkError, match="connected to its one address"):
+            gcs.add_destination("127.0.0.1", 14550)
+
+
+async def test_bound_udpin_drops_known_ids_from_another_address_and_counts_them() -> None:
+    received: list[mavlink.MAVLink_message] = []
+    async with link_pool() as open_:
+        gcs = await open_("udpin:127.0.0.1:0", bind_sources=True, on_message=received.append)
+        real = await open_(f"udpout:127.0.0.1:{gcs.local_address[1]}", source_system=1, source_component=1)
+        impostor = await open_(f"udpout:127.0.0.1:{gcs.local_address[1]}", source_system=1, source_component=1)
+        other = await open_(f"udpout:127.0.0.1:{gcs.local_address[1]}", source_system=2, source_component=1)
+        heard = gcs.wait_for(of_type("HEARTBEAT"), WAIT_S)
+        real.send(heartbeat(custom_mode=1))
+        await heard
+        for _ in range(30):
+            impostor.send(heartbeat(custom_mode=66))
+        other.send(heartbeat(custom_mode=2))  # another vehicle behind the same link is welcome
+        await eventually(lambda: gcs.stats.foreign_drops == 30 and len(received) == 2)
+        assert [m.custom_mode for m in received] == [1, 2]
+        assert gcs.bound_sources == {(1, 1): real.local_address, (2, 1): other.local_address}
+        assert set(gcs.peers) == {real.local_address, other.local_address}  # the impostor is not answered
+        assert gcs.stats.rx_packets == 2
+
+
+async def test_unbound_udpin_answers_whoever_sends_as_the_firmware_does() -> None:
+    async with link_pool() as open_:
+        vehicle, gcs = await vehicle_and_gcs(open_)
+        second = await open_(f"udpout:127.0.0.1:{vehicle.local_address[1]}")  # same ids as the first GCS
+        gcs.send(heartbeat())
+        second.send(heartbeat())
+        await eventually(lambda: vehicle.stats.rx_packets == 2)
+        assert vehicle.stats.foreign_drops == 0 and len(vehicle.peers) == 2
+
+
+async def test_bound_tcpin_binds_ids_to_their_connection() -> None:
+    async with link_pool() as open_:
+        server = await open_("tcpin:127.0.0.1:0", bind_sources=True)
+        port = server.local_address[1]
+        real = await open_(f"tcp:127.0.0.1:{port}", source_system=1, source_component=1)
+        impostor = await open_(f"tcp:127.0.0.1:{port}", source_system=1, source_component=1)
+        heard = server.wait_for(of_type("HEARTBEAT"), WAIT_S)
+        real.send(heartbeat(custom_mode=1))
+        assert (await heard).custom_mode == 1
+        impostor.send(heartbeat(custom_mode=66))
+        await eventually(lambda: server.stats.foreign_drops == 1)
+        heard = server.wait_for(of_type("HEARTBEAT"), WAIT_S)
+        real.send(heartbeat(custom_mode=3))
+        assert (await heard).custom_mode == 3
+
+
+async def test_foreign_frames_are_reported_once_in_a_while_not_per_packet(caplog) -> None:
+    clock_s = [0.0]
+    async with link_pool() as open_:
+        gcs = await open_("udpin:127.0.0.1:0", bind_sources=True, clock=lambda: clock_s[0])
+        real = await open_(f"udpout:127.0.0.1:{gcs.local_address[1]}", source_system=1, source_component=1)
+        impostor = await open_(f"udpout:127.0.0.1:{gcs.local_address[1]}", source_system=1, source_component=1)
+        real.send(heartbeat())
+        await eventually(lambda: gcs.stats.rx_packets == 1)
+        with caplog.at_level("WARNING", logger="protocol.link"):
+            for second in range(12):  # 12 s of 20 frames a second
+                clock_s[0] = float(second)
+                for _ in range(20):
+                    impostor.send(heartbeat())
+                await eventually(lambda: gcs.stats.foreign_drops == 20 * (second + 1))
+        reports = [r.getMessage() for r in caplog.records if "from another address" in r.getMessage()]
+        # at 0 s (the first), then at 5 s and 10 s (everything since the last report)
+        assert len(reports) == 3
+        assert "dropped 1 frames" in reports[0] and "dropped 100 frames" in reports[1] and "in the last 5 s" in reports[1]

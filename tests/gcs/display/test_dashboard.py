@@ -28,7 +28,7 @@ def _row(i: int, **changes: object) -> VehicleRow:
         mode_alert=MODES[i] != "OFFBOARD", armed=True, landed="air", active=True,
         pos_m=(100.0 + 20.0 * i, 50.0 + 7.0 * i, 10.0), speed_mps=1.5, altitude_error_m=0.1,
         leader_distance_m=None if i == 0 else 20.0 * i, neighbours=((str(i + 2), 20.3),), heartbeat_age_s=0.3,
-        message_rate_hz=55.0, loss_pct=0.0, battery_pct=90 - i, battery_v=16.1, statustext=f"message of {i + 1}",
+        message_rate_hz=55.0, loss_pct=0.0, dropped=0, battery_pct=90 - i, battery_v=16.1, statustext=f"message of {i + 1}",
         statustext_severity=M.MAV_SEVERITY_INFO)
     fields.update(changes)
     return VehicleRow(**fields)  # type: ignore[arg-type]
@@ -53,6 +53,14 @@ def _text(frame: Frame, width: int, height: int) -> str:
 
 def _row_lines(text: str) -> list[str]:
     return [line for line in text.splitlines() if "PX4" in line or "OFFBOARD" in line or "AUTO." in line]
+
+
+def test_dropped_frames_show_in_the_link_cell_only_when_there_are_some():
+    rows = tuple(_row(i, dropped=25_000 if i == 0 else 0) for i in range(7))
+    text = _text(render_dashboard(_snapshot(rows), width=200, height=50), 200, 50)
+    lines = _row_lines(text)
+    assert "25000 dropped" in lines[0]
+    assert all("dropped" not in line for line in lines[1:])
 
 
 def test_frame_for_seven_vehicles_has_every_row_the_panel_and_the_map():
