@@ -9,7 +9,8 @@ signs with link id ``i mod 256``.
 Shared links. A connection string given for several vehicles opens one link for all of them
 (``udpin:0.0.0.0:14550`` hearing a whole ``sitl-fleet --out udp:127.0.0.1:14550``, or a
 router): its vehicles bind to distinct autopilots heard on it, those with an expected system
-id to theirs, the others to the rest in order of system id. Each (system id, component id) is
+id to theirs, the others to the first others heard, in order of system id (all of them, when
+the link reaches as many autopilots as it has vehicles). Each (system id, component id) is
 bound to the address it was first heard from (:mod:`protocol.link`), so another sender on the
 same link cannot speak for it.
 """
@@ -288,7 +289,7 @@ def _deliver(vehicles: list[Vehicle], msg: Message) -> None:
 async def _autopilots_for(vehicles: list[Vehicle], timeout_s: float) -> list[Message]:
     """The HEARTBEAT each of ``vehicles`` (all on one link) binds to; LinkTimeout if too few autopilots
     answer within ``timeout_s``. One vehicle takes the first that it accepts; several take distinct
-    ones, those with an expected system id theirs, the others the rest in order of system id."""
+    ones, those with an expected system id theirs, the others those heard first, in order of system id."""
     link = vehicles[0].link
     assert link is not None
     if len(vehicles) == 1:

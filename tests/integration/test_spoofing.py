@@ -44,10 +44,12 @@ DURATION_S = "150"
 GCS_TIMEOUT_S = 150.0
 SPOOF_HOST = "127.0.0.2"  # another local address: all of 127/8 is loopback on Linux
 SPOOF_RATE_HZ = 2000.0
-# Run-to-run spread of an undisturbed flight of SCENARIO at 10x on this machine (the ticks meet the
-# telemetry at other instants each run), with room for a loaded machine.
-SPREAD_PAIR_M = 1.0
-SPREAD_LEADER_TARGET_M = 3.0
+# Run-to-run spread of undisturbed flights of SCENARIO at 10x for DURATION_S (the ticks meet the
+# telemetry at other instants each run), measured on a loaded two-core machine over five flights on
+# udpout and shared udpin links: closest pair 17.69-19.70 m, leader-target at the end 236.9-238.9 m.
+# The flood of the issue moved the leader-target distance by 35 m and handed the lead on.
+SPREAD_PAIR_M = 3.0
+SPREAD_LEADER_TARGET_M = 4.0
 
 
 def _spoofed_frames() -> list[bytes]:
@@ -173,6 +175,10 @@ def _fly(processes: list[subprocess.Popen[Any]], tmp_path: Path, name: str, *arg
 
 
 def _assert_undisturbed(flown: dict[str, Any], baseline: dict[str, Any], safety_distance_m: float) -> None:
+    print(f"{flown['links'][0]}: closest pair {flown['min_pair_distance_m']:.2f} m (undisturbed "
+          f"{baseline['min_pair_distance_m']:.2f} m), leader-target at the end "
+          f"{flown['leader_target_distance_final_m']:.2f} m ({baseline['leader_target_distance_final_m']:.2f} m), "
+          f"drops {flown['drops']}")
     assert flown["released"] == {} and flown["events"] == [], flown["stderr"][-2000:]
     assert flown["leader_final"] == 0
     assert flown["min_pair_distance_m"] >= safety_distance_m
@@ -202,6 +208,7 @@ def test_floods_of_spoofed_packets_change_nothing_on_udpout_or_on_a_shared_udpin
     no_ports = _udp_no_ports()
     flown = _fly(processes, tmp_path, "udpout", "--base-port", str(fleet.base_port), during=_beside(flood, gcs_pid))
     reap(fleet.process)
+    print(f"udpout: {flood.sent} spoofed frames sent, kernel NoPorts +{_udp_no_ports() - no_ports}")
     assert flood.sent > 20_000
     assert _udp_no_ports() - no_ports >= flood.sent  # the kernel took every one of them
     _assert_undisturbed(flown, baseline, safety_m)
@@ -218,9 +225,11 @@ def test_floods_of_spoofed_packets_change_nothing_on_udpout_or_on_a_shared_udpin
                   delay_s=1.0)
     flown = _fly(processes, tmp_path, "shared", *[arg for _ in range(3) for arg in ("--connect", url)],
                  during=_beside(flood, gcs_pid))
+    print(f"shared udpin: {flood.sent} spoofed frames sent")
     _assert_undisturbed(flown, baseline, safety_m)
     drops = flown["drops"][url]
-    assert flood.sent > 20_000 and drops["foreign"] >= 0.9 * flood.sent  # a few may be lost on a busy loopback
+    # Counted while the ground station still read its link (the flood goes on until it has exited).
+    assert 20_000 < drops["foreign"] <= flood.sent
     assert drops["implausible"] == 0
     assert "frames from a sender using a bound (system, component) id from another address" in flown["stderr"]
     assert flown["stderr"].count("from another address") < 20  # told once in a while, never per packet

@@ -127,8 +127,12 @@ def test_bind_skips_other_components_and_detects_duplicate_system_ids():
     async def body() -> None:
         async with sitl(("px4", "px4"), [[0.0, 0.0, 0.0], [10.0, 0.0, 0.0]]) as sim:
             url = urls(sim)[0]
-            with pytest.raises(DuplicateSystemId, match=f"system id 1 answers on both {url} and {url}"):
-                await Fleet.connect([url, url], fleet_origin=ORIGIN, heartbeat_timeout_s=5.0)
+            same = url.replace("127.0.0.1", "127.1")  # another spelling of the address: another link
+            with pytest.raises(DuplicateSystemId, match=f"system id 1 answers on both {url} and {same}"):
+                await Fleet.connect([url, same], fleet_origin=ORIGIN, heartbeat_timeout_s=5.0)
+            # One URL for two vehicles is one link shared by them, which needs two autopilots.
+            with pytest.raises(NoHeartbeat, match=f"2 vehicles share {url}, but 1 autopilots answered on it"):
+                await Fleet.connect([url, url], fleet_origin=ORIGIN, heartbeat_timeout_s=1.5)
             with pytest.raises(NoHeartbeat, match=r"from autopilot system 7 .*heard system 1 instead"):
                 await Fleet.connect([url], fleet_origin=ORIGIN, expected_system_ids=[7], heartbeat_timeout_s=1.5)
     run(body())
