@@ -27,7 +27,7 @@ Kinds of link:
 
 Source binding (``bind_sources=True``, what the ground station opens): on a ``udpin`` link
 each sender ``(system id, component id)`` is bound to the address it was first heard from,
-on a ``tcpin`` link to its connection; a frame claiming the same ids from anywhere else is
+on a ``tcpin`` link to its connection (until it closes); a frame claiming the same ids from anywhere else is
 dropped before anyone sees it (not delivered, tapped or learnt as a peer) and counted in
 ``stats.foreign_drops``, with a warning at most every :data:`DROP_REPORT_INTERVAL_S`.
 Without it (the SITL's links) a link answers whoever sends, as ArduPilot and PX4 do on an
@@ -651,6 +651,9 @@ class TcpLink(Link):
 
     def _connection_lost(self, connection: _TcpConnection) -> None:
         self._connections.pop(connection, None)
+        # Its senders may come back on a new connection (a vehicle that reconnects).
+        for key in [key for key, origin in self._bound.items() if origin is connection]:
+            del self._bound[key]
         if self._closed and not self._connections:
             self._transport_closed()
         elif self._server is None:

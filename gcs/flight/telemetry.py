@@ -189,16 +189,15 @@ class VehicleTelemetry:
         if problem is not None:
             self._reject(msg, problem)
             return None
-        pos_ned_m = np.array([msg.x, msg.y, msg.z])
         t = self._stamp(msg)
         if t is None:
             return None
-        problem = self._position_check.problem(t, pos_ned_m)
+        problem = self._position_check.problem(t, (msg.x, msg.y, msg.z))
         if problem is not None:
             self._reject(msg, problem)
             return None
         t = self.clock.advance(msg.time_boot_ms, self.rx_wall_s)
-        self.local_position = LocalPosition(time_s=t, pos_ned_m=pos_ned_m,
+        self.local_position = LocalPosition(time_s=t, pos_ned_m=np.array([msg.x, msg.y, msg.z]),
                                             vel_ned_mps=np.array([msg.vx, msg.vy, msg.vz]))
         self.position_updates += 1
         return t

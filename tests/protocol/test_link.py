@@ -488,6 +488,11 @@ async def test_bound_tcpin_binds_ids_to_their_connection() -> None:
         heard = server.wait_for(of_type("HEARTBEAT"), WAIT_S)
         real.send(heartbeat(custom_mode=3))
         assert (await heard).custom_mode == 3
+        await real.aclose()  # once its connection is gone, the vehicle may come back on another
+        await eventually(lambda: len(server.peers) == 1)
+        heard = server.wait_for(of_type("HEARTBEAT"), WAIT_S)
+        impostor.send(heartbeat(custom_mode=4))
+        assert (await heard).custom_mode == 4
 
 
 async def test_foreign_frames_are_reported_once_in_a_while_not_per_packet(caplog) -> None:

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from gcs.flight.plausibility import (EVIDENCE_REPORTS, JUMP_MARGIN_M, MAX_LOCAL_HORIZONTAL_M, MAX_SPEED_MPS,
                                     REORDER_TOLERANCE_S, PositionCheck, position_bound_problem, reachable_m)
 from gcs.flight.vehicle import Vehicle
@@ -54,8 +52,8 @@ def test_the_bounds_refuse_what_the_issue_sent_and_take_a_fast_real_flight():
 
 def test_a_jump_further_than_it_could_fly_is_refused_then_taken_once_time_allows():
     check = PositionCheck()
-    assert check.problem(10.0, np.array([0.0, 0.0, -10.0])) is None
-    jump = np.array([JUMP_MARGIN_M + MAX_SPEED_MPS * 0.02 + 1.0, 0.0, -10.0])
+    assert check.problem(10.0, (0.0, 0.0, -10.0)) is None
+    jump = (JUMP_MARGIN_M + MAX_SPEED_MPS * 0.02 + 1.0, 0.0, -10.0)
     assert check.problem(10.02, jump) is not None  # 20 ms later: 3 m of flight plus the margin, not 54 m
     assert check.problem(10.05, jump) is None  # 50 ms after the last accepted: reachable (57.5 m)
     assert reachable_m(-1.0) == JUMP_MARGIN_M  # a reordered older report: the margin only
