@@ -324,6 +324,10 @@ class Link(abc.ABC):
         (TCP) it is bound to."""
         return dict(self._bound)
 
+    def _count_foreign(self) -> None:
+        self.stats.foreign_drops += 1
+        self._foreign_report.count(self.stats.now())
+
     def _dispatch(self, msgs: Iterable[Message], origin: object = None) -> int:
         """Count and deliver decoded messages that came from ``origin`` (an address or a connection),
         dropping bad data and, with ``bind_sources``, frames from a sender bound elsewhere.
@@ -346,8 +350,7 @@ class Link(abc.ABC):
                 key = (header.srcSystem, header.srcComponent)
                 home = bound.setdefault(key, origin)
                 if home != origin:
-                    stats.foreign_drops += 1
-                    self._foreign_report.count(stats.now())
+                    self._count_foreign()
                     continue
             delivered += 1
             stats.record(msg, header)
@@ -557,6 +560,10 @@ class UdpLink(Link, asyncio.DatagramProtocol):
             return  # a datagram the impairment held back past the close
         parser = self._parser
         if _is_one_v2_frame(data):
+            if self._bind_sources and self._bound.get((data[5], data[6]), addr[:2]) != addr[:2]:
+                # Ids bound to another address, read off the header: a flood of them is not even decoded.
+                self._count_foreign()
+                return
             # The rule on UDP: decode the frame at once (pymavlink's decode checks CRC and signature),
             # skipping the byte-wise parser, a third of the cost of a small message.
             try:

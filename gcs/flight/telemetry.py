@@ -215,9 +215,10 @@ class VehicleTelemetry:
 
     def decode_attitude(self, msg: Message) -> None:
         problem = attitude_problem(msg.roll, msg.pitch)
-        if problem is not None or self._stamp(msg) is None:
-            if problem is not None:
-                self._reject(msg, problem)
+        if problem is not None:
+            self._reject(msg, problem)
+            return
+        if self._stamp(msg) is None:
             return
         self.clock.advance(msg.time_boot_ms, self.rx_wall_s)
         self.tilt_rad = math.acos(max(-1.0, min(1.0, math.cos(msg.roll) * math.cos(msg.pitch))))

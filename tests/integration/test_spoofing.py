@@ -26,15 +26,12 @@ from typing import Any
 import pytest
 
 from benchmarks.common import reap
+from gcs.cli.output import EXIT_PROPERTY
 from gcs.scenarios.scenario import load_scenario
 from protocol.dialect import mavlink as M
 from protocol.link import open_link
 from protocol.modes import px4_base_mode, px4_custom_mode, px4_do_set_mode_params
 from tests.fleet_process import free_udp_base
-
-# gcs run's exit code for a flight that broke a property (a vehicle released, ...): the flight verdict
-# (gcs.cli.output.EXIT_PROPERTY) makes a released vehicle exit so.
-EXIT_PROPERTY = 3
 
 pytestmark = pytest.mark.slow  # loopback flights: tens of seconds each
 
@@ -50,6 +47,9 @@ SPOOF_RATE_HZ = 2000.0
 # The flood of the issue moved the leader-target distance by 35 m and handed the lead on.
 SPREAD_PAIR_M = 3.0
 SPREAD_LEADER_TARGET_M = 4.0
+# Verdict checks the load of a busy machine decides, not a flood: an undisturbed flight here broke
+# "lag" (31 of 100 ticks late at 10x). Every other check must hold.
+LOAD_CHECKS = frozenset({"lag"})
 
 
 def _spoofed_frames() -> list[bytes]:
@@ -154,9 +154,10 @@ def _udp_no_ports() -> int:
 
 def _fly(processes: list[subprocess.Popen[Any]], tmp_path: Path, name: str, *args: str,
          during: Callable[[subprocess.Popen[str]], Callable[[], None]] | None = None,
-         returncodes: tuple[int, ...] = (0,)) -> dict[str, Any]:
-    """``gcs run SCENARIO ARGS`` to completion, exiting with one of ``returncodes``; ``during(process)``
-    starts something beside it and returns how to stop it. Returns the metrics, with its stderr."""
+         may_fail: frozenset[str] = LOAD_CHECKS) -> dict[str, Any]:
+    """``gcs run SCENARIO ARGS`` to completion, its verdict failing none but the checks ``may_fail``;
+    ``during(process)`` starts something beside it and returns how to stop it. Returns the metrics,
+    with its stderr."""
     path = tmp_path / f"{name}.json"
     argv = [sys.executable, "-m", "gcs", "run", SCENARIO, "--duration", DURATION_S, "--no-dashboard",
             "--metrics-json", str(path), *args]
@@ -168,8 +169,10 @@ def _fly(processes: list[subprocess.Popen[Any]], tmp_path: Path, name: str, *arg
     finally:
         if stop is not None:
             stop()
-    assert process.returncode in returncodes, stderr
+    assert process.returncode in (0, EXIT_PROPERTY), stderr
     metrics = json.loads(path.read_text())
+    assert set(metrics["verdict"]["failed"]) <= may_fail, stderr[-2000:]
+    assert (process.returncode == 0) == metrics["verdict"]["passed"]
     metrics["stderr"] = stderr
     return metrics
 
@@ -255,10 +258,12 @@ def test_a_vehicle_its_pilot_takes_is_released_despite_the_flood(sitl, processes
         return stop
 
     flown = _fly(processes, tmp_path, "pilot", "--base-port", str(fleet.base_port), during=start,
-                 returncodes=(0, EXIT_PROPERTY))
+                 may_fail=LOAD_CHECKS | {"none_released", "flew_to_end"})  # released: out of the formation
     assert not pilot_errors, pilot_errors
     name = f"udpout:127.0.0.1:{fleet.base_port + 1} (system 2)"
     assert flown["released"] == {name: "left OFFBOARD (now AUTO.LOITER)"}, flown["stderr"][-2000:]
+    assert "none_released" in flown["verdict"]["failed"]
+    assert flown["trajectory"][-1]["active"] == [True, False, True]  # the other two flew on
     assert flood.sent > 10_000
 
 
