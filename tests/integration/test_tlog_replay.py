@@ -32,8 +32,9 @@ SCENARIO = "paper-three-continuous"
 SPEEDUP = "10"  # at 20 a loaded machine can starve the GCS past the 1 s offboard-loss failsafe
 DURATION_S = 20.0
 RATE_HZ = 20
-# Keys of the live metrics a replay cannot know (the link URLs) or does not hold.
-LIVE_ONLY = {"links", "released"}
+# Keys of the live metrics a replay cannot know (the link URLs; the frames a link dropped, which never
+# reach the log) or does not hold.
+LIVE_ONLY = {"links", "released", "drops"}
 
 
 @dataclass
