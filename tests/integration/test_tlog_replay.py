@@ -32,10 +32,10 @@ SCENARIO = "paper-three-continuous"
 SPEEDUP = "10"  # at 20 a loaded machine can starve the GCS past the 1 s offboard-loss failsafe
 DURATION_S = 20.0
 RATE_HZ = 20
-# Keys of the live metrics a replay cannot know (the link URLs) or does not hold.
-# What only the live run knows: its links, its releases, the time it planned to fly and its lag;
-# so the replay's verdict judges fewer checks (compared on its own below).
-LIVE_ONLY = {"links", "released", "planned_time_s", "lag", "verdict"}
+# What only the live run knows: its links, the frames they dropped (never in the log), its
+# releases, the time it planned to fly and its lag; so the replay's verdict judges fewer checks
+# (compared on its own below).
+LIVE_ONLY = {"links", "drops", "released", "planned_time_s", "lag", "verdict"}
 
 
 @dataclass
