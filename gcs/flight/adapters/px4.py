@@ -35,6 +35,7 @@ logger = logging.getLogger(__name__)
 OFFBOARD_PRESTREAM_S = 1.5  # PX4 user guide (v1.16): the stream for more than a second before OFFBOARD
 OFFBOARD_ATTEMPTS = 4
 OFFBOARD_RETRY_S = 0.5  # vehicle time between two OFFBOARD requests
+AMSL_WAIT_S = 5.0  # vehicle time: PX4 streams GLOBAL_POSITION_INT at 5 Hz or more once it has a position
 
 
 class Px4Adapter(AutopilotAdapter):
@@ -103,14 +104,15 @@ class Px4Adapter(AutopilotAdapter):
         """Arm, MAV_CMD_NAV_TAKEOFF to z_d (param7 AMSL), wait until PX4 holds there (AUTO.LOITER)."""
         v = self.vehicle
         assert v.pos_m is not None
+        # The first GLOBAL_POSITION_INT may come after the local position the readiness steps wait for.
+        await v.when(lambda v: v.global_position is not None or v.home is not None, timeout_s=AMSL_WAIT_S,
+                     what="GLOBAL_POSITION_INT or HOME_POSITION (the AMSL altitude of MAV_CMD_NAV_TAKEOFF)")
         climb_m = z_d_m - v.pos_m[2]
         if v.global_position is not None:
             target_amsl_m = v.global_position.alt_m + climb_m
-        elif v.home is not None:
-            target_amsl_m = v.home.alt_m + (z_d_m - self.home_altitude_m)
         else:
-            raise VehicleError(f"{v.name}: neither GLOBAL_POSITION_INT nor HOME_POSITION: no AMSL altitude "
-                               f"for MAV_CMD_NAV_TAKEOFF")
+            assert v.home is not None
+            target_amsl_m = v.home.alt_m + (z_d_m - self.home_altitude_m)
         await self.arm()
         await self.command(f"takeoff to {target_amsl_m:.1f} m AMSL", mavlink.MAV_CMD_NAV_TAKEOFF,
                            (0.0, 0.0, 0.0, math.nan, math.nan, math.nan, target_amsl_m))  # NaN: here, this heading
