@@ -25,7 +25,7 @@ import numpy as np
 from gcs.flight.adapters.base import (DEFAULT_SETTINGS, MODE_CHANGE_TIMEOUT_S, TAKEOFF_MARGIN_S,
                                       VERTICAL_SPEED_FLOOR_MPS, AutopilotAdapter, CommandRefused, FlightSettings,
                                       UnsupportedAutopilot, climb_source, hold_source, problem_if_disarmed)
-from gcs.flight.vehicle import Vehicle, VehicleError
+from gcs.flight.vehicle import Vehicle
 from protocol import px4
 from protocol.dialect import mavlink
 from protocol.px4 import PX4
