@@ -333,21 +333,28 @@ def measure(runs: Sequence[str] = RUNS, *, window_s: float = DEFAULT_WINDOW_S,
     return table
 
 
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """This benchmark's options."""
+    def run_spec(text: str) -> str:
+        try:
+            return str(Run.parse(text))
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+    parser.add_argument("--runs", nargs="+", type=run_spec, default=list(RUNS), metavar="KIND:NxSPEEDUP",
+                        help=f"KIND one of {', '.join(KINDS)} (default {' '.join(RUNS)})")
+    parser.add_argument("--window", type=positive_float, default=DEFAULT_WINDOW_S,
+                        help=f"seconds of vehicle time per window (default {DEFAULT_WINDOW_S:g})")
+    parser.add_argument("--repeats", type=positive_int, default=DEFAULT_REPEATS,
+                        help=f"windows per run, the median is shown (default {DEFAULT_REPEATS})")
+
+
+def tables(args: argparse.Namespace) -> list[Table]:
+    """Measure with the parsed options."""
+    return [measure(args.runs, window_s=args.window, repeats=args.repeats)]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    def arguments(parser: argparse.ArgumentParser) -> None:
-        def run_spec(text: str) -> str:
-            try:
-                return str(Run.parse(text))
-            except ValueError as exc:
-                raise argparse.ArgumentTypeError(str(exc)) from None
-        parser.add_argument("--runs", nargs="+", type=run_spec, default=list(RUNS), metavar="KIND:NxSPEEDUP",
-                            help=f"KIND one of {', '.join(KINDS)} (default {' '.join(RUNS)})")
-        parser.add_argument("--window", type=positive_float, default=DEFAULT_WINDOW_S,
-                            help=f"seconds of vehicle time per window (default {DEFAULT_WINDOW_S:g})")
-        parser.add_argument("--repeats", type=positive_int, default=DEFAULT_REPEATS,
-                            help=f"windows per run, the median is shown (default {DEFAULT_REPEATS})")
-    return run_cli(__doc__.splitlines()[0], arguments,
-                   lambda a: [measure(a.runs, window_s=a.window, repeats=a.repeats)], argv)
+    return run_cli(__doc__.splitlines()[0], add_arguments, tables, argv)
 
 
 if __name__ == "__main__":

@@ -58,6 +58,11 @@ def machine() -> str:
             f"Python {platform.python_version()}, {versions}")
 
 
+def load_average() -> str:
+    """The 1, 5 and 15 minute load averages and the cores they share, as a table note gives them."""
+    return " / ".join(f"{value:.1f}" for value in os.getloadavg()) + f" on {os.cpu_count()} cores"
+
+
 REAP_TIMEOUT_S = 10.0  # a stopped sitl-fleet, gcs run or MAVProxy exits well within this
 
 

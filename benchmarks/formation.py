@@ -65,10 +65,18 @@ def measure(repeats: int = 7) -> Table:
     return table
 
 
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """This benchmark's options."""
+    parser.add_argument("--repeats", type=int, default=7)
+
+
+def tables(args: argparse.Namespace) -> list[Table]:
+    """Measure with the parsed options."""
+    return [measure(args.repeats)]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    def arguments(parser: argparse.ArgumentParser) -> None:
-        parser.add_argument("--repeats", type=int, default=7)
-    return run_cli(__doc__.splitlines()[0], arguments, lambda a: [measure(a.repeats)], argv)
+    return run_cli(__doc__.splitlines()[0], add_arguments, tables, argv)
 
 
 if __name__ == "__main__":

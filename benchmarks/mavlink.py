@@ -175,13 +175,20 @@ def measure(number: int = 20000, round_trips: int = 2000, floor_periods: int = 5
     return table
 
 
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """This benchmark's options."""
+    parser.add_argument("--number", type=int, default=20000, help="calls per timing repeat")
+    parser.add_argument("--round-trips", type=int, default=2000)
+    parser.add_argument("--floor-periods", type=int, default=5000, help="periods of the exchange floor")
+
+
+def tables(args: argparse.Namespace) -> list[Table]:
+    """Measure with the parsed options."""
+    return [measure(args.number, args.round_trips, args.floor_periods)]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    def arguments(parser: argparse.ArgumentParser) -> None:
-        parser.add_argument("--number", type=int, default=20000, help="calls per timing repeat")
-        parser.add_argument("--round-trips", type=int, default=2000)
-        parser.add_argument("--floor-periods", type=int, default=5000, help="periods of the exchange floor")
-    return run_cli(__doc__.splitlines()[0], arguments,
-                   lambda a: [measure(a.number, a.round_trips, a.floor_periods)], argv)
+    return run_cli(__doc__.splitlines()[0], add_arguments, tables, argv)
 
 
 if __name__ == "__main__":

@@ -52,11 +52,19 @@ def measure(repeats: int = 3, scenario: str = SCENARIO) -> Table:
     return table
 
 
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """This benchmark's options."""
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--scenario", default=SCENARIO)
+
+
+def tables(args: argparse.Namespace) -> list[Table]:
+    """Measure with the parsed options."""
+    return [measure(args.repeats, args.scenario)]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    def arguments(parser: argparse.ArgumentParser) -> None:
-        parser.add_argument("--repeats", type=int, default=3)
-        parser.add_argument("--scenario", default=SCENARIO)
-    return run_cli(__doc__.splitlines()[0], arguments, lambda a: [measure(a.repeats, a.scenario)], argv)
+    return run_cli(__doc__.splitlines()[0], add_arguments, tables, argv)
 
 
 if __name__ == "__main__":

@@ -29,7 +29,9 @@ _SUMMARY = re.compile(r"(?P<sim>[\d.]+) s of sim time in (?P<wall>[\d.]+) s wall
                       r"(?:, lowest 5 s window (?P<low>[\d.]+))?"
                       r"(?:; sent (?P<tx>[\d.]+) packets/s per vehicle)?"
                       r"(?:; setpoints to (?P<fed>\d+)/(?P<n>\d+) vehicles at (?P<lo>[\d.]+)-(?P<hi>[\d.]+) Hz"
-                      r" of sim time, longest gap (?P<gap>[\d.]+) s)?$")
+                      r" of sim time from each one's first to the fleet's last, longest gap (?P<gap>[\d.]+) s)?$")
+# gcs run's warning that it answers the vehicles' reports a period late (gcs.flight.lag.AnswerLag).
+BEHIND_WARNING = "the ground station is behind the vehicles"
 
 
 @dataclass
@@ -55,6 +57,28 @@ class PairResult:
     lockstep_waited_s: float | None = None  # lock-step: wall time the fleet waited for setpoints
     lockstep_stalls: int | None = None  # lock-step: vehicles given up on after the wall-time bound
     formation_wall_s: float | None = None  # wall time of the formation alone, as gcs run reports it
+    behind_warnings: int = 0  # times gcs run said it fell behind the vehicles
+
+    def problems(self) -> list[str]:
+        """What went wrong in this flight, each in a few words (empty: it flew as it should): gcs run's exit, a
+        vehicle never fed, lost or released, the metrics' verdict, the ground station falling behind."""
+        found = [f"gcs run exited {self.gcs_exit}"] if self.gcs_exit != 0 else []
+        if self.fed < self.vehicles:
+            found.append(f"{self.vehicles - self.fed} of {self.vehicles} vehicles got no setpoint")
+        metrics = self.metrics or {}
+        lost = {e["vehicle"] for e in metrics.get("events", ()) if e.get("event") == "lost"}
+        if lost:
+            found.append(f"{len(lost)} vehicles lost")
+        if metrics.get("released"):
+            found.append(f"{len(metrics['released'])} vehicles released")
+        verdict = metrics.get("verdict")
+        if verdict is not None and not verdict["passed"]:
+            found.append("verdict failed: " + ", ".join(verdict["failed"]))
+        if self.behind_warnings:
+            found.append(f"fell behind the vehicles {self.behind_warnings} times")
+        if self.metrics is None:
+            found.append("no metrics")
+        return found
 
 
 @dataclass
@@ -161,4 +185,5 @@ def finish(pair: RunningPair, *, timeout_s: float, gcs_startup_cpu_s: float = 0.
                       gcs_tail=" ".join(gcs_text.split())[-300:], metrics=metrics,
                       formation_wall_s=float(formation[1]) if (formation := _FORMATION.search(gcs_text)) else None,
                       lockstep_waited_s=float(m["waited"]) if m["waited"] else None,
-                      lockstep_stalls=int(m["stalls"]) if m["stalls"] else None)
+                      lockstep_stalls=int(m["stalls"]) if m["stalls"] else None,
+                      behind_warnings=gcs_text.count(BEHIND_WARNING))

@@ -43,11 +43,19 @@ def measure(repeats: int = 5, sim_seconds: float = 2.0) -> Table:
     return table
 
 
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """This benchmark's options."""
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--sim-seconds", type=float, default=2.0)
+
+
+def tables(args: argparse.Namespace) -> list[Table]:
+    """Measure with the parsed options."""
+    return [measure(args.repeats, args.sim_seconds)]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    def arguments(parser: argparse.ArgumentParser) -> None:
-        parser.add_argument("--repeats", type=int, default=5)
-        parser.add_argument("--sim-seconds", type=float, default=2.0)
-    return run_cli(__doc__.splitlines()[0], arguments, lambda a: [measure(a.repeats, a.sim_seconds)], argv)
+    return run_cli(__doc__.splitlines()[0], add_arguments, tables, argv)
 
 
 if __name__ == "__main__":

@@ -71,10 +71,18 @@ def measure(sim_s: float = 1.0) -> Table:
     return table
 
 
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """This benchmark's options."""
+    parser.add_argument("--sim-seconds", type=float, default=1.0, help="RotorPy's sim time per N (default 1)")
+
+
+def tables(args: argparse.Namespace) -> list[Table]:
+    """Measure with the parsed options."""
+    return [measure(args.sim_seconds)]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    def arguments(parser: argparse.ArgumentParser) -> None:
-        parser.add_argument("--sim-seconds", type=float, default=1.0, help="RotorPy's sim time per N (default 1)")
-    return run_cli(__doc__.splitlines()[0], arguments, lambda a: [measure(a.sim_seconds)], argv)
+    return run_cli(__doc__.splitlines()[0], add_arguments, tables, argv)
 
 
 if __name__ == "__main__":

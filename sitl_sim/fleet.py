@@ -89,6 +89,16 @@ class SetpointStream:
         span = self.last_s - self.first_s
         return (self.count - 1) / span if self.count > 1 and span > 0 else None
 
+    def rate_until_hz(self, end_s: float) -> float | None:
+        """Mean rate from this vehicle's first setpoint to ``end_s`` (the fleet's last setpoint): a vehicle the
+        ground station stopped feeding early shows it, where :attr:`rate_hz` would not (None before two)."""
+        span = end_s - self.first_s
+        return (self.count - 1) / span if self.count > 1 and span > 0 else None
+
+    def longest_gap_until_s(self, end_s: float) -> float:
+        """The longest gap between setpoints, counting the one from the last to ``end_s``."""
+        return max(self.longest_gap_s, end_s - self.last_s) if self.count else math.nan
+
 
 @dataclass(frozen=True, kw_only=True)
 class FleetConfig:
@@ -490,9 +500,12 @@ class SitlFleet:
             line += f"; signing rejected {sum(link.stats.signing_rejects for link in self.links)} packets"
         streams = [s for s in self.setpoints if s.rate_hz is not None]
         if streams:
-            rates = [s.rate_hz for s in streams]
+            end_s = max(s.last_s for s in streams)
+            rates = [s.rate_until_hz(end_s) or 0.0 for s in streams]
+            gap_s = max(s.longest_gap_until_s(end_s) for s in streams)
             line += (f"; setpoints to {len(streams)}/{len(self.setpoints)} vehicles at {min(rates):.2f}-"
-                     f"{max(rates):.2f} Hz of sim time, longest gap {max(s.longest_gap_s for s in streams):.2f} s")
+                     f"{max(rates):.2f} Hz of sim time from each one's first to the fleet's last, "
+                     f"longest gap {gap_s:.2f} s")
         return line
 
     def input_summary(self) -> str:

@@ -97,6 +97,19 @@ def test_setpoint_stream_rate_and_longest_gap():
     assert stream.longest_gap_s == pytest.approx(0.3)
 
 
+def test_setpoint_stream_fed_until_the_fleets_last_setpoint():
+    # Fed at 20 Hz for 20 s while the others were fed for 60 s: over the fleet's window the rate
+    # and the gap show the vehicle stopped, its own first-to-last rate does not.
+    stream = SetpointStream()
+    for k in range(401):
+        stream.add(k * 0.05)
+    assert stream.rate_hz == pytest.approx(20.0)
+    assert stream.rate_until_hz(20.0) == pytest.approx(20.0)
+    assert stream.rate_until_hz(60.0) == pytest.approx(400 / 60.0)
+    assert stream.longest_gap_until_s(60.0) == pytest.approx(40.0)
+    assert stream.longest_gap_until_s(20.0) == pytest.approx(0.05)
+
+
 def test_stream_and_shard_options():
     args = build_parser().parse_args(["--scenario", "paper-seven", "--shard", "1/2", "--stream", "heartbeat=1",
                                       "--stream", "LOCAL_POSITION_NED=20"])
