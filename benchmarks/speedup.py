@@ -1,18 +1,19 @@
 """Speed-up over MAVLink: ``paper-seven-continuous`` (1000 s) with sitl-fleet + gcs run on loopback.
 
-``python -m benchmarks.speedup [--runs lockstep+poll lockstep 20 10]``. Flies the scenario once
-per run, the last being the reference: a number is a paced ``--speedup``, ``lockstep`` is
-``sitl-fleet --lockstep`` (no bound on the pace; ``lockstep:LEAD`` with ``--lockstep-lead
-LEAD``), and ``+poll`` runs both processes with ``--busy-poll`` (:mod:`protocol.busy_poll`).
-The same vehicle-time formation should come out whatever the pace, so the report gives the
-wall time of each run and how far its positions (the metrics' 1 s trajectory samples) are
-from the reference's, with the paper's metrics of all.
+``python -m benchmarks.speedup [--runs lockstep+poll lockstep 20 10] [--repeat N]``. Flies the
+scenario once per run (``--repeat`` times, interleaved), the last being the reference: a
+number is a paced ``--speedup``, ``lockstep`` is ``sitl-fleet --lockstep`` (no bound on the
+pace; ``lockstep:LEAD`` with ``--lockstep-lead LEAD``), and ``+poll`` runs both processes
+with ``--busy-poll`` (:mod:`protocol.busy_poll`). The same vehicle-time formation should come
+out whatever the pace, so the report gives the wall time of each run (the whole ``gcs run``
+first, what a user waits for, then its formation) and how far its positions (the metrics' 1 s
+trajectory samples) are from the reference's, with the paper's metrics of all.
 """
 from __future__ import annotations
 
 import argparse
 import math
-import os
+import statistics
 import tempfile
 from collections.abc import Sequence
 from importlib import resources
@@ -21,13 +22,14 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks import pair
-from benchmarks.common import Table, run_cli
+from benchmarks.common import Table, load_average, run_cli
 from benchmarks.fleet_scale import TARGET_STREAMS
 from gcs.scenarios.scenario import SCENARIO_PACKAGE, load_scenario
+from protocol.cli_types import positive_int
 from sitl_sim.lockstep import DEFAULT_LEAD_S
 
 SCENARIO = "paper-seven-continuous"
-RUNS = ("lockstep+poll", "lockstep:0.05+poll", "40+poll", "lockstep", "lockstep:0.05", "40", "20", "10")
+RUNS = ("lockstep+poll", "lockstep:0.05+poll", "lockstep", "lockstep:0.05", "40", "20", "10")
 POLL_SUFFIX = "+poll"
 METRICS = (("leader_target_distance_final_m", "leader-target end (m)"), ("min_pair_distance_m", "closest pair (m)"),
            ("min_obstacle_distance_m", "closest obstacle (m)"), ("formation_settled_time_s", "settled at (s)"))
@@ -71,46 +73,86 @@ def fly(scenario: str, run: str, autopilot: str) -> pair.PairResult:
         return pair.finish(running, timeout_s=3 * 1200.0 / (speedup or 10.0) + 120.0)
 
 
-def measure(runs: Sequence[str] = RUNS, scenario: str = SCENARIO, autopilot: str = "px4") -> Table:
+def spread(values: Sequence[float], fmt: str, unit: str = "") -> str:
+    """One value, or the median of repeats with their range: ``29.4 s (21.0-30.4 s, 5 runs)``."""
+    if len(values) == 1:
+        return f"{values[0]:{fmt}}{unit}"
+    return (f"{statistics.median(values):{fmt}}{unit} ({min(values):{fmt}}-{max(values):{fmt}}{unit}, "
+            f"{len(values)} runs)")
+
+
+def metric_cell(flights: Sequence[pair.PairResult], key: str) -> str:
+    """A metric of the repeats: one value when they agree to the cell's precision, else their range."""
+    cells = sorted({"—" if (f.metrics or {}).get(key) is None else f"{f.metrics[key]:.2f}" for f in flights})
+    return cells[0] if len(cells) == 1 else f"{cells[0]}-{cells[-1]}"
+
+
+def measure(runs: Sequence[str] = RUNS, scenario: str = SCENARIO, autopilot: str = "px4", repeat: int = 1) -> Table:
     table = Table(f"Speed-up over MAVLink: {scenario}, sitl-fleet + gcs run ({autopilot}) on loopback",
-                  ["pace", "formation wall time", "gcs run wall time", "formation (vehicle time)",
-                   "fleet real-time factor",
-                   *(label for _, label in METRICS), "max position gap to reference"])
-    load = os.getloadavg()[0]
-    results = [fly(scenario, r, autopilot) for r in runs]
-    reference = results[-1].metrics
-    for name, run in zip(runs, results):
-        m = run.metrics or {}
-        gap = trajectory_gap_m(m, reference) if m and reference and run is not results[-1] else math.nan
-        pace = "—" if run.lockstep_stalls is not None else f"{run.rtf:.3f}"
-        formation = "—" if run.formation_wall_s is None else f"{run.formation_wall_s:.1f} s"
-        table.rows.append([run_label(name), formation, f"{run.gcs_wall_s:.1f} s",
-                           f"{m.get('sim_time_s', math.nan):.0f} s", pace,
-                           *("—" if m.get(key) is None else f"{m[key]:.2f}" for key, _ in METRICS),
-                           "reference" if run is results[-1] else f"{gap:.2f} m"])
-        if run.lockstep_stalls is not None:
-            table.notes.append(f"{run_label(name)}: the fleet reached {run.sim_s / run.wall_s:.1f}× over its whole "
-                               f"run ({run.sim_s:.0f} s of sim time, with the free run before the ground station "
-                               f"connects), waited {run.lockstep_waited_s:.1f} s of wall time for setpoints, "
-                               f"{run.lockstep_stalls} vehicle stalls (the ground station's exit at the end)")
-        if run.gcs_exit != 0:
-            table.notes.append(f"{run_label(name)}: gcs run exited {run.gcs_exit}: …{run.gcs_tail}")
-    table.notes.append("formation wall time: the 1000 s of formation, as gcs run reports it; gcs run wall time: the "
-                       "whole run, with connecting, take-off and landing; the real-time factor is the fleet's, "
-                       "relative to its speed-up (lock-step: no target pace)")
+                  ["pace", "gcs run wall time (whole command)", "formation wall time", "formation (vehicle time)",
+                   "fleet real-time factor", *(label for _, label in METRICS), "max position gap to reference"])
+    load = load_average()
+    flights: dict[str, list[pair.PairResult]] = {run: [] for run in runs}
+    # Interleaved, so that the machine's speed, which drifts from one half hour to the next, weighs on every
+    # run alike.
+    for _ in range(repeat):
+        for run in runs:
+            flights[run].append(fly(scenario, run, autopilot))
+    reference_run = runs[-1]
+    reference = flights[reference_run][0].metrics
+    for name, repeats in flights.items():
+        lockstep = repeats[0].lockstep_stalls is not None
+        formation = [f.formation_wall_s for f in repeats if f.formation_wall_s is not None]
+        gaps = [trajectory_gap_m(f.metrics, reference) for f in repeats if f.metrics and reference]
+        table.rows.append([
+            run_label(name), spread([f.gcs_wall_s for f in repeats], ".1f", " s"),
+            spread(formation, ".1f", " s") if formation else "—",
+            spread([(f.metrics or {}).get("sim_time_s", math.nan) for f in repeats], ".0f", " s"),
+            "—" if lockstep else spread([f.rtf for f in repeats], ".3f"),
+            *(metric_cell(repeats, key) for key, _ in METRICS),
+            "reference" if name == reference_run else (f"{max(gaps):.2f} m" if gaps else "—")])
+        if lockstep:
+            table.notes.append(
+                f"{run_label(name)}: the fleet reached {spread([f.sim_s / f.wall_s for f in repeats], '.1f', '×')} "
+                f"over its whole run ({spread([f.sim_s for f in repeats], '.0f', ' s')} of sim time, with the free "
+                "run before the ground station connects), waited "
+                f"{spread([f.lockstep_waited_s or 0.0 for f in repeats], '.1f', ' s')} of wall time for setpoints, "
+                f"{max(f.lockstep_stalls or 0 for f in repeats)} vehicle stalls at most (the ground station's exit "
+                "at the end)")
+        for k, flight in enumerate(repeats):
+            if flight.problems():
+                table.notes.append(f"{run_label(name)}, run {k + 1}: {'; '.join(flight.problems())}")
+    table.notes.append("gcs run wall time: the whole command, what a user waits for, with connecting, take-off and "
+                       "landing; formation wall time: its 1000 s of formation alone, as gcs run reports it; the "
+                       "real-time factor is the fleet's, relative to its speed-up (lock-step: no target pace)")
+    if repeat > 1:
+        table.notes.append(f"each run flown {repeat} times, interleaved (every run once, then again): times are the "
+                           "median with the range; a metric shows the range when the repeats differ; the gap to the "
+                           f"reference is the largest of the repeats, against the first {run_label(reference_run)} "
+                           "flight")
     table.notes.append(f"vehicles stream {', '.join(TARGET_STREAMS)} Hz unasked, as in the fleet-scale runs")
-    table.notes.append(f"load average at the start: {load:.1f} on {os.cpu_count()} cores")
+    table.notes.append(f"load average (1, 5, 15 min) at the start: {load}")
     return table
 
 
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """This benchmark's options."""
+    parser.add_argument("--runs", nargs="+", default=list(RUNS), metavar="RUN",
+                        help="SPEEDUP, lockstep or lockstep:LEAD_S, each with an optional +poll; the last is "
+                             f"the reference (default {' '.join(RUNS)})")
+    parser.add_argument("--repeat", type=positive_int, default=1, metavar="N",
+                        help="fly every run N times, interleaved, and give the median, min and max (default 1)")
+    parser.add_argument("--scenario", default=SCENARIO)
+    parser.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4")
+
+
+def tables(args: argparse.Namespace) -> list[Table]:
+    """Measure with the parsed options."""
+    return [measure(args.runs, args.scenario, args.autopilot, args.repeat)]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    def arguments(parser: argparse.ArgumentParser) -> None:
-        parser.add_argument("--runs", nargs="+", default=list(RUNS), metavar="RUN",
-                            help="SPEEDUP, lockstep or lockstep:LEAD_S, each with an optional +poll; the last is "
-                                 f"the reference (default {' '.join(RUNS)})")
-        parser.add_argument("--scenario", default=SCENARIO)
-        parser.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4")
-    return run_cli(__doc__.splitlines()[0], arguments, lambda a: [measure(a.runs, a.scenario, a.autopilot)], argv)
+    return run_cli(__doc__.splitlines()[0], add_arguments, tables, argv)
 
 
 if __name__ == "__main__":
