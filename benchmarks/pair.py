@@ -27,9 +27,10 @@ _SUMMARY = re.compile(r"(?P<sim>[\d.]+) s of sim time in (?P<wall>[\d.]+) s wall
                       r"|lock-step at (?P<ratio>[\d.]+)x \(--speedup [\w.+]+\), waited (?P<waited>[\d.]+) s for "
                       r"setpoints, (?P<stalls>\d+) stalls)"
                       r"(?:, lowest 5 s window (?P<low>[\d.]+))?"
-                      r"(?:; sent (?P<tx>[\d.]+) packets/s per vehicle)?"
-                      r"(?:; setpoints to (?P<fed>\d+)/(?P<n>\d+) vehicles at (?P<lo>[\d.]+)-(?P<hi>[\d.]+) Hz"
-                      r" of sim time from each one's first to the fleet's last, longest gap (?P<gap>[\d.]+) s)?$")
+                      r"(?:; sent (?P<tx>[\d.]+) packets/s per vehicle)?")
+# Its setpoint part, after what the fleet says of impairments, outages and signing, if anything.
+_SETPOINTS = re.compile(r"; setpoints to (?P<fed>\d+)/(?P<n>\d+) vehicles at (?P<lo>[\d.]+)-(?P<hi>[\d.]+) Hz"
+                        r" of sim time from each one's first to the fleet's last, longest gap (?P<gap>[\d.]+) s$")
 # gcs run's warning that it answers the vehicles' reports a period late (gcs.flight.lag.AnswerLag).
 BEHIND_WARNING = "the ground station is behind the vehicles"
 
@@ -68,14 +69,14 @@ class PairResult:
         metrics = self.metrics or {}
         lost = {e["vehicle"] for e in metrics.get("events", ()) if e.get("event") == "lost"}
         if lost:
-            found.append(f"{len(lost)} vehicles lost")
+            found.append(f"lost: {len(lost)} of {self.vehicles} vehicles")
         if metrics.get("released"):
-            found.append(f"{len(metrics['released'])} vehicles released")
+            found.append(f"released: {len(metrics['released'])} of {self.vehicles} vehicles")
         verdict = metrics.get("verdict")
         if verdict is not None and not verdict["passed"]:
             found.append("verdict failed: " + ", ".join(verdict["failed"]))
         if self.behind_warnings:
-            found.append(f"fell behind the vehicles {self.behind_warnings} times")
+            found.append(f"said {self.behind_warnings} time(s) it fell behind the vehicles")
         if self.metrics is None:
             found.append("no metrics")
         return found
@@ -168,7 +169,7 @@ def finish(pair: RunningPair, *, timeout_s: float, gcs_startup_cpu_s: float = 0.
     wait_cpu(pair.fleet, 30.0)
     text = pair.fleet_err.read_text()
     summary = next((line for line in reversed(text.splitlines()) if "s of sim time" in line), "")
-    m = _SUMMARY.search(summary)
+    m, fed = _SUMMARY.search(summary), _SETPOINTS.search(summary)
     if m is None:
         raise RuntimeError(f"no sitl-fleet summary in {pair.fleet_err}: {text[-500:]}")
     metrics = json.loads(pair.metrics_json.read_text()) if pair.metrics_json.exists() else None
@@ -178,8 +179,8 @@ def finish(pair: RunningPair, *, timeout_s: float, gcs_startup_cpu_s: float = 0.
     return PairResult(vehicles=pair.count, sim_s=float(m["sim"]), wall_s=float(m["wall"]), rtf=rtf,
                       lowest_window_rtf=float(m["low"]) if m["low"] else None,
                       sent_per_vehicle_hz=float(m["tx"]) if m["tx"] else None,
-                      setpoint_hz=float(m["lo"]) if m["lo"] else None,
-                      longest_gap_s=float(m["gap"]) if m["gap"] else None, fed=int(m["fed"] or 0),
+                      setpoint_hz=float(fed["lo"]) if fed else None,
+                      longest_gap_s=float(fed["gap"]) if fed else None, fed=int(fed["fed"]) if fed else 0,
                       fleet_cpu_s=fleet_cpu, gcs_cpu_s=max(0.0, gcs_cpu - gcs_startup_cpu_s), fleet_rss_mb=rss,
                       gcs_wall_s=gcs_wall, gcs_exit=gcs_exit,
                       gcs_tail=" ".join(gcs_text.split())[-300:], metrics=metrics,

@@ -82,9 +82,14 @@ def spread(values: Sequence[float], fmt: str, unit: str = "") -> str:
 
 
 def metric_cell(flights: Sequence[pair.PairResult], key: str) -> str:
-    """A metric of the repeats: one value when they agree to the cell's precision, else their range."""
-    cells = sorted({"—" if (f.metrics or {}).get(key) is None else f"{f.metrics[key]:.2f}" for f in flights})
-    return cells[0] if len(cells) == 1 else f"{cells[0]}-{cells[-1]}"
+    """A metric of the repeats: one value when they agree to the cell's precision, else their range; how many
+    had none (``—``) when some had."""
+    values = sorted(round(f.metrics[key], 2) for f in flights if (f.metrics or {}).get(key) is not None)
+    missing = len(flights) - len(values)
+    if not values:
+        return "—"
+    cell = f"{values[0]:.2f}" if values[0] == values[-1] else f"{values[0]:.2f}-{values[-1]:.2f}"
+    return cell + (f" (— in {missing} of {len(flights)})" if missing else "")
 
 
 def measure(runs: Sequence[str] = RUNS, scenario: str = SCENARIO, autopilot: str = "px4", repeat: int = 1) -> Table:
@@ -123,7 +128,7 @@ def measure(runs: Sequence[str] = RUNS, scenario: str = SCENARIO, autopilot: str
             if flight.problems():
                 table.notes.append(f"{run_label(name)}, run {k + 1}: {'; '.join(flight.problems())}")
     table.notes.append("gcs run wall time: the whole command, what a user waits for, with connecting, take-off and "
-                       "landing; formation wall time: its 1000 s of formation alone, as gcs run reports it; the "
+                       "landing; formation wall time: its formation alone, as gcs run reports it; the "
                        "real-time factor is the fleet's, relative to its speed-up (lock-step: no target pace)")
     if repeat > 1:
         table.notes.append(f"each run flown {repeat} times, interleaved (every run once, then again): times are the "
