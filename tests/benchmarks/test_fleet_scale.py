@@ -53,3 +53,23 @@ def test_a_vehicle_lost_in_formation_fails_the_flight_and_lowers_its_setpoint_ra
     # Fed from its first setpoint to the fleet's last, the killed vehicle's rate is well under 20 Hz.
     assert result.setpoint_hz is not None and result.setpoint_hz < 19.0
     assert result.longest_gap_s is not None and result.longest_gap_s > 5.0
+
+
+def _flight(metrics: dict | None, *, fed: int = 3, gcs_exit: int = 0, behind: int = 0) -> pair.PairResult:
+    return pair.PairResult(vehicles=3, sim_s=100.0, wall_s=100.0, rtf=1.0, lowest_window_rtf=1.0,
+                           sent_per_vehicle_hz=26.7, setpoint_hz=20.0, longest_gap_s=0.1, fed=fed, fleet_cpu_s=1.0,
+                           gcs_cpu_s=1.0, fleet_rss_mb=170.0, gcs_wall_s=100.0, gcs_exit=gcs_exit, gcs_tail="",
+                           metrics=metrics, behind_warnings=behind)
+
+
+def test_problems_read_the_metrics_verdict_released_and_lost_vehicles():
+    clean = {"events": [{"t_s": 3.0, "event": "rejoined", "vehicle": 1}], "released": {}}
+    assert _flight(clean).problems() == []
+    assert _flight(clean | {"verdict": {"passed": True, "failed": [], "checks": {}}}).problems() == []
+    failed = {"events": [{"t_s": 3.0, "event": "lost", "vehicle": 1}, {"t_s": 4.0, "event": "lost", "vehicle": 1}],
+              "released": {"v2": "disarmed by the pilot"},
+              "verdict": {"passed": False, "failed": ["safety_distance", "lag"], "checks": {}}}
+    assert _flight(failed, fed=2, gcs_exit=3, behind=2).problems() == [
+        "gcs run exited 3", "1 of 3 vehicles got no setpoint", "lost: 1 of 3 vehicles", "released: 1 of 3 vehicles",
+        "verdict failed: safety_distance, lag", "said 2 time(s) it fell behind the vehicles"]
+    assert _flight(None).problems() == ["no metrics"]
