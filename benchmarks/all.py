@@ -1,10 +1,11 @@
 """Run the benchmarks and write their sections of ``docs/performance.md``.
 
-``python -m benchmarks.all [--quick] [--only physics formation ...] [--output docs/performance.md]``.
-Each section is one command, ``python -m benchmarks.<name> [options]``, which prints the same
-tables; the section names that command, when it ran and on what machine under what load. The
-sections run are spliced into the existing file (after each one, so an interrupted run keeps
-what it measured); the others are kept as they were. The full set takes about three quarters of an hour on two cores, most of it the
+``python -m benchmarks.all [--quick] [--only physics formation ...] [--output
+docs/performance.md]``. Each section is one command, ``python -m benchmarks.<name> [options]``,
+which prints the same tables; the section names that command, when it ran and on what machine
+under what load. The sections run are spliced into the existing file (after each one, so an
+interrupted run keeps what it measured); the others are kept as they were. The full set takes
+about half an hour on two quiet cores (twice that when others load them), most of it the
 real-time fleet runs and the repeated flights of ``benchmarks.speedup``; ``--quick`` shortens
 every run (for a smoke test, not for figures).
 """
@@ -44,7 +45,10 @@ SUITES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "offline": ((), ("--repeats", "1")),
     "rotorpy_compare": ((), ("--sim-seconds", "0.1")),
     "fleet_scale": ((), ("--counts", "10", "--duration", "10")),
-    "speedup": (("--repeat", "3"), ("--runs", "lockstep")),
+    # The README's target flight (lock-step, lead 50 ms, busy poll), the same without busy polling, a paced
+    # flight too fast for the law and the paced reference, each flown twice.
+    "speedup": (("--runs", "lockstep:0.05+poll", "lockstep:0.05", "40", "20", "--repeat", "2"),
+                ("--runs", "lockstep")),
     "startup": ((), ("--repeats", "3")),
     "autopilot_cost": ((), ("--runs", *autopilot_cost.QUICK_RUNS, "--window", "2", "--repeats", "1")),
 }
