@@ -37,8 +37,9 @@ def _assert_sane(cost: RunCost, *, cores_per_vehicle_at_most: float) -> None:
     assert len(cost.windows) == REPEATS
     for w in cost.windows:
         assert len(w.sim_s) == run.count
-        # Each vehicle's own clock advanced the window, in seconds (more when the ground station was starved).
-        assert all(WINDOW_S <= s < 3 * WINDOW_S for s in w.sim_s), w.sim_s
+        # Each vehicle's own clock advanced the window, in seconds (more when the ground station was starved);
+        # a clock read as a sum of its steps may fall short of it by rounding (1.9999999999999982 for 2 s).
+        assert all(WINDOW_S - 1e-9 <= s < 3 * WINDOW_S for s in w.sim_s), w.sim_s
         assert w.wall_s > 0 and w.cpu_s > 0
         per_vehicle = w.cpu_per_vehicle_sim_s
         assert math.isfinite(per_vehicle) and 0 < per_vehicle < cores_per_vehicle_at_most
