@@ -101,6 +101,16 @@ def _fault(kind: str) -> Callable[[str], Fault]:
     return parse
 
 
+def _parent_pid(text: str) -> int:
+    from sitl_sim.parent_watch import exists
+
+    if not text.isdigit() or int(text) <= 1:
+        raise argparse.ArgumentTypeError(f"expected a process id above 1, got {text!r}")
+    if not exists(int(text)):
+        raise argparse.ArgumentTypeError(f"no process {text}")
+    return int(text)
+
+
 def _autopilots(text: str) -> list[str]:
     from sitl_sim.autopilot import AUTOPILOTS
 
@@ -177,6 +187,10 @@ def build_parser() -> argparse.ArgumentParser:
                              "out of the process list), or a passphrase (SHA-256, as MAVProxy). The vehicles sign "
                              "everything and ignore unsigned, wrongly signed and replayed packets except heartbeats "
                              "and read-only requests")
+    parser.add_argument("--parent-pid", type=_parent_pid, metavar="PID",
+                        help="stop (as on SIGTERM) as soon as process PID exits, however it ends: a ground station "
+                             "that starts the fleet passes its own, so that a fleet is never left running without it "
+                             "(sitl_sim.parent_watch)")
     impair = parser.add_argument_group(
         "link impairment", "applied to every vehicle's UDP link in both directions, seeded so runs repeat; "
         "delays are in sim time, so they mean the same at any --speedup")
@@ -245,11 +259,13 @@ def _record(fleet: SitlFleet, tlog: TlogWriter) -> None:
             other.packet_tap = received_only
 
 
-async def _serve(config: FleetConfig, tlog: TlogWriter | None) -> int:
+async def _serve(config: FleetConfig, tlog: TlogWriter | None, parent_pid: int | None) -> int:
+    """Serve the fleet until SIGINT, SIGTERM, SIGHUP (its terminal closed) or the exit of ``parent_pid``."""
     import asyncio
     import signal
 
     from sitl_sim.fleet import SitlFleet
+    from sitl_sim.parent_watch import wait_for_exit
 
     fleet = SitlFleet(config)
     await fleet.open()
@@ -267,11 +283,22 @@ async def _serve(config: FleetConfig, tlog: TlogWriter | None) -> int:
           flush=True)
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         loop.add_signal_handler(sig, stop.set)
+    watch = None
+    if parent_pid is not None:
+        def parent_exited(task: asyncio.Task[None]) -> None:
+            if not task.cancelled():
+                print(f"sitl-fleet: process {parent_pid} (--parent-pid) exited; stopping", file=sys.stderr, flush=True)
+                stop.set()
+
+        watch = loop.create_task(wait_for_exit(parent_pid))
+        watch.add_done_callback(parent_exited)
     try:
         await fleet.run(stop)
     finally:
+        if watch is not None:
+            watch.cancel()
         print(f"sitl-fleet: {fleet.summary()}", file=sys.stderr, flush=True)
         print(f"sitl-fleet: {fleet.input_summary()}", file=sys.stderr, flush=True)
         await fleet.close()
@@ -308,7 +335,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                              firmware_streams=args.firmware_streams, setpoint_shaping=args.setpoint_shaping)
         tlog = TlogWriter(args.tlog) if args.tlog is not None else None
         try:
-            code = busy_poll.run(_serve(config, tlog), busy_poll=args.busy_poll)
+            code = busy_poll.run(_serve(config, tlog, args.parent_pid), busy_poll=args.busy_poll)
         finally:
             if tlog is not None:
                 tlog.close()

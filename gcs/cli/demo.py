@@ -21,7 +21,7 @@ DEFAULT_AUTOPILOT = "px4"
 AUTOPILOTS = ("px4", "ardupilot")
 # The sitl-fleet options gcs demo sets itself, refused in --sitl-args.
 MANAGED_SITL_OPTIONS = frozenset({"--scenario", "--count", "--speedup", "--autopilot", "--base-port", "--sysid-base",
-                                  "--signing-key"})
+                                  "--signing-key", "--parent-pid"})
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:

@@ -5,7 +5,10 @@ loopback ports, sped up so that the whole formation takes about ``DEMO_WALL_TIME
 time, flies it with ``gcs run``'s flight in this process, and stops the subprocess on the way
 out, whatever happens (SIGTERM, then SIGKILL if it does not exit). The subprocess gets its
 own session, so a Ctrl-C in the terminal reaches only the ground station, which lands the
-vehicles before the simulator is stopped.
+vehicles before the simulator is stopped; a closed terminal (SIGHUP) and SIGTERM do the same.
+A ground station killed outright cannot stop anything: the subprocess is started with
+``--parent-pid`` of this process and stops by itself when this process exits
+(:mod:`sitl_sim.parent_watch`), so no path leaves a fleet running.
 
 With a signing key both sides sign: the subprocess gets the key in a temporary file
 readable only by us (not on its command line, where any user could read it), deleted as
@@ -15,7 +18,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import signal
+import os
 import socket
 import sys
 import tempfile
@@ -25,7 +28,8 @@ from typing import IO
 from gcs.defaults import DEMO_WALL_TIME_S
 from gcs.flight.fleet_view import FlightStatus
 from gcs.flight.flight_log import FlightLog
-from gcs.flight.run import Display, FlightFailed, FormationFlight, RunConfig, RunResult, default_urls, watched
+from gcs.flight.run import (STOP_SIGNALS, Display, FlightFailed, FormationFlight, RunConfig, RunResult, default_urls,
+                            watched)
 from gcs.scenarios.scenario import Scenario
 from protocol.defaults import DEFAULT_HOST, DEFAULT_SYSID_BASE
 
@@ -99,7 +103,8 @@ class SitlFleetProcess:
         try:
             process = await asyncio.create_subprocess_exec(
                 sys.executable, "-m", "sitl_sim", "--scenario", scenario, "--speedup", f"{speedup:g}",
-                "--autopilot", autopilot, "--base-port", str(base), "--sysid-base", str(sysid_base), *signing, *extra_args,
+                "--autopilot", autopilot, "--base-port", str(base), "--sysid-base", str(sysid_base),
+                "--parent-pid", str(os.getpid()), *signing, *extra_args,
                 stdin=asyncio.subprocess.DEVNULL, stdout=asyncio.subprocess.PIPE, stderr=stderr,
                 start_new_session=True)
         except OSError as exc:
@@ -179,7 +184,7 @@ async def fly_demo(scenario: Scenario, scenario_arg: str, *, speedup: float, aut
     it), stop the fleet. ``signing_key``: both sides sign with it; ``sitl_args``: more
     ``sitl-fleet`` options (impairment, faults).
 
-    SIGINT/SIGTERM: before the flight they stop the start-up; during it the vehicles land.
+    SIGINT/SIGTERM/SIGHUP: before the flight they stop the start-up; during it the vehicles land.
 
     Raises:
         FlightFailed: the flight failed, or ``sitl-fleet`` did.
@@ -196,8 +201,7 @@ async def fly_demo(scenario: Scenario, scenario_arg: str, *, speedup: float, aut
         elif not stopping:  # stopping the subprocess is bounded; let it finish
             main.cancel()
 
-    signals = (signal.SIGINT, signal.SIGTERM)
-    for sig in signals:
+    for sig in STOP_SIGNALS:
         loop.add_signal_handler(sig, on_signal)
     status = FlightStatus(scenario, phase=f"starting sitl-fleet: {scenario.vehicle_count} {autopilot} "
                                           f"vehicle(s) at {speedup:.1f}x")
@@ -231,5 +235,5 @@ async def fly_demo(scenario: Scenario, scenario_arg: str, *, speedup: float, aut
     try:
         return await watched(start_and_fly(), status, display)
     finally:
-        for sig in signals:
+        for sig in STOP_SIGNALS:
             loop.remove_signal_handler(sig)

@@ -3,7 +3,7 @@
 Connect one link per vehicle (default ``udpout:127.0.0.1:<base port + i>``, what
 ``sitl-fleet`` serves), bind each to its autopilot, let each vehicle's adapter
 (:mod:`gcs.flight.adapters`) take it to z_d, then fly the formation (:mod:`gcs.formation.controller`) and
-land everyone: at the end of the scenario, on an error, or on Ctrl-C / SIGTERM.
+land everyone: at the end of the scenario, on an error, or on Ctrl-C / SIGTERM / SIGHUP.
 
 Vehicle time is the clock. Formation time t = 0 when every vehicle holds z_d; tick k is due
 when the leader's LOCAL_POSITION_NED reports vehicle time ≥ T0 + k/rate_hz, and uses the
@@ -471,9 +471,13 @@ async def watched(coro: Coroutine[Any, Any, T], status: FlightStatus, display: D
                 raise
 
 
+# Ctrl-C, kill, and a closed terminal: each lands the vehicles (a second one abandons them).
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
 def run_flight(scenario: Scenario, config: RunConfig, *, display: Display | None = None,
                log: FlightLog | None = None) -> RunResult:
-    """Fly ``scenario`` in a fresh event loop; SIGINT/SIGTERM land the vehicles (twice: abandon).
+    """Fly ``scenario`` in a fresh event loop; SIGINT/SIGTERM/SIGHUP land the vehicles (twice: abandon).
 
     Raises:
         FlightFailed: see :meth:`FormationFlight.fly`.
@@ -482,13 +486,12 @@ def run_flight(scenario: Scenario, config: RunConfig, *, display: Display | None
 
     async def main() -> RunResult:
         loop = asyncio.get_running_loop()
-        signals = (signal.SIGINT, signal.SIGTERM)
-        for sig in signals:
+        for sig in STOP_SIGNALS:
             loop.add_signal_handler(sig, flight.interrupt)
         try:
             return await watched(flight.fly(), flight.status, display)
         finally:
-            for sig in signals:
+            for sig in STOP_SIGNALS:
                 loop.remove_signal_handler(sig)
 
     return busy_poll.run(main(), busy_poll=config.busy_poll)
