@@ -19,6 +19,8 @@ pytestmark = pytest.mark.slow  # loopback flights: tens of seconds each
 
 SPEEDUP = "10"
 GCS_TIMEOUT_S = 150.0
+LOST_SPEEDUP = "5"
+LOST_GCS_TIMEOUT_S = 300.0  # a hang guard: 540 s of flight at 5x is 108 s
 
 
 def test_swarm_flies_through_loss_and_latency(sitl, gcs, tmp_path: Path, processes):
@@ -48,12 +50,19 @@ def test_lost_member_and_lost_leader(sitl, gcs):
     be 1 s older than the outage), so it holds its position target in GUIDED and rejoins.
     ArduCopter, not PX4: PX4's 1 s offboard-loss failsafe is 0.1 s of wall time at --speedup 10,
     which a loaded machine can starve the ground station of; the lost-vehicle logic is the same
-    for both families."""
+    for both families.
+
+    On a busy machine (two CPU-bound processes beside the suite) the flight at 10x with the
+    default 3 s failed: system 7 counts as lost for 0.5 s of sim time, 50 ms of wall time, which
+    the ground station slept through (it read 7's packets from after the outage with the
+    others' and never saw it lost); with 2 s it fell behind the seven vehicles instead and lost
+    them all. At 5x, lost after 2 s, that window is 300 ms of wall time. (Lock-step would remove
+    it, but on that machine the ArduCopter fleet stalled at every lock-step timeout, at 0.46x.)"""
     scenario = load_scenario("paper-seven-continuous")
-    fleet = sitl("--scenario", scenario.name, "--speedup", SPEEDUP, "--autopilot", "ardupilot",
+    fleet = sitl("--scenario", scenario.name, "--speedup", LOST_SPEEDUP, "--autopilot", "ardupilot",
                  "--kill", "5@+150", "--kill", "1@+300", "--outage", "7@+210:213.5", count=7)
     flight = gcs("run", scenario.name, "--base-port", str(fleet.base_port), "--duration", "540", "--no-dashboard",
-                 timeout_s=GCS_TIMEOUT_S)
+                 "--lost-after", "2", timeout_s=LOST_GCS_TIMEOUT_S)
     assert flight.returncode == 0, flight.stderr
     m = flight.metrics
     events = [(e["event"], e["system_id"]) for e in m["events"]]
@@ -61,7 +70,7 @@ def test_lost_member_and_lost_leader(sitl, gcs):
     assert ("lost", 7) in events and ("rejoined", 7) in events
     assert ("lost", 1) in events and ("leader", 2) in events
     times = {(e["event"], e["system_id"]): e["t_s"] for e in m["events"]}
-    # Lost within the 3 s timeout (plus a tick) of the fault; the lead changes at the same tick.
+    # The lead changes at the tick the leader is lost; system 7 rejoins 1.5 s (3.5 - 2) after it was lost.
     assert times[("leader", 2)] == times[("lost", 1)]
     assert times[("rejoined", 7)] - times[("lost", 7)] < 2.0
     assert m["leader_final"] == 1  # vehicle index 1 is system 2
