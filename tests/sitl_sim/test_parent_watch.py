@@ -4,7 +4,6 @@ from __future__ import annotations
 import asyncio
 import os
 import subprocess
-import time
 
 import pytest
 
@@ -21,29 +20,29 @@ def _no_such_pid() -> int:
     return pid
 
 
-async def _watch_a_child(reap_in_thread: bool) -> float:
+async def _watch_a_child(reap_in_thread: bool) -> bool:
+    """Watch a child that exits after EXITS_AFTER_S; whether it had exited when the watch returned."""
     child = subprocess.Popen(["sleep", f"{EXITS_AFTER_S:g}"])
-    start = time.monotonic()
     # Without a pidfd a child of ours is seen to exit only once reaped (a zombie still exists).
     reaper = asyncio.create_task(asyncio.to_thread(child.wait)) if reap_in_thread else None
     try:
         await asyncio.wait_for(parent_watch.wait_for_exit(child.pid), EXITS_AFTER_S + NOTICED_WITHIN_S)
+        return (child.poll() if reaper is None else child.returncode) is not None  # no waiting here
     finally:
         if reaper is not None:
             await reaper
         child.kill()
         child.wait()
-    return time.monotonic() - start
 
 
 @pytest.mark.skipif(not hasattr(os, "pidfd_open"), reason="no pidfd on this system")
 def test_a_pidfd_notices_the_exit_of_an_unreaped_child():
-    assert EXITS_AFTER_S <= asyncio.run(_watch_a_child(reap_in_thread=False)) < EXITS_AFTER_S + NOTICED_WITHIN_S
+    assert asyncio.run(_watch_a_child(reap_in_thread=False))
 
 
 def test_without_a_pidfd_the_exit_is_polled(monkeypatch):
     monkeypatch.delattr(os, "pidfd_open", raising=False)
-    assert EXITS_AFTER_S <= asyncio.run(_watch_a_child(reap_in_thread=True)) < EXITS_AFTER_S + NOTICED_WITHIN_S
+    assert asyncio.run(_watch_a_child(reap_in_thread=True))
 
 
 def test_a_process_that_is_gone_already_returns_at_once():
