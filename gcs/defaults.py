@@ -23,6 +23,10 @@ DEFAULT_LOST_AFTER_S = 3.0
 # through with p = 0.64, so 9 attempts all fail with p = 1e-4 (4 would with p = 0.02); a vehicle
 # that never answers costs 9 s of its time instead of 4.
 DEFAULT_COMMAND_RETRIES = 8
+# The ground station is behind when this share of its ticks answered a period late: in one
+# window of ticks for the flight's warnings (gcs.flight.lag), of the whole formation for its
+# verdict (gcs.record.verdict).
+LATE_FRACTION = 0.1
 PX4_TAKEOFF_METHODS = ("offboard", "auto")
 DEFAULT_PX4_TAKEOFF = "offboard"
 # gcs demo flies the whole formation in about this much wall time.
@@ -34,6 +38,13 @@ DEFAULT_REPLAY_SPEED = 1.0
 Model = Literal["point-mass", "quadrotor"]
 MODELS: tuple[str, ...] = ("point-mass", "quadrotor")
 DEFAULT_MODEL: Model = "quadrotor"
+
+# What a formation setpoint carries (gcs run, gcs simulate): "full" is position, velocity and
+# acceleration feed-forward (the extension of sitl_sim.control); "position" is the paper's own
+# form, position only, so the vehicle's loops (37)-(38) regulate to it without feed-forward.
+SetpointForm = Literal["full", "position"]
+SETPOINT_FORMS: tuple[str, ...] = ("full", "position")
+DEFAULT_SETPOINT_FORM: SetpointForm = "full"
 
 # The paper's reproduction (gcs.paper.reproduce): the report and its figures.
 DOC_NAME = "paper-reproduction.md"

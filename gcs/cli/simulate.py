@@ -15,8 +15,8 @@ from contextlib import contextmanager, nullcontext
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from gcs.cli.output import cannot_write, error, write_metrics
-from gcs.defaults import DEFAULT_MODEL, DEFAULT_RATE_HZ, MODELS
+from gcs.cli.output import FLIGHT_EXIT_STATUS, cannot_write, error, verdict_status, write_metrics
+from gcs.defaults import DEFAULT_MODEL, DEFAULT_RATE_HZ, DEFAULT_SETPOINT_FORM, MODELS, SETPOINT_FORMS
 from protocol.cli_types import positive_float
 from sitl_sim.defaults import DEFAULT_PHYSICS_HZ
 
@@ -29,7 +29,7 @@ PROGRESS_REFRESH_S = 0.1  # of wall time between redraws of the bar
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     """Register ``gcs simulate``."""
     parser = subparsers.add_parser("simulate", help="fly a scenario offline (no MAVLink), as fast as possible",
-                                   description=__doc__.split("\n\n")[0])
+                                   description=__doc__.split("\n\n")[0], epilog=FLIGHT_EXIT_STATUS)
     parser.add_argument("scenario", help="packaged scenario name or path of a .toml file")
     parser.add_argument("--duration", type=positive_float, metavar="S", help="seconds to fly (default: scenario's)")
     parser.add_argument("--model", choices=MODELS, default=DEFAULT_MODEL, help=f"vehicle model (default {DEFAULT_MODEL})")
@@ -38,6 +38,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help=f"control rate (default {DEFAULT_RATE_HZ:g})")
     parser.add_argument("--physics-hz", type=positive_float, default=DEFAULT_PHYSICS_HZ,
                         help=f"quadrotor physics and control rate (default {DEFAULT_PHYSICS_HZ:g})")
+    parser.add_argument("--setpoints", choices=SETPOINT_FORMS, default=DEFAULT_SETPOINT_FORM,
+                        help="what the quadrotors track: position, velocity and acceleration (full), or position only, "
+                             f"the paper's form, without feed-forward (default {DEFAULT_SETPOINT_FORM})")
     parser.add_argument("--plot", type=Path, metavar="DIR", help="write the paper's figures (PNG) to this directory")
     parser.set_defaults(handler=_simulate)
 
@@ -88,7 +91,7 @@ def _simulate(args: argparse.Namespace) -> int:
         duration = scenario.duration_s if args.duration is None else args.duration
         with progress_bar(duration) if sys.stdout.isatty() else nullcontext(None) as on_progress:
             result = simulate(scenario, duration_s=args.duration, model=args.model, rate_hz=args.rate_hz,
-                              physics_hz=args.physics_hz, on_progress=on_progress)
+                              physics_hz=args.physics_hz, setpoints=args.setpoints, on_progress=on_progress)
     except (ScenarioError, SimulationError, plots.PlotError) as exc:
         return error("gcs simulate", exc)
     try:
@@ -101,4 +104,4 @@ def _simulate(args: argparse.Namespace) -> int:
     except plots.PlotError as exc:
         return error("gcs simulate", exc)
     report.print_summary(summary_title(result), result.metrics, scenario)
-    return 0
+    return verdict_status("gcs simulate", result.metrics)

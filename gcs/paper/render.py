@@ -13,11 +13,10 @@ from pathlib import Path
 import numpy as np
 
 from gcs.formation.potential import DEFAULT_FIELD
-from gcs.offline.simulate import start_positions_m
+from gcs.offline.simulate import SETPOINT_LAG_WINDOW_S, position_loop_gains, start_positions_m
 from gcs.paper.claims import ALTITUDE_TOLERANCE_M, CASES, CLAIM_SLACK, GROUPS, Group, group_of
-from gcs.paper.dynamics import leader_dynamics, reach_time_estimate_s
-from gcs.paper.flight_analysis import (DEFAULT_HOLD_S, DEFAULT_REACH_M, DEFAULT_STEADY_WINDOW_S, Track,
-                                       farthest_member)
+from gcs.paper.dynamics import leader_dynamics, reach_time_estimate_s, regulator_lag
+from gcs.paper.flight_analysis import DEFAULT_REACH_M, Track, farthest_member
 from gcs.defaults import DEFAULT_RATE_HZ, MAVLINK_SPEEDUP_BUDGET, MAX_MAVLINK_SPEEDUP
 from gcs.paper.runs import (CaseRun, MavlinkRun,
                             Reproduction)
@@ -25,7 +24,7 @@ from gcs.paper.sweeps import (DEFAULT_GRID_JITTER_M, DEFAULT_GRID_SPACING_M, DEF
                               TARGET_SPEED_GRID_MPS, SweepPoint)
 from gcs.paper.text import fmt_at, fmt_m, fmt_s, fmt_t
 from gcs.paper.verdicts import Outcome, RunVerdict
-from gcs.record.metrics import DEFAULT_ALTITUDE_CAPTURE_M, DEFAULT_SETTLE_BAND_M
+from gcs.record.definitions import DEFAULT_ALTITUDE_CAPTURE_M, DEFAULT_SETTLE_BAND_M, words
 from gcs.scenarios.scenario import DEFAULT_MIN_OBSTACLE_CLEARANCE_M, DEFAULT_SAFETY_DISTANCE_M, load_scenario
 
 _OUTCOME_WORDS = {Outcome.HOLDS: "holds", Outcome.FAILS: "**fails**", Outcome.TIMING_DIFFERS: "**timing differs**"}
@@ -112,6 +111,7 @@ def render(rep: Reproduction) -> str:
         runs = [r for r in rep.runs if r.case.group == group.key]
         _render_group(rep, group, runs, out, para, doc_dir)
     _render_leader(rep, out, para)
+    _render_setpoint_forms(rep, out, para)
     _render_far_field(rep, out, para)
     _render_shape(rep, out, para)
     if rep.sweeps is not None:
@@ -179,21 +179,20 @@ def _render_summary(rep: Reproduction, out: list[str], para: Callable[[str], Non
          "includes the formation's first ticks right after the climb.")
 
 
+def _report_words() -> dict[str, str]:
+    """The words of :mod:`gcs.record.definitions` in the report's order, with the report's own beside them."""
+    w = words(r_alpha_m=DEFAULT_FIELD.r_alpha_m)
+    return {"gathered": w["gathered"] + " (stronger than \"every member within r^α of a neighbour or the leader\", "
+                                        "which is also reported)",
+            "joined (property)": "the fleet is gathered at the end of the run",
+            "steady": w["steady"], "stable at (the paper's \"starts set stable\")": w["stable at"],
+            "settled": w["settled"], "reached": w["reached"]}
+
+
 def _render_definitions(out: list[str], para: Callable[[str], None]) -> None:
     out += ["## Definitions", ""]
     out += [
-        f"* **gathered**: the r^α graph of the fleet (leader included; an edge wherever two vehicles are within "
-        f"r^α = {DEFAULT_FIELD.r_alpha_m:g} m) is connected, i.e. every member reaches the leader through a chain "
-        "of vehicles each within r^α of the next. Stronger than \"every member within r^α of a neighbour or the "
-        "leader\", which is also "
-        "reported.",
-        "* **joined** (property): the fleet is gathered at the end of the run.",
-        f"* **stable at** (the paper's \"starts set stable\"): the first t at which every pair distance stays within "
-        f"{DEFAULT_SETTLE_BAND_M:g} m of its value at t for the next {DEFAULT_STEADY_WINDOW_S:g} s.",
-        f"* **settled**: the first time from which every pair distance (leader's pairs included) stays within "
-        f"{DEFAULT_SETTLE_BAND_M:g} m of its final value, if that lasts at least {DEFAULT_HOLD_S:g} s before the "
-        f"end of the run; \"never\" otherwise.",
-        f"* **reached**: the first time the leader is within {DEFAULT_REACH_M:g} m of the target.",
+        *(f"* **{word}**: {text}." for word, text in _report_words().items()),
         f"* Properties: **safety** closest pair ≥ the scenario's safety distance ({DEFAULT_SAFETY_DISTANCE_M:g} m in "
         f"every scenario here); **clearance** closest vehicle-obstacle distance ≥ the scenario's clearance "
         f"({DEFAULT_MIN_OBSTACLE_CLEARANCE_M:g} m); **reach** leader ≤ {DEFAULT_REACH_M:g} m from the target at the "
@@ -285,6 +284,59 @@ def _render_leader(rep: Reproduction, out: list[str], para: Callable[[str], None
     if rep.sweeps is not None and rep.sweeps.speed:
         para("The target-speed sweep ([Sensitivity sweeps](#sensitivity-sweeps)) shows how much the reach time "
              "varies with the target speed.")
+
+
+def _mavlink_lag_cell(mav: MavlinkRun | None) -> str:
+    if mav is None:
+        return "not flown"
+    if mav.setpoint_lag is None:
+        return f"– ({mav.trouble or 'no track'})"
+    lag = mav.setpoint_lag
+    return f"{lag.lag_m:.3f} at {lag.speed_mps:.3f} m/s ({mav.speedup:.3g}x{'; ' + mav.trouble if mav.trouble else ''})"
+
+
+def _render_setpoint_forms(rep: Reproduction, out: list[str], para: Callable[[str], None]) -> None:
+    runs = [r for r in rep.runs if r.position_form is not None]
+    if not runs:
+        return
+    out += ["## The paper's control form: position setpoints", ""]
+    stiffness, damping = position_loop_gains()
+    for run in runs:
+        rate_hz = run.metrics["rate_hz"]
+        speed = float(np.linalg.norm(run.scenario.target.velocity_mps(0.0)))
+        pred = regulator_lag(stiffness, damping, speed, 1.0 / rate_hz)
+        pos = run.position_form
+        assert pos is not None
+        para(f"The ground station sends every vehicle position, velocity and acceleration by default (`--setpoints "
+             f"full`), so the vehicle's position loops (37)-(38) run with feed-forward. The paper's own form sends the "
+             f"position alone (`gcs run --setpoints position`: a type_mask that ignores velocity and acceleration, "
+             f"which sitl-fleet, like PX4 and ArduCopter, flies with zero desired velocity; `gcs simulate --setpoints "
+             f"position`: the model's reference without them), and (37) is then a set-point regulator, "
+             f"ẍ = (1+λ3λ4)(x_d − x) − (λ3+λ4)ẋ per unit U1/m. On a setpoint moving at a steady v (ẋ = v, ẍ = 0) it "
+             f"sits e = (λ3+λ4) v / (1+λ3λ4) behind it: with the model's gains 1+λ3λ4 = {stiffness:g} 1/s² and "
+             f"λ3+λ4 = {damping:g} 1/s and the paper's |v_t| = {speed:.3f} m/s, e = {pred.lag_m:.3f} m; with "
+             f"feed-forward the error equation is homogeneous and e = 0.")
+        para(f"Measured on `{run.case.scenario}` ({run.metrics['sim_time_s']:g} s): the mean, over the last "
+             f"{SETPOINT_LAG_WINDOW_S:g} s, of how far the leader is behind the position its setpoint asked for, "
+             f"along the setpoints' motion (`gcs.record.setpoint_lag`; negative: ahead), offline on the quadrotor "
+             f"model and over MAVLink from the flight's `.tlog`. Each setpoint is the state for the end of a "
+             f"{1000.0 / rate_hz:g} ms tick, held through the tick, so it leads the continuous reference by "
+             f"v dt/2 = {pred.hold_lead_m:.3f} m on average: the prediction is e − v dt/2, and −v dt/2 with "
+             f"feed-forward.")
+        rows = []
+        for label, metrics, summary, mav, feed_forward in (
+                ("full (default)", run.metrics, run.summary, run.mavlink, True),
+                ("position (paper)", pos.metrics, pos.summary, pos.mavlink, False)):
+            rows.append([label, f"{pred.expected_m(feed_forward=feed_forward):.3f}",
+                         fmt_m(metrics["leader_setpoint_lag_m"], 3), _mavlink_lag_cell(mav),
+                         fmt_s(summary.reached_s), fmt_m(summary.leader_target_final_m, 3)])
+        out += _table(["setpoints", "predicted lag (m)", "offline lag (m)", "MAVLink lag (m)", "reached (offline)",
+                       "leader–target at end (offline, m)"], rows)
+        out.append("")
+        para("The leader still ends on the target in the paper's form: the law (13) acts on the *measured* "
+             "position, so its reference point mass runs about e ahead of the target and the vehicle, e behind "
+             "its reference, flies on the target itself. The lag shows between the vehicle and its setpoint, "
+             "not between the leader and the target. The other MAVLink flights of this report use the default form.")
 
 
 def _render_far_field(rep: Reproduction, out: list[str], para: Callable[[str], None]) -> None:

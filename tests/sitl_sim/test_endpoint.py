@@ -115,7 +115,7 @@ def test_a_mode_the_family_lacks_is_answered_as_its_firmware_does():
     # An unknown main mode selects nothing, and no change is ACCEPTED; an unknown AUTO sub mode is refused.
     assert _ack_of(px4, link, _command(M.MAV_CMD_DO_SET_MODE, 1, 99, 0)) == M.MAV_RESULT_ACCEPTED
     assert _ack_of(px4, link, _command(M.MAV_CMD_DO_SET_MODE, 1, 4, 42)) == M.MAV_RESULT_TEMPORARILY_REJECTED
-    assert px4.autopilot.mode == "POSCTL"
+    assert px4.autopilot.mode == "AUTO.LOITER"  # still its boot mode
 
 
 def test_px4_takes_command_int_only_in_its_global_frames():
@@ -133,11 +133,91 @@ def test_autopilot_version_claims_only_what_the_personality_does():
     for family in ("ardupilot", "px4"):
         endpoint, _ = _endpoint(family)
         caps = endpoint.telemetry.autopilot_version(0.0, endpoint.read_state()).capabilities
-        # No mission protocol (MISSION_COUNT 0 is all it answers), no FTP file system, no attitude targets.
-        for missing in (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT, M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT,
-                        M.MAV_PROTOCOL_CAPABILITY_FTP, M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET,
+        # The mission protocol for missions, fences and rally points, in both messages (sitl_sim.mission_server);
+        # no FTP file system, no attitude targets.
+        for present in (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT, M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT,
+                        M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE, M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY):
+            assert caps & present, (family, present)
+        for missing in (M.MAV_PROTOCOL_CAPABILITY_FTP, M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET,
                         M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST):
             assert not caps & missing, (family, missing)
         assert caps & M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED and caps & M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
         # As the firmware: PX4 says its integers are bytewise; ArduPilot sets no encoding bit.
         assert bool(caps & M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE) == (family == "px4")
+
+
+def test_an_unknown_parameter_is_answered_as_each_family_does():
+    # PX4 main: PARAM_ERROR DOES_NOT_EXIST for a read by name or index and for a set; ArduCopter 4.7: nothing.
+    px4, link = _endpoint("px4")
+    count = len(px4.autopilot.params)
+    px4.on_message(_from(M.MAVLink_param_request_read_message(1, 1, b"NO_SUCH_PARAM", -1), 255))
+    px4.on_message(_from(M.MAVLink_param_request_read_message(1, 1, b"", count + 5), 255))
+    px4.on_message(_from(M.MAVLink_param_set_message(1, 1, b"NO_SUCH_PARAM", 3.0, M.MAV_PARAM_TYPE_REAL32), 255))
+    errors = [m for m in link.sent if m.get_type() == "PARAM_ERROR"]
+    assert [(e.param_id, e.param_index, e.error) for e in errors] == [
+        ("NO_SUCH_PARAM", -1, M.MAV_PARAM_ERROR_DOES_NOT_EXIST), ("", count + 5, M.MAV_PARAM_ERROR_DOES_NOT_EXIST),
+        ("NO_SUCH_PARAM", -1, M.MAV_PARAM_ERROR_DOES_NOT_EXIST)]
+    assert all((e.target_system, e.target_component) == (255, M.MAV_COMP_ID_MISSIONPLANNER) for e in errors)
+    assert len(link.sent) == 3  # no STATUSTEXT beside them
+    copter, link = _endpoint("ardupilot")
+    copter.on_message(_from(M.MAVLink_param_request_read_message(1, 1, b"NO_SUCH_PARAM", -1), 255))
+    copter.on_message(_from(M.MAVLink_param_set_message(1, 1, b"NO_SUCH_PARAM", 3.0, M.MAV_PARAM_TYPE_REAL32), 255))
+    assert link.sent == []
+    # A known one is still answered with its PARAM_VALUE.
+    copter.on_message(_from(M.MAVLink_param_request_read_message(1, 1, b"MAV_SYSID", -1), 255))
+    assert [m.get_type() for m in link.sent] == ["PARAM_VALUE"]
+
+
+def test_mission_messages_reach_the_mission_server_and_its_statustexts_follow():
+    copter, link = _endpoint("ardupilot")
+    copter.on_message(_from(M.MAVLink_mission_count_message(1, 1, 1, M.MAV_MISSION_TYPE_MISSION), 255))
+    assert [m.get_type() for m in link.sent] == ["MISSION_REQUEST"]
+    copter.on_message(_from(M.MAVLink_mission_item_int_message(
+        1, 1, 0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, 0, 473977420, 85455940, 20,
+        M.MAV_MISSION_TYPE_MISSION), 255))
+    assert [m.get_type() for m in link.sent[1:]] == ["MISSION_ACK", "STATUSTEXT"]
+    assert link.sent[1].type == M.MAV_MISSION_ACCEPTED and link.sent[2].text == "Flight plan received"
+    # A message for another system is not answered.
+    copter.on_message(_from(M.MAVLink_mission_request_list_message(7, 1, M.MAV_MISSION_TYPE_MISSION), 255))
+    assert len(link.sent) == 3
+
+
+def test_do_reposition_as_mavsdk_sends_it_names_the_point_in_degrees_e7_and_amsl():
+    from protocol.frames import geodetic_to_enu
+
+    px4, link = _endpoint("px4")
+    px4.autopilot.armed = True  # the point is kept only when armed
+    lat, lon, alt = 47.398, 8.546, ORIGIN.alt_m + 20.0
+    command = M.MAVLink_command_int_message(1, 1, M.MAV_FRAME_GLOBAL_INT, M.MAV_CMD_DO_REPOSITION, 0, 0, -1,
+                                            M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, 0, float("nan"),
+                                            round(lat * 1e7), round(lon * 1e7), alt)
+    px4.on_message(_from(command, 255))
+    ack = next(m for m in link.sent if m.get_type() == "COMMAND_ACK")
+    assert (ack.command, ack.result) == (M.MAV_CMD_DO_REPOSITION, M.MAV_RESULT_ACCEPTED)
+    assert px4.autopilot.mode == "AUTO.LOITER"
+    np.testing.assert_allclose(px4.autopilot._goto_m, geodetic_to_enu(lat, lon, alt, ORIGIN).reshape(3), atol=0.02)
+    # PX4 main takes COMMAND_INT in MAV_FRAME_GLOBAL_INT only (MAVSDK 4.1's goto sends MAV_FRAME_GLOBAL: refused).
+    from protocol.autopilot_family import MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME
+    for frame in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+        other = M.MAVLink_command_int_message(1, 1, frame, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 1, 0, float("nan"),
+                                              round(lat * 1e7), round(lon * 1e7), 15.0)
+        px4.on_message(_from(other, 255))
+        assert [m.result for m in link.sent if m.get_type() == "COMMAND_ACK"][-1] == \
+            MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME
+    bad = M.MAVLink_command_int_message(1, 1, M.MAV_FRAME_GLOBAL_INT, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 1, 0,
+                                        float("nan"), 0x7FFFFFFF, 0x7FFFFFFF, 15.0)
+    px4.on_message(_from(bad, 255))
+    assert [m.result for m in link.sent if m.get_type() == "COMMAND_ACK"][-1] == M.MAV_RESULT_DENIED  # 214 deg
+    # ArduCopter takes the relative frame; outside GUIDED the mode-change flag switches to it.
+    copter, copter_link = _endpoint("ardupilot")
+    relative = M.MAVLink_command_int_message(1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_DO_REPOSITION, 0, 0,
+                                             -1, 1, 0, float("nan"), round(lat * 1e7), round(lon * 1e7), 15.0)
+    copter.on_message(_from(relative, 255))
+    # Switched to GUIDED, the destination refused on the ground: FAILED, as its set_destination would be.
+    assert copter.autopilot.mode == "GUIDED"
+    assert [m.result for m in copter_link.sent if m.get_type() == "COMMAND_ACK"][-1] == M.MAV_RESULT_FAILED
+    long_form = M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_REPOSITION, 0, -1, 1, 0, float("nan"),
+                                               float("nan"), float("nan"), float("nan"))
+    px4.on_message(_from(long_form, 255))
+    assert [m.result for m in link.sent if m.get_type() == "COMMAND_ACK"][-1] == M.MAV_RESULT_ACCEPTED
+    np.testing.assert_allclose(px4.autopilot._goto_m, HOME_M + [0.0, 0.0, 10.0], atol=0.02)  # NaN: here

@@ -28,7 +28,7 @@ def _row(i: int, **changes: object) -> VehicleRow:
         mode_alert=MODES[i] != "OFFBOARD", armed=True, landed="air", active=True,
         pos_m=(100.0 + 20.0 * i, 50.0 + 7.0 * i, 10.0), speed_mps=1.5, altitude_error_m=0.1,
         leader_distance_m=None if i == 0 else 20.0 * i, neighbours=((str(i + 2), 20.3),), heartbeat_age_s=0.3,
-        message_rate_hz=55.0, loss_pct=0.0, battery_pct=90 - i, battery_v=16.1, statustext=f"message of {i + 1}",
+        message_rate_hz=55.0, loss_pct=0.0, dropped=0, battery_pct=90 - i, battery_v=16.1, statustext=f"message of {i + 1}",
         statustext_severity=M.MAV_SEVERITY_INFO)
     fields.update(changes)
     return VehicleRow(**fields)  # type: ignore[arg-type]
@@ -38,7 +38,7 @@ def _snapshot(rows: tuple[VehicleRow, ...]) -> FleetSnapshot:
     return FleetSnapshot(
         scenario="paper-seven-continuous", phase="formation", vehicles=rows, formation_time_s=321.0,
         vehicle_time_s=345.6, speedup=19.7, target_m=(400.0, 300.0, 10.0), obstacles_m=((250.0, 120.0, 10.0),),
-        leader_target_m=310.2, min_pair_m=19.1, min_obstacle_m=30.4, settled=True, setpoint_rate_hz=20.0,
+        leader_target_m=310.2, min_pair_m=19.1, min_obstacle_m=30.4, steady=True, setpoint_rate_hz=20.0,
         z_d_m=10.0, altitude_tolerance_m=0.5, safety_distance_m=10.0, obstacle_clearance_m=15.0)
 
 
@@ -55,6 +55,14 @@ def _row_lines(text: str) -> list[str]:
     return [line for line in text.splitlines() if "PX4" in line or "OFFBOARD" in line or "AUTO." in line]
 
 
+def test_dropped_frames_show_in_the_link_cell_only_when_there_are_some():
+    rows = tuple(_row(i, dropped=25_000 if i == 0 else 0) for i in range(7))
+    text = _text(render_dashboard(_snapshot(rows), width=200, height=50), 200, 50)
+    lines = _row_lines(text)
+    assert "25000 dropped" in lines[0]
+    assert all("dropped" not in line for line in lines[1:])
+
+
 def test_frame_for_seven_vehicles_has_every_row_the_panel_and_the_map():
     text = _text(render_dashboard(SEVEN, width=180, height=50), 180, 50)
     rows = _row_lines(text)
@@ -63,7 +71,7 @@ def test_frame_for_seven_vehicles_has_every_row_the_panel_and_the_map():
         assert line.split()[0] == str(i + 1)
         assert MODES[i] in line and f"message of {i + 1}" in line and f"{90 - i}%" in line
     assert "leader" in rows[0] and all("member" in line for line in rows[1:])
-    for needle in ("paper-seven-continuous", "19.7x", "min pair", "settled", "20.0 Hz per vehicle",
+    for needle in ("paper-seven-continuous", "19.7x", "min pair", "steady (100 s)", "20.0 Hz per vehicle",
                    "map (north up)", "L leader  X target  O obstacle"):
         assert needle in text
     assert len(text.splitlines()) <= 50
@@ -127,7 +135,7 @@ def test_an_empty_fleet_renders():
     empty = FleetSnapshot(
         scenario="paper-case1", phase="connecting", vehicles=(), formation_time_s=None, vehicle_time_s=None,
         speedup=None, target_m=(200.0, 300.0, 10.0), obstacles_m=(), leader_target_m=None, min_pair_m=None,
-        min_obstacle_m=None, settled=None, setpoint_rate_hz=None, z_d_m=10.0, altitude_tolerance_m=0.5,
+        min_obstacle_m=None, steady=None, setpoint_rate_hz=None, z_d_m=10.0, altitude_tolerance_m=0.5,
         safety_distance_m=10.0, obstacle_clearance_m=15.0)
     text = _text(render_dashboard(empty, width=120, height=30), 120, 30)
     assert "connecting" in text
