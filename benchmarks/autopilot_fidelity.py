@@ -102,10 +102,10 @@ _NOT_BUILT = ("not built: PX4 streams dozens of messages (sensors, estimator, Re
               "formation ground station reads; at PX4's rates they add some 300 messages a second per vehicle, "
               "and a 250-vehicle sitl-fleet (pymavlink packs one in 5-9 µs, docs/performance.md) would lose its "
               "real time. The personality builds the messages a ground station flies by")
-_CAPABILITIES = ("the firmware's bits less what the personality does not do: it answers no mission protocol "
-                 "beyond MISSION_COUNT 0 (MISSION_FLOAT/INT, MISSION_FENCE, MISSION_RALLY; missions are issue "
-                 "#21), no FTP file system (it NAKs), no attitude targets and no flight termination; it claims "
-                 "nothing it cannot answer")
+_CAPABILITIES = ("the firmware's bits less what the personality does not do: no FTP file system (it NAKs), no "
+                 "attitude targets and no flight termination; it claims nothing it cannot answer (the mission "
+                 "protocol, MISSION_FLOAT/INT, MISSION_FENCE, MISSION_RALLY, it answers as the firmware does, "
+                 "sitl_sim.mission_server)")
 _TILT = ("the tilt limit of the paper's vehicle model (35°, sitl_sim.control.DEFAULT_TILT_LIMIT_RAD), which the "
          "offline run (gcs simulate) flies too, so that a MAVLink flight and its offline twin saturate alike; the "
          "simulated controller reads the parameter, so setting the firmware's value flies with its limit")
