@@ -105,7 +105,7 @@ def measure(counts: Sequence[int] = COUNTS, duration_s: float = 60.0, autopilot:
             f"{sum(s.gcs_cpu_s for s in shards) / (count * sim):.5f}",
             f"{max(s.fleet_rss_mb for s in shards):.0f} MB"])
         if problems:
-            exits = [f"…{s.gcs_tail}" for s in shards if s.gcs_exit != 0]
+            exits = [s.gcs_tail for s in shards if s.gcs_exit != 0]
             table.notes.append(f"N = {count} FAILED: {'; '.join(problems)}"
                                + (f"; gcs run's last words: {exits[0]}" if exits else ""))
         print(f"N = {count}: " + " | ".join(table.rows[-1][2:]), file=sys.stderr, flush=True)

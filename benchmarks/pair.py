@@ -159,6 +159,11 @@ def start(workdir: Path, tag: str, scenario: Path, count: int, *, speedup: float
     return start_gcs(workdir, tag, scenario, started, gcs_args=gcs_args)
 
 
+def _last_words(gcs_text: str) -> str:
+    """What a reader needs of ``gcs run``'s output: its one-line error if it gave one, else its last 300 characters."""
+    errors = [line for line in gcs_text.splitlines() if line.startswith("gcs run: ")]
+    return errors[-1] if errors else "…" + " ".join(gcs_text.split())[-300:]
+
 def finish(pair: RunningPair, *, timeout_s: float, gcs_startup_cpu_s: float = 0.0) -> PairResult:
     """Wait for the flight to end, stop the fleet, and collect the figures."""
     gcs_exit, gcs_cpu = wait_cpu(pair.gcs, timeout_s)
@@ -183,7 +188,7 @@ def finish(pair: RunningPair, *, timeout_s: float, gcs_startup_cpu_s: float = 0.
                       longest_gap_s=float(fed["gap"]) if fed else None, fed=int(fed["fed"]) if fed else 0,
                       fleet_cpu_s=fleet_cpu, gcs_cpu_s=max(0.0, gcs_cpu - gcs_startup_cpu_s), fleet_rss_mb=rss,
                       gcs_wall_s=gcs_wall, gcs_exit=gcs_exit,
-                      gcs_tail=" ".join(gcs_text.split())[-300:], metrics=metrics,
+                      gcs_tail=_last_words(gcs_text), metrics=metrics,
                       formation_wall_s=float(formation[1]) if (formation := _FORMATION.search(gcs_text)) else None,
                       lockstep_waited_s=float(m["waited"]) if m["waited"] else None,
                       lockstep_stalls=int(m["stalls"]) if m["stalls"] else None,
