@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from gcs.cli.output import EXIT_FAILED, cannot_write, error
+from gcs.cli.output import EXIT_FAILED, EXIT_INTERRUPTED, cannot_write, error
 from gcs.defaults import (DEFAULT_MODEL, DEFAULT_OUT_DIR, DOC_NAME, FIGURES_DIR, MAVLINK_SPEEDUP_BUDGET,
                           MAX_MAVLINK_SPEEDUP, MODELS)
 from protocol.cli_types import positive_float
@@ -59,6 +59,7 @@ def command_line(args: argparse.Namespace) -> str:
 
 def _reproduce(args: argparse.Namespace) -> int:
     from gcs.paper.reproduce import ReproduceConfig, ReproduceError, reproduce
+    from gcs.paper.runs import ReproduceInterrupted
 
     wall0 = time.perf_counter()
 
@@ -74,6 +75,9 @@ def _reproduce(args: argparse.Namespace) -> int:
         rep = reproduce(config, progress=progress)
     except ReproduceError as exc:
         return error(PROG, exc)
+    except ReproduceInterrupted as exc:
+        print(f"{PROG}: {exc}; nothing written", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except OSError as exc:
         return cannot_write(PROG, exc, args.out, code=EXIT_FAILED)
     failing = [r.case.scenario for r in rep.runs if not r.passed]

@@ -43,6 +43,9 @@ class ReproduceError(RuntimeError):
     """The reproduction cannot run (bad settings, no matplotlib, a scenario missing); one line."""
 
 
+class ReproduceInterrupted(Exception):
+    """A signal (Ctrl-C, SIGTERM, SIGHUP) ended a MAVLink flight: the reproduction stops, writing nothing."""
+
 
 @dataclass(frozen=True, kw_only=True)
 class ReproduceConfig:
@@ -223,11 +226,13 @@ def fly_mavlink(case: Case, scenario: Scenario, *, duration_s: float, speedup: f
             log = recording(track_dir / f"{case.scenario}-{setpoints}-{speedup:g}x.tlog")
         result = asyncio.run(fly_demo(scenario, case.scenario, speedup=speedup, autopilot=MAVLINK_AUTOPILOT,
                                       duration_s=duration_s, rate_hz=DEFAULT_RATE_HZ, log=log, setpoints=setpoints))
+        if result.interrupted:  # the user asked to stop: not a flight to fly again at half the speed-up
+            raise ReproduceInterrupted(f"{case.scenario}: interrupted during its MAVLink flight; vehicles landed")
         metrics, warnings = result.metrics, result.setpoint_gap_warnings
-        if result.interrupted:
-            error = "interrupted"
     except FlightFailed as exc:
         metrics, error, warnings = exc.metrics, str(exc), exc.setpoint_gap_warnings
+    except asyncio.CancelledError:  # a signal while sitl-fleet started
+        raise ReproduceInterrupted(f"{case.scenario}: interrupted while starting its MAVLink flight") from None
     except OSError as exc:
         error = f"cannot fly over MAVLink: {exc.strerror or exc}"
     except TrackError as exc:

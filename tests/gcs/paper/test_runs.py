@@ -7,7 +7,7 @@ import gcs.flight.demo
 from gcs.flight.run import FlightFailed, RunResult
 from gcs.offline.simulate import simulate
 from gcs.paper.claims import CASES
-from gcs.paper.runs import ReproduceConfig, fly_mavlink, mavlink_speedup, run_case
+from gcs.paper.runs import ReproduceConfig, ReproduceInterrupted, fly_mavlink, mavlink_speedup, run_case
 from gcs.scenarios.scenario import load_scenario
 from tests.gcs.paper.synthetic import gap_warnings
 
@@ -67,3 +67,15 @@ def test_a_lagging_flight_is_flown_again_at_half_the_speedup(monkeypatch):
     assert speedups == [20.0, 10.0]
     assert mav is not None and not mav.lagging and mav.trouble is None and mav.verdict is not None
     assert mav.discarded is not None and mav.discarded.lagging and mav.discarded.speedup == 20.0
+
+
+def test_an_interrupted_flight_stops_the_reproduction_and_is_not_flown_again(monkeypatch):
+    """SIGTERM during a MAVLink flight lands the vehicles; the reproduction then stops, it does not retry."""
+    def interrupted(scenario, duration_s):
+        return RunResult(metrics=None, wall_time_s=1.0, interrupted=True)
+
+    speedups = _fake_flights(monkeypatch, interrupted, _flown())
+    config = ReproduceConfig(model="point-mass", duration_cap_s=SHORT_S, sweeps=False, figures=False)
+    with pytest.raises(ReproduceInterrupted, match="interrupted during its MAVLink flight"):
+        run_case(CASE2, config, progress=lambda message: None)
+    assert speedups == [20.0]
