@@ -24,6 +24,7 @@ from typing import Any
 
 from gcs.defaults import LATE_FRACTION
 
+# Every check, in the order a verdict lists them (a flight judges those its metrics support).
 CHECKS = ("safety_distance", "obstacle_clearance", "flew_to_end", "none_lost", "none_released", "lag")
 END_TOLERANCE_S = 1e-6  # sim_time_s is a whole number of periods; this absorbs its rounding
 

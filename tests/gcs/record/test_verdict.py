@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import copy
 
-from gcs.record.verdict import describe_failures, judge
+from gcs.record.verdict import CHECKS, describe_failures, judge
 
 CLEAN = {
     "model": "mavlink", "sim_time_s": 300.0, "planned_time_s": 300.0,
@@ -24,8 +24,7 @@ def with_(**changes) -> dict:
 def test_a_clean_flight_passes_every_check():
     verdict = judge(CLEAN)
     assert verdict["passed"] and verdict["failed"] == []
-    assert set(verdict["checks"]) == {"safety_distance", "obstacle_clearance", "flew_to_end", "none_lost",
-                                      "none_released", "lag"}
+    assert tuple(verdict["checks"]) == CHECKS  # every check, in the documented order
     assert describe_failures(verdict) == ""
 
 
