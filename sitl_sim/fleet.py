@@ -86,8 +86,7 @@ class SetpointStream:
     @property
     def rate_hz(self) -> float | None:
         """Mean rate from the first setpoint to the last (None before two)."""
-        span = self.last_s - self.first_s
-        return (self.count - 1) / span if self.count > 1 and span > 0 else None
+        return self.rate_until_hz(self.last_s)
 
     def rate_until_hz(self, end_s: float) -> float | None:
         """Mean rate from this vehicle's first setpoint to ``end_s`` (the fleet's last setpoint): a vehicle the
