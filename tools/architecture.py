@@ -43,7 +43,10 @@ LAYERS: tuple[Layer, ...] = (
                                        "files, imported only when the option is given")}),
     Layer(package="gcs.defaults", may_import=()),
     Layer(package="gcs.formation", may_import=("gcs.defaults",)),
-    Layer(package="gcs.scenarios", may_import=("gcs.defaults", "gcs.formation")),
+    Layer(package="gcs.scenarios", may_import=("gcs.defaults", "gcs.formation"),
+          exceptions={"gcs.scenarios.live": (("protocol",),
+                                             "a live target or traffic names the MAVLink message it reports "
+                                             "in by protocol.track_report's source names")}),
     Layer(package="gcs.record", may_import=("gcs.defaults", "gcs.formation", "gcs.scenarios")),
     Layer(package="gcs.offline", may_import=(*_GCS_BASE, "sitl_sim")),
     Layer(package="gcs.flight", may_import=("protocol", *_GCS_BASE)),

@@ -32,6 +32,9 @@ Schema (positions in the fleet frame: x east, y north, z up, metres from ``origi
     pos_m = [100.0, 100.0, 10.0]
     vel_mps = [0.0, 0.0, 0.0]                 # optional, static if absent
 
+    # A target that reports itself over MAVLink ([target] kind = "live" with a [target.script]),
+    # [[traffic]] that does, and [environment]: see gcs.scenarios.live.
+
 Time t = 0 of the target and obstacle models is the start of the formation. Every problem
 with a file raises :class:`ScenarioError` with a one-line message naming the file and field.
 """
@@ -49,6 +52,8 @@ import numpy as np
 
 from gcs.formation.potential import DEFAULT_FIELD, FieldParams, InvalidFieldParams
 from gcs.formation.targets import ConstantVelocityTarget, Obstacles, StaticTarget, TargetModel, WaypointTarget
+from gcs.scenarios.live import (Environment, LiveTarget, Traffic, check_idents, parse_environment, parse_live_target,
+                                parse_traffic)
 
 DEFAULT_SAFETY_DISTANCE_M = 10.0
 DEFAULT_MIN_OBSTACLE_CLEARANCE_M = 15.0
@@ -57,7 +62,7 @@ DEFAULT_ORIGIN_LAT_DEG = 53.567
 DEFAULT_ORIGIN_LON_DEG = 10.106
 DEFAULT_ORIGIN_ALT_M = 10.0
 SCENARIO_PACKAGE = "gcs.scenarios"
-TARGET_KINDS = ("static", "constant-velocity", "waypoints")
+TARGET_KINDS = ("static", "constant-velocity", "waypoints", "live")
 
 _REQUIRED = object()
 
@@ -91,9 +96,12 @@ class Scenario:
         field: the potential-field constants, including the eq. (23) reading.
         leader: index of the leader in ``initial_positions_m``.
         initial_positions_m: where the vehicles start (N, 3), fleet frame, m.
-        target: the target's motion.
+        target: the target's motion (for a live target, its script).
         obstacles: the obstacles' motion.
         source: the file it was read from.
+        live_target: set when ``gcs run`` takes the target from MAVLink (:mod:`gcs.scenarios.live`).
+        traffic: moving obstacles that report themselves over MAVLink.
+        environment: how the ground station treats tracks.
     """
 
     name: str
@@ -110,6 +118,9 @@ class Scenario:
     target: TargetModel
     obstacles: Obstacles
     source: str
+    live_target: LiveTarget | None = None
+    traffic: tuple[Traffic, ...] = ()
+    environment: Environment
 
     @property
     def vehicle_count(self) -> int:
@@ -218,7 +229,17 @@ def _parse_field(table: _Table) -> FieldParams:
         raise table.error(exc.field, exc.reason) from None
 
 
-def _parse_target(table: _Table) -> TargetModel:
+def _parse_target(table: _Table) -> tuple[TargetModel, LiveTarget | None]:
+    """The ``[target]`` table: its motion, and for kind "live" how it reports itself."""
+    if table.string("kind") == "live":
+        live = parse_live_target(table)
+        script = _parse_motion(table.table("script", required=True))
+        table.finish()
+        return script, live
+    return _parse_motion(table), None
+
+
+def _parse_motion(table: _Table) -> TargetModel:
     kind = table.string("kind")
     if kind == "static":
         target: TargetModel = StaticTarget(pos_m=table.vector("pos_m"))
@@ -232,7 +253,8 @@ def _parse_target(table: _Table) -> TargetModel:
         except ValueError as exc:
             raise table.error("points_m", f"is invalid: {exc}") from None
     else:
-        raise table.error("kind", f"must be one of {', '.join(TARGET_KINDS)}, got {kind!r}")
+        allowed = TARGET_KINDS if table.prefix == "target." else TARGET_KINDS[:-1]
+        raise table.error("kind", f"must be one of {', '.join(allowed)}, got {kind!r}")
     table.finish()
     return target
 
@@ -286,13 +308,17 @@ def parse_scenario(data: dict[str, Any], *, name: str, source: str) -> Scenario:
         raise top.error("leader", f"must index initial_positions_m (0..{initial.shape[0] - 1}), got {leader}")
     origin = _parse_origin(top.table("origin"))
     field = _parse_field(top.table("field"))
-    target = _parse_target(top.table("target", required=True))
+    target, live_target = _parse_target(top.table("target", required=True))
     obstacles = _parse_obstacles(top.tables("obstacles"))
+    traffic = tuple(parse_traffic(table, _parse_motion) for table in top.tables("traffic"))
+    check_idents(traffic, live_target, top.error)
+    environment = parse_environment(top.table("environment"), default_vehicle_radius_m=field.r_beta_m)
     top.finish()
     return Scenario(name=name, description=description, duration_s=duration, z_d_m=z_d, planar=planar,
                     safety_distance_m=safety, min_obstacle_clearance_m=clearance, origin=origin,
                     field=field, leader=leader, initial_positions_m=initial, target=target,
-                    obstacles=obstacles, source=source)
+                    obstacles=obstacles, source=source, live_target=live_target, traffic=traffic,
+                    environment=environment)
 
 
 def _parse_text(text: str, *, name: str, source: str) -> Scenario:
