@@ -154,7 +154,8 @@ def build_parser() -> argparse.ArgumentParser:
                              f"ticks with a 20 Hz ground station's work, faster, each answer acting one tick later)")
     parser.add_argument("--lockstep-timeout", type=positive_float, default=DEFAULT_TIMEOUT_S, metavar="S",
                         help=f"wall time a silent ground station holds the fleet before sim time goes on without "
-                             f"it, so the failsafes run (default {DEFAULT_TIMEOUT_S:g} s)")
+                             f"it, in real time until it answers, so the failsafes run (default "
+                             f"{DEFAULT_TIMEOUT_S:g} s)")
     parser.add_argument("--busy-poll", action="store_true",
                         help=f"poll the sockets for up to {DEFAULT_SPIN_S * 1000:g} ms before sleeping in each wait "
                              "(a core kept busy): with --lockstep and a gcs run --busy-poll on the same machine, the "

@@ -57,6 +57,8 @@ DEFAULT_LOOP_HZ = 40.0
 RTF_REPORT_BELOW = 0.95
 RTF_WINDOW_S = 5.0
 MIN_SLEEP_S = 0.001
+STALLED_SPEEDUP = 1.0
+"""Lock-step pace while a ground station is stalled (``--speedup`` bounds it too)."""
 SETPOINT_MESSAGE_IDS = frozenset({mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,
                                   mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT})
 
@@ -447,12 +449,19 @@ class SitlFleet:
         wall0, sim0 = loop.time(), self.sim.t_s
         start_wall, start_sim = wall0, sim0
         window_wall, window_sim = wall0, sim0
+        pace = speedup
         while not stop.is_set():
             if lockstep:
                 await self._wait_for_setpoints(stop)
+                # A stalled ground station's vehicles time out in real time, as they would for real:
+                # one that was only slow (a busy machine) answers again before its failsafe trips.
+                wanted = min(speedup, STALLED_SPEEDUP) if any(self.gate.stalled) else speedup
+                if wanted != pace:
+                    pace = wanted
+                    wall0, sim0 = loop.time(), self.sim.t_s
             self.tick()
             wall_now = loop.time()
-            delay = wall0 + (self.sim.t_s - sim0) / speedup - wall_now
+            delay = wall0 + (self.sim.t_s - sim0) / pace - wall_now
             if delay < -1.0 or (lockstep and delay < 0.0):
                 # Far behind (or, in lock-step, behind after a wait): re-anchor instead of bursting to catch up.
                 wall0, sim0 = wall_now, self.sim.t_s

@@ -34,7 +34,9 @@ station before each tick that would take a vehicle too far past the setpoints it
   vehicle without a ground station, or in any other mode, never holds the fleet.
 * A ground station that stops answering does not freeze the fleet: a vehicle that holds the
   fleet for ``timeout_s`` of wall time is *stalled*, no longer gated until its next setpoint,
-  and sim time goes on, so its offboard-loss failsafe runs in sim time as it would for real.
+  and sim time goes on, in real time while any vehicle is stalled: its offboard-loss failsafe
+  trips after the same wall time it would for real, and a ground station that was only held up
+  (a busy machine) answers again before it does.
 
 ``--speedup`` stays an upper bound on the pace (``--lockstep`` alone: no bound).
 :class:`LockstepGate` is the pacing rule alone, with no I/O; :class:`sitl_sim.fleet.SitlFleet`

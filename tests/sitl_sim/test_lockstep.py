@@ -108,11 +108,13 @@ def test_the_fleet_waits_for_its_ground_station_then_goes_on_without_it():
             await asyncio.sleep(0.1)
             assert fleet.now_s - held_at <= 2 * TICK_S + 1e-9  # ... and held again after it
             while ap.mode == "OFFBOARD":  # no more setpoints: after 0.2 s of wall time sim time goes on
-                assert loop.time() - wall0 < 5.0, "the fleet froze"
+                assert loop.time() - wall0 < 10.0, "the fleet froze"
                 await asyncio.sleep(0.01)
             assert fleet.gate.stalls == 1
-            # the failsafe came COM_OF_LOSS_T of sim time after the last setpoint
+            # the failsafe came COM_OF_LOSS_T of sim time after the last setpoint, in real time once stalled
             assert fleet.now_s - last_setpoint_s >= ap.params["COM_OF_LOSS_T"] - 1e-9
+            stalled_sim_s = fleet.now_s - last_setpoint_s - 2 * TICK_S
+            assert loop.time() - wall0 >= 0.2 + stalled_sim_s - 0.1
         finally:
             stop.set()
             if runner is not None:
