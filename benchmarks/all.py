@@ -50,6 +50,7 @@ SUITES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "speedup": (("--runs", "lockstep:0.05+poll", "lockstep:0.05", "40", "20", "--repeat", "2"),
                 ("--runs", "lockstep")),
     "startup": ((), ("--repeats", "3")),
+    "sweep": ((), ("--repeats", "1")),
     "autopilot_cost": ((), ("--runs", *autopilot_cost.QUICK_RUNS, "--window", "2", "--repeats", "1")),
 }
 

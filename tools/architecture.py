@@ -49,10 +49,11 @@ LAYERS: tuple[Layer, ...] = (
                                              "in by protocol.track_report's source names")}),
     Layer(package="gcs.record", may_import=("gcs.defaults", "gcs.formation", "gcs.scenarios")),
     Layer(package="gcs.offline", may_import=(*_GCS_BASE, "sitl_sim")),
+    Layer(package="gcs.study", may_import=(*_GCS_BASE, "gcs.offline")),
     Layer(package="gcs.flight", may_import=("protocol", *_GCS_BASE)),
     Layer(package="gcs.display", may_import=("protocol", *_GCS_BASE, "gcs.flight")),
-    Layer(package="gcs.paper", may_import=(*_GCS_BASE, "gcs.offline", "gcs.flight")),
-    Layer(package="gcs.cli", may_import=("protocol", "sitl_sim", *_GCS_BASE, "gcs.offline", "gcs.flight",
+    Layer(package="gcs.paper", may_import=(*_GCS_BASE, "gcs.offline", "gcs.study", "gcs.flight")),
+    Layer(package="gcs.cli", may_import=("protocol", "sitl_sim", *_GCS_BASE, "gcs.offline", "gcs.study", "gcs.flight",
                                          "gcs.display", "gcs.paper")),
 )
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable, Sequence
 
-from gcs.cli import demo, plot, replay, reproduce, run, scenarios, simulate
+from gcs.cli import demo, plot, replay, reproduce, run, scenarios, simulate, sweep
 from protocol.cli_types import OneLineParser
 
 SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
@@ -22,6 +22,7 @@ SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     replay.add_parser,
     plot.add_parser,
     reproduce.add_parser,
+    sweep.add_parser,
 )
 
 

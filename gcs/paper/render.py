@@ -20,8 +20,8 @@ from gcs.paper.flight_analysis import DEFAULT_REACH_M, Track, farthest_member
 from gcs.defaults import DEFAULT_RATE_HZ, MAVLINK_SPEEDUP_BUDGET, MAX_MAVLINK_SPEEDUP
 from gcs.paper.runs import (CaseRun, MavlinkRun,
                             Reproduction)
-from gcs.paper.sweeps import (DEFAULT_GRID_JITTER_M, DEFAULT_GRID_SPACING_M, DEFAULT_SEED, FLEET_SIZE_GRID, K4_GRID,
-                              TARGET_SPEED_GRID_MPS, SweepPoint)
+from gcs.paper.sweeps import FLEET_SIZE_GRID, K4_GRID, TARGET_SPEED_GRID_MPS, SweepPoint
+from gcs.study.variants import DEFAULT_GRID_JITTER_M, DEFAULT_GRID_SPACING_M, DEFAULT_SEED
 from gcs.paper.text import fmt_at, fmt_m, fmt_s, fmt_t
 from gcs.paper.verdicts import Outcome, RunVerdict
 from gcs.record.definitions import DEFAULT_ALTITUDE_CAPTURE_M, DEFAULT_SETTLE_BAND_M, words
@@ -501,7 +501,7 @@ def _render_sweeps(rep: Reproduction, out: list[str], para: Callable[[str], None
                       [row + [str(p.summary.member_links_at_start), f"{p.wall_time_s:.1f}"]
                        for row, p in zip(_sweep_rows(points, lambda v: f"{v:.0f}"), points)])
         out.append("")
-    para(f"Layout (`gcs.paper.sweeps.jittered_swarm`, seed {DEFAULT_SEED}): a square grid {DEFAULT_GRID_SPACING_M:g} m "
+    para(f"Layout (`gcs.study.variants.jittered_swarm`, seed {DEFAULT_SEED}): a square grid {DEFAULT_GRID_SPACING_M:g} m "
          f"apart, each vehicle moved by up to ±{DEFAULT_GRID_JITTER_M:g} m uniformly in x and y; the leader is the "
          f"vehicle nearest the centre; the paper's seven-robot target and obstacle offsets from the leader, pushed "
          f"out by the grid's half-diagonal; {example.duration_s:g} s.")

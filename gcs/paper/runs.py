@@ -30,7 +30,9 @@ from gcs.flight.events import SetpointGapWarning
 from gcs.offline.simulate import SETPOINT_LAG_WINDOW_S, SimulationError, simulate
 from gcs.paper.claims import CASES, SWARM_BASES, Case, group_of
 from gcs.paper.flight_analysis import AnalysisError, FlightSummary, end_difference_m, summarise
-from gcs.paper.sweeps import SweepPoint, fleet_size_variants, k4_variants, run_sweep, speed_variants, with_field
+from gcs.paper.sweeps import SweepPoint, fleet_size_variants, k4_variants, run_sweep, speed_variants
+from gcs.study.runner import RunnerError, open_runner
+from gcs.study.variants import with_field
 from gcs.paper.verdicts import (ClaimVerdicts, K4Verdict, RunVerdict, Trouble, check_run, flight_troubles,
                                 judge_claims, judge_k4_sweep)
 from gcs.record.setpoint_lag import SetpointLag, setpoint_lag
@@ -334,7 +336,12 @@ def run_sweeps(config: ReproduceConfig, *, progress: Callable[[str], None]) -> S
     def announce(scenario: Scenario) -> None:
         progress(f"sweep: {scenario.name}, {config.sweep_model}")
 
-    kwargs: dict[str, Any] = dict(model=config.sweep_model, duration_s=config.sweep_duration_s, on_run=announce)
+    try:
+        runner = open_runner()  # one worker process per core: the sweeps' flights are independent
+    except RunnerError as exc:
+        raise ReproduceError(f"sweep: {exc}") from None
+    kwargs: dict[str, Any] = dict(model=config.sweep_model, duration_s=config.sweep_duration_s, on_run=announce,
+                                  runner=runner)
     try:
         for key, (printed, continuous) in SWARM_BASES.items():
             base = load_scenario(printed)
@@ -348,6 +355,8 @@ def run_sweeps(config: ReproduceConfig, *, progress: Callable[[str], None]) -> S
             sweeps.fleet_size[reading] = run_sweep(fleet_size_variants(far_field=reading), **kwargs)
     except (ScenarioError, SimulationError, AnalysisError) as exc:
         raise ReproduceError(f"sweep: {exc}") from None
+    finally:
+        runner.close()
     sweeps.wall_time_s = time.perf_counter() - wall0
     return sweeps
 

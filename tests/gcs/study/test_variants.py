@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gcs.paper.sweeps import jittered_swarm
+from gcs.study.variants import jittered_swarm
 
 
 def test_jittered_swarm_is_seeded_and_starts_apart():
