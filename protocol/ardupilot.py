@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 
 from protocol import modes
-from protocol.autopilot_family import AutopilotFamily, ParamDefault, StreamGroup
+from protocol.autopilot_family import AdsbForwarding, AutopilotFamily, ParamDefault, StreamGroup
 from protocol.dialect import mavlink as M
 from protocol.mission import FENCE, FENCE_COMMANDS, MISSION, RALLY, RALLY_COMMANDS, MissionFacts
 from protocol.param_protocol import ParamEncoding
@@ -131,6 +131,7 @@ ARDUCOPTER = AutopilotFamily(
     param_encoding=ParamEncoding.C_CAST,
     mission=ARDUCOPTER_MISSION,
     unknown_param_error=False,  # a read or set of an unknown name goes unanswered (4.7-dev SITL)
+    adsb_forwarding=AdsbForwarding(pass_interval_s=1.0, keep_s=5.0),  # AP_ADSB::send_adsb_vehicle, VEHICLE_TIMEOUT_MS
     # The firmware's bits (it sets no PARAM_ENCODE_* bit; ground stations know ArduPilot C-casts) less
     # FTP, SET_ATTITUDE_TARGET, TERRAIN, FLIGHT_TERMINATION and COMPASS_CALIBRATION, which the
     # personality does not do.

@@ -40,6 +40,21 @@ class StreamGroup:
 
 
 @dataclass(frozen=True, kw_only=True)
+class AdsbForwarding:
+    """How an autopilot forwards the ADSB_VEHICLE reports its ADS-B receiver hears to its ground station.
+
+    Attributes:
+        pass_interval_s: it sends its list of aircraft, each one's newest report as received (its ``tslc``
+            unchanged), in passes that start at most this often (ArduPilot's AP_ADSB: 1 s); None: it
+            forwards every report as it arrives (PX4's ADSB_VEHICLE stream of ``transponder_report``).
+        keep_s: an aircraft not heard for this long leaves the list (AP_ADSB's VEHICLE_TIMEOUT_MS, 5 s).
+    """
+
+    pass_interval_s: float | None
+    keep_s: float = 0.0
+
+
+@dataclass(frozen=True, kw_only=True)
 class AutopilotFamily:
     """One autopilot family's facts.
 
@@ -79,6 +94,7 @@ class AutopilotFamily:
         mission: how it answers the mission protocol (:mod:`protocol.mission`).
         unknown_param_error: it answers PARAM_REQUEST_READ or PARAM_SET of a parameter it lacks
             with PARAM_ERROR MAV_PARAM_ERROR_DOES_NOT_EXIST (PX4 main); else it says nothing.
+        adsb_forwarding: how it passes on the ADS-B traffic its receiver hears.
     """
 
     name: str
@@ -113,6 +129,7 @@ class AutopilotFamily:
     command_int_frames: frozenset[int] | None = None
     mission: MissionFacts
     unknown_param_error: bool
+    adsb_forwarding: AdsbForwarding
 
     def __repr__(self) -> str:
         return f"<AutopilotFamily {self.name}>"

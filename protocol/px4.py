@@ -11,7 +11,7 @@ command, with MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME (measured on PX4 main, 20
 from __future__ import annotations
 
 from protocol import modes
-from protocol.autopilot_family import AutopilotFamily, ParamDefault
+from protocol.autopilot_family import AdsbForwarding, AutopilotFamily, ParamDefault
 from protocol.dialect import mavlink as M
 from protocol.mission import FENCE, FENCE_COMMANDS, MISSION, RALLY, RALLY_COMMANDS, MissionFacts
 from protocol.param_protocol import ParamEncoding
@@ -124,6 +124,7 @@ PX4 = AutopilotFamily(
     param_encoding=ParamEncoding.BYTEWISE,
     mission=PX4_MISSION,
     unknown_param_error=True,  # PARAM_ERROR DOES_NOT_EXIST for a read or set of a name it lacks (PX4 main)
+    adsb_forwarding=AdsbForwarding(pass_interval_s=None),  # MavlinkStreamADSBVehicle: each new transponder_report
     # The firmware's bits less FTP, SET_ATTITUDE_TARGET and FLIGHT_TERMINATION, which the personality
     # does not do. Like the firmware it takes SET_POSITION_TARGET_GLOBAL_INT without the bit saying so.
     capabilities=(M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT

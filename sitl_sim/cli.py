@@ -25,11 +25,13 @@ if TYPE_CHECKING:
     from protocol.frames import GeoPoint
     from protocol.link import Direction
     from protocol.tlog import TlogWriter
+    from gcs.scenarios.scenario import Scenario
     from sitl_sim.fleet import Fault, FleetConfig, SitlFleet
 
 # PX4 SITL's default home (Zürich), used when neither --home nor a scenario gives one: deg, deg, m AMSL.
 DEFAULT_HOME_LAT_LON_ALT = (47.397742, 8.545594, 488.0)
 DEFAULT_COUNT = 1
+WORLD_START_UP = "up"
 GRID_SPACING_M = 5.0
 
 
@@ -99,6 +101,18 @@ def _fault(kind: str) -> Callable[[str], Fault]:
             raise argparse.ArgumentTypeError(f"expected {form} (seconds of sim time; +: after the vehicle's "
                                              f"first arming), got {text!r}") from None
     return parse
+
+
+def _world_start(text: str) -> str | float:
+    if text == WORLD_START_UP:
+        return text
+    try:
+        start_s = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {WORLD_START_UP} or seconds of sim time, got {text!r}") from None
+    if not (math.isfinite(start_s) and start_s >= 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: the start must be a non-negative number of seconds")
+    return start_s
 
 
 def _parent_pid(text: str) -> int:
@@ -212,10 +226,22 @@ def build_parser() -> argparse.ArgumentParser:
                         help="at T the vehicle is gone for good: motors off, radio silent (repeatable)")
     faults.add_argument("--outage", type=_fault("outage"), action="append", default=[], metavar="SYSID@[+]T0:T1",
                         help="the vehicle's radio is silent both ways from T0 to T1; it flies on (repeatable)")
+    world = parser.add_argument_group(
+        "live world", "a scenario's [[traffic]] and live [target] (kind = \"live\"), played in sim time: ADS-B "
+        "traffic forwarded by every vehicle's autopilot as ADSB_VEHICLE, a MAVLink sender's GLOBAL_POSITION_INT "
+        "or FOLLOW_TARGET from its own system id (sitl_sim.world)")
+    world.add_argument("--no-traffic", action="store_true", help="play none of the scenario's [[traffic]]")
+    world.add_argument("--no-target", action="store_true",
+                       help="do not play the scenario's live target (e.g. python -m sitl_sim.live_target plays it)")
+    world.add_argument("--world-start", type=_world_start, default=WORLD_START_UP, metavar=f"{WORLD_START_UP}|S",
+                       help=f"when the world's time 0 is (the scenario's formation start): {WORLD_START_UP} (default), "
+                            "the first tick at which every vehicle is armed at the scenario's z_d, as after a ground "
+                            "station's take-off; or S seconds of sim time from the fleet's start")
     return parser
 
 
-def _layout(args: argparse.Namespace) -> tuple[np.ndarray, GeoPoint]:
+def _layout(args: argparse.Namespace) -> tuple[np.ndarray, GeoPoint, Scenario | None]:
+    """The vehicles' initial positions, the fleet origin, and the scenario they come from (if any)."""
     import numpy as np
 
     from protocol.frames import GeoPoint
@@ -236,11 +262,29 @@ def _layout(args: argparse.Namespace) -> tuple[np.ndarray, GeoPoint]:
             if not len(pos):
                 raise FleetError(f"--shard {k}/{m}: scenario {scenario.name!r} has only {scenario.vehicle_count} "
                                  "vehicles")
-        return pos, args.home or GeoPoint(lat_deg=origin.lat_deg, lon_deg=origin.lon_deg, alt_m=origin.alt_m)
+        return pos, args.home or GeoPoint(lat_deg=origin.lat_deg, lon_deg=origin.lon_deg, alt_m=origin.alt_m), scenario
     count = args.count or DEFAULT_COUNT
     cols = math.ceil(math.sqrt(count))
     pos = np.array([[GRID_SPACING_M * (i % cols), GRID_SPACING_M * (i // cols), 0.0] for i in range(count)])
-    return pos, args.home or GeoPoint(*DEFAULT_HOME_LAT_LON_ALT)
+    return pos, args.home or GeoPoint(*DEFAULT_HOME_LAT_LON_ALT), None
+
+
+def _world(args: argparse.Namespace, scenario: Scenario | None) -> dict[str, object]:
+    """The FleetConfig fields of the scenario's live world, as the options leave it."""
+    from sitl_sim.fleet import FleetError
+    from sitl_sim.traffic import scenario_senders
+
+    if scenario is None:
+        return {}
+    senders = scenario_senders(scenario, traffic=not args.no_traffic, target=not args.no_target)
+    if not senders:
+        return {}
+    if args.world_start == WORLD_START_UP:
+        if not scenario.planar:
+            raise FleetError(f"--world-start {WORLD_START_UP}: scenario {scenario.name!r} is not planar (its "
+                             "vehicles take off to no common altitude); give the start in seconds of sim time")
+        return {"world": senders, "world_start_s": None, "world_start_altitude_m": scenario.z_d_m}
+    return {"world": senders, "world_start_s": args.world_start}
 
 
 def _record(fleet: SitlFleet, tlog: TlogWriter) -> None:
@@ -278,6 +322,11 @@ async def _serve(config: FleetConfig, tlog: TlogWriter | None, parent_pid: int |
               f"udp {config.bind_host}:{endpoint.link.local_address[1]} {tcp}"
               f"home {h.lat_deg:.7f},{h.lon_deg:.7f},{h.alt_m:.2f}", flush=True)
     signed = "; MAVLink 2 signing on" if config.signing_key is not None else ""
+    if fleet.world is not None:
+        start = (f"from {config.world_start_s:g} s" if config.world_start_s is not None else
+                 f"from when every vehicle is armed at {config.world_start_altitude_m:g} m")
+        signed += (f"; live world {start}: "
+                   + ", ".join(f"{s.label} at {s.rate_hz:g} Hz" for s in fleet.world.schedule.senders))
     pace = f"in lock-step (--speedup {config.speedup:g})" if config.lockstep else f"at --speedup {config.speedup:g}"
     print(f"sitl-fleet: {len(fleet.endpoints)} vehicles {pace}{signed}; Ctrl-C stops",
           flush=True)
@@ -318,7 +367,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     logging.basicConfig(level=logging.WARNING, format="sitl-fleet: %(message)s")
     try:
-        positions, origin = _layout(args)
+        positions, origin, scenario = _layout(args)
         autopilots = args.autopilot * len(positions) if len(args.autopilot) == 1 else args.autopilot
         config = FleetConfig(initial_positions_m=positions, origin=origin, autopilots=tuple(autopilots),
                              bind_host=args.bind, base_port=args.base_port, tcp_base_port=args.tcp_base_port,
@@ -332,7 +381,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                                                          jitter_s=args.jitter / 1e3, duplicate=args.duplicate,
                                                          reorder=args.reorder, seed=args.impair_seed),
                              faults=tuple(args.kill + args.outage), signing_key=args.signing_key, boot=args.boot,
-                             firmware_streams=args.firmware_streams, setpoint_shaping=args.setpoint_shaping)
+                             firmware_streams=args.firmware_streams, setpoint_shaping=args.setpoint_shaping,
+                             **_world(args, scenario))
         tlog = TlogWriter(args.tlog) if args.tlog is not None else None
         try:
             code = busy_poll.run(_serve(config, tlog, args.parent_pid), busy_poll=args.busy_poll)
@@ -343,7 +393,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"sitl-fleet: error: {tlog.error}", file=sys.stderr)
             return 1
         return code
-    except (FleetError, TlogError, ValueError) as exc:
+    except (FleetError, TlogError, ValueError) as exc:  # ScenarioError and TrafficError are ValueErrors
         print(f"sitl-fleet: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

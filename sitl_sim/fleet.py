@@ -48,6 +48,8 @@ from sitl_sim.lockstep import DEFAULT_LEAD_S, DEFAULT_TIMEOUT_S, LockstepGate
 from sitl_sim.param_table import ParamRejected
 from sitl_sim.sim import MIN_STEPS_PER_FASTEST_TIME_CONSTANT, QuadrotorFleet, hover_state
 from sitl_sim.telemetry import FleetTelemetry
+from sitl_sim.traffic import ScriptedSender, TrafficError
+from sitl_sim.world import FleetWorld
 
 logger = logging.getLogger(__name__)
 
@@ -124,6 +126,9 @@ class FleetConfig:
     lockstep_timeout_s: float = DEFAULT_TIMEOUT_S  # wall time a silent GCS holds the fleet before it goes on
     boot: str = DEFAULT_BOOT  # how the autopilots boot: sitl_sim.boot.BOOT_CHOICES
     firmware_streams: bool = False  # unasked, stream at the firmware's default rates (unless streams_hz is given)
+    world: tuple[ScriptedSender, ...] = ()  # the live world's scripted senders, see sitl_sim.world
+    world_start_s: float | None = 0.0  # sim time the world's clock starts; None: at world_start_altitude_m
+    world_start_altitude_m: float | None = None  # start when every vehicle is armed at this height, m
 
     def __post_init__(self) -> None:
         n = len(self.initial_positions_m)
@@ -233,6 +238,7 @@ class SitlFleet:
         self._holding: set[int] = set()  # the vehicles the waiter waits for
         self._rows: list[ReferenceRow | None] = [None] * len(self.autopilots)  # what sim.reference holds
         self.consumed_mah = np.zeros(len(self.autopilots))  # each battery's charge drawn, mAh
+        self.world: FleetWorld | None = None  # set by open() when the config has a live world
         self._refresh_states()
 
     @property
@@ -279,6 +285,13 @@ class SitlFleet:
             if signing is not None:
                 endpoint.count_signing_rejects = lambda links=links: sum(one.stats.signing_rejects for one in links)
             self.endpoints.append(endpoint)
+        if cfg.world:
+            try:
+                self.world = FleetWorld(cfg.world, self.endpoints, origin=cfg.origin, start_s=cfg.world_start_s,
+                                        start_altitude_m=cfg.world_start_altitude_m)
+            except TrafficError as exc:
+                await self.close()
+                raise FleetError(str(exc)) from exc
 
     def _unasked_intervals_s(self, ap: Autopilot) -> Mapping[int, float] | None:
         """What ``ap`` streams before a ground station asks: ``--stream``, the firmware's rates, or (None) its own."""
@@ -376,6 +389,8 @@ class SitlFleet:
         for endpoint, state, up in zip(self.endpoints, states, radio_up):
             if up:
                 endpoint.send_due(now, state)
+        if self.world is not None:
+            self.world.tick(now, heights_m=snapshot.state[:, 2].tolist(), armed=armed, radio_up=radio_up)
 
     def _apply_faults(self, index: int, now_s: float) -> None:
         """Bring vehicle ``index``'s scheduled kill or outage into effect at sim time ``now_s``."""
@@ -495,6 +510,8 @@ class SitlFleet:
                      "packets")
         if self.dropped_in_outage:
             line += f"; {self.dropped_in_outage} packets received during outages ignored"
+        if self.world is not None:
+            line += f"; {self.world.summary()}"
         if self.config.signing_key is not None:
             line += f"; signing rejected {sum(link.stats.signing_rejects for link in self.links)} packets"
         streams = [s for s in self.setpoints if s.rate_hz is not None]

@@ -40,7 +40,10 @@ LAYERS: tuple[Layer, ...] = (
     Layer(package="sitl_sim", may_import=("protocol",),
           exceptions={"sitl_sim.cli": (("gcs.scenarios",),
                                        "`sitl-fleet --scenario` reads the fleet's homes from the GCS's scenario "
-                                       "files, imported only when the option is given")}),
+                                       "files, imported only when the option is given"),
+                      "sitl_sim.live_target": (("gcs.scenarios",),
+                                               "the live-target process plays a scenario's [target] script, read "
+                                               "from the GCS's scenario files")}),
     Layer(package="gcs.defaults", may_import=()),
     Layer(package="gcs.formation", may_import=("gcs.defaults",)),
     Layer(package="gcs.scenarios", may_import=("gcs.defaults", "gcs.formation")),
