@@ -28,10 +28,9 @@ from typing import Protocol
 import numpy as np
 
 from protocol.autopilot_family import AdsbForwarding
-from protocol.frames import GeoPoint, enu_to_geodetic, enu_to_ned
-from protocol.track_report import SOURCE_ADSB, SOURCE_FOLLOW_TARGET, SOURCE_GLOBAL_POSITION, TrackReport
+from protocol.frames import GeoPoint
+from protocol.track_report import SOURCE_ADSB, SOURCES, TrackReport
 
-SOURCES = (SOURCE_ADSB, SOURCE_FOLLOW_TARGET, SOURCE_GLOBAL_POSITION)
 ICAO_ADDRESS_MAX = 0xFFFFFF  # ICAO 24-bit aircraft address
 # A call this close before a grid point counts as at it: tick times are sums of floats.
 DUE_TOLERANCE_S = 1e-6
@@ -78,9 +77,9 @@ class ScriptedSender:
         name = f"{self.source} sender {self.ident}"
         if self.source not in SOURCES:
             raise TrafficError(f"unknown source {self.source!r}; expected one of {', '.join(SOURCES)}")
-        top = ICAO_ADDRESS_MAX if self.source == SOURCE_ADSB else 255
-        if not 1 <= self.ident <= top:
-            raise TrafficError(f"{name}: its {'ICAO address' if top > 255 else 'system id'} must lie in 1..{top}")
+        low, top = (0, ICAO_ADDRESS_MAX) if self.source == SOURCE_ADSB else (1, 255)
+        if not low <= self.ident <= top:
+            raise TrafficError(f"{name}: its {'ICAO address' if top > 255 else 'system id'} must lie in {low}..{top}")
         if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
             raise TrafficError(f"{name}: rate_hz must be a positive number, got {self.rate_hz!r}")
         for start, end in self.silences_s:
@@ -105,13 +104,10 @@ class ScriptedSender:
         """Its report of world time ``t_s``: where the script has it then, in WGS-84 (altitude AMSL: the
         origin's plus the script's height), its velocity in NED; ``sample_time_s`` is the sender's own
         clock (None for ADS-B, which has none)."""
-        pos = np.asarray(self.script.position_m(t_s), float)
-        lat, lon, alt = enu_to_geodetic(pos, origin)
-        vel = enu_to_ned(self.script.velocity_mps(t_s))
-        return TrackReport(source=self.source, ident=self.ident, lat_deg=float(lat), lon_deg=float(lon),
-                           alt_amsl_m=float(alt), vel_ned_mps=(float(vel[0]), float(vel[1]), float(vel[2])),
-                           sample_time_s=None if self.source == SOURCE_ADSB else sample_time_s,
-                           callsign=self.callsign)
+        return TrackReport.from_enu(source=self.source, ident=self.ident, pos_enu_m=self.script.position_m(t_s),
+                                    vel_enu_mps=self.script.velocity_mps(t_s), origin=origin,
+                                    sample_time_s=None if self.source == SOURCE_ADSB else sample_time_s,
+                                    callsign=self.callsign)
 
 
 @dataclass(frozen=True)

@@ -113,7 +113,7 @@ def test_each_mavlink_sender_has_its_own_sequence():
 @pytest.mark.parametrize("kwargs, words", [
     (dict(source="radar", ident=1), "unknown source"),
     (dict(source=SOURCE_GLOBAL_POSITION, ident=300), "system id must lie in 1..255"),
-    (dict(source=SOURCE_ADSB, ident=0x1000000), "ICAO address must lie in 1..16777215"),
+    (dict(source=SOURCE_ADSB, ident=0x1000000), "ICAO address must lie in 0..16777215"),
     (dict(source=SOURCE_ADSB, ident=5, rate_hz=0.0), "rate_hz must be a positive number"),
     (dict(source=SOURCE_ADSB, ident=5, rate_hz=math.nan), "rate_hz must be a positive number"),
     (dict(source=SOURCE_ADSB, ident=5, silences_s=((4.0, 2.0),)), "a silence must run"),
