@@ -1,0 +1,220 @@
+"""The live world's senders over real UDP: ``sitl-fleet`` playing a scenario's traffic and target in
+sim time, and the separate live-target process, heard by a pymavlink listener."""
+from __future__ import annotations
+
+import asyncio
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from collections import defaultdict
+
+import numpy as np
+import pytest
+
+from gcs.flight.demo import free_udp_base
+from gcs.scenarios.scenario import load_scenario
+from protocol.dialect import mavlink as M
+from protocol.frames import GeoPoint
+from protocol.link import open_link
+from protocol.track_report import report_from_message
+
+# degE7 is 1.1 cm of latitude, altitudes are whole mm: a report's position is the script's within this.
+POSITION_TOLERANCE_M = 0.03
+LISTEN_TIMEOUT_S = 90.0  # wall time for a loaded two-core machine (the fleet's first ticks compile)
+
+WORLD = """
+description = "the live world's senders, all at once"
+duration_s = 100.0
+z_d_m = 10.0
+planar = true
+leader = 0
+initial_positions_m = [[0.0, 0.0], [20.0, 0.0], [40.0, 0.0]]
+
+[target]
+kind = "live"
+source = "follow-target"
+system_id = 200
+rate_hz = 5.0
+[target.script]
+kind = "waypoints"
+points_m = [[60.0, 60.0, 10.0], [100.0, 60.0, 10.0], [100.0, 100.0, 10.0]]
+speed_mps = 4.0
+
+[[traffic]]
+source = "adsb"
+ident = 0xA1B2C3
+callsign = "DEHBX"
+rate_hz = 2.0
+[traffic.script]
+kind = "constant-velocity"
+pos_m = [70.0, -300.0, 10.0]
+vel_mps = [0.0, 7.0, 0.0]
+
+[[traffic]]
+source = "global-position"
+ident = 60
+rate_hz = 5.0
+silences_s = [[6.0, 9.0]]
+[traffic.script]
+kind = "constant-velocity"
+pos_m = [278.0, -151.0, 10.0]
+vel_mps = [-3.5, 3.5, 0.0]
+"""
+
+
+class Listener:
+    """Every message heard on one UDP port, with the sim time of the sending vehicle at that moment
+    (its newest LOCAL_POSITION_NED's ``time_boot_ms``: the fleet streams one every tick)."""
+
+    def __init__(self) -> None:
+        self.clock_s: dict[int, float] = {}
+        self.heard: dict[tuple[str, int], list[tuple[float | None, object]]] = defaultdict(list)
+
+    def on_message(self, msg) -> None:
+        src = msg.get_srcSystem()
+        kind = msg.get_type()
+        if kind == "LOCAL_POSITION_NED":
+            self.clock_s[src] = msg.time_boot_ms / 1e3
+        elif kind in ("ADSB_VEHICLE", "FOLLOW_TARGET", "GLOBAL_POSITION_INT"):
+            self.heard[(kind, src)].append((self.clock_s.get(src), msg))
+
+    async def until(self, done, timeout_s: float = LISTEN_TIMEOUT_S) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not done():
+            assert time.monotonic() < deadline, f"not heard in {timeout_s} s: {dict(self.heard).keys()}"
+            await asyncio.sleep(0.05)
+
+
+async def _listen(port: int, listener: Listener):
+    return await open_link(f"udpin:127.0.0.1:{port}", source_system=250, source_component=M.MAV_COMP_ID_MISSIONPLANNER,
+                           on_message=listener.on_message)
+
+
+def _scenario(tmp_path):
+    path = tmp_path / "world.toml"
+    path.write_text(WORLD)
+    scenario = load_scenario(path)
+    o = scenario.origin
+    return path, scenario, GeoPoint(lat_deg=o.lat_deg, lon_deg=o.lon_deg, alt_m=o.alt_m)
+
+
+def _off_script_m(msg, script, t_s: float, origin: GeoPoint) -> float:
+    return float(np.linalg.norm(report_from_message(msg).pos_enu_m(origin) - script.position_m(t_s)))
+
+
+def test_the_fleet_plays_its_scenarios_world_in_sim_time(sitl, tmp_path):
+    path, scenario, origin = _scenario(tmp_path)
+    adsb, target = scenario.traffic[0].script, scenario.target
+    vehicle = scenario.traffic[1].script
+    listen_port = free_udp_base(1)
+    listener = Listener()
+
+    async def main():
+        link = await _listen(listen_port, listener)
+        try:
+            sitl("--scenario", str(path), "--autopilot", "px4,ardupilot,px4", "--speedup", "4", "--world-start", "0",
+                 "--out", f"udp:127.0.0.1:{listen_port}", "--stream", "HEARTBEAT=1",
+                 "--stream", "LOCAL_POSITION_NED=40", count=3)
+            await listener.until(lambda: min(listener.clock_s.values(), default=0.0) >= 14.0)
+        finally:
+            await link.aclose()
+
+    asyncio.run(main())
+    heard = listener.heard
+    # ADS-B: each vehicle's autopilot forwards it, PX4 each report (2 Hz), ArduCopter its newest once a second.
+    # The aircraft flies north at 7 m/s along x = 70 m, so where a report has it says when it was made.
+    for sysid, interval_s in ((1, 0.5), (2, 1.0), (3, 0.5)):
+        reports = [(t, report_from_message(m)) for t, m in heard[("ADSB_VEHICLE", sysid)] if t is not None]
+        assert len(reports) >= 12 / interval_s, (sysid, len(reports))
+        made_s = np.array([(r.pos_enu_m(origin)[1] + 300.0) / 7.0 for _, r in reports])
+        assert np.allclose(np.diff(made_s[1:]), interval_s, atol=0.005), (sysid, np.diff(made_s))  # degE7: 1 cm
+        for (clock_s, report), t in zip(reports, made_s):
+            assert report.ident == 0xA1B2C3 and report.callsign == "DEHBX"
+            assert np.linalg.norm(report.pos_enu_m(origin) - adsb.position_m(t)) < POSITION_TOLERANCE_M
+            assert np.allclose(report.vel_enu_mps(), adsb.velocity_mps(t), atol=0.01)
+            # Sent when made (PX4), or the stored one up to half a second later (ArduCopter); the listener's
+            # clock is the vehicle's newest position report, at most a tick (25 ms) old.
+            lag_s = clock_s - t
+            assert -0.03 < lag_s < (0.03 if interval_s == 0.5 else 0.53), (sysid, clock_s, t)
+    # MAVLink senders: from their own system ids, once each (on vehicle 1's link), stamped with sim time.
+    for (kind, sysid), script, silent in ((("FOLLOW_TARGET", 200), target, None),
+                                          (("GLOBAL_POSITION_INT", 60), vehicle, (6.0, 9.0))):
+        msgs = [m for _, m in heard[(kind, sysid)]]
+        stamps = np.array([report_from_message(m).sample_time_s for m in msgs])
+        assert len(stamps) == len(set(stamps.tolist()))  # each report once, though three vehicles stream
+        gaps = np.diff(stamps)[1:]  # the first report goes out at the fleet's first tick, 25 ms in
+        stamps = stamps[1:]
+        if silent is None:
+            assert np.allclose(gaps, 0.2, atol=1e-3)
+        else:
+            assert np.allclose(np.delete(gaps, np.argmax(gaps)), 0.2, atol=1e-3)
+            assert stamps[np.argmax(gaps)] == pytest.approx(5.8) and gaps.max() == pytest.approx(3.2)
+        for t, msg in zip(stamps, msgs[1:]):
+            assert _off_script_m(msg, script, t, origin) < POSITION_TOLERANCE_M
+    assert {m.get_srcComponent() for _, m in heard[("FOLLOW_TARGET", 200)]} == {M.MAV_COMP_ID_MISSIONPLANNER}
+    assert not any(kind == "HEARTBEAT" for kind, _ in heard)  # the senders never pose as autopilots
+
+
+def test_no_traffic_and_no_target_leave_the_world_out(sitl, tmp_path):
+    path, _, _ = _scenario(tmp_path)
+    listen_port = free_udp_base(1)
+    listener = Listener()
+
+    async def main():
+        link = await _listen(listen_port, listener)
+        try:
+            sitl("--scenario", str(path), "--speedup", "4", "--world-start", "0", "--no-traffic",
+                 "--out", f"udp:127.0.0.1:{listen_port}", "--stream", "HEARTBEAT=1",
+                 "--stream", "LOCAL_POSITION_NED=40", count=3)
+            await listener.until(lambda: min(listener.clock_s.values(), default=0.0) >= 3.0)
+        finally:
+            await link.aclose()
+
+    asyncio.run(main())
+    assert {kind for kind, _ in listener.heard} == {"FOLLOW_TARGET"}
+
+
+def test_the_live_target_process_reports_on_its_own_clock_and_goes_silent_when_killed(tmp_path):
+    scenario = load_scenario("live-target-silent")
+    o = scenario.origin
+    origin = GeoPoint(lat_deg=o.lat_deg, lon_deg=o.lon_deg, alt_m=o.alt_m)
+    listen_port = free_udp_base(1)
+    listener = Listener()
+    process = None
+
+    async def main():
+        nonlocal process
+        link = await _listen(listen_port, listener)
+        try:
+            process = subprocess.Popen([sys.executable, "-m", "sitl_sim.live_target", "--scenario", "live-target-silent",
+                                        "--out", f"udp:127.0.0.1:{listen_port}", "--speedup", "20", "--sysid", "77"],
+                                       stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            assert re.match(r"live-target: follow-target sysid 77 at 5 Hz", process.stdout.readline())
+            heard = listener.heard[("FOLLOW_TARGET", 77)]
+            await listener.until(lambda: heard and report_from_message(heard[-1][1]).sample_time_s >= 150.0)
+            os.kill(process.pid, signal.SIGKILL)
+            process.wait(10)
+            count = len(heard)
+            await asyncio.sleep(0.5)  # 10 s of its clock
+            assert len(heard) == count
+        finally:
+            await link.aclose()
+            if process is not None and process.poll() is None:
+                process.kill()
+                process.wait(10)
+
+    asyncio.run(main())
+    msgs = [m for _, m in listener.heard[("FOLLOW_TARGET", 77)]]
+    stamps = np.array([report_from_message(m).sample_time_s for m in msgs])
+    assert not ((stamps >= 100.0) & (stamps < 140.0)).any()
+    before, after = stamps[stamps < 100.0], stamps[stamps >= 140.0]
+    # Each report is stamped when it is sent, at or (by the wake-up of its sleep) just after its grid point.
+    assert 99.6 <= before.max() < 100.0 and 140.0 <= after.min() < 140.4
+    gaps = np.diff(stamps)
+    assert gaps.min() > 0.1 and np.median(gaps) == pytest.approx(0.2, abs=0.02)
+    for t, msg in zip(stamps, msgs):
+        assert np.linalg.norm(report_from_message(msg).pos_enu_m(origin) - scenario.target.position_m(t)) \
+            < POSITION_TOLERANCE_M
