@@ -7,6 +7,7 @@ import os
 import re
 import signal
 import subprocess
+import threading
 import sys
 import time
 from collections import defaultdict
@@ -20,6 +21,7 @@ from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint
 from protocol.link import open_link
 from protocol.track_report import report_from_message
+from tests.fleet_process import GCS_RUN_TIMEOUT_S
 
 # degE7 is 1.1 cm of latitude, altitudes are whole mm: a report's position is the script's within this.
 POSITION_TOLERANCE_M = 0.03
@@ -218,3 +220,47 @@ def test_the_live_target_process_reports_on_its_own_clock_and_goes_silent_when_k
     for t, msg in zip(stamps, msgs):
         assert np.linalg.norm(report_from_message(msg).pos_enu_m(origin) - scenario.target.position_m(t)) \
             < POSITION_TOLERANCE_M
+
+
+@pytest.mark.slow
+def test_the_world_starts_when_a_ground_station_has_the_fleet_up(sitl, gcs, tmp_path):
+    from pymavlink import mavutil
+
+    scenario = load_scenario("live-intruder-adsb")
+    o = scenario.origin
+    origin = GeoPoint(lat_deg=o.lat_deg, lon_deg=o.lon_deg, alt_m=o.alt_m)
+    listen_port = free_udp_base(1)
+    heard: list = []
+    done = threading.Event()
+    listener = mavutil.mavlink_connection(f"udpin:127.0.0.1:{listen_port}", source_system=250)
+
+    def listen() -> None:  # a thread of its own: gcs run below blocks this one
+        while not done.is_set():
+            msg = listener.recv_match(type=["ADSB_VEHICLE", "GLOBAL_POSITION_INT"], blocking=True, timeout=0.2)
+            if msg is not None:
+                heard.append(msg)
+
+    thread = threading.Thread(target=listen, daemon=True)
+    thread.start()
+    try:
+        fleet = sitl("--scenario", "live-intruder-adsb", "--speedup", "4", "--out", f"udp:127.0.0.1:{listen_port}",
+                     count=3)
+        urls = [f"udpout:127.0.0.1:{fleet.base_port + i}" for i in range(3)]
+        flight = gcs("run", "live-intruder-adsb", "--duration", "10", "--no-dashboard", "--connect", *urls,
+                     timeout_s=GCS_RUN_TIMEOUT_S)
+    finally:
+        done.set()
+        thread.join(5)
+        listener.close()
+    assert flight.returncode == 0, flight.stderr
+    first = next(i for i, m in enumerate(heard) if m.get_type() == "ADSB_VEHICLE")
+    # Nothing before the world's start, and then the aircraft where its script has it at t = 0.
+    assert np.linalg.norm(report_from_message(heard[first]).pos_enu_m(origin) - scenario.traffic[0].script.position_m(0.0)) \
+        < POSITION_TOLERANCE_M
+    for sysid in (1, 2, 3):
+        heights = [m.relative_alt / 1e3 for m in heard[:first]
+                   if m.get_type() == "GLOBAL_POSITION_INT" and m.get_srcSystem() == sysid]
+        assert min(heights) < 1.0, sysid  # it stood on the ground, the world waiting
+        assert heights[-1] == pytest.approx(scenario.z_d_m, abs=0.4), sysid  # and started once it was up
+    forwarders = {m.get_srcSystem() for m in heard[first:] if m.get_type() == "ADSB_VEHICLE"}
+    assert forwarders == {1, 2, 3}
