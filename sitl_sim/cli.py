@@ -104,15 +104,7 @@ def _fault(kind: str) -> Callable[[str], Fault]:
 
 
 def _world_start(text: str) -> str | float:
-    if text == WORLD_START_UP:
-        return text
-    try:
-        start_s = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected {WORLD_START_UP} or seconds of sim time, got {text!r}") from None
-    if not (math.isfinite(start_s) and start_s >= 0):
-        raise argparse.ArgumentTypeError(f"{text!r}: the start must be a non-negative number of seconds")
-    return start_s
+    return text if text == WORLD_START_UP else non_negative(f"seconds of sim time (or {WORLD_START_UP})")(text)
 
 
 def _parent_pid(text: str) -> int:

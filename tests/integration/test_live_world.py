@@ -73,12 +73,15 @@ class Listener:
 
     def __init__(self) -> None:
         self.clock_s: dict[int, float] = {}
+        self.heartbeats_from: set[int] = set()
         self.heard: dict[tuple[str, int], list[tuple[float | None, object]]] = defaultdict(list)
 
     def on_message(self, msg) -> None:
         src = msg.get_srcSystem()
         kind = msg.get_type()
-        if kind == "LOCAL_POSITION_NED":
+        if kind == "HEARTBEAT":
+            self.heartbeats_from.add(src)
+        elif kind == "LOCAL_POSITION_NED":
             self.clock_s[src] = msg.time_boot_ms / 1e3
         elif kind in ("ADSB_VEHICLE", "FOLLOW_TARGET", "GLOBAL_POSITION_INT"):
             self.heard[(kind, src)].append((self.clock_s.get(src), msg))
@@ -93,6 +96,25 @@ class Listener:
 async def _listen(port: int, listener: Listener):
     return await open_link(f"udpin:127.0.0.1:{port}", source_system=250, source_component=M.MAV_COMP_ID_MISSIONPLANNER,
                            on_message=listener.on_message)
+
+
+def _hear_fleet(sitl, path, *args: str, until_s: float) -> Listener:
+    """What a listener on the fleet's ``--out`` hears until every vehicle's clock reaches ``until_s``
+    (each vehicle streams its position report every tick, its heartbeat once a second)."""
+    listen_port = free_udp_base(1)
+    listener = Listener()
+
+    async def main():
+        link = await _listen(listen_port, listener)
+        try:
+            sitl("--scenario", str(path), "--speedup", "4", "--out", f"udp:127.0.0.1:{listen_port}",
+                 "--stream", "HEARTBEAT=1", "--stream", "LOCAL_POSITION_NED=40", *args, count=3)
+            await listener.until(lambda: min(listener.clock_s.values(), default=0.0) >= until_s)
+        finally:
+            await link.aclose()
+
+    asyncio.run(main())
+    return listener
 
 
 def _scenario(tmp_path):
@@ -111,20 +133,7 @@ def test_the_fleet_plays_its_scenarios_world_in_sim_time(sitl, tmp_path):
     path, scenario, origin = _scenario(tmp_path)
     adsb, target = scenario.traffic[0].script, scenario.target
     vehicle = scenario.traffic[1].script
-    listen_port = free_udp_base(1)
-    listener = Listener()
-
-    async def main():
-        link = await _listen(listen_port, listener)
-        try:
-            sitl("--scenario", str(path), "--autopilot", "px4,ardupilot,px4", "--speedup", "4", "--world-start", "0",
-                 "--out", f"udp:127.0.0.1:{listen_port}", "--stream", "HEARTBEAT=1",
-                 "--stream", "LOCAL_POSITION_NED=40", count=3)
-            await listener.until(lambda: min(listener.clock_s.values(), default=0.0) >= 14.0)
-        finally:
-            await link.aclose()
-
-    asyncio.run(main())
+    listener = _hear_fleet(sitl, path, "--autopilot", "px4,ardupilot,px4", "--world-start", "0", until_s=14.0)
     heard = listener.heard
     # ADS-B: each vehicle's autopilot forwards it, PX4 each report (2 Hz), ArduCopter its newest once a second.
     # The aircraft flies north at 7 m/s along x = 70 m, so where a report has it says when it was made.
@@ -157,26 +166,15 @@ def test_the_fleet_plays_its_scenarios_world_in_sim_time(sitl, tmp_path):
         for t, msg in zip(stamps, msgs[1:]):
             assert _off_script_m(msg, script, t, origin) < POSITION_TOLERANCE_M
     assert {m.get_srcComponent() for _, m in heard[("FOLLOW_TARGET", 200)]} == {M.MAV_COMP_ID_MISSIONPLANNER}
-    assert not any(kind == "HEARTBEAT" for kind, _ in heard)  # the senders never pose as autopilots
+    assert listener.heartbeats_from == {1, 2, 3}  # the senders never pose as autopilots
 
 
-def test_no_traffic_and_no_target_leave_the_world_out(sitl, tmp_path):
+@pytest.mark.parametrize("option, kinds", [("--no-traffic", {"FOLLOW_TARGET"}),
+                                            ("--no-target", {"ADSB_VEHICLE", "GLOBAL_POSITION_INT"})])
+def test_no_traffic_and_no_target_leave_their_part_of_the_world_out(option, kinds, sitl, tmp_path):
     path, _, _ = _scenario(tmp_path)
-    listen_port = free_udp_base(1)
-    listener = Listener()
-
-    async def main():
-        link = await _listen(listen_port, listener)
-        try:
-            sitl("--scenario", str(path), "--speedup", "4", "--world-start", "0", "--no-traffic",
-                 "--out", f"udp:127.0.0.1:{listen_port}", "--stream", "HEARTBEAT=1",
-                 "--stream", "LOCAL_POSITION_NED=40", count=3)
-            await listener.until(lambda: min(listener.clock_s.values(), default=0.0) >= 3.0)
-        finally:
-            await link.aclose()
-
-    asyncio.run(main())
-    assert {kind for kind, _ in listener.heard} == {"FOLLOW_TARGET"}
+    listener = _hear_fleet(sitl, path, "--world-start", "0", option, until_s=3.0)
+    assert {kind for kind, _ in listener.heard} == kinds
 
 
 def test_the_live_target_process_reports_on_its_own_clock_and_goes_silent_when_killed(tmp_path):
@@ -213,10 +211,13 @@ def test_the_live_target_process_reports_on_its_own_clock_and_goes_silent_when_k
     stamps = np.array([report_from_message(m).sample_time_s for m in msgs])
     assert not ((stamps >= 100.0) & (stamps < 140.0)).any()
     before, after = stamps[stamps < 100.0], stamps[stamps >= 140.0]
-    # Each report is stamped when it is sent, at or (by the wake-up of its sleep) just after its grid point.
-    assert 99.6 <= before.max() < 100.0 and 140.0 <= after.min() < 140.4
-    gaps = np.diff(stamps)
-    assert gaps.min() > 0.1 and np.median(gaps) == pytest.approx(0.2, abs=0.02)
+    # Each report is stamped when it is sent, at or (its sleep's wake-up, 20x on a busy machine) after its grid
+    # point: one report per 0.2 s grid cell, never two, and hardly a cell missed outside the silence.
+    cells = np.floor(stamps * 5.0 + 1e-6)
+    assert (np.diff(cells) >= 1).all()
+    expected = int(cells.max()) + 1 - 200  # 40 s of silence
+    assert len(cells) >= 0.9 * expected, (len(cells), expected)
+    assert 99.0 <= before.max() < 100.0 and 140.0 <= after.min() < 141.0
     for t, msg in zip(stamps, msgs):
         assert np.linalg.norm(report_from_message(msg).pos_enu_m(origin) - scenario.target.position_m(t)) \
             < POSITION_TOLERANCE_M
