@@ -263,12 +263,16 @@ def _layout(args: argparse.Namespace) -> tuple[np.ndarray, GeoPoint, Scenario | 
 
 def _world(args: argparse.Namespace, scenario: Scenario | None) -> dict[str, object]:
     """The FleetConfig fields of the scenario's live world, as the options leave it."""
+    from protocol.track_report import SOURCE_ADSB
     from sitl_sim.fleet import FleetError
     from sitl_sim.traffic import scenario_senders
 
     if scenario is None:
         return {}
     senders = scenario_senders(scenario, traffic=not args.no_traffic, target=not args.no_target)
+    if args.shard is not None and args.shard[0] != 0:
+        # Every shard's vehicles forward the ADS-B they hear; a MAVLink sender is one system, so one shard plays it.
+        senders = tuple(s for s in senders if s.source == SOURCE_ADSB)
     if not senders:
         return {}
     if args.world_start == WORLD_START_UP:

@@ -128,3 +128,14 @@ def test_the_live_target_needs_a_live_target(capsys):
     assert live_target.main(["--scenario", "paper-three", "--out", "udp:127.0.0.1:9"]) == 2
     err = capsys.readouterr().err
     assert "has no live target" in err and err.count("\n") == 1
+
+
+def test_a_shard_other_than_the_first_leaves_the_mavlink_senders_to_it():
+    from gcs.scenarios.scenario import load_scenario
+    from sitl_sim.cli import _world
+
+    scenario = load_scenario("live-target-turns")
+    first, second = (_world(build_parser().parse_args(["--scenario", "live-target-turns", "--shard", shard]), scenario)
+                     for shard in ("0/2", "1/2"))
+    assert [s.label for s in first["world"]] == ["follow-target sysid 200"]
+    assert second == {}
