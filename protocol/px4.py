@@ -124,7 +124,10 @@ PX4 = AutopilotFamily(
     param_encoding=ParamEncoding.BYTEWISE,
     mission=PX4_MISSION,
     unknown_param_error=True,  # PARAM_ERROR DOES_NOT_EXIST for a read or set of a name it lacks (PX4 main)
-    adsb_forwarding=AdsbForwarding(pass_interval_s=None),  # MavlinkStreamADSBVehicle: each new transponder_report
+    # MavlinkStreamADSBVehicle: each new transponder_report, with the flags it maps.
+    adsb_forwarding=AdsbForwarding(pass_interval_s=None, kept_flags=(
+        M.ADSB_FLAGS_VALID_COORDS | M.ADSB_FLAGS_VALID_ALTITUDE | M.ADSB_FLAGS_VALID_HEADING
+        | M.ADSB_FLAGS_VALID_VELOCITY | M.ADSB_FLAGS_VALID_CALLSIGN | M.ADSB_FLAGS_VALID_SQUAWK)),
     # The firmware's bits less FTP, SET_ATTITUDE_TARGET and FLIGHT_TERMINATION, which the personality
     # does not do. Like the firmware it takes SET_POSITION_TARGET_GLOBAL_INT without the bit saying so.
     capabilities=(M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT

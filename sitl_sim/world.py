@@ -136,8 +136,12 @@ class FleetWorld:
             if not up:
                 continue
             relay.heard(adsb, now_s)
+            kept_flags = relay.forwarding.kept_flags
             for report in relay.due(now_s):
-                endpoint.link.send(adsb_vehicle_message(endpoint.link.mav, report))
+                msg = adsb_vehicle_message(endpoint.link.mav, report)
+                if kept_flags is not None:
+                    msg.flags &= kept_flags
+                endpoint.link.send(msg)
                 self.forwarded += 1
 
     def summary(self) -> str:

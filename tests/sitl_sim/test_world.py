@@ -74,6 +74,15 @@ def test_adsb_goes_out_from_every_vehicle_and_a_mavlink_sender_once():
     assert world.summary().startswith("live world: 2 senders, 6 MAVLink reports sent, 5 ADSB_VEHICLE forwarded")
 
 
+def test_px4_passes_on_the_flags_it_maps_and_arducopter_all_it_heard():
+    world, (px4, ardupilot) = _world(start_s=0.0)
+    world.tick(0.0, heights_m=[0.0, 0.0], armed=[False, False], radio_up=[True, True])
+    (via_px4,), (via_ardupilot,) = px4.link.sent, ardupilot.link.sent
+    assert via_ardupilot.flags & M.ADSB_FLAGS_VERTICAL_VELOCITY_VALID and via_ardupilot.flags & M.ADSB_FLAGS_SIMULATED
+    assert via_px4.flags == via_ardupilot.flags & ~(M.ADSB_FLAGS_VERTICAL_VELOCITY_VALID | M.ADSB_FLAGS_SIMULATED)
+    assert via_px4.flags & M.ADSB_FLAGS_VALID_VELOCITY
+
+
 def test_a_vehicle_whose_radio_is_down_neither_forwards_nor_hears():
     world, (px4, ardupilot) = _world(start_s=0.0)
     world.tick(0.0, heights_m=[0.0, 0.0], armed=[False, False], radio_up=[False, True])
