@@ -98,7 +98,7 @@ async def _listen(port: int, listener: Listener):
                            on_message=listener.on_message)
 
 
-def _hear_fleet(sitl, path, *args: str, until_s: float) -> Listener:
+def _hear_fleet(sitl, path, *args: str, until_s: float, pace: tuple[str, ...] = ("--speedup", "4")) -> Listener:
     """What a listener on the fleet's ``--out`` hears until every vehicle's clock reaches ``until_s``
     (each vehicle streams its position report every tick, its heartbeat once a second)."""
     listen_port = free_udp_base(1)
@@ -107,7 +107,7 @@ def _hear_fleet(sitl, path, *args: str, until_s: float) -> Listener:
     async def main():
         link = await _listen(listen_port, listener)
         try:
-            sitl("--scenario", str(path), "--speedup", "4", "--out", f"udp:127.0.0.1:{listen_port}",
+            sitl("--scenario", str(path), *pace, "--out", f"udp:127.0.0.1:{listen_port}",
                  "--stream", "HEARTBEAT=1", "--stream", "LOCAL_POSITION_NED=40", *args, count=3)
             await listener.until(lambda: min(listener.clock_s.values(), default=0.0) >= until_s)
         finally:
@@ -129,11 +129,13 @@ def _off_script_m(msg, script, t_s: float, origin: GeoPoint) -> float:
     return float(np.linalg.norm(report_from_message(msg).pos_enu_m(origin) - script.position_m(t_s)))
 
 
-def test_the_fleet_plays_its_scenarios_world_in_sim_time(sitl, tmp_path):
+@pytest.mark.parametrize("pace", [("--speedup", "4"), ("--lockstep", "--speedup", "8")])
+def test_the_fleet_plays_its_scenarios_world_in_sim_time(pace, sitl, tmp_path):
     path, scenario, origin = _scenario(tmp_path)
     adsb, target = scenario.traffic[0].script, scenario.target
     vehicle = scenario.traffic[1].script
-    listener = _hear_fleet(sitl, path, "--autopilot", "px4,ardupilot,px4", "--world-start", "0", until_s=14.0)
+    listener = _hear_fleet(sitl, path, "--autopilot", "px4,ardupilot,px4", "--world-start", "0", until_s=14.0,
+                           pace=pace)
     heard = listener.heard
     # ADS-B: each vehicle's autopilot forwards it, PX4 each report (2 Hz), ArduCopter its newest once a second.
     # The aircraft flies north at 7 m/s along x = 70 m, so where a report has it says when it was made.
