@@ -48,12 +48,14 @@ class AdsbForwarding:
             unchanged), in passes that start at most this often (ArduPilot's AP_ADSB: 1 s); None: it
             forwards every report as it arrives (PX4's ADSB_VEHICLE stream of ``transponder_report``).
         keep_s: an aircraft not heard for this long leaves the list (AP_ADSB's VEHICLE_TIMEOUT_MS, 5 s).
+        list_max: it keeps at most this many aircraft (ADSB_LIST_MAX, 25); 0: no list.
         kept_flags: the ADSB_FLAGS it passes on (PX4 maps six through its transponder_report and drops the
             rest, vertical velocity and simulated among them); None: the flags as received (ArduPilot).
     """
 
     pass_interval_s: float | None
     keep_s: float = 0.0
+    list_max: int = 0
     kept_flags: int | None = None
 
 

@@ -3,7 +3,9 @@
 The endpoint holds the vehicle's link and hands each decoded message to the part that
 answers it: commands (:mod:`sitl_sim.commands`), setpoints (:mod:`sitl_sim.setpoints`),
 parameters (:mod:`sitl_sim.param_server`), stream requests (:mod:`sitl_sim.streams`),
-missions, fences and rally points (:mod:`sitl_sim.mission_server`), FTP (:mod:`sitl_sim.ftp`);
+missions, fences and rally points (:mod:`sitl_sim.mission_server`), FTP (:mod:`sitl_sim.ftp`),
+ADS-B traffic (ADSB_VEHICLE from a receiver on its link, or :meth:`VehicleEndpoint.hear_adsb` from
+the fleet's world, forwarded as the family does, :class:`sitl_sim.traffic.AdsbRelay`);
 it sends their replies, the autopilot's events as STATUSTEXT,
 and on every tick the telemetry that is due (:mod:`sitl_sim.telemetry`, built from the
 fleet's state, which the endpoint reads and never integrates). What differs between
@@ -22,6 +24,7 @@ from protocol.autopilot_family import MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME
 from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint, enu_to_geodetic, used_fields
 from protocol.link import Link
+from protocol.track_report import TrackReport, adsb_vehicle_message, report_from_message
 from sitl_sim.autopilot import Autopilot
 from sitl_sim.battery import Battery
 from sitl_sim.commands import CommandHandler, follow_up_message
@@ -32,6 +35,7 @@ from sitl_sim.param_server import ParamServer
 from sitl_sim.setpoints import BadCoordinates, global_target, local_target
 from sitl_sim.streams import DUE_TOLERANCE_S, StreamSchedule
 from sitl_sim.telemetry import PhysicalState, VehicleTelemetry
+from sitl_sim.traffic import AdsbRelay
 
 # At most one STATUSTEXT about packets dropped for their signature per this much sim time
 # (one per packet would flood the link a ground station without the key is reading); the
@@ -90,6 +94,8 @@ class VehicleEndpoint:
         self.param_server = ParamServer(table=autopilot.params, encoding=facts.param_encoding, warn=self._warn,
                                         unknown_error=facts.unknown_param_error)
         self.mission = MissionServer(facts=facts.mission, home=self.home, say=autopilot.say)
+        self.adsb = AdsbRelay(facts.adsb_forwarding)
+        self.adsb_forwarded = 0  # ADSB_VEHICLE messages sent
         self._handlers: dict[int, Callable[[M.MAVLink_message], None]] = {
             M.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
             M.MAVLINK_MSG_ID_COMMAND_LONG: self._on_command_long,
@@ -105,6 +111,7 @@ class VehicleEndpoint:
             **{msg_id: self._on_mission for msg_id in MissionServer.message_ids},
             M.MAVLINK_MSG_ID_PING: self._on_ping,
             M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: self._on_ftp,
+            M.MAVLINK_MSG_ID_ADSB_VEHICLE: self._on_adsb_vehicle,
         }
 
     # Set by the fleet when the vehicle signs: packets its links dropped for their signature so far.
@@ -231,7 +238,26 @@ class VehicleEndpoint:
             self.link.send(reply)
         self.flush_events()
 
+    def _on_adsb_vehicle(self, msg: M.MAVLink_message) -> None:
+        # An ADS-B receiver speaks MAVLink on one of the autopilot's ports: what it sends is what it heard.
+        self.hear_adsb([report_from_message(msg)], self.clock())
+
     # ----- sending -----
+    def hear_adsb(self, reports: list[TrackReport], now_s: float) -> None:
+        """The vehicle's ADS-B receiver hears ``reports`` at sim time ``now_s``; the autopilot forwards what
+        its family forwards at once."""
+        self.adsb.heard(reports, now_s)
+        self._forward_adsb(now_s)
+
+    def _forward_adsb(self, now_s: float) -> None:
+        kept_flags = self.adsb.forwarding.kept_flags
+        for report in self.adsb.due(now_s):
+            msg = adsb_vehicle_message(self.link.mav, report)
+            if kept_flags is not None:
+                msg.flags &= kept_flags
+            self.link.send(msg)
+            self.adsb_forwarded += 1
+
     def flush_events(self) -> None:
         """Send the autopilot's pending events as STATUSTEXT."""
         ap = self.autopilot
@@ -248,6 +274,8 @@ class VehicleEndpoint:
         if not reports_only and now_s >= self.mission.next_poll_s:  # re-requests, timeouts, MISSION_CURRENT
             for reply in self.mission.poll(now_s):
                 self.link.send(reply)
+        if not reports_only and self.adsb.holding:  # ArduCopter's passes over its list of aircraft
+            self._forward_adsb(now_s)
         if self.autopilot.events:
             self.flush_events()
         streams = self.streams

@@ -388,11 +388,11 @@ class SitlFleet:
         for endpoint, state, up in zip(self.endpoints, states, radio_up):
             if up:
                 endpoint.send_due(now, state, reports_only=True)
+        if self.world is not None:  # after the reports; before the other streams, which forward its ADS-B
+            self.world.tick(now, heights_m=snapshot.state[:, 2].tolist(), armed=armed, radio_up=radio_up)
         for endpoint, state, up in zip(self.endpoints, states, radio_up):
             if up:
                 endpoint.send_due(now, state)
-        if self.world is not None:
-            self.world.tick(now, heights_m=snapshot.state[:, 2].tolist(), armed=armed, radio_up=radio_up)
 
     def _apply_faults(self, index: int, now_s: float) -> None:
         """Bring vehicle ``index``'s scheduled kill or outage into effect at sim time ``now_s``."""

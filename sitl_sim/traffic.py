@@ -174,8 +174,15 @@ class AdsbRelay:
         for report in reports:
             if self.forwarding.pass_interval_s is None:
                 self._fresh.append(report)
-            else:
+            elif report.ident in self._aircraft or len(self._aircraft) < self.forwarding.list_max:
+                # A full list takes no newcomer (ArduPilot swaps out its furthest aircraft; the relay knows no
+                # distances): a flood of made-up addresses cannot grow it.
                 self._aircraft[report.ident] = (report, now_s)
+
+    @property
+    def holding(self) -> bool:
+        """Whether it holds aircraft it will send again without a new report (ArduCopter's list)."""
+        return bool(self._aircraft)
 
     def due(self, now_s: float) -> list[TrackReport]:
         """The ADSB_VEHICLE reports the autopilot sends at sim time ``now_s``."""

@@ -12,7 +12,8 @@ What goes where:
 
 * ADS-B traffic (ADSB_VEHICLE) is heard by every vehicle's ADS-B receiver and forwarded by its
   autopilot, from the vehicle's own ids, as its family does (:class:`sitl_sim.traffic.AdsbRelay`):
-  a ground station connected to three vehicles hears each aircraft from all three.
+  a ground station connected to three vehicles hears each aircraft from all three. (An
+  ADSB_VEHICLE that reaches a vehicle's link is taken as its receiver's, as the firmware does.)
 * A MAVLink sender (a non-formation vehicle's or tracker's GLOBAL_POSITION_INT, a target's
   FOLLOW_TARGET) sends from its own system id, unsigned (it has no key of the fleet's), once per
   report on the link of the fleet's first vehicle (to the peers it answers and every ``--out``);
@@ -28,10 +29,10 @@ from collections.abc import Sequence
 
 from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint
-from protocol.track_report import (SOURCE_ADSB, SOURCE_FOLLOW_TARGET, TrackReport, adsb_vehicle_message,
-                                   follow_target_message, global_position_int_message)
+from protocol.track_report import (SOURCE_ADSB, SOURCE_FOLLOW_TARGET, TrackReport, follow_target_message,
+                                   global_position_int_message)
 from sitl_sim.endpoint import VehicleEndpoint
-from sitl_sim.traffic import AdsbRelay, ScriptedSender, TrafficError, WorldSchedule
+from sitl_sim.traffic import ScriptedSender, TrafficError, WorldSchedule
 
 logger = logging.getLogger(__name__)
 
@@ -95,9 +96,7 @@ class FleetWorld:
         self.origin = origin
         self.start_s = start_s
         self.start_altitude_m = start_altitude_m
-        self.relays = [AdsbRelay(e.autopilot.facts.adsb_forwarding) for e in self.endpoints]
         self._packers = {id(s): sender_packer(s) for s in senders if s.source != SOURCE_ADSB}
-        self.forwarded = 0  # ADSB_VEHICLE messages the vehicles sent
         self.sent = 0  # messages the MAVLink senders sent
 
     def _started(self, now_s: float, heights_m: Sequence[float], armed: Sequence[bool]) -> bool:
@@ -132,22 +131,15 @@ class FleetWorld:
             for endpoint, up in zip(self.endpoints, radio_up):
                 if up:
                     endpoint.on_message(msg)
-        for endpoint, relay, up in zip(self.endpoints, self.relays, radio_up):
-            if not up:
-                continue
-            relay.heard(adsb, now_s)
-            kept_flags = relay.forwarding.kept_flags
-            for report in relay.due(now_s):
-                msg = adsb_vehicle_message(endpoint.link.mav, report)
-                if kept_flags is not None:
-                    msg.flags &= kept_flags
-                endpoint.link.send(msg)
-                self.forwarded += 1
+        if adsb:
+            for endpoint, up in zip(self.endpoints, radio_up):
+                if up:
+                    endpoint.hear_adsb(adsb, now_s)
 
     def summary(self) -> str:
         """One line: what the world sent."""
         return (f"live world: {len(self.schedule.senders)} senders, {self.sent} MAVLink reports sent, "
-                f"{self.forwarded} ADSB_VEHICLE forwarded by the vehicles"
+                f"{sum(e.adsb_forwarded for e in self.endpoints)} ADSB_VEHICLE forwarded by the vehicles"
                 + ("" if self.start_s is not None else "; never started (the fleet never stood armed at "
                    f"{self.start_altitude_m:g} m)"))
 

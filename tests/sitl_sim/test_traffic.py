@@ -166,3 +166,10 @@ def test_arducopter_sends_its_whole_list_in_one_pass():
     relay.heard(a + b, 0.0)
     assert [r.ident for r in relay.due(0.0)] == [1, 2]
     assert relay.due(0.5) == []
+
+
+def test_arducopters_list_holds_at_most_its_list_max():
+    relay = AdsbRelay(ARDUCOPTER.adsb_forwarding)
+    for ident in range(1, 100):
+        relay.heard(_adsb_reports([0.0], ident=ident)[0][1], 0.0)
+    assert [r.ident for r in relay.due(0.0)] == list(range(1, 26))

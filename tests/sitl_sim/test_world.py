@@ -1,20 +1,18 @@
 """The live world in the fleet: when it starts, who sends what, and the options' one-line errors."""
 from __future__ import annotations
 
-from types import SimpleNamespace
-
 import numpy as np
 import pytest
 
 from gcs.flight.demo import free_udp_base
 from gcs.formation.targets import StaticTarget
-from protocol.ardupilot import ARDUCOPTER
 from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint
-from protocol.px4 import PX4
 from protocol.track_report import SOURCE_ADSB, SOURCE_FOLLOW_TARGET
 from sitl_sim import live_target
+from sitl_sim.autopilot import make_autopilot
 from sitl_sim.cli import build_parser, main
+from sitl_sim.endpoint import VehicleEndpoint
 from sitl_sim.traffic import ScriptedSender, TrafficError
 from sitl_sim.world import FleetWorld
 
@@ -36,14 +34,25 @@ class FakeLink:
         self.frames.append(buf)
 
 
-def _endpoint(sysid: int, family):
-    heard: list = []
-    return SimpleNamespace(sysid=sysid, autopilot=SimpleNamespace(facts=family), link=FakeLink(sysid),
-                           on_message=heard.append, heard=heard)
+class Endpoint(VehicleEndpoint):
+    """A real vehicle endpoint on a :class:`FakeLink`, noting every message it is handed."""
+
+    def __init__(self, sysid: int, family: str) -> None:
+        super().__init__(autopilot=make_autopilot(family, system_id=sysid, home_enu_m=np.zeros(3)),
+                         link=FakeLink(sysid), fleet_origin=ORIGIN, clock=lambda: 0.0, read_state=lambda: None)
+        self.heard: list = []
+
+    def on_message(self, msg) -> None:
+        self.heard.append(msg)
+        super().on_message(msg)
+
+
+def _endpoint(sysid: int, family: str) -> Endpoint:
+    return Endpoint(sysid, family)
 
 
 def _world(**kwargs):
-    endpoints = [_endpoint(1, PX4), _endpoint(2, ARDUCOPTER)]
+    endpoints = [_endpoint(1, "px4"), _endpoint(2, "ardupilot")]
     senders = [ScriptedSender(source=SOURCE_ADSB, ident=0xABC, script=HERE, rate_hz=2.0),
                ScriptedSender(source=SOURCE_FOLLOW_TARGET, ident=200, script=HERE, rate_hz=5.0)]
     return FleetWorld(senders, endpoints, origin=ORIGIN, **kwargs), endpoints
@@ -93,7 +102,7 @@ def test_a_vehicle_whose_radio_is_down_neither_forwards_nor_hears():
 def test_a_sender_on_a_vehicles_system_id_is_refused():
     with pytest.raises(TrafficError, match="system id 2 is a vehicle of the fleet"):
         FleetWorld([ScriptedSender(source=SOURCE_FOLLOW_TARGET, ident=2, script=HERE, rate_hz=5.0)],
-                   [_endpoint(1, PX4), _endpoint(2, PX4)], origin=ORIGIN)
+                   [_endpoint(1, "px4"), _endpoint(2, "px4")], origin=ORIGIN)
 
 
 @pytest.mark.parametrize("text", ["-1", "soon", "nan"])
@@ -148,3 +157,20 @@ def test_a_shard_other_than_the_first_leaves_the_mavlink_senders_to_it():
                      for shard in ("0/2", "1/2"))
     assert [s.label for s in first["world"]] == ["follow-target sysid 200"]
     assert second == {}
+
+
+def test_an_adsb_vehicle_on_a_vehicles_link_is_its_receivers_report_and_forwarded():
+    from protocol.track_report import TrackReport, adsb_vehicle_message
+
+    receiver = M.MAVLink(None, srcSystem=1, srcComponent=M.MAV_COMP_ID_ADSB)
+    report = TrackReport.from_enu(source=SOURCE_ADSB, ident=0x123456, pos_enu_m=np.array([300.0, 0.0, 50.0]),
+                                  vel_enu_mps=np.array([0.0, 40.0, 0.0]), origin=ORIGIN, callsign="DLH1")
+    heard = M.MAVLink(None).parse_char(adsb_vehicle_message(receiver, report).pack(receiver))
+    px4, ardupilot = _endpoint(1, "px4"), _endpoint(2, "ardupilot")
+    for endpoint in (px4, ardupilot):
+        endpoint.on_message(heard)
+    for endpoint in (px4, ardupilot):
+        (forwarded,) = endpoint.link.sent
+        assert forwarded.get_type() == "ADSB_VEHICLE" and forwarded.get_srcSystem() == endpoint.sysid
+        assert (forwarded.ICAO_address, forwarded.lat, forwarded.lon, forwarded.heading, forwarded.hor_velocity) == (
+            heard.ICAO_address, heard.lat, heard.lon, heard.heading, heard.hor_velocity)
