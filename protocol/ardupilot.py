@@ -132,7 +132,7 @@ ARDUCOPTER = AutopilotFamily(
     mission=ARDUCOPTER_MISSION,
     unknown_param_error=False,  # a read or set of an unknown name goes unanswered (4.7-dev SITL)
     # AP_ADSB::send_adsb_vehicle, VEHICLE_TIMEOUT_MS, ADSB_LIST_MAX
-    adsb_forwarding=AdsbForwarding(pass_interval_s=1.0, keep_s=5.0, list_max=25),
+    adsb_forwarding=AdsbForwarding(streamed=True, pass_interval_s=1.0, keep_s=5.0, list_max=25),
     # The firmware's bits (it sets no PARAM_ENCODE_* bit; ground stations know ArduPilot C-casts) less
     # FTP, SET_ATTITUDE_TARGET, TERRAIN, FLIGHT_TERMINATION and COMPASS_CALIBRATION, which the
     # personality does not do.

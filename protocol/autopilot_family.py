@@ -44,16 +44,19 @@ class AdsbForwarding:
     """How an autopilot forwards the ADSB_VEHICLE reports its ADS-B receiver hears to its ground station.
 
     Attributes:
-        pass_interval_s: it sends its list of aircraft, each one's newest report as received (its ``tslc``
-            unchanged), in passes that start at most this often (ArduPilot's AP_ADSB: 1 s); None: it
-            forwards every report as it arrives (PX4's ADSB_VEHICLE stream of ``transponder_report``).
-        keep_s: an aircraft not heard for this long leaves the list (AP_ADSB's VEHICLE_TIMEOUT_MS, 5 s).
-        list_max: it keeps at most this many aircraft (ADSB_LIST_MAX, 25); 0: no list.
+        streamed: it sends its list of aircraft as the ADSB_VEHICLE stream, one aircraft per message,
+            each one's newest report as received, and only once a ground station asks for the stream
+            (ArduPilot's AP_ADSB: ArduCopter SITL streams nothing unasked); False: it forwards every
+            report as it arrives, unasked (PX4's ADSB_VEHICLE stream of ``transponder_report``).
+        pass_interval_s: streamed: a new pass over the list starts at most this often (AP_ADSB: 1 s).
+        keep_s: streamed: an aircraft not heard for this long leaves the list (VEHICLE_TIMEOUT_MS, 5 s).
+        list_max: streamed: it keeps at most this many aircraft (ADSB_LIST_MAX, 25).
         kept_flags: the ADSB_FLAGS it passes on (PX4 maps six through its transponder_report and drops the
             rest, vertical velocity and simulated among them); None: the flags as received (ArduPilot).
     """
 
-    pass_interval_s: float | None
+    streamed: bool
+    pass_interval_s: float = 0.0
     keep_s: float = 0.0
     list_max: int = 0
     kept_flags: int | None = None

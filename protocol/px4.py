@@ -125,7 +125,7 @@ PX4 = AutopilotFamily(
     mission=PX4_MISSION,
     unknown_param_error=True,  # PARAM_ERROR DOES_NOT_EXIST for a read or set of a name it lacks (PX4 main)
     # MavlinkStreamADSBVehicle: each new transponder_report, with the flags it maps.
-    adsb_forwarding=AdsbForwarding(pass_interval_s=None, kept_flags=(
+    adsb_forwarding=AdsbForwarding(streamed=False, kept_flags=(
         M.ADSB_FLAGS_VALID_COORDS | M.ADSB_FLAGS_VALID_ALTITUDE | M.ADSB_FLAGS_VALID_HEADING
         | M.ADSB_FLAGS_VALID_VELOCITY | M.ADSB_FLAGS_VALID_CALLSIGN | M.ADSB_FLAGS_VALID_SQUAWK)),
     # The firmware's bits less FTP, SET_ATTITUDE_TARGET and FLIGHT_TERMINATION, which the personality

@@ -5,7 +5,8 @@ answers it: commands (:mod:`sitl_sim.commands`), setpoints (:mod:`sitl_sim.setpo
 parameters (:mod:`sitl_sim.param_server`), stream requests (:mod:`sitl_sim.streams`),
 missions, fences and rally points (:mod:`sitl_sim.mission_server`), FTP (:mod:`sitl_sim.ftp`),
 ADS-B traffic (ADSB_VEHICLE from a receiver on its link, or :meth:`VehicleEndpoint.hear_adsb` from
-the fleet's world, forwarded as the family does, :class:`sitl_sim.traffic.AdsbRelay`);
+the fleet's world, forwarded as the family does, :class:`sitl_sim.traffic.AdsbRelay`: at once, or
+as the ADSB_VEHICLE stream once asked for);
 it sends their replies, the autopilot's events as STATUSTEXT,
 and on every tick the telemetry that is due (:mod:`sitl_sim.telemetry`, built from the
 fleet's state, which the endpoint reads and never integrates). What differs between
@@ -82,7 +83,11 @@ class VehicleEndpoint:
         self._global_frames = facts.global_frames
         self.telemetry = VehicleTelemetry(autopilot=autopilot, home=self.home, home_enu_m=self.home_enu_m,
                                           battery=Battery(read_consumed_mah))
+        self.adsb = AdsbRelay(facts.adsb_forwarding)
+        self.adsb_forwarded = 0  # ADSB_VEHICLE messages sent
         builders = self.telemetry.builders
+        if facts.adsb_forwarding.streamed:
+            builders[M.MAVLINK_MSG_ID_ADSB_VEHICLE] = self._adsb_stream
         self.streams = StreamSchedule(
             defaults_s=default_intervals_s if default_intervals_s is not None else facts.default_intervals_s,
             builders=builders, clock=clock, say=lambda text: autopilot.say(M.MAV_SEVERITY_WARNING, text),
@@ -94,8 +99,6 @@ class VehicleEndpoint:
         self.param_server = ParamServer(table=autopilot.params, encoding=facts.param_encoding, warn=self._warn,
                                         unknown_error=facts.unknown_param_error)
         self.mission = MissionServer(facts=facts.mission, home=self.home, say=autopilot.say)
-        self.adsb = AdsbRelay(facts.adsb_forwarding)
-        self.adsb_forwarded = 0  # ADSB_VEHICLE messages sent
         self._handlers: dict[int, Callable[[M.MAVLink_message], None]] = {
             M.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
             M.MAVLINK_MSG_ID_COMMAND_LONG: self._on_command_long,
@@ -244,19 +247,23 @@ class VehicleEndpoint:
 
     # ----- sending -----
     def hear_adsb(self, reports: list[TrackReport], now_s: float) -> None:
-        """The vehicle's ADS-B receiver hears ``reports`` at sim time ``now_s``; the autopilot forwards what
-        its family forwards at once."""
+        """The vehicle's ADS-B receiver hears ``reports`` at sim time ``now_s``: a family that forwards as it
+        hears sends them at once; a streaming one when its ADSB_VEHICLE stream is due."""
         self.adsb.heard(reports, now_s)
-        self._forward_adsb(now_s)
-
-    def _forward_adsb(self, now_s: float) -> None:
         kept_flags = self.adsb.forwarding.kept_flags
-        for report in self.adsb.due(now_s):
+        for report in self.adsb.fresh():
             msg = adsb_vehicle_message(self.link.mav, report)
             if kept_flags is not None:
                 msg.flags &= kept_flags
             self.link.send(msg)
             self.adsb_forwarded += 1
+
+    def _adsb_stream(self, now_s: float, state: PhysicalState) -> M.MAVLink_message | None:
+        report = self.adsb.next_report(now_s)
+        if report is None:
+            return None
+        self.adsb_forwarded += 1
+        return adsb_vehicle_message(self.link.mav, report)
 
     def flush_events(self) -> None:
         """Send the autopilot's pending events as STATUSTEXT."""
@@ -274,8 +281,6 @@ class VehicleEndpoint:
         if not reports_only and now_s >= self.mission.next_poll_s:  # re-requests, timeouts, MISSION_CURRENT
             for reply in self.mission.poll(now_s):
                 self.link.send(reply)
-        if not reports_only and self.adsb.holding:  # ArduCopter's passes over its list of aircraft
-            self._forward_adsb(now_s)
         if self.autopilot.events:
             self.flush_events()
         streams = self.streams

@@ -160,43 +160,47 @@ class WorldSchedule:
 class AdsbRelay:
     """What one vehicle's autopilot forwards of the ADS-B reports its receiver hears (its family's way).
 
-    Call :meth:`heard` with each report as the receiver gets it, then :meth:`due` on the vehicle's
-    clock; :meth:`due` returns what the autopilot sends now, in order.
+    Call :meth:`heard` with each report as the receiver gets it. A family that forwards as it hears
+    (PX4) sends :meth:`fresh`; a streaming one (ArduCopter) sends :meth:`next_report` each time its
+    ADSB_VEHICLE stream is due, as AP_ADSB's ``send_adsb_vehicle`` does: one aircraft per message,
+    a new pass over the list at most every ``pass_interval_s`` (counted, as there, from a pass start
+    of 0 s, so the first pass after boot is followed at once by a second).
     """
 
     forwarding: AdsbForwarding
     _fresh: list[TrackReport] = field(default_factory=list)
     _aircraft: dict[int, tuple[TrackReport, float]] = field(default_factory=dict)  # ICAO -> (report, heard at)
-    _pass_start_s: float = -math.inf
+    _send_index: int = 0
+    _pass_start_s: float = 0.0
 
     def heard(self, reports: Iterable[TrackReport], now_s: float) -> None:
         """The receiver's reports of sim time ``now_s``."""
         for report in reports:
-            if self.forwarding.pass_interval_s is None:
+            if not self.forwarding.streamed:
                 self._fresh.append(report)
             elif report.ident in self._aircraft or len(self._aircraft) < self.forwarding.list_max:
                 # A full list takes no newcomer (ArduPilot swaps out its furthest aircraft; the relay knows no
                 # distances): a flood of made-up addresses cannot grow it.
                 self._aircraft[report.ident] = (report, now_s)
 
-    @property
-    def holding(self) -> bool:
-        """Whether it holds aircraft it will send again without a new report (ArduCopter's list)."""
-        return bool(self._aircraft)
+    def fresh(self) -> list[TrackReport]:
+        """The reports heard since the last call (a family that forwards as it hears)."""
+        fresh, self._fresh = self._fresh, []
+        return fresh
 
-    def due(self, now_s: float) -> list[TrackReport]:
-        """The ADSB_VEHICLE reports the autopilot sends at sim time ``now_s``."""
-        interval = self.forwarding.pass_interval_s
-        if interval is None:
-            fresh, self._fresh = self._fresh, []
-            return fresh
+    def next_report(self, now_s: float) -> TrackReport | None:
+        """The aircraft the ADSB_VEHICLE stream sends at sim time ``now_s``, if any (a streaming family)."""
         keep = self.forwarding.keep_s
         for ident in [i for i, (_, heard) in self._aircraft.items() if now_s - heard > keep]:
             del self._aircraft[ident]
-        if not self._aircraft or now_s - self._pass_start_s < interval - DUE_TOLERANCE_S:
-            return []
-        self._pass_start_s = now_s
-        return [report for report, _ in self._aircraft.values()]
+        if self._send_index >= len(self._aircraft):
+            if not self._aircraft or now_s - self._pass_start_s < self.forwarding.pass_interval_s - DUE_TOLERANCE_S:
+                return None
+            self._pass_start_s = now_s
+            self._send_index = 0
+        report = list(self._aircraft.values())[self._send_index][0]
+        self._send_index += 1
+        return report
 
 
 # The system id a scripted live target sends from when its scenario names none (any sender will do

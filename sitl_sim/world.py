@@ -11,9 +11,9 @@ before.
 What goes where:
 
 * ADS-B traffic (ADSB_VEHICLE) is heard by every vehicle's ADS-B receiver and forwarded by its
-  autopilot, from the vehicle's own ids, as its family does (:class:`sitl_sim.traffic.AdsbRelay`):
-  a ground station connected to three vehicles hears each aircraft from all three. (An
-  ADSB_VEHICLE that reaches a vehicle's link is taken as its receiver's, as the firmware does.)
+  autopilot, from the vehicle's own ids, as its family does (:meth:`sitl_sim.endpoint.VehicleEndpoint.hear_adsb`,
+  :class:`sitl_sim.traffic.AdsbRelay`): a ground station connected to three vehicles hears each
+  aircraft from all three (an ArduCopter only once asked for its ADSB_VEHICLE stream).
 * A MAVLink sender (a non-formation vehicle's or tracker's GLOBAL_POSITION_INT, a target's
   FOLLOW_TARGET) sends from its own system id, unsigned (it has no key of the fleet's), once per
   report on the link of the fleet's first vehicle (to the peers it answers and every ``--out``);

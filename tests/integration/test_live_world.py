@@ -21,7 +21,7 @@ from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint
 from protocol.link import open_link
 from protocol.track_report import report_from_message
-from tests.fleet_process import GCS_RUN_TIMEOUT_S
+from tests.fleet_process import GCS_RUN_TIMEOUT_S, GcsClient
 
 # degE7 is 1.1 cm of latitude, altitudes are whole mm: a report's position is the script's within this.
 POSITION_TOLERANCE_M = 0.03
@@ -98,17 +98,26 @@ async def _listen(port: int, listener: Listener):
                            on_message=listener.on_message)
 
 
-def _hear_fleet(sitl, path, *args: str, until_s: float, pace: tuple[str, ...] = ("--speedup", "4")) -> Listener:
+def _hear_fleet(sitl, path, *args: str, until_s: float, pace: tuple[str, ...] = ("--speedup", "4"),
+                ask_adsb: tuple[int, ...] = ()) -> Listener:
     """What a listener on the fleet's ``--out`` hears until every vehicle's clock reaches ``until_s``
-    (each vehicle streams its position report every tick, its heartbeat once a second)."""
+    (each vehicle streams its position report every tick, its heartbeat once a second); the vehicles
+    ``ask_adsb`` (indices) are asked for their ADSB_VEHICLE stream at 10 Hz, as ArduCopter needs."""
     listen_port = free_udp_base(1)
     listener = Listener()
 
     async def main():
         link = await _listen(listen_port, listener)
         try:
-            sitl("--scenario", str(path), *pace, "--out", f"udp:127.0.0.1:{listen_port}",
-                 "--stream", "HEARTBEAT=1", "--stream", "LOCAL_POSITION_NED=40", *args, count=3)
+            fleet = sitl("--scenario", str(path), *pace, "--out", f"udp:127.0.0.1:{listen_port}",
+                         "--stream", "HEARTBEAT=1", "--stream", "LOCAL_POSITION_NED=40", *args, count=3)
+            for i in ask_adsb:
+                client = await GcsClient.connect(fleet.base_port + i, sysid=1 + i)
+                ack = client.link.wait_for(lambda m: m.get_type() == "COMMAND_ACK", 10.0)
+                client.link.send(M.MAVLink_command_long_message(1 + i, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                                                M.MAVLINK_MSG_ID_ADSB_VEHICLE, 100_000, 0, 0, 0, 0, 0))
+                assert (await ack).result == M.MAV_RESULT_ACCEPTED
+                await client.link.aclose()
             await listener.until(lambda: min(listener.clock_s.values(), default=0.0) >= until_s)
         finally:
             await link.aclose()
@@ -135,15 +144,16 @@ def test_the_fleet_plays_its_scenarios_world_in_sim_time(pace, sitl, tmp_path):
     adsb, target = scenario.traffic[0].script, scenario.target
     vehicle = scenario.traffic[1].script
     listener = _hear_fleet(sitl, path, "--autopilot", "px4,ardupilot,px4", "--world-start", "0", until_s=14.0,
-                           pace=pace)
+                           pace=pace, ask_adsb=(1,))
     heard = listener.heard
-    # ADS-B: each vehicle's autopilot forwards it, PX4 each report (2 Hz), ArduCopter its newest once a second.
+    # ADS-B: each vehicle's autopilot forwards it, PX4 each report (2 Hz), ArduCopter (asked for its stream) its
+    # newest once a second, after two passes at once when it is first asked (its passes count from 0 s).
     # The aircraft flies north at 7 m/s along x = 70 m, so where a report has it says when it was made.
-    for sysid, interval_s in ((1, 0.5), (2, 1.0), (3, 0.5)):
+    for sysid, interval_s, settled in ((1, 0.5, 1), (2, 1.0, 2), (3, 0.5, 1)):
         reports = [(t, report_from_message(m)) for t, m in heard[("ADSB_VEHICLE", sysid)] if t is not None]
-        assert len(reports) >= 12 / interval_s, (sysid, len(reports))
+        assert len(reports) >= 10 / interval_s, (sysid, len(reports))
         made_s = np.array([(r.pos_enu_m(origin)[1] + 300.0) / 7.0 for _, r in reports])
-        assert np.allclose(np.diff(made_s[1:]), interval_s, atol=0.005), (sysid, np.diff(made_s))  # degE7: 1 cm
+        assert np.allclose(np.diff(made_s[settled:]), interval_s, atol=0.005), (sysid, np.diff(made_s))  # degE7: 1 cm
         for (clock_s, report), t in zip(reports, made_s):
             assert report.ident == 0xA1B2C3 and report.callsign == "DEHBX"
             assert np.linalg.norm(report.pos_enu_m(origin) - adsb.position_m(t)) < POSITION_TOLERANCE_M

@@ -132,12 +132,22 @@ def _adsb_reports(times_s, ident=0xABCDEF):
     return [(t, [d.report for d in schedule.due(t)]) for t in times_s]
 
 
-def _relay(forwarding, duration_s, *, heard_until_s=math.inf):
+def _relay(forwarding, duration_s, *, heard_until_s=math.inf, start_s=0.0, stream_interval_s=0.1):
+    """(time, report) of what an autopilot forwards of a 2 Hz aircraft heard from ``start_s`` until
+    ``heard_until_s``: PX4 as it hears, ArduCopter when its ADSB_VEHICLE stream (asked for at
+    ``stream_interval_s``) is due."""
     relay = AdsbRelay(forwarding)
     sent = []
+    next_stream_s = 0.0
     for t, reports in _adsb_reports(np.arange(0.0, duration_s, TICK_S)):
-        relay.heard(reports if t < heard_until_s else [], t)
-        sent += [(t, r) for r in relay.due(t)]
+        relay.heard(reports if start_s <= t < heard_until_s else [], t)
+        if not forwarding.streamed:
+            sent += [(t, r) for r in relay.fresh()]
+        elif t >= next_stream_s - 1e-9:
+            next_stream_s += stream_interval_s
+            report = relay.next_report(t)
+            if report is not None:
+                sent.append((t, report))
     return sent
 
 
@@ -150,26 +160,34 @@ def test_px4_forwards_every_adsb_report_as_it_arrives():
     assert np.allclose(np.diff([t for t, _ in sent]), 0.5)
 
 
-def test_arducopter_forwards_each_aircraft_once_a_second_and_keeps_it_five_seconds():
+def test_arducopter_streams_each_aircraft_once_a_second_and_keeps_it_five_seconds():
     sent = _relay(ARDUCOPTER.adsb_forwarding, 20.0, heard_until_s=10.0)
     times = np.array([t for t, _ in sent])
-    assert np.allclose(np.diff(times), 1.0)  # at 1 Hz, though the receiver hears it at 2 Hz
+    assert np.allclose(np.diff(times), 1.0)  # at 1 Hz, though the receiver hears it at 2 Hz and the stream runs at 10
     assert times.max() == pytest.approx(14.0)  # heard last at 9.5 s: the last pass before it leaves at 14.5 s
     late = [r for t, r in sent if t > 10.0]
     assert len({(r.lat_deg, r.lon_deg) for r in late}) == 1  # the stored report, unchanged
 
 
-def test_arducopter_sends_its_whole_list_in_one_pass():
+def test_arducopters_first_pass_after_boot_is_followed_at_once_by_a_second():
+    # As measured on ArduCopter SITL (tests/peers/test_adsb_forwarding.py): passes count from 0 s of its clock.
+    times = [t for t, _ in _relay(ARDUCOPTER.adsb_forwarding, 28.0, start_s=25.0)]
+    assert times[:3] == pytest.approx([25.0, 25.1, 26.1])
+
+
+def test_arducopter_sends_its_list_one_aircraft_per_message():
     relay = AdsbRelay(ARDUCOPTER.adsb_forwarding)
     a = _adsb_reports([0.0], ident=1)[0][1]
     b = _adsb_reports([0.0], ident=2)[0][1]
     relay.heard(a + b, 0.0)
-    assert [r.ident for r in relay.due(0.0)] == [1, 2]
-    assert relay.due(0.5) == []
+    assert [relay.next_report(t).ident for t in (0.0, 0.1)] == [1, 2]
+    assert relay.next_report(0.2) is None
+    assert relay.next_report(1.0).ident == 1
 
 
 def test_arducopters_list_holds_at_most_its_list_max():
     relay = AdsbRelay(ARDUCOPTER.adsb_forwarding)
     for ident in range(1, 100):
         relay.heard(_adsb_reports([0.0], ident=ident)[0][1], 0.0)
-    assert [r.ident for r in relay.due(0.0)] == list(range(1, 26))
+    assert [relay.next_report(0.1 * k).ident for k in range(25)] == list(range(1, 26))
+    assert relay.next_report(2.5).ident == 1  # the next pass: 26 and on were never taken

@@ -71,22 +71,37 @@ def test_the_world_waits_until_every_vehicle_is_armed_at_the_altitude():
     assert target.get_srcSystem() == 200
 
 
+def _streamed_adsb(endpoint: Endpoint, t_s: float):
+    """What an ArduCopter endpoint's ADSB_VEHICLE stream sends at ``t_s`` (None: nothing), sent on its link."""
+    msg = endpoint.telemetry.builders[M.MAVLINK_MSG_ID_ADSB_VEHICLE](t_s, None)
+    if msg is not None:
+        endpoint.link.send(msg)
+    return msg
+
+
 def test_adsb_goes_out_from_every_vehicle_and_a_mavlink_sender_once():
     world, (px4, ardupilot) = _world(start_s=0.0)
     for k in range(41):  # 1 s of 40 Hz ticks
         world.tick(k * 0.025, heights_m=[0.0, 0.0], armed=[False, False], radio_up=[True, True])
-    assert [m.get_type() for m in px4.link.sent] == ["ADSB_VEHICLE"] * 3  # t = 0, 0.5, 1.0
-    assert [m.get_type() for m in ardupilot.link.sent] == ["ADSB_VEHICLE"] * 2  # t = 0, 1.0
-    assert all(m.get_srcSystem() == e.sysid for e in (px4, ardupilot) for m in e.link.sent)
+    assert [m.get_type() for m in px4.link.sent] == ["ADSB_VEHICLE"] * 3  # t = 0, 0.5, 1.0, as heard
+    assert all(m.get_srcSystem() == 1 for m in px4.link.sent)
+    assert ardupilot.link.sent == []  # ArduCopter streams ADS-B only when asked
+    assert _streamed_adsb(ardupilot, 1.0).get_srcSystem() == 2
     assert len(px4.link.frames) == 6 and ardupilot.link.frames == []  # FOLLOW_TARGET on the first link only
     assert [m.get_type() for m in ardupilot.heard] == ["FOLLOW_TARGET"] * 6  # every vehicle hears it
-    assert world.summary().startswith("live world: 2 senders, 6 MAVLink reports sent, 5 ADSB_VEHICLE forwarded")
+    assert world.summary().startswith("live world: 2 senders, 6 MAVLink reports sent, 4 ADSB_VEHICLE forwarded")
+
+
+def test_arducopter_streams_adsb_once_asked():
+    _, (_, ardupilot) = _world(start_s=0.0)
+    assert ardupilot.streams.set_interval(M.MAVLINK_MSG_ID_ADSB_VEHICLE, 100_000) == M.MAV_RESULT_ACCEPTED
+    assert ardupilot.streams.intervals_s[M.MAVLINK_MSG_ID_ADSB_VEHICLE] == pytest.approx(0.1)
 
 
 def test_px4_passes_on_the_flags_it_maps_and_arducopter_all_it_heard():
     world, (px4, ardupilot) = _world(start_s=0.0)
     world.tick(0.0, heights_m=[0.0, 0.0], armed=[False, False], radio_up=[True, True])
-    (via_px4,), (via_ardupilot,) = px4.link.sent, ardupilot.link.sent
+    (via_px4,), via_ardupilot = px4.link.sent, _streamed_adsb(ardupilot, 0.0)
     assert via_ardupilot.flags & M.ADSB_FLAGS_VERTICAL_VELOCITY_VALID and via_ardupilot.flags & M.ADSB_FLAGS_SIMULATED
     assert via_px4.flags == via_ardupilot.flags & ~(M.ADSB_FLAGS_VERTICAL_VELOCITY_VALID | M.ADSB_FLAGS_SIMULATED)
     assert via_px4.flags & M.ADSB_FLAGS_VALID_VELOCITY
@@ -94,9 +109,9 @@ def test_px4_passes_on_the_flags_it_maps_and_arducopter_all_it_heard():
 
 def test_a_vehicle_whose_radio_is_down_neither_forwards_nor_hears():
     world, (px4, ardupilot) = _world(start_s=0.0)
-    world.tick(0.0, heights_m=[0.0, 0.0], armed=[False, False], radio_up=[False, True])
-    assert px4.link.sent == px4.link.frames == px4.heard == []
-    assert len(ardupilot.link.sent) == 1 and len(ardupilot.heard) == 1
+    world.tick(0.0, heights_m=[0.0, 0.0], armed=[False, False], radio_up=[True, False])
+    assert len(px4.link.sent) == 1 and len(px4.heard) == 1
+    assert _streamed_adsb(ardupilot, 0.0) is None and ardupilot.heard == []
 
 
 def test_a_sender_on_a_vehicles_system_id_is_refused():
@@ -169,8 +184,9 @@ def test_an_adsb_vehicle_on_a_vehicles_link_is_its_receivers_report_and_forwarde
     px4, ardupilot = _endpoint(1, "px4"), _endpoint(2, "ardupilot")
     for endpoint in (px4, ardupilot):
         endpoint.on_message(heard)
-    for endpoint in (px4, ardupilot):
-        (forwarded,) = endpoint.link.sent
-        assert forwarded.get_type() == "ADSB_VEHICLE" and forwarded.get_srcSystem() == endpoint.sysid
-        assert (forwarded.ICAO_address, forwarded.lat, forwarded.lon, forwarded.heading, forwarded.hor_velocity) == (
+    (forwarded,) = px4.link.sent  # at once
+    assert ardupilot.link.sent == []  # in its stream
+    for endpoint, msg in ((px4, forwarded), (ardupilot, _streamed_adsb(ardupilot, 0.0))):
+        assert msg.get_type() == "ADSB_VEHICLE" and msg.get_srcSystem() == endpoint.sysid
+        assert (msg.ICAO_address, msg.lat, msg.lon, msg.heading, msg.hor_velocity) == (
             heard.ICAO_address, heard.lat, heard.lon, heard.heading, heard.hor_velocity)
