@@ -86,8 +86,8 @@ class VehicleEndpoint:
         self.adsb = AdsbRelay(facts.adsb_forwarding)
         self.adsb_forwarded = 0  # ADSB_VEHICLE messages sent
         builders = self.telemetry.builders
-        if facts.adsb_forwarding.streamed:
-            builders[M.MAVLINK_MSG_ID_ADSB_VEHICLE] = self._adsb_stream
+        # Both have the stream (PX4 ACKs its interval too); only a streaming family has anything for it.
+        builders[M.MAVLINK_MSG_ID_ADSB_VEHICLE] = self._adsb_stream
         self.streams = StreamSchedule(
             defaults_s=default_intervals_s if default_intervals_s is not None else facts.default_intervals_s,
             builders=builders, clock=clock, say=lambda text: autopilot.say(M.MAV_SEVERITY_WARNING, text),
