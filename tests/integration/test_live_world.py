@@ -270,10 +270,13 @@ def test_the_world_starts_when_a_ground_station_has_the_fleet_up(sitl, gcs, tmp_
     # Nothing before the world's start, and then the aircraft where its script has it at t = 0.
     assert np.linalg.norm(report_from_message(heard[first]).pos_enu_m(origin) - scenario.traffic[0].script.position_m(0.0)) \
         < POSITION_TOLERANCE_M
+    said = (tmp_path / f"sitl-{fleet.base_port}.err").read_text()
+    start_s = float(re.search(r"live world: starts at ([0-9.]+) s of sim time", said).group(1))
     for sysid in (1, 2, 3):
-        heights = [m.relative_alt / 1e3 for m in heard[:first]
+        heights = [(m.time_boot_ms / 1e3, m.relative_alt / 1e3) for m in heard
                    if m.get_type() == "GLOBAL_POSITION_INT" and m.get_srcSystem() == sysid]
-        assert min(heights) < 1.0, sysid  # it stood on the ground, the world waiting
-        assert heights[-1] == pytest.approx(scenario.z_d_m, abs=0.4), sysid  # and started once it was up
+        assert min(h for t, h in heights if t < start_s) < 1.0, sysid  # it stood on the ground, the world waiting
+        at_start = np.interp(start_s, *zip(*heights))
+        assert at_start == pytest.approx(scenario.z_d_m, abs=0.25), sysid  # and it started once every one was up
     forwarders = {m.get_srcSystem() for m in heard[first:] if m.get_type() == "ADSB_VEHICLE"}
     assert forwarders == {1, 2, 3}
