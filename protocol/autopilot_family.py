@@ -40,6 +40,29 @@ class StreamGroup:
 
 
 @dataclass(frozen=True, kw_only=True)
+class AdsbForwarding:
+    """How an autopilot forwards the ADSB_VEHICLE reports its ADS-B receiver hears to its ground station.
+
+    Attributes:
+        streamed: it sends its list of aircraft as the ADSB_VEHICLE stream, one aircraft per message,
+            each one's newest report as received, and only once a ground station asks for the stream
+            (ArduPilot's AP_ADSB: ArduCopter SITL streams nothing unasked); False: it forwards every
+            report as it arrives, unasked (PX4's ADSB_VEHICLE stream of ``transponder_report``).
+        pass_interval_s: streamed: a new pass over the list starts at most this often (AP_ADSB: 1 s).
+        keep_s: streamed: an aircraft not heard for this long leaves the list (VEHICLE_TIMEOUT_MS, 5 s).
+        list_max: streamed: it keeps at most this many aircraft (ADSB_LIST_MAX, 25).
+        kept_flags: the ADSB_FLAGS it passes on (PX4 maps six through its transponder_report and drops the
+            rest, vertical velocity and simulated among them); None: the flags as received (ArduPilot).
+    """
+
+    streamed: bool
+    pass_interval_s: float = 0.0
+    keep_s: float = 0.0
+    list_max: int = 0
+    kept_flags: int | None = None
+
+
+@dataclass(frozen=True, kw_only=True)
 class AutopilotFamily:
     """One autopilot family's facts.
 
@@ -79,6 +102,7 @@ class AutopilotFamily:
         mission: how it answers the mission protocol (:mod:`protocol.mission`).
         unknown_param_error: it answers PARAM_REQUEST_READ or PARAM_SET of a parameter it lacks
             with PARAM_ERROR MAV_PARAM_ERROR_DOES_NOT_EXIST (PX4 main); else it says nothing.
+        adsb_forwarding: how it passes on the ADS-B traffic its receiver hears.
     """
 
     name: str
@@ -113,6 +137,7 @@ class AutopilotFamily:
     command_int_frames: frozenset[int] | None = None
     mission: MissionFacts
     unknown_param_error: bool
+    adsb_forwarding: AdsbForwarding
 
     def __repr__(self) -> str:
         return f"<AutopilotFamily {self.name}>"
