@@ -43,7 +43,7 @@ LAYERS: tuple[Layer, ...] = (
                                        "files, imported only when the option is given")}),
     Layer(package="gcs.defaults", may_import=()),
     Layer(package="gcs.formation", may_import=("gcs.defaults",)),
-    Layer(package="gcs.scenarios", may_import=("gcs.defaults", "gcs.formation")),
+    Layer(package="gcs.scenarios", may_import=("protocol", "gcs.defaults", "gcs.formation")),
     Layer(package="gcs.record", may_import=("gcs.defaults", "gcs.formation", "gcs.scenarios")),
     Layer(package="gcs.offline", may_import=(*_GCS_BASE, "sitl_sim")),
     Layer(package="gcs.flight", may_import=("protocol", *_GCS_BASE)),

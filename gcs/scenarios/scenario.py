@@ -27,6 +27,7 @@ Schema (positions in the fleet frame: x east, y north, z up, metres from ``origi
     pos_m = [200.0, 300.0, 10.0]              # static and constant-velocity: position at t = 0
     vel_mps = [0.3, -0.2, 0.0]                # constant-velocity
     # waypoints: points_m = [[x, y, z], ...] and speed_mps = 1.0
+    # mission: file = "route.plan" (a QGC .plan or WPL 110 file, relative to the scenario) and speed_mps
 
     [[obstacles]]                             # optional, any number
     pos_m = [100.0, 100.0, 10.0]
@@ -49,6 +50,7 @@ import numpy as np
 
 from gcs.formation.potential import DEFAULT_FIELD, FieldParams, InvalidFieldParams
 from gcs.formation.targets import ConstantVelocityTarget, Obstacles, StaticTarget, TargetModel, WaypointTarget
+from gcs.scenarios.mission_file import MissionFileError, mission_route_m
 
 DEFAULT_SAFETY_DISTANCE_M = 10.0
 DEFAULT_MIN_OBSTACLE_CLEARANCE_M = 15.0
@@ -57,7 +59,7 @@ DEFAULT_ORIGIN_LAT_DEG = 53.567
 DEFAULT_ORIGIN_LON_DEG = 10.106
 DEFAULT_ORIGIN_ALT_M = 10.0
 SCENARIO_PACKAGE = "gcs.scenarios"
-TARGET_KINDS = ("static", "constant-velocity", "waypoints")
+TARGET_KINDS = ("static", "constant-velocity", "waypoints", "mission")
 
 _REQUIRED = object()
 
@@ -218,7 +220,7 @@ def _parse_field(table: _Table) -> FieldParams:
         raise table.error(exc.field, exc.reason) from None
 
 
-def _parse_target(table: _Table) -> TargetModel:
+def _parse_target(table: _Table, origin: FleetOrigin, directory: Path) -> TargetModel:
     kind = table.string("kind")
     if kind == "static":
         target: TargetModel = StaticTarget(pos_m=table.vector("pos_m"))
@@ -231,6 +233,12 @@ def _parse_target(table: _Table) -> TargetModel:
             target = WaypointTarget(points_m=np.array(points), speed_mps=speed)
         except ValueError as exc:
             raise table.error("points_m", f"is invalid: {exc}") from None
+    elif kind == "mission":
+        try:
+            target = WaypointTarget(points_m=mission_route_m(directory / table.string("file"), origin),
+                                    speed_mps=table.number("speed_mps"))
+        except (MissionFileError, ValueError) as exc:
+            raise table.error("file", f"gives no route: {exc}") from None
     else:
         raise table.error("kind", f"must be one of {', '.join(TARGET_KINDS)}, got {kind!r}")
     table.finish()
@@ -266,8 +274,9 @@ def _positive(table: _Table, key: str, value: float, *, allow_zero: bool = False
     return value
 
 
-def parse_scenario(data: dict[str, Any], *, name: str, source: str) -> Scenario:
-    """Build a :class:`Scenario` from parsed TOML ``data``; ``source`` names it in errors."""
+def parse_scenario(data: dict[str, Any], *, name: str, source: str, directory: Path | None = None) -> Scenario:
+    """Build a :class:`Scenario` from parsed TOML ``data``; ``source`` names it in errors, ``directory``
+    (default: the current one) is where the files it names are."""
     top = _Table(data, source=source)
     description = top.string("description")
     duration = _positive(top, "duration_s", top.number("duration_s"))
@@ -286,7 +295,7 @@ def parse_scenario(data: dict[str, Any], *, name: str, source: str) -> Scenario:
         raise top.error("leader", f"must index initial_positions_m (0..{initial.shape[0] - 1}), got {leader}")
     origin = _parse_origin(top.table("origin"))
     field = _parse_field(top.table("field"))
-    target = _parse_target(top.table("target", required=True))
+    target = _parse_target(top.table("target", required=True), origin, directory or Path.cwd())
     obstacles = _parse_obstacles(top.tables("obstacles"))
     top.finish()
     return Scenario(name=name, description=description, duration_s=duration, z_d_m=z_d, planar=planar,
@@ -295,12 +304,12 @@ def parse_scenario(data: dict[str, Any], *, name: str, source: str) -> Scenario:
                     obstacles=obstacles, source=source)
 
 
-def _parse_text(text: str, *, name: str, source: str) -> Scenario:
+def _parse_text(text: str, *, name: str, source: str, directory: Path) -> Scenario:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{source}: invalid TOML: {' '.join(str(exc).split())}") from None
-    return parse_scenario(data, name=name, source=source)
+    return parse_scenario(data, name=name, source=source, directory=directory)
 
 
 def _packaged() -> dict[str, Any]:
@@ -328,13 +337,14 @@ def load_scenario(name_or_path: str | os.PathLike[str]) -> Scenario:
             text = path.read_text(encoding="utf-8")
         except OSError as exc:
             raise ScenarioError(f"{path}: cannot read scenario file: {exc.strerror or exc}") from None
-        return _parse_text(text, name=path.stem, source=str(path))
+        return _parse_text(text, name=path.stem, source=str(path), directory=path.parent)
     packaged = _packaged()
     entry = packaged.get(str(name_or_path))
     if entry is None:
         raise ScenarioError(f"unknown scenario {str(name_or_path)!r}; packaged scenarios: "
                             f"{', '.join(sorted(packaged))} (or give the path of a .toml file)")
-    return _parse_text(entry.read_text(encoding="utf-8"), name=str(name_or_path), source=entry.name)
+    return _parse_text(entry.read_text(encoding="utf-8"), name=str(name_or_path), source=entry.name,
+                       directory=Path(__file__).parent)  # package data sits beside this module
 
 
 def list_scenarios() -> list[tuple[str, str]]:
