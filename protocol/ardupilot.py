@@ -19,6 +19,8 @@ from protocol.dialect import mavlink as M
 from protocol.mission import FENCE, FENCE_COMMANDS, MISSION, RALLY, RALLY_COMMANDS, MissionFacts
 from protocol.param_protocol import ParamEncoding
 
+FOLLOW_MODE = "FOLLOW"
+"""Mode 23: flies after the GLOBAL_POSITION_INT or FOLLOW_TARGET of system FOLL_SYSID (FOLL_* parameters)."""
 GUIDED_TIMEOUT = ParamDefault("GUID_TIMEOUT", 3.0)
 """Guided velocity/acceleration target timeout, s."""
 GCS_FAILSAFE_TIMEOUT = ParamDefault("FS_GCS_TIMEOUT", 5.0)

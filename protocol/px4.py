@@ -18,6 +18,8 @@ from protocol.param_protocol import ParamEncoding
 
 TAKEOFF_MODE = "AUTO.TAKEOFF"
 LOITER_MODE = "AUTO.LOITER"
+FOLLOW_MODE = "AUTO.FOLLOW_TARGET"
+"""Follow-Me: flies after the FOLLOW_TARGET messages it hears (FLW_TGT_* parameters)."""
 OFFBOARD_LOSS_TIMEOUT = ParamDefault("COM_OF_LOSS_T", 1.0)
 """Setpoint-stream loss before OFFBOARD fails over, s."""
 TAKEOFF_SPEED = ParamDefault("MPC_TKO_SPEED", 1.5)

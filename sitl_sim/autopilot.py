@@ -68,6 +68,8 @@ from protocol.dialect import mavlink
 from protocol.px4 import PX4
 from sitl_sim.boot import Boot, make_boot
 from sitl_sim.control import DEFAULT_LAMBDAS
+from sitl_sim.follow import (ARDU_FOLLOW_SPECS, ARDU_OFFSET_PARAMS, PX4_FOLLOW_SPECS, ArduFollow, FollowReference,
+                             Px4FollowTarget, TargetFix, ardu_follow_params, px4_follow_params)
 from sitl_sim.param_table import INT8, INT16, INT32, REAL32, ParameterTable, ParamSpec
 
 MAX_ABS_POSITION_M = 100_000.0
@@ -92,6 +94,7 @@ class Behaviour(enum.Enum):
     EXTERNAL = "external"  # OFFBOARD / GUIDED: tracks the GCS's setpoints
     LAND = "land"
     RTL = "rtl"
+    FOLLOW = "follow"  # AUTO.FOLLOW_TARGET / FOLLOW: flies after a target's reports (sitl_sim.follow)
 
 
 class LandedState(enum.IntEnum):
@@ -218,6 +221,7 @@ class Autopilot(abc.ABC):
         self._land_pause_until_s = -math.inf
         self._fence_text_s = -math.inf
         self._spool_until_s = -math.inf
+        self._following = False  # the follow mode had a reference on the last tick
 
     # ----- the family's rules (overridden) -----
     @abc.abstractmethod
@@ -284,6 +288,14 @@ class Autopilot(abc.ABC):
 
     def heard_heartbeat(self, system_id: int) -> None:
         """A HEARTBEAT from another system (a GCS) arrived; families with a GCS failsafe note it."""
+
+    def hear_target(self, fix: TargetFix, sender: int) -> None:
+        """A report of a target (FOLLOW_TARGET, GLOBAL_POSITION_INT) from system ``sender``; the
+        family's follow mode keeps what it takes (:mod:`sitl_sim.follow`)."""
+
+    def _follow_reference(self, now_s: float, view: VehicleView) -> FollowReference | None:
+        """The follow mode's reference this tick (None: hold where the vehicle is)."""
+        return None
 
     @property
     @abc.abstractmethod
@@ -432,6 +444,8 @@ class Autopilot(abc.ABC):
                                 track_pos=np.array([True, True, False]), yaw_rad=self._hold_yaw)
         if self.behaviour is Behaviour.RTL:
             return self._rtl_reference(view, dt)
+        if self.behaviour is Behaviour.FOLLOW and self.landed_state != LandedState.ON_GROUND:
+            return self._follow_row(self._follow_reference(now_s, view), view)
         if self.behaviour is Behaviour.EXTERNAL and self.target is not None and self.landed_state != LandedState.ON_GROUND:
             return self._target_reference(view)
         if self.landed_state == LandedState.ON_GROUND:
@@ -466,6 +480,19 @@ class Autopilot(abc.ABC):
             row = ReferenceRow(pos_m=pos, vel_mps=vel, acc_mps2=acc, track_pos=track, yaw_rad=self._hold_yaw)
         self._target_row = (t, self._hold_yaw, row) if t.pos_m is not None else None
         return row
+
+    def _follow_row(self, ref: FollowReference | None, view: VehicleView) -> ReferenceRow:
+        """A follow reference as a row; without one, hold where the vehicle was when it went missing."""
+        if ref is None:
+            if self._hold_m is None or self._following:
+                self._hold_m = view.pos_m.copy()
+            self._following = False
+            return ReferenceRow(pos_m=self._hold_m.copy(), yaw_rad=self._hold_yaw)
+        self._following = True
+        if ref.yaw_rad is not None:
+            self._hold_yaw = ref.yaw_rad
+        return ReferenceRow(pos_m=ref.pos_enu_m, vel_mps=ref.vel_enu_mps, acc_mps2=ref.acc_enu_mps2,
+                            yaw_rad=self._hold_yaw)
 
     def _hold_xy_at(self, alt_above_home_m: float) -> np.ndarray:
         base = self._hold_m if self._hold_m is not None else self.home_enu_m
@@ -578,7 +605,7 @@ class Px4Autopilot(Autopilot):
     facts = PX4
 
     _BEHAVIOURS = {px4.TAKEOFF_MODE: Behaviour.TAKEOFF, PX4.land_mode: Behaviour.LAND, PX4.rtl_mode: Behaviour.RTL,
-                   PX4.external_mode: Behaviour.EXTERNAL}
+                   PX4.external_mode: Behaviour.EXTERNAL, px4.FOLLOW_MODE: Behaviour.FOLLOW}
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
@@ -586,10 +613,20 @@ class Px4Autopilot(Autopilot):
         self._mode_after_disarm = self.mode
         self._goto_m: np.ndarray | None = None  # where AUTO.LOITER is flying to (a reposition), fleet ENU
         self._goto_speed_mps = 0.0
+        self._follow: Px4FollowTarget | None = None  # AUTO.FOLLOW_TARGET's task, made anew at each entry
+
+    def hear_target(self, fix: TargetFix, sender: int) -> None:
+        if self._follow is not None:
+            self._follow.hear(fix)
+
+    def _follow_reference(self, now_s: float, view: VehicleView) -> FollowReference | None:
+        assert self._follow is not None
+        return self._follow.reference(now_s, self._tick_s, pos_enu_m=view.pos_m, home_up_m=float(self.home_enu_m[2]),
+                                      params=px4_follow_params(self.params))
 
     @staticmethod
     def parameter_specs() -> list[ParamSpec]:
-        return _common_specs(PX4, sysid_type=INT32, tilt_type=REAL32) + [
+        return _common_specs(PX4, sysid_type=INT32, tilt_type=REAL32) + PX4_FOLLOW_SPECS + [
             ParamSpec(px4.OFFBOARD_LOSS_TIMEOUT.name, px4.OFFBOARD_LOSS_TIMEOUT.default, 0.1, 60.0,
                       doc="offboard setpoint loss timeout, s"),
             ParamSpec("SIM_OBL_LAND_T", 5.0, 0.0, 600.0, doc="SITL: hold after offboard loss, then land, s"),
@@ -718,6 +755,7 @@ class Px4Autopilot(Autopilot):
         takeoff_goal = self._hold_xy_at(self._takeoff_alt_m) if climbing else None
         super()._enter(mode)
         self._goto_m, self._goto_speed_mps = takeoff_goal, self.takeoff_speed_mps
+        self._follow = Px4FollowTarget() if mode == px4.FOLLOW_MODE else None
         if mode == PX4.external_mode:
             self.target = keep  # PX4 flies the stream it already has
 
@@ -800,7 +838,7 @@ class ArduCopterAutopilot(Autopilot):
     facts = ARDUCOPTER
 
     _BEHAVIOURS = {ARDUCOPTER.external_mode: Behaviour.EXTERNAL, ARDUCOPTER.land_mode: Behaviour.LAND,
-                   ARDUCOPTER.rtl_mode: Behaviour.RTL, "SMART_RTL": Behaviour.RTL}
+                   ARDUCOPTER.rtl_mode: Behaviour.RTL, "SMART_RTL": Behaviour.RTL, ardupilot.FOLLOW_MODE: Behaviour.FOLLOW}
     _ARMABLE = frozenset({"STABILIZE", "ALT_HOLD", "LOITER", "GUIDED", "POSHOLD", "ACRO", "SPORT", "DRIFT",
                           "BRAKE", "AUTO"})
     _NEEDS_POSITION = frozenset({"AUTO", "GUIDED", "LOITER", "RTL", "CIRCLE", "DRIFT", "POSHOLD", "BRAKE",
@@ -814,10 +852,41 @@ class ArduCopterAutopilot(Autopilot):
         super().__init__(**kwargs)
         self._gcs_seen_s: float | None = None
         self.gcs_failsafe = False
+        self._follow = ArduFollow()  # AP_Follow: one for the vehicle's life, listening in every mode
+
+    def hear_target(self, fix: TargetFix, sender: int) -> None:
+        sysid = self._follow.hear(fix, sender=sender, own_sysid=self.system_id, params=ardu_follow_params(self.params))
+        if sysid is not None:
+            self.params.set("FOLL_SYSID", sysid)
+
+    def _follow_reference(self, now_s: float, view: VehicleView) -> FollowReference | None:
+        params = ardu_follow_params(self.params)
+        offsets = self._follow.offsets_to_set(now_s, pos_enu_m=view.pos_m, params=params)
+        if offsets is not None:
+            for name, value in zip(ARDU_OFFSET_PARAMS, offsets):
+                self.params.set(name, value)
+            params = ardu_follow_params(self.params)
+        return self._follow.reference(now_s, self._tick_s, pos_enu_m=view.pos_m, yaw_rad=view.yaw_rad, params=params)
+
+    def set_mode(self, mode: str) -> int:
+        if mode == ardupilot.FOLLOW_MODE and not self.params["FOLL_ENABLE"]:
+            # ModeFollow::init, then Copter::set_mode's notice; the mode stays.
+            self.say(mavlink.MAV_SEVERITY_WARNING, "Set FOLL_ENABLE = 1")
+            self.say(mavlink.MAV_SEVERITY_WARNING, f"Mode change to {mode} failed: init failed")
+            return ARDUCOPTER.refused_result
+        return super().set_mode(mode)
+
+    def _enter(self, mode: str) -> None:
+        if self.mode == ardupilot.FOLLOW_MODE and self._follow.offsets_to_clear():
+            for name in ARDU_OFFSET_PARAMS:  # ModeFollow::exit: offsets it set itself go back to zero
+                self.params.set(name, 0.0)
+        super()._enter(mode)
+        if mode == ardupilot.FOLLOW_MODE:
+            self._follow.enter()
 
     @staticmethod
     def parameter_specs() -> list[ParamSpec]:
-        return _common_specs(ARDUCOPTER, sysid_type=INT16, tilt_type=INT16) + [
+        return _common_specs(ARDUCOPTER, sysid_type=INT16, tilt_type=INT16) + ARDU_FOLLOW_SPECS + [
             ParamSpec(ardupilot.GUIDED_TIMEOUT.name, ardupilot.GUIDED_TIMEOUT.default, 0.1, 5.0,
                       doc="guided velocity/accel target timeout, s"),
             ParamSpec("DISARM_DELAY", 10.0, 0.0, 127.0, INT8, doc="disarm delay after landing, s"),
