@@ -3,7 +3,8 @@
 The endpoint holds the vehicle's link and hands each decoded message to the part that
 answers it: commands (:mod:`sitl_sim.commands`), setpoints (:mod:`sitl_sim.setpoints`),
 parameters (:mod:`sitl_sim.param_server`), stream requests (:mod:`sitl_sim.streams`),
-missions, fences and rally points (:mod:`sitl_sim.mission_server`), FTP (:mod:`sitl_sim.ftp`);
+missions, fences and rally points (:mod:`sitl_sim.mission_server`), FTP (:mod:`sitl_sim.ftp`),
+the reports of a target to follow (FOLLOW_TARGET, GLOBAL_POSITION_INT: :mod:`sitl_sim.follow`);
 it sends their replies, the autopilot's events as STATUSTEXT,
 and on every tick the telemetry that is due (:mod:`sitl_sim.telemetry`, built from the
 fleet's state, which the endpoint reads and never integrates). What differs between
@@ -16,15 +17,18 @@ they reach the endpoint; the endpoint only tells the ground station, in one STAT
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 
 from protocol.autopilot_family import MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME
 from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint, enu_to_geodetic, used_fields
 from protocol.link import Link
+from protocol.track_report import report_from_message, report_problem
 from sitl_sim.autopilot import Autopilot
 from sitl_sim.battery import Battery
 from sitl_sim.commands import CommandHandler, follow_up_message
+from sitl_sim.follow import TargetFix
 from sitl_sim.ftp import ftp_reply
 from sitl_sim.links import LinkGroup
 from sitl_sim.mission_server import MissionServer
@@ -105,6 +109,8 @@ class VehicleEndpoint:
             **{msg_id: self._on_mission for msg_id in MissionServer.message_ids},
             M.MAVLINK_MSG_ID_PING: self._on_ping,
             M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: self._on_ftp,
+            M.MAVLINK_MSG_ID_FOLLOW_TARGET: self._on_target_report,
+            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._on_target_report,
         }
 
     # Set by the fleet when the vehicle signs: packets its links dropped for their signature so far.
@@ -226,6 +232,16 @@ class VehicleEndpoint:
     def _on_ftp(self, msg: M.MAVLink_message) -> None:
         self.link.send(ftp_reply(msg))
 
+    def _on_target_report(self, msg: M.MAVLink_message) -> None:
+        # Decoded as the ground station decodes them (protocol.track_report); what no track can use,
+        # and the (0, 0) a sender without a fix puts in, is dropped as AP_Follow drops it.
+        report = report_from_message(msg)
+        if report is None or report_problem(report) is not None or (report.lat_deg == 0 and report.lon_deg == 0):
+            return
+        fix = TargetFix(pos_enu_m=report.pos_enu_m(self.fleet_origin), vel_enu_mps=report.vel_enu_mps(),
+                        heading_rad=_heading_rad(msg), received_s=self.clock(), source=report.source)
+        self.autopilot.hear_target(fix, msg.get_srcSystem())
+
     def _on_mission(self, msg: M.MAVLink_message) -> None:
         for reply in self.mission.handle(msg, self.clock()):
             self.link.send(reply)
@@ -266,3 +282,18 @@ class VehicleEndpoint:
             self._next_signing_report_s = now_s + SIGNING_REPORT_INTERVAL_S
         else:
             self._next_signing_report_s = now_s + SIGNING_CHECK_INTERVAL_S
+
+
+_FOLLOW_TARGET_ATTITUDE = 1 << 3  # FOLLOW_TARGET.est_capabilities: attitude_q holds an estimate
+
+
+def _heading_rad(msg: M.MAVLink_message) -> float | None:
+    """The heading a target report carries, from north clockwise (None: unknown): GLOBAL_POSITION_INT's
+    ``hdg``, FOLLOW_TARGET's attitude quaternion's yaw when its est_capabilities say it holds one."""
+    if msg.get_msgId() == M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+        return math.radians(msg.hdg * 0.01) if msg.hdg <= 36000 else None
+    if not msg.est_capabilities & _FOLLOW_TARGET_ATTITUDE:
+        return None
+    w, x, y, z = msg.attitude_q
+    heading = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return heading if math.isfinite(heading) else None
