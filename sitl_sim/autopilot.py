@@ -617,7 +617,7 @@ class Px4Autopilot(Autopilot):
 
     def hear_target(self, fix: TargetFix, sender: int) -> None:
         if self._follow is not None:
-            self._follow.hear(fix)
+            self._follow.hear(fix, responsiveness=self.params["FLW_TGT_RS"])
 
     def _follow_reference(self, now_s: float, view: VehicleView) -> FollowReference | None:
         assert self._follow is not None

@@ -20,9 +20,11 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 
+import numpy as np
+
 from protocol.autopilot_family import MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME
 from protocol.dialect import mavlink as M
-from protocol.frames import GeoPoint, enu_to_geodetic, used_fields
+from protocol.frames import GeoPoint, enu_to_geodetic, ned_to_enu, used_fields
 from protocol.link import Link
 from protocol.track_report import report_from_message, report_problem
 from sitl_sim.autopilot import Autopilot
@@ -239,7 +241,8 @@ class VehicleEndpoint:
         if report is None or report_problem(report) is not None or (report.lat_deg == 0 and report.lon_deg == 0):
             return
         fix = TargetFix(pos_enu_m=report.pos_enu_m(self.fleet_origin), vel_enu_mps=report.vel_enu_mps(),
-                        heading_rad=_heading_rad(msg), received_s=self.clock(), source=report.source)
+                        heading_rad=_heading_rad(msg), received_s=self.clock(), source=report.source,
+                        vel_field_enu_mps=_vel_field_enu_mps(msg))
         self.autopilot.hear_target(fix, msg.get_srcSystem())
 
     def _on_mission(self, msg: M.MAVLink_message) -> None:
@@ -285,6 +288,13 @@ class VehicleEndpoint:
 
 
 _FOLLOW_TARGET_ATTITUDE = 1 << 3  # FOLLOW_TARGET.est_capabilities: attitude_q holds an estimate
+
+
+def _vel_field_enu_mps(msg: M.MAVLink_message) -> np.ndarray | None:
+    """FOLLOW_TARGET's velocity field in the fleet frame whatever its est_capabilities say (None: not finite)."""
+    if msg.get_msgId() != M.MAVLINK_MSG_ID_FOLLOW_TARGET or not all(map(math.isfinite, msg.vel)):
+        return None
+    return ned_to_enu(np.array(msg.vel, float))
 
 
 def _heading_rad(msg: M.MAVLink_message) -> float | None:

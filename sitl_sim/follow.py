@@ -10,12 +10,15 @@ clockwise, rad); the yaw of a reference is the fleet frame's (from east, anticlo
   vehicle sits FLW_TGT_DST from it at the orbit angle, which turns towards the target's course
   plus FLW_TGT_FA (180: behind) at up to FLW_TGT_MAX_VEL / FLW_TGT_DST rad/s and 2 / FLW_TGT_DST
   rad/s²; the course only changes while the target moves at 1 m/s or more, and both start at 0
-  (north), as the task does when the mode is entered. Height FLW_TGT_HT above home
+  (north), as the task does when the mode is entered. The target's velocity is FOLLOW_TARGET's
+  ``vel`` field whatever its est_capabilities bits (PX4's receiver copies it), else estimated from
+  positions at least 0.5 s apart. Height FLW_TGT_HT above home
   (FLW_TGT_ALT_M 0 and 1, without terrain here) or above the target (2); more than 3 m from that
   height it climbs first and holds its horizontal position. Facing the target. A target unheard
   for 3 s (the estimator's GNSS_MESSAGE_STALE_TIMEOUT_MS) is lost: the vehicle holds where it
   is. Deviation: PX4's TargetEstimator (a complementary filter weighted by FLW_TGT_RS) is dead
-  reckoning from the newest report here; FLW_TGT_RS is stored, not flown.
+  reckoning from the newest report here, a velocity estimated from positions blended with the
+  last one by FLW_TGT_RS.
 * :class:`ArduFollow`, after ArduPilot's ``AP_Follow`` and Copter's ``ModeFollow`` (mode 23):
   only reports of system FOLL_SYSID (0: the first heard, forgotten after 10 s of silence); once
   a FOLLOW_TARGET arrived, GLOBAL_POSITION_INT is ignored. The estimate is the newest report
@@ -39,6 +42,7 @@ from sitl_sim.param_table import INT8, INT16, INT32, ParameterTable, ParamSpec
 PX4_FILTER_NATURAL_FREQUENCY_RADPS = 1.0
 PX4_FILTER_DAMPING = 0.7071
 PX4_STALE_TIMEOUT_S = 3.0
+PX4_MIN_POSITION_FUSION_INTERVAL_S = 0.5  # MINIMUM_TIME_BETWEEN_POS_FUSIONS_MS
 PX4_FILTER_RESET_AFTER_S = 1.5  # TARGET_ESTIMATOR_TIMEOUT_US: a longer gap restarts the filter at the report
 PX4_COURSE_DEADZONE_MPS = 1.0
 PX4_ORBIT_MAX_ACCEL_MPS2 = 2.0
@@ -63,6 +67,9 @@ class TargetFix:
         heading_rad: its heading from north, clockwise (None: unknown).
         received_s: vehicle sim time it arrived, s.
         source: ``"follow-target"`` or ``"global-position"`` (the message it came in).
+        vel_field_enu_mps: FOLLOW_TARGET's ``vel`` whatever its est_capabilities say (None: not
+            finite, or another message), as PX4's receiver reads it; MAVSDK fills it but sets only
+            the position bit.
     """
 
     pos_enu_m: np.ndarray
@@ -70,6 +77,7 @@ class TargetFix:
     heading_rad: float | None
     received_s: float
     source: str
+    vel_field_enu_mps: np.ndarray | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -143,6 +151,8 @@ class Px4FollowTarget:
 
     def __init__(self) -> None:
         self._fix: TargetFix | None = None
+        self._fused: TargetFix | None = None  # the last report a velocity was estimated from
+        self._estimated_vel = np.zeros(3)
         self._filter = _SecondOrderFilter(natural_frequency_radps=PX4_FILTER_NATURAL_FREQUENCY_RADPS,
                                           damping=PX4_FILTER_DAMPING)
         self._filtered_s = -math.inf
@@ -150,10 +160,23 @@ class Px4FollowTarget:
         self._orbit_rad = 0.0
         self._orbit_rate_radps = 0.0
 
-    def hear(self, fix: TargetFix) -> None:
-        """A FOLLOW_TARGET from any system (PX4's receiver takes every sender's)."""
-        if fix.source == FOLLOW_TARGET:
-            self._fix = fix
+    def hear(self, fix: TargetFix, *, responsiveness: float) -> None:
+        """A FOLLOW_TARGET from any system (PX4's receiver takes every sender's); ``responsiveness``
+        is FLW_TGT_RS, the weight of the old velocity estimate when one is made from positions."""
+        if fix.source != FOLLOW_TARGET:
+            return
+        vel = fix.vel_field_enu_mps
+        if vel is None:
+            fused = self._fused
+            if fused is None:
+                self._fused = fix
+            elif fix.received_s - fused.received_s >= PX4_MIN_POSITION_FUSION_INTERVAL_S:
+                measured = (fix.pos_enu_m - fused.pos_enu_m) / (fix.received_s - fused.received_s)
+                self._estimated_vel = responsiveness * self._estimated_vel + (1.0 - responsiveness) * measured
+                self._fused = fix
+            vel = self._estimated_vel
+        self._fix = TargetFix(pos_enu_m=fix.pos_enu_m, vel_enu_mps=vel, heading_rad=fix.heading_rad,
+                              received_s=fix.received_s, source=fix.source)
 
     def target_lost(self, now_s: float) -> bool:
         return self._fix is None or now_s - self._fix.received_s > PX4_STALE_TIMEOUT_S
