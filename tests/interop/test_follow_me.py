@@ -9,7 +9,6 @@ GLOBAL_POSITION_INT from its own system id, as a second ArduPilot or a tracker w
 from __future__ import annotations
 
 import asyncio
-import math
 import time
 
 import numpy as np
@@ -22,11 +21,10 @@ from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.plugins.follow_me import Config, FollowMeError, FollowMeResult, TargetLocation
 from mavsdk.plugins.telemetry import FlightMode
 
-from pymavlink import mavutil
-
 from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint, enu_to_geodetic, geodetic_to_enu
-from protocol.track_report import SOURCE_GLOBAL_POSITION, TrackReport, global_position_int_message
+from protocol.param_protocol import ParamEncoding
+from tests.interop.follow_session import LEAD_SYSID, FollowSession
 from tests.interop.mavsdk_client import STEP_TIMEOUT_S, mavsdk_autopilot
 from tests.interop.test_mavsdk import first
 
@@ -147,110 +145,28 @@ def test_mavsdk_follow_me_on_ardupilot_is_refused_as_on_arducopter(sitl):
     assert seen["drift_m"] < 0.5
 
 
-LEAD_SYSID = 42
-
-
-class FollowSession:
-    """pymavlink as a ground station (system 255) and as a lead vehicle (LEAD_SYSID) sending its
-    GLOBAL_POSITION_INT to a sitl-fleet vehicle; sim time is wall time × SPEEDUP."""
-
-    def __init__(self, port: int) -> None:
-        self.gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190)
-        self.lead = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=LEAD_SYSID,
-                                               source_component=1)
-        self.gcs.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-        self.gcs.wait_heartbeat(timeout=STEP_TIMEOUT_S)
-        self.target = (self.gcs.target_system, self.gcs.target_component)
-        self.gcs.mav.command_long_send(*self.target, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                                       M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 100_000, 0, 0, 0, 0, 0)
-        self.position: M.MAVLink_message | None = None
-        self.texts: list[str] = []
-        self.lead_enu_m: np.ndarray | None = None  # None: the lead is silent
-        self.lead_vel_enu_mps = np.zeros(3)
-        self._next_beat = self._next_report = 0.0
-        self._boot_s = time.monotonic()
-        self.home: GeoPoint | None = None
-
-    def pump(self, seconds: float, until=None) -> M.MAVLink_message | None:
-        """Heartbeats at 1 Hz and lead reports at 5 Hz (wall) for ``seconds``; returns the first message
-        ``until(msg)`` accepts, if given."""
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            now = time.monotonic()
-            if now >= self._next_beat:
-                self.gcs.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-                self._next_beat = now + 1.0
-            if now >= self._next_report and self.lead_enu_m is not None and self.home is not None:
-                self._report(now)
-                self._next_report = now + REPORT_INTERVAL_S
-            msg = self.gcs.recv_match(blocking=True, timeout=0.05)
-            if msg is None or msg.get_srcSystem() != self.target[0]:
-                continue
-            if msg.get_type() == "GLOBAL_POSITION_INT":
-                self.position = msg
-                if self.home is None:
-                    self.home = GeoPoint(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3 - msg.relative_alt * 1e-3)
-            elif msg.get_type() == "STATUSTEXT":
-                self.texts.append(msg.text)
-            if until is not None and until(msg):
-                return msg
-        if until is not None:
-            raise AssertionError(f"nothing awaited within {seconds} s; texts: {self.texts[-5:]}")
-        return None
-
-    def _report(self, now: float) -> None:
-        assert self.lead_enu_m is not None and self.home is not None
-        self.lead_enu_m = self.lead_enu_m + self.lead_vel_enu_mps * REPORT_INTERVAL_S * float(SPEEDUP)
-        report = TrackReport.from_enu(source=SOURCE_GLOBAL_POSITION, ident=LEAD_SYSID, pos_enu_m=self.lead_enu_m,
-                                      vel_enu_mps=self.lead_vel_enu_mps, origin=self.home)
-        self.lead.mav.send(global_position_int_message(
-            self.lead.mav, report, time_boot_ms=int((now - self._boot_s) * 1000), relative_alt_m=self.lead_enu_m[2]))
-
-    def command(self, command: int, *params: float) -> int:
-        self.gcs.mav.command_long_send(*self.target, command, 0, *params, *[0.0] * (7 - len(params)))
-        return self.pump(STEP_TIMEOUT_S, lambda m: m.get_type() == "COMMAND_ACK" and m.command == command).result
-
-    def set_param(self, name: str, value: float) -> None:
-        self.gcs.mav.param_set_send(*self.target, name.encode(), value, M.MAV_PARAM_TYPE_REAL32)
-        self.pump(STEP_TIMEOUT_S, lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == name)
-
-    def param(self, name: str) -> float:
-        self.gcs.mav.param_request_read_send(*self.target, name.encode(), -1)
-        return self.pump(STEP_TIMEOUT_S, lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == name).param_value
-
-    def vehicle_enu_m(self) -> np.ndarray:
-        self.pump(1.0)
-        assert self.position is not None and self.home is not None
-        p = self.position
-        return geodetic_to_enu(p.lat * 1e-7, p.lon * 1e-7, p.alt * 1e-3, self.home).reshape(3)
-
-
 def test_arducopter_follow_mode_flies_after_a_lead_vehicles_global_position_int(sitl):
     fleet = sitl("--count", "1", "--autopilot", "ardupilot", "--speedup", SPEEDUP, count=1)
-    s = FollowSession(fleet.base_port)
-    s.pump(STEP_TIMEOUT_S, lambda m: s.home is not None)
+    s = FollowSession(f"udpout:127.0.0.1:{fleet.base_port}", sysid=1, speedup=float(SPEEDUP),
+                      encoding=ParamEncoding.C_CAST)
     guided = s.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4)
     assert guided == M.MAV_RESULT_ACCEPTED
     follow = (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 23)
     assert s.command(M.MAV_CMD_DO_SET_MODE, *follow) == M.MAV_RESULT_FAILED  # FOLL_ENABLE is 0
     s.pump(STEP_TIMEOUT_S, lambda m: m.get_type() == "STATUSTEXT" and m.text == "Set FOLL_ENABLE = 1")
-    deadline = time.monotonic() + STEP_TIMEOUT_S
-    while s.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) != M.MAV_RESULT_ACCEPTED:  # until the EKF uses GPS
-        assert time.monotonic() < deadline, s.texts[-3:]
-        s.pump(0.5)
+    s.arm()
     assert s.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 10.0) == M.MAV_RESULT_ACCEPTED
     s.pump(STEP_TIMEOUT_S, lambda m: m.get_type() == "GLOBAL_POSITION_INT" and m.relative_alt > 9_700)
     for name, value in (("FOLL_ENABLE", 1), ("FOLL_SYSID", LEAD_SYSID), ("FOLL_OFS_X", -12.0),
                         ("FOLL_OFS_Y", 0.0), ("FOLL_OFS_Z", -10.0)):
         s.set_param(name, value)
-    s.lead_enu_m, s.lead_vel_enu_mps = np.array([20.0, 20.0, 0.0]), np.array([1.0, 1.0, 0.0])
-    s.pump(1.0)
+    s.walk_lead(np.array([20.0, 20.0, 0.0]), np.array([1.0, 1.0, 0.0]))
     assert s.command(M.MAV_CMD_DO_SET_MODE, *follow) == M.MAV_RESULT_ACCEPTED
     s.pump(FOLLOW_S / 2)
     offset = s.vehicle_enu_m() - s.lead_enu_m
     # 12 m south of the lead (FOLL_OFS_X -12, NED), 10 m above it (FOLL_OFS_Z -10, FOLL_ALT_TYPE relative).
     np.testing.assert_allclose(offset, [0.0, -12.0, 10.0], atol=1.0)
-    s.lead_enu_m = None  # the lead goes silent: after FOLL_TIMEOUT the vehicle stops and holds
+    s.silence_lead()  # after FOLL_TIMEOUT the vehicle stops and holds
     s.pump(3.0 / float(SPEEDUP) + 2.0)
     stopped = s.vehicle_enu_m()
     s.pump(3.0)
