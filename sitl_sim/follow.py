@@ -22,8 +22,8 @@ clockwise, rad); the yaw of a reference is the fleet frame's (from east, anticlo
 * :class:`ArduFollow`, after ArduPilot's ``AP_Follow`` and Copter's ``ModeFollow`` (mode 23):
   only reports of system FOLL_SYSID (0: the first heard, forgotten after 10 s of silence); once
   a FOLLOW_TARGET arrived, GLOBAL_POSITION_INT is ignored. The estimate is the newest report
-  extrapolated with its velocity, shaped within FOLL_ACCEL_NE / FOLL_ACCEL_D; invalid after
-  FOLL_TIMEOUT s without a report or beyond FOLL_DIST_MAX (the vehicle then stops and holds).
+  extrapolated with its velocity, shaped within FOLL_ACCEL_NE; invalid after 3 s without a report
+  or beyond FOLL_DIST_MAX (the vehicle then stops and holds).
   The offset FOLL_OFS_X/Y/Z (NED, or forward-right-down of the target's heading with
   FOLL_OFS_TYPE 1) is added; all zero, it is set from where the vehicle is when it first has an
   estimate in the mode, and cleared again when the mode is left. Yaw per FOLL_YAW_BEHAVE
@@ -50,6 +50,7 @@ PX4_ALT_ACCEPTANCE_M = 3.0
 PX4_MIN_YAW_DISTANCE_M = 1.0
 # ArduPilot AP_Follow.cpp.
 ARDU_SYSID_TIMEOUT_S = 10.0
+ARDU_TIMEOUT_S = 3.0  # AP_FOLLOW_TIMEOUT (FOLL_TIMEOUT in later ArduPilot; the 4.7-dev peer has no such parameter)
 ARDU_SHAPING_TIME_CONSTANT_S = 0.5  # FOLL_ACCEL/FOLL_JERK: 2.5 m/s² reached in 0.5 s
 ARDU_MIN_YAW_DISTANCE_M = 1.0
 ARDU_MIN_FLIGHT_DIRECTION_SPEED_MPS = 1.0
@@ -245,7 +246,6 @@ class ArduFollowParams:
     offset_m: tuple[float, float, float]  # FOLL_OFS_X, _Y, _Z
     yaw_behave: int  # FOLL_YAW_BEHAVE
     accel_ne_mps2: float  # FOLL_ACCEL_NE
-    timeout_s: float  # FOLL_TIMEOUT
 
 
 class ArduFollow:
@@ -294,7 +294,7 @@ class ArduFollow:
     def estimate(self, now_s: float, *, pos_enu_m: np.ndarray, params: ArduFollowParams) -> tuple[np.ndarray, np.ndarray] | None:
         """The target's estimated (position, velocity) now, or None (no valid estimate)."""
         fix = self._fix
-        if not params.enabled or fix is None or now_s - fix.received_s > params.timeout_s:
+        if not params.enabled or fix is None or now_s - fix.received_s > ARDU_TIMEOUT_S:
             return None
         pos, vel = _predicted(fix, now_s)
         if params.dist_max_m > 0 and float(np.linalg.norm(pos - pos_enu_m)) > params.dist_max_m:
@@ -370,7 +370,8 @@ PX4_FOLLOW_SPECS = [
     ParamSpec("FLW_TGT_MAX_VEL", 5.0, 0.0, 20.0, doc="max tangential speed orbiting the target, m/s"),
     ParamSpec("FLW_TGT_RS", 0.1, 0.0, 1.0, doc="target estimator responsiveness (stored, not flown here)"),
 ]
-# ArduPilot AP_Follow var_info (Copter). Deviation: the firmware lists the other FOLL_* only once
+# ArduPilot AP_Follow var_info (Copter), as ArduCopter 4.7.0-dev SITL lists them once enabled
+# (tests/peers/test_follow.py). Deviation: the firmware lists the other FOLL_* only once
 # FOLL_ENABLE is 1 (AP_PARAM_FLAG_ENABLE); here they are always there.
 ARDU_FOLLOW_SPECS = [
     ParamSpec("FOLL_ENABLE", 0, 0, 1, INT8, doc="follow: 0 off, 1 on"),
@@ -390,7 +391,6 @@ ARDU_FOLLOW_SPECS = [
     ParamSpec("FOLL_JERK_D", 5.0, 0.0, 5.0, doc="estimate shaping vertical jerk, m/s³ (stored)"),
     ParamSpec("FOLL_ACCEL_H", 90.0, 0.0, 90.0, doc="heading shaping angular acceleration, deg/s² (stored)"),
     ParamSpec("FOLL_JERK_H", 360.0, 0.0, 360.0, doc="heading shaping angular jerk, deg/s³ (stored)"),
-    ParamSpec("FOLL_TIMEOUT", 3.0, 0.0, 60.0, doc="lead report timeout, s"),
 ]
 ARDU_OFFSET_PARAMS = ("FOLL_OFS_X", "FOLL_OFS_Y", "FOLL_OFS_Z")
 
@@ -407,8 +407,7 @@ def ardu_follow_params(table: ParameterTable) -> ArduFollowParams:
     return ArduFollowParams(enabled=bool(table["FOLL_ENABLE"]), sysid=int(table["FOLL_SYSID"]),
                             dist_max_m=table["FOLL_DIST_MAX"], offset_type=int(table["FOLL_OFS_TYPE"]),
                             offset_m=tuple(table[name] for name in ARDU_OFFSET_PARAMS),  # type: ignore[arg-type]
-                            yaw_behave=int(table["FOLL_YAW_BEHAVE"]), accel_ne_mps2=table["FOLL_ACCEL_NE"],
-                            timeout_s=table["FOLL_TIMEOUT"])
+                            yaw_behave=int(table["FOLL_YAW_BEHAVE"]), accel_ne_mps2=table["FOLL_ACCEL_NE"])
 
 
 def _rotate_ned(vec: tuple[float, float, float], angle_rad: float) -> tuple[float, float, float]:

@@ -34,6 +34,7 @@ class FollowSession:
         self.position: M.MAVLink_message | None = None
         self.texts: list[str] = []
         self.home: GeoPoint | None = None
+        self.heartbeat: M.MAVLink_message | None = None
         self.lead_enu_m: np.ndarray | None = None  # None: the lead is silent
         self.lead_vel_enu_mps = np.zeros(3)
         self._next_beat = self._next_report = 0.0
@@ -48,14 +49,14 @@ class FollowSession:
         self.conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
 
     def pump(self, seconds: float, until: Callable[[M.MAVLink_message], bool] | None = None) -> M.MAVLink_message | None:
-        """Heartbeats at 1 Hz and the lead's reports every REPORT_INTERVAL_S for ``seconds`` (wall); with
+        """Heartbeats at 1 Hz of sim time and the lead's reports every REPORT_INTERVAL_S for ``seconds`` (wall); with
         ``until``, the first message of the vehicle it accepts (AssertionError if none comes)."""
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
             now = time.monotonic()
             if now >= self._next_beat and self.conn.mav is not None:
                 self._heartbeat()
-                self._next_beat = now + 1.0
+                self._next_beat = now + 1.0 / self.speedup  # 1 Hz of sim time: no GCS failsafe, sped up or not
             if now >= self._next_report and self.lead_enu_m is not None:
                 self._report(now)
                 self._next_report = now + REPORT_INTERVAL_S
@@ -64,10 +65,12 @@ class FollowSession:
                 continue
             if msg.get_type() == "GLOBAL_POSITION_INT":
                 self.position = msg
-                if self.home is None:
+                if self.home is None and (msg.lat, msg.lon) != (0, 0):  # (0, 0): no fix yet
                     self.home = GeoPoint(msg.lat * 1e-7, msg.lon * 1e-7, (msg.alt - msg.relative_alt) * 1e-3)
             elif msg.get_type() == "STATUSTEXT":
                 self.texts.append(msg.text)
+            elif msg.get_type() == "HEARTBEAT":
+                self.heartbeat = msg
             if until is not None and until(msg):
                 return msg
         if until is not None:
@@ -105,6 +108,16 @@ class FollowSession:
         """COMMAND_LONG; its COMMAND_ACK's result."""
         self.conn.mav.command_long_send(self.sysid, 1, command, 0, *params, *[0.0] * (7 - len(params)))
         return self.pump(STEP_TIMEOUT_S, lambda m: m.get_type() == "COMMAND_ACK" and m.command == command).result
+
+    def mode(self, *params: float) -> None:
+        """DO_SET_MODE ``params``, retried until the HEARTBEAT shows the mode (params[1] is its custom_mode)."""
+        deadline = time.monotonic() + STEP_TIMEOUT_S * 3
+        while True:
+            self.command(M.MAV_CMD_DO_SET_MODE, *params)
+            self.pump(1.0)
+            if self.heartbeat is not None and self.heartbeat.custom_mode == params[1]:
+                return
+            assert time.monotonic() < deadline, self.texts[-3:]
 
     def arm(self) -> None:
         """Arm, retried until the pre-arm checks pass."""

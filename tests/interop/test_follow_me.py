@@ -166,7 +166,7 @@ def test_arducopter_follow_mode_flies_after_a_lead_vehicles_global_position_int(
     offset = s.vehicle_enu_m() - s.lead_enu_m
     # 12 m south of the lead (FOLL_OFS_X -12, NED), 10 m above it (FOLL_OFS_Z -10, FOLL_ALT_TYPE relative).
     np.testing.assert_allclose(offset, [0.0, -12.0, 10.0], atol=1.0)
-    s.silence_lead()  # after FOLL_TIMEOUT the vehicle stops and holds
+    s.silence_lead()  # 3 s later (AP_FOLLOW_TIMEOUT) the vehicle stops and holds
     s.pump(3.0 / float(SPEEDUP) + 2.0)
     stopped = s.vehicle_enu_m()
     s.pump(3.0)

@@ -59,14 +59,16 @@ def ardu_follow(url: str, sysid: int, speedup: float) -> dict:
                       lead_source=SOURCE_GLOBAL_POSITION)
     follow = (CUSTOM, 23)
     seen: dict = {"FOLL_ENABLE": s.param("FOLL_ENABLE")}
-    assert s.command(M.MAV_CMD_DO_SET_MODE, CUSTOM, 4) == M.MAV_RESULT_ACCEPTED  # GUIDED
+    s.mode(CUSTOM, 4)  # GUIDED, once the EKF has a position
     seen["disabled_ack"] = s.command(M.MAV_CMD_DO_SET_MODE, *follow)
     s.pump(2.0)
     seen["disabled_texts"] = [t for t in s.texts if "FOLL" in t or "FOLLOW" in t]
     s.set_param("FOLL_ENABLE", 1)
     seen["params"] = {spec.name: s.param(spec.name) for spec in ARDU_FOLLOW_SPECS}
     s.arm()
-    assert s.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 10.0) == M.MAV_RESULT_ACCEPTED
+    s.pump(0.5)  # ArduCopter SITL refuses a takeoff in the same instant as the arm
+    takeoff = s.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 10.0)
+    assert takeoff == M.MAV_RESULT_ACCEPTED, s.texts[-6:]
     s.pump(60.0, lambda m: m.get_type() == "GLOBAL_POSITION_INT" and m.relative_alt > 9_700)
     s.pump(2.0)
     s.walk_lead(np.array([15.0, 0.0, 0.0]), np.zeros(3))

@@ -197,7 +197,7 @@ def test_arducopter_once_follow_target_is_heard_global_position_int_is_ignored()
     np.testing.assert_allclose(flight.pos, _above_home(10.0, 0.0, Z_M), atol=0.1)
 
 
-def test_arducopter_stops_and_holds_after_foll_timeout_and_beyond_foll_dist_max():
+def test_arducopter_stops_and_holds_after_3_s_of_silence_and_beyond_foll_dist_max():
     target = Target(_above_home(0.0, 0.0, 0.0), np.array([2.0, 0.0, 0.0]), source=GLOBAL_POSITION)
     flight = _ardu_following(target, FOLL_OFS_Z=-Z_M)
     fly(flight, 10.0, target, silent_after_s=5.0)
@@ -217,5 +217,5 @@ def test_arducopter_follow_params_have_the_firmware_names_and_defaults():
     defaults = {"FOLL_ENABLE": 0, "FOLL_SYSID": 0, "FOLL_DIST_MAX": 100, "FOLL_OFS_TYPE": 0, "FOLL_OFS_X": 0,
                 "FOLL_OFS_Y": 0, "FOLL_OFS_Z": 0, "FOLL_YAW_BEHAVE": 1, "FOLL_POS_P": 0.1, "FOLL_ALT_TYPE": 1,
                 "FOLL_OPTIONS": 0, "FOLL_ACCEL_NE": 2.5, "FOLL_JERK_NE": 5, "FOLL_ACCEL_D": 2.5, "FOLL_JERK_D": 5,
-                "FOLL_ACCEL_H": 90, "FOLL_JERK_H": 360, "FOLL_TIMEOUT": 3}
+                "FOLL_ACCEL_H": 90, "FOLL_JERK_H": 360}
     assert {name: params[name] for name in defaults} == pytest.approx(defaults)
