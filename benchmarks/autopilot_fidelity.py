@@ -83,11 +83,13 @@ PARAMETERS = {
     "ardupilot": ("MAV_SYSID", "SYSID_THISMAV", "MAV_GCS_SYSID", "SYSID_MYGCS", "FS_GCS_ENABLE", "FS_GCS_TIMEOUT",
                   "GUID_TIMEOUT", "FENCE_ENABLE", "FENCE_RADIUS", "FENCE_ALT_MAX", "DISARM_DELAY", "WPNAV_SPEED",
                   "WPNAV_ACCEL", "WPNAV_SPEED_UP", "PSC_ACC_XY_FILT", "PSC_JERK_XY", "PSC_JERK_Z", "PSC_NE_ACC_MAX",
-                  "PSC_NE_JERK_MAX", "PSC_D_ACC_MAX", "PSC_D_JERK_MAX", "PSC_POSXY_P", "ANGLE_MAX"),
+                  "PSC_NE_JERK_MAX", "PSC_D_ACC_MAX", "PSC_D_JERK_MAX", "PSC_POSXY_P", "ANGLE_MAX",
+                  "FOLL_ENABLE"),  # the other FOLL_* show once it is 1 (tests/peers/test_follow.py reads them)
     "px4": ("MAV_SYS_ID", "COM_OF_LOSS_T", "COM_OBL_RC_ACT", "COM_RC_IN_MODE", "COM_DISARM_PRFLT", "COM_DISARM_LAND",
             "MIS_TAKEOFF_ALT", "MPC_XY_VEL_MAX", "MPC_ACC_HOR", "MPC_ACC_HOR_MAX", "MPC_JERK_AUTO", "MPC_JERK_MAX",
             "MPC_Z_VEL_MAX_UP", "MPC_TKO_SPEED", "MPC_LAND_SPEED", "GF_MAX_HOR_DIST", "GF_MAX_VER_DIST",
-            "NAV_DLL_ACT", "MPC_TILTMAX_AIR"),
+            "NAV_DLL_ACT", "MPC_TILTMAX_AIR", "FLW_TGT_HT", "FLW_TGT_DST", "FLW_TGT_FA", "FLW_TGT_ALT_M",
+            "FLW_TGT_MAX_VEL", "FLW_TGT_RS"),
 }
 ARM_ATTEMPTS = "arm attempts until accepted"
 QUICK_PARAMETERS = {"ardupilot": ("MAV_SYSID", "SYSID_THISMAV", "MAV_GCS_SYSID", "SYSID_MYGCS", "FENCE_ENABLE"),

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint, position_target_type_mask
@@ -221,3 +222,42 @@ def test_do_reposition_as_mavsdk_sends_it_names_the_point_in_degrees_e7_and_amsl
     px4.on_message(_from(long_form, 255))
     assert [m.result for m in link.sent if m.get_type() == "COMMAND_ACK"][-1] == M.MAV_RESULT_ACCEPTED
     np.testing.assert_allclose(px4.autopilot._goto_m, HOME_M + [0.0, 0.0, 10.0], atol=0.02)  # NaN: here
+
+
+def _heard(family: str) -> tuple[VehicleEndpoint, list]:
+    endpoint, _ = _endpoint(family)
+    heard: list = []
+    endpoint.autopilot.hear_target = lambda fix, sender: heard.append((fix, sender))  # type: ignore[method-assign]
+    return endpoint, heard
+
+
+def _follow_target(capabilities: int, lat_e7: int = 473979219, vel=(1.0, 2.0, 0.0), q=(1.0, 0.0, 0.0, 0.0)):
+    return M.MAVLink_follow_target_message(0, capabilities, lat_e7, 85455940, 490.0, list(vel), [0.0] * 3, list(q),
+                                           [0.0] * 3, [0.0] * 3, 0)
+
+
+def test_target_reports_reach_the_follow_mode_in_the_fleet_frame_with_their_sender():
+    endpoint, heard = _heard("px4")
+    yaw_90 = (np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4))
+    endpoint.on_message(_from(_follow_target(0b1001, q=yaw_90), 42))  # position and attitude, no velocity bit
+    fix, sender = heard[-1]
+    assert sender == 42 and fix.source == "follow-target"
+    np.testing.assert_allclose(fix.pos_enu_m, [0.0, 20.0, 2.0], atol=0.05)  # 20 m north of the origin, 2 m up
+    assert fix.vel_enu_mps is None  # est_capabilities' velocity bit is not set ...
+    np.testing.assert_allclose(fix.vel_field_enu_mps, [2.0, 1.0, 0.0])  # ... the field is there (PX4 reads it)
+    assert fix.heading_rad == pytest.approx(np.pi / 2)
+    gpi = M.MAVLink_global_position_int_message(1000, 473979219, 85455940, 490_000, 2_000, 100, -50, 0, 9000)
+    endpoint.on_message(_from(gpi, 43))
+    fix, sender = heard[-1]
+    assert sender == 43 and fix.source == "global-position" and fix.heading_rad == pytest.approx(np.pi / 2)
+    np.testing.assert_allclose(fix.vel_enu_mps, [-0.5, 1.0, 0.0])
+
+
+def test_unusable_target_reports_are_dropped():
+    endpoint, heard = _heard("ardupilot")
+    endpoint.on_message(_from(_follow_target(0b0010), 42))  # no position bit
+    endpoint.on_message(_from(M.MAVLink_global_position_int_message(0, 0, 0, 0, 0, 0, 0, 0, 65535), 43))  # no fix
+    endpoint.on_message(_from(_follow_target(0b0011, lat_e7=950_000_000), 42))  # 95°N
+    assert heard == []
+    endpoint.on_message(_from(_follow_target(0b0011), 42))
+    assert len(heard) == 1

@@ -219,3 +219,19 @@ def test_arducopter_follow_params_have_the_firmware_names_and_defaults():
                 "FOLL_OPTIONS": 0, "FOLL_ACCEL_NE": 2.5, "FOLL_JERK_NE": 5, "FOLL_ACCEL_D": 2.5, "FOLL_JERK_D": 5,
                 "FOLL_ACCEL_H": 90, "FOLL_JERK_H": 360}
     assert {name: params[name] for name in defaults} == pytest.approx(defaults)
+
+
+def test_px4_reads_follow_targets_vel_field_whatever_its_capability_bits():
+    flight = _airborne("px4")
+    assert flight.ap.set_mode(px4.FOLLOW_MODE) == ACCEPTED
+    # MAVSDK's reports: est_capabilities says position only, vel holds the velocity; PX4 flies it.
+    pos0, vel = _above_home(), np.array([0.0, 2.0, 0.0])
+    t0 = flight.t
+    end = flight.t + 30.0
+    while flight.t < end:
+        if round((flight.t - t0) / REPORT_EVERY_S, 6).is_integer():
+            flight.ap.hear_target(TargetFix(pos_enu_m=pos0 + vel * (flight.t - t0), vel_enu_mps=None, heading_rad=None,
+                                            received_s=flight.t, source=FOLLOW_TARGET, vel_field_enu_mps=vel), 7)
+        flight.step()
+    offset = flight.pos - (pos0 + vel * (flight.t - t0))
+    np.testing.assert_allclose(horizontal(offset), [0.0, -8.0], atol=0.5)  # behind a target walking north

@@ -178,3 +178,42 @@ kind = "mission"
     with pytest.raises(ScenarioError) as exc:
         load_scenario(tmp_path / "s.toml")
     assert words in one_line(exc) and "s.toml" in str(exc.value)
+
+
+def test_traffic_and_a_live_targets_script_may_fly_a_mission_route(tmp_path):
+    relative_plan(tmp_path / "route.plan")
+    (tmp_path / "s.toml").write_text(f"""\
+description = "route"
+duration_s = 100.0
+z_d_m = 20.0
+planar = true
+leader = 0
+initial_positions_m = [[0, 0]]
+
+[origin]
+lat_deg = {ORIGIN.lat_deg}
+lon_deg = {ORIGIN.lon_deg}
+alt_m = {ORIGIN.alt_m}
+
+[target]
+kind = "live"
+source = "follow-target"
+
+[target.script]
+kind = "mission"
+file = "route.plan"
+speed_mps = 1.0
+
+[[traffic]]
+source = "adsb"
+ident = 11259375
+
+[traffic.script]
+kind = "mission"
+file = "route.plan"
+speed_mps = 30.0
+""", encoding="utf-8")
+    scenario = load_scenario(tmp_path / "s.toml")
+    assert scenario.live_target is not None
+    np.testing.assert_allclose(scenario.target.position_m(0.0), ROUTE_ENU_M[0], atol=0.02)
+    np.testing.assert_allclose(scenario.traffic[0].script.position_m(5.0), ROUTE_ENU_M[1], atol=0.05)
