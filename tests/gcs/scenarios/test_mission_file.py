@@ -82,26 +82,36 @@ def test_wpl_route_uses_item_zero_as_home(tmp_path):
     np.testing.assert_allclose(route[:, 2], ROUTE_ENU_M[:, 2] + 10.0, atol=0.02)
 
 
-def test_scenario_target_from_a_plan_relative_to_the_scenario(tmp_path):
+def write_scenario(tmp_path: Path, tables: str, *, vehicles: str = "[[0, 0], [20, 0]]") -> Path:
+    """A scenario at ORIGIN beside route.plan (and one.plan), its target (and traffic) tables ``tables``."""
     relative_plan(tmp_path / "route.plan")
-    (tmp_path / "s.toml").write_text(f"""\
+    lat, lon, _ = geodetic(ROUTE_ENU_M[0])
+    write_plan(tmp_path / "one.plan", [plan_item(16, 3, lat, lon, 20.0)])
+    path = tmp_path / "s.toml"
+    path.write_text(f"""\
 description = "route"
 duration_s = 100.0
 z_d_m = 20.0
 planar = true
 leader = 0
-initial_positions_m = [[0, 0], [20, 0]]
+initial_positions_m = {vehicles}
 
 [origin]
 lat_deg = {ORIGIN.lat_deg}
 lon_deg = {ORIGIN.lon_deg}
 alt_m = {ORIGIN.alt_m}
 
+{tables}""", encoding="utf-8")
+    return path
+
+
+def test_scenario_target_from_a_plan_relative_to_the_scenario(tmp_path):
+    write_scenario(tmp_path, """\
 [target]
 kind = "mission"
 file = "route.plan"
 speed_mps = 2.0
-""", encoding="utf-8")
+""")
     scenario = load_scenario(tmp_path / "s.toml")
     assert isinstance(scenario.target, WaypointTarget)
     assert scenario.target.speed_mps == 2.0
@@ -156,45 +166,14 @@ def test_bad_wpl_is_one_line(tmp_path):
     ('file = "one.plan"\nspeed_mps = 1.0', "at least 2 waypoints"),
 ])
 def test_scenario_errors_name_the_target_field(tmp_path, target, words):
-    relative_plan(tmp_path / "route.plan")
-    lat, lon, _ = geodetic(ROUTE_ENU_M[0])
-    write_plan(tmp_path / "one.plan", [plan_item(16, 3, lat, lon, 20.0)])
-    (tmp_path / "s.toml").write_text(f"""\
-description = "route"
-duration_s = 100.0
-z_d_m = 20.0
-planar = true
-leader = 0
-initial_positions_m = [[0, 0]]
-
-[origin]
-lat_deg = {ORIGIN.lat_deg}
-lon_deg = {ORIGIN.lon_deg}
-
-[target]
-kind = "mission"
-{target}
-""", encoding="utf-8")
+    write_scenario(tmp_path, f'[target]\nkind = "mission"\n{target}\n', vehicles="[[0, 0]]")
     with pytest.raises(ScenarioError) as exc:
         load_scenario(tmp_path / "s.toml")
     assert words in one_line(exc) and "s.toml" in str(exc.value)
 
 
 def test_traffic_and_a_live_targets_script_may_fly_a_mission_route(tmp_path):
-    relative_plan(tmp_path / "route.plan")
-    (tmp_path / "s.toml").write_text(f"""\
-description = "route"
-duration_s = 100.0
-z_d_m = 20.0
-planar = true
-leader = 0
-initial_positions_m = [[0, 0]]
-
-[origin]
-lat_deg = {ORIGIN.lat_deg}
-lon_deg = {ORIGIN.lon_deg}
-alt_m = {ORIGIN.alt_m}
-
+    write_scenario(tmp_path, """\
 [target]
 kind = "live"
 source = "follow-target"
@@ -212,7 +191,7 @@ ident = 11259375
 kind = "mission"
 file = "route.plan"
 speed_mps = 30.0
-""", encoding="utf-8")
+""", vehicles="[[0, 0]]")
     scenario = load_scenario(tmp_path / "s.toml")
     assert scenario.live_target is not None
     np.testing.assert_allclose(scenario.target.position_m(0.0), ROUTE_ENU_M[0], atol=0.02)
