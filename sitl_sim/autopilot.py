@@ -49,6 +49,11 @@ and slowing down at the family's rate (WPNAV_ACCEL_Z; MPC_TKO_SPEED over MPC_TKO
 
 Without an RC link the manual modes (STABILIZE, ALT_HOLD, POSCTL, ...) hold position, as a
 vehicle with centred sticks would.
+
+Follow modes (:mod:`sitl_sim.follow`, fed by the endpoint's FOLLOW_TARGET and GLOBAL_POSITION_INT):
+PX4's AUTO.FOLLOW_TARGET (FLW_TGT_*) and ArduCopter's FOLLOW (mode 23, FOLL_*; refused with
+"Set FOLL_ENABLE = 1" and MAV_RESULT_FAILED while FOLL_ENABLE is 0). Airborne only; without a
+target they hold where the vehicle is.
 """
 from __future__ import annotations
 
