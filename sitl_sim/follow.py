@@ -27,7 +27,8 @@ clockwise, rad); the yaw of a reference is the fleet frame's (from east, anticlo
   The offset FOLL_OFS_X/Y/Z (NED, or forward-right-down of the target's heading with
   FOLL_OFS_TYPE 1) is added; all zero, it is set from where the vehicle is when it first has an
   estimate in the mode, and cleared again when the mode is left. Yaw per FOLL_YAW_BEHAVE
-  (0 none, 1 face the lead, 2 the lead's heading, 3 direction of flight).
+  (0 none, 1 face the lead, 2 the lead's heading, 3 direction of flight). Deviation: a report
+  counts from its arrival (AP_Follow places it at the sender's jitter-corrected time_boot_ms).
 """
 from __future__ import annotations
 

@@ -91,7 +91,7 @@ class FollowSession:
         self.lead_enu_m = self.lead_enu_m + self.lead_vel_enu_mps * REPORT_INTERVAL_S * self.speedup
         report = TrackReport.from_enu(source=self.lead_source, ident=LEAD_SYSID, pos_enu_m=self.lead_enu_m,
                                       vel_enu_mps=self.lead_vel_enu_mps, origin=self.home)
-        clock_ms = int((now - self._boot_s) * 1000)
+        clock_ms = int((now - self._boot_s) * 1000 * self.speedup)  # the lead's clock runs in sim time too
         mav = self.conn.mav
         if self.lead_source == SOURCE_FOLLOW_TARGET:
             msg = follow_target_message(mav, report, timestamp_ms=clock_ms)
