@@ -6,7 +6,8 @@ parameters (:mod:`sitl_sim.param_server`), stream requests (:mod:`sitl_sim.strea
 missions, fences and rally points (:mod:`sitl_sim.mission_server`), FTP (:mod:`sitl_sim.ftp`),
 ADS-B traffic (ADSB_VEHICLE from a receiver on its link, or :meth:`VehicleEndpoint.hear_adsb` from
 the fleet's world, forwarded as the family does, :class:`sitl_sim.traffic.AdsbRelay`: at once, or
-as the ADSB_VEHICLE stream once asked for);
+as the ADSB_VEHICLE stream once asked for); the reports of a target to follow (FOLLOW_TARGET,
+GLOBAL_POSITION_INT: :mod:`sitl_sim.follow`);
 it sends their replies, the autopilot's events as STATUSTEXT,
 and on every tick the telemetry that is due (:mod:`sitl_sim.telemetry`, built from the
 fleet's state, which the endpoint reads and never integrates). What differs between
@@ -19,16 +20,20 @@ they reach the endpoint; the endpoint only tells the ground station, in one STAT
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
+
+import numpy as np
 
 from protocol.autopilot_family import MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME
 from protocol.dialect import mavlink as M
-from protocol.frames import GeoPoint, enu_to_geodetic, used_fields
+from protocol.frames import GeoPoint, enu_to_geodetic, ned_to_enu, used_fields
 from protocol.link import Link
-from protocol.track_report import TrackReport, adsb_vehicle_message, report_from_message
+from protocol.track_report import TrackReport, adsb_vehicle_message, report_from_message, report_problem
 from sitl_sim.autopilot import Autopilot
 from sitl_sim.battery import Battery
 from sitl_sim.commands import CommandHandler, follow_up_message
+from sitl_sim.follow import TargetFix
 from sitl_sim.ftp import ftp_reply
 from sitl_sim.links import LinkGroup
 from sitl_sim.mission_server import MissionServer
@@ -115,6 +120,8 @@ class VehicleEndpoint:
             M.MAVLINK_MSG_ID_PING: self._on_ping,
             M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: self._on_ftp,
             M.MAVLINK_MSG_ID_ADSB_VEHICLE: self._on_adsb_vehicle,
+            M.MAVLINK_MSG_ID_FOLLOW_TARGET: self._on_target_report,
+            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._on_target_report,
         }
 
     # Set by the fleet when the vehicle signs: packets its links dropped for their signature so far.
@@ -236,6 +243,17 @@ class VehicleEndpoint:
     def _on_ftp(self, msg: M.MAVLink_message) -> None:
         self.link.send(ftp_reply(msg))
 
+    def _on_target_report(self, msg: M.MAVLink_message) -> None:
+        # Decoded as the ground station decodes them (protocol.track_report); what no track can use,
+        # and the (0, 0) a sender without a fix puts in, is dropped as AP_Follow drops it.
+        report = report_from_message(msg)
+        if report is None or report_problem(report) is not None or (report.lat_deg == 0 and report.lon_deg == 0):
+            return
+        fix = TargetFix(pos_enu_m=report.pos_enu_m(self.fleet_origin), vel_enu_mps=report.vel_enu_mps(),
+                        heading_rad=_heading_rad(msg), received_s=self.clock(), source=report.source,
+                        vel_field_enu_mps=_vel_field_enu_mps(msg))
+        self.autopilot.hear_target(fix, msg.get_srcSystem())
+
     def _on_mission(self, msg: M.MAVLink_message) -> None:
         for reply in self.mission.handle(msg, self.clock()):
             self.link.send(reply)
@@ -299,3 +317,25 @@ class VehicleEndpoint:
             self._next_signing_report_s = now_s + SIGNING_REPORT_INTERVAL_S
         else:
             self._next_signing_report_s = now_s + SIGNING_CHECK_INTERVAL_S
+
+
+_FOLLOW_TARGET_ATTITUDE = 1 << 3  # FOLLOW_TARGET.est_capabilities: attitude_q holds an estimate
+
+
+def _vel_field_enu_mps(msg: M.MAVLink_message) -> np.ndarray | None:
+    """FOLLOW_TARGET's velocity field in the fleet frame whatever its est_capabilities say (None: not finite)."""
+    if msg.get_msgId() != M.MAVLINK_MSG_ID_FOLLOW_TARGET or not all(map(math.isfinite, msg.vel)):
+        return None
+    return ned_to_enu(np.array(msg.vel, float))
+
+
+def _heading_rad(msg: M.MAVLink_message) -> float | None:
+    """The heading a target report carries, from north clockwise (None: unknown): GLOBAL_POSITION_INT's
+    ``hdg``, FOLLOW_TARGET's attitude quaternion's yaw when its est_capabilities say it holds one."""
+    if msg.get_msgId() == M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+        return math.radians(msg.hdg * 0.01) if msg.hdg <= 36000 else None
+    if not msg.est_capabilities & _FOLLOW_TARGET_ATTITUDE:
+        return None
+    w, x, y, z = msg.attitude_q
+    heading = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return heading if math.isfinite(heading) else None

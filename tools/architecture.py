@@ -49,7 +49,10 @@ LAYERS: tuple[Layer, ...] = (
     Layer(package="gcs.scenarios", may_import=("gcs.defaults", "gcs.formation"),
           exceptions={"gcs.scenarios.live": (("protocol",),
                                              "a live target or traffic names the MAVLink message it reports "
-                                             "in by protocol.track_report's source names")}),
+                                             "in by protocol.track_report's source names"),
+                      "gcs.scenarios.mission_file": (("protocol",),
+                                                     "a mission file's waypoints are MAVLink mission items, moved "
+                                                     "to the fleet frame by protocol.frames")}),
     Layer(package="gcs.record", may_import=("gcs.defaults", "gcs.formation", "gcs.scenarios")),
     Layer(package="gcs.offline", may_import=(*_GCS_BASE, "sitl_sim")),
     Layer(package="gcs.study", may_import=(*_GCS_BASE, "gcs.offline")),
