@@ -10,6 +10,7 @@ t = 0 when the formation starts (the time origin of the target and obstacle mode
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -45,6 +46,31 @@ class FormationSpec(Protocol):
     def obstacles(self) -> Obstacles: ...
     @property
     def initial_positions_m(self) -> np.ndarray: ...
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Surroundings:
+    """The target and the obstacles one tick sees, fleet frame (ENU, m, m/s): the scenario's models
+    at t (:func:`scripted_surroundings`) or what the links report (:mod:`gcs.environment.world`).
+
+    Attributes:
+        target_pos_m, target_vel_mps: p_t and v_t (3,) of eq. (6)-(9).
+        obstacle_pos_m, obstacle_vel_mps: p_o and v_o (M, 3) of eq. (10)-(12), (19)-(21); M may change per tick.
+        obstacle_radius_m: each obstacle's r^β (M,), m; None: the field's for all.
+    """
+
+    target_pos_m: np.ndarray
+    target_vel_mps: np.ndarray
+    obstacle_pos_m: np.ndarray
+    obstacle_vel_mps: np.ndarray
+    obstacle_radius_m: np.ndarray | None = None
+
+
+def scripted_surroundings(scenario: FormationSpec, t_s: float) -> Surroundings:
+    """The scenario's target and obstacle models at formation time ``t_s``."""
+    obstacles = scenario.obstacles
+    return Surroundings(target_pos_m=scenario.target.position_m(t_s), target_vel_mps=scenario.target.velocity_mps(t_s),
+                        obstacle_pos_m=obstacles.position_m(t_s), obstacle_vel_mps=obstacles.velocity_mps(t_s))
 
 
 class ControllerNotStarted(RuntimeError):
@@ -96,7 +122,8 @@ class FormationController:
         self.reference.reset(pos, vel_mps)
         self._t0_s = float(t0_s)
 
-    def tick(self, t_s: float, pos_m: np.ndarray, active: np.ndarray, *, leader: int | None = None) -> Setpoints:
+    def tick(self, t_s: float, pos_m: np.ndarray, active: np.ndarray, *, leader: int | None = None,
+             surroundings: Surroundings | None = None) -> Setpoints:
         """One control period from the measured positions at clock reading ``t_s``.
 
         Args:
@@ -105,20 +132,19 @@ class FormationController:
                 references' (v_ref, what each vehicle is flying to), not the vehicles' estimates.
             active: (N,) bool; inactive vehicles get no force and their references are held.
             leader: index of the leader at this tick (default the scenario's; a new one after a failover).
+            surroundings: the target and obstacles of this tick (default: the scenario's models at t).
 
         Returns:
             The setpoints (N, 3 each, fleet frame) for the end of the tick.
         """
         t = self.formation_time_s(t_s)
         scenario = self.scenario
-        obstacles = scenario.obstacles
+        world = scripted_surroundings(scenario, t) if surroundings is None else surroundings
         force = formation_forces(pos_m, self.reference.vel_mps, leader=scenario.leader if leader is None else leader,
-                                 active=active,
-                                 target_pos_m=scenario.target.position_m(t),
-                                 target_vel_mps=scenario.target.velocity_mps(t),
-                                 obstacle_pos_m=obstacles.position_m(t),
-                                 obstacle_vel_mps=obstacles.velocity_mps(t),
-                                 params=scenario.field, planar=scenario.planar)
+                                 active=active, target_pos_m=world.target_pos_m, target_vel_mps=world.target_vel_mps,
+                                 obstacle_pos_m=world.obstacle_pos_m, obstacle_vel_mps=world.obstacle_vel_mps,
+                                 obstacle_radius_m=world.obstacle_radius_m, params=scenario.field,
+                                 planar=scenario.planar)
         return self.reference.step(force, pos_m, self.dt_s, active=active)
 
 

@@ -137,7 +137,8 @@ def _fixed_interactions(n: int, leader: int, obstacles: int, active: bytes
 def formation_forces(pos_m: np.ndarray, vel_mps: np.ndarray, *, leader: int, active: np.ndarray,
                      target_pos_m: np.ndarray, target_vel_mps: np.ndarray,
                      obstacle_pos_m: np.ndarray, obstacle_vel_mps: np.ndarray,
-                     params: FieldParams, planar: bool = False) -> np.ndarray:
+                     params: FieldParams, planar: bool = False,
+                     obstacle_radius_m: np.ndarray | None = None) -> np.ndarray:
     """Control forces u (N, 3), newtons: eq. (13) for the leader, (24) for the members.
 
     Args:
@@ -148,6 +149,8 @@ def formation_forces(pos_m: np.ndarray, vel_mps: np.ndarray, *, leader: int, act
         obstacle_pos_m, obstacle_vel_mps: obstacles (M, 3), m and m/s; M may be 0.
         params: the potential-field constants.
         planar: project every force onto the xy plane (flight in the plane z = z_d).
+        obstacle_radius_m: each obstacle's r^β (M,), m, in (10)-(12), (19)-(21); None: ``params.r_beta_m``
+            for all (live traffic needs a wider one than the paper's 30 m, :mod:`gcs.environment.world`).
     """
     pos = np.asarray(pos_m, dtype=float)
     vel = np.asarray(vel_mps, dtype=float)
@@ -162,6 +165,12 @@ def formation_forces(pos_m: np.ndarray, vel_mps: np.ndarray, *, leader: int, act
     obs_vel = np.asarray(obstacle_vel_mps, dtype=float).reshape(-1, 3)
     if obs_pos.shape != obs_vel.shape:
         raise ValueError(f"obstacle positions {obs_pos.shape} and velocities {obs_vel.shape} differ")
+    if obstacle_radius_m is None:
+        obs_radius = np.full(obs_pos.shape[0], params.r_beta_m)
+    else:
+        obs_radius = np.asarray(obstacle_radius_m, dtype=float).reshape(-1)
+        if obs_radius.shape != (obs_pos.shape[0],):
+            raise ValueError(f"obstacle_radius_m must be ({obs_pos.shape[0]},), got {obs_radius.shape}")
 
     # Every interaction is a (receiver, source) pair of bodies: the vehicles 0..N-1, the
     # target N and the obstacles N+1..N+M, in four blocks, one per law: leader <- target
@@ -175,7 +184,7 @@ def formation_forces(pos_m: np.ndarray, vel_mps: np.ndarray, *, leader: int, act
     force = np.zeros((n, 3))
     p = params
     _accumulate(body_pos, body_vel, fixed_receivers, fixed_sources, sizes[0], sizes[1], pairs, force,
-                p.k_lt, p.r_tau_m, p.k_vt, p.k_vl, p.k_o, p.r_beta_m, p.k_delta_m, p.k_vo, p.k_vj,
+                p.k_lt, p.r_tau_m, p.k_vt, p.k_vl, p.k_o, obs_radius, n + 1, p.k_delta_m, p.k_vo, p.k_vj,
                 p.r0_alpha_m, p.r_alpha_m, p.k1, p.k2_m, p.k3, *leader_far_field(p))
     if planar:
         force[:, 2] = 0.0
@@ -184,9 +193,10 @@ def formation_forces(pos_m: np.ndarray, vel_mps: np.ndarray, *, leader: int, act
 
 @njit(cache=True)
 def _accumulate(body_pos, body_vel, receivers, sources, to_target, to_leader, pairs, force,
-                k_lt, r_tau, k_vt, k_vl, k_o, r_beta, k_delta, k_vo, k_vj,
+                k_lt, r_tau, k_vt, k_vl, k_o, r_beta, first_obstacle, k_delta, k_vo, k_vj,
                 r0, ra, k1, k2, k3, far_n, far_npm) -> None:
-    """Add every interaction's push F(d)·n − k_v (v_r − v_s) to ``force``, in list order."""
+    """Add every interaction's push F(d)·n − k_v (v_r − v_s) to ``force``, in list order; obstacle
+    body ``first_obstacle + m`` has the radius ``r_beta[m]``."""
     fixed = receivers.size
     total = fixed + 2 * pairs.shape[0]
     for k in range(total):
@@ -203,7 +213,8 @@ def _accumulate(body_pos, body_vel, receivers, sources, to_target, to_leader, pa
             magnitude, damping = leader_force_one(d, r0, ra, k1, k2, k3, far_n, far_npm), k_vl
         elif k < fixed:
             # The obstacle damping acts only on obstacles in N^beta (eq. 10, 20).
-            magnitude, damping = obstacle_force_one(d, k_o, r_beta, k_delta), k_vo if d <= r_beta else 0.0
+            radius = r_beta[s - first_obstacle]
+            magnitude, damping = obstacle_force_one(d, k_o, radius, k_delta), k_vo if d <= radius else 0.0
         else:
             magnitude, damping = neighbour_force_one(d, r0, ra, k1, k2, k3), k_vj
         for axis in range(3):
