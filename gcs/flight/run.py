@@ -19,6 +19,11 @@ armed in its external mode (OFFBOARD / GUIDED).
 Metrics (:attr:`RunResult.metrics`) have the schema of :func:`gcs.offline.simulate.simulate`, from
 the measured positions (tilt from ATTITUDE), with ``model`` = "mavlink" and the vehicles' autopilots.
 
+The live world (issue 18): every link's FOLLOW_TARGET, ADSB_VEHICLE and GLOBAL_POSITION_INT of
+systems outside the formation, and those of the extra :attr:`RunConfig.track_urls` links, go to a
+:class:`gcs.environment.world.LiveWorld` (:mod:`gcs.flight.live_tracks`): a live target the
+scenario names, and every other track as a moving obstacle. Its figures are ``metrics["live"]``.
+
 Signing: :attr:`RunConfig.signing_key` signs everything the ground station sends and accepts
 only signed packets from the vehicles (see :mod:`gcs.flight.vehicle` for why not even an
 unsigned HEARTBEAT). The command line is :mod:`gcs.cli.run`.
@@ -38,6 +43,7 @@ import numpy as np
 
 from gcs.defaults import (DEFAULT_COMMAND_RETRIES, DEFAULT_HEARTBEAT_TIMEOUT_S, DEFAULT_LOST_AFTER_S, DEFAULT_PX4_TAKEOFF,
                           DEFAULT_RATE_HZ, DEFAULT_SETPOINT_FORM, SETPOINT_FORMS, SetpointForm)
+from gcs.environment.world import LiveWorld
 from gcs.flight.adapters import adapter_for
 from gcs.flight.adapters.base import AutopilotAdapter, FlightSettings, StartupTimeout
 from gcs.formation.controller import FormationController, warm_up
@@ -47,18 +53,19 @@ from gcs.flight.fleet_view import FlightStatus
 from gcs.flight.flight_log import FlightLog
 from gcs.flight.health import FleetHealth
 from gcs.flight.lag import AnswerLag
+from gcs.flight.live_tracks import TrackListener
 from gcs.record.metrics import MetricsRecorder, scenario_fields
 from gcs.record.verdict import judge
 from gcs.flight.sampling import FormationSampler
 from gcs.flight.startup import STARTUP_REPORT_INTERVAL_S, ReadinessStep, describe_progress, not_ready
 from gcs.scenarios.scenario import Scenario
 from gcs.flight.fleet import Fleet
-from gcs.flight.vehicle import Vehicle, VehicleError
+from gcs.flight.vehicle import Vehicle, VehicleError, open_gcs_link
 from protocol import busy_poll
 from protocol.connection import parse_connection
 from protocol.defaults import DEFAULT_BASE_PORT, DEFAULT_HOST, GCS_SYSTEM_ID
 from protocol.frames import GeoPoint
-from protocol.link import LinkError
+from protocol.link import Link, LinkError
 
 # time_boot_ms has 1 ms resolution: a report within this of a tick's due time counts for it.
 TICK_TOLERANCE_S = 0.0015
@@ -106,6 +113,8 @@ class RunConfig:
         busy_poll: poll the links instead of sleeping while waiting, see :mod:`protocol.busy_poll`.
         setpoints: what each formation setpoint carries: "full" (position, velocity, acceleration) or
             "position" (the paper's form), see :attr:`gcs.flight.setpoints.SetpointStream.form`.
+        track_urls: links that carry only tracks (a live target's sender, a traffic receiver), besides
+            the vehicles' own links, which are always listened to.
     """
 
     urls: tuple[str, ...]
@@ -121,13 +130,14 @@ class RunConfig:
     command_retries: int = DEFAULT_COMMAND_RETRIES
     busy_poll: bool = False
     setpoints: SetpointForm = DEFAULT_SETPOINT_FORM
+    track_urls: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if not self.urls:
             raise ValueError("RunConfig.urls: at least one vehicle is needed")
         if self.setpoints not in SETPOINT_FORMS:
             raise ValueError(f"RunConfig.setpoints must be one of {', '.join(SETPOINT_FORMS)}, got {self.setpoints!r}")
-        for url in self.urls:
+        for url in self.urls + self.track_urls:
             parse_connection(url)
         for name in ("rate_hz", "heartbeat_timeout_s", "lost_after_s") + (("duration_s",) if self.duration_s is not None else ()):
             value = getattr(self, name)
@@ -191,6 +201,7 @@ class FormationFlight:
         self._sampler: FormationSampler | None = None
         self._lag: AnswerLag | None = None
         self._planned_s = math.nan
+        self.world: LiveWorld | None = None
 
     def interrupt(self) -> None:
         """Stop: the first call ends the flight and lands every vehicle, a second one abandons the landing."""
@@ -227,6 +238,29 @@ class FormationFlight:
         self._fleet = fleet
         status.vehicles = fleet.vehicles
         status.link_stats = [v.link.stats for v in fleet if v.link is not None]
+        try:
+            track_links = [await open_gcs_link(url, on_message=_ignore, gcs_system_id=self.config.gcs_system_id,
+                                               packet_tap=self.log.tap if self.log is not None else None)
+                           for url in self.config.track_urls]
+        except (LinkError, OSError) as exc:
+            await fleet.aclose()
+            raise FlightFailed(f"track link: {exc}", metrics=None) from None
+        self.world = LiveWorld(self.scenario, formation_system_ids={v.system_id for v in fleet
+                                                                    if v.system_id is not None})
+        listener = TrackListener(self.world, origin=GeoPoint(origin.lat_deg, origin.lon_deg, origin.alt_m),
+                                 clock_s=lambda: self.health.now_s if self.health is not None
+                                 else fleet[self.scenario.leader].time_s)
+        links: list[Link] = [v.link for v in fleet if v.link is not None]
+        listening = asyncio.get_running_loop().create_task(listener.listen(links + track_links))
+        try:
+            return await self._fly_fleet(fleet, wall0)
+        finally:
+            listening.cancel()
+            for link in track_links:
+                await link.aclose()
+
+    async def _fly_fleet(self, fleet: Fleet, wall0: float) -> RunResult:
+        status = self.status
         async with fleet:
             failure: str | None = None
             unexpected: Exception | None = None
@@ -341,8 +375,10 @@ class FormationFlight:
         t0 = leader.local_position.time_s
         pos, vel = fleet.state()
         controller.start(0.0, pos, vel)
+        if self.world is not None:
+            self.world.clock_origin_s = t0
         sampler = FormationSampler(scenario, fleet, adapters, recorder, rate_hz=rate_hz,
-                                   lost_after_s=self.config.lost_after_s)
+                                   lost_after_s=self.config.lost_after_s, world=self.world)
         self._sampler = sampler
         health = self.health = sampler.health
         self.status.lost = health.lost
@@ -367,7 +403,7 @@ class FormationFlight:
                     completed = True
                     break
                 setpoints = controller.tick(sample.t_s, sample.pos_m, sample.active,
-                                            leader=sample.leader)
+                                            leader=sample.leader, surroundings=sample.surroundings)
                 fleet.send_setpoints(setpoints.pos_m, setpoints.vel_mps, setpoints.acc_mps2)
                 said = lag.note(due + TICK_TOLERANCE_S, health.leader_clock_s())
                 if said is not None:
@@ -444,8 +480,14 @@ class FormationFlight:
                        planned_time_s=self._planned_s,
                        lag={**self._lag.figures(), "setpoint_gaps_beyond_timeout": gaps},
                        **scenario_fields(self.scenario))
+        if self.world is not None and self._sampler is not None:
+            metrics["live"] = self.world.summary(self.world.clock_origin_s + metrics["sim_time_s"])
         metrics["verdict"] = judge(metrics)
         return metrics
+
+
+def _ignore(msg: object) -> None:
+    """A track link's messages are all taken by its subscription (:mod:`gcs.flight.live_tracks`)."""
 
 
 def _say_clocks(event: ClockEvent | None) -> None:

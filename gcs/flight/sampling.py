@@ -10,6 +10,11 @@ no heartbeat or position for the lost-vehicle timeout); the leader is the one
 :class:`gcs.flight.health.FleetHealth` elects. The replay feeds recorded telemetry into the same
 vehicles and calls the same sample at the same points of the packet stream, so it reproduces
 the live metrics.
+
+The live world (:mod:`gcs.environment.world`), when the sampler has one, gives each tick its
+target and obstacles from the tracks heard so far, on the world's clock (the leader's vehicle
+time; formation time 0 is ``world.clock_origin_s``): the sample carries them for the law, the
+metrics and the displays, and each track's closest approach to the fleet is kept.
 """
 from __future__ import annotations
 
@@ -19,7 +24,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gcs.environment.tracks import TrackView
+from gcs.environment.world import LiveWorld
 from gcs.flight.adapters.base import AutopilotAdapter
+from gcs.formation.controller import Surroundings
 from gcs.defaults import DEFAULT_LOST_AFTER_S
 from gcs.flight.clocks import ClockEvent, ClockRates
 from gcs.flight.health import STALE_AFTER_S, FleetHealth, HealthEvent
@@ -33,7 +41,8 @@ from gcs.flight.fleet import Fleet
 class TickSample:
     """One tick's fleet state: formation time (s), positions (N, 3; fleet frame, m), which vehicles are active (N,), target (3,) and obstacle positions (M, 3), m,
     the leader's index, each vehicle's tilt (N,), rad (0 if not reported yet) and what changed
-    in the fleet's health at this tick."""
+    in the fleet's health at this tick; with a live world, the tick's target and obstacles for
+    the law, the tracks as displayed and whether the live target is lost."""
 
     t_s: float
     pos_m: np.ndarray
@@ -43,6 +52,9 @@ class TickSample:
     leader: int
     tilt_rad: np.ndarray
     events: tuple[HealthEvent, ...] = ()
+    surroundings: Surroundings | None = None
+    tracks: tuple[TrackView, ...] = ()
+    target_lost: bool = False
 
 
 class FormationSampler:
@@ -57,11 +69,14 @@ class FormationSampler:
         recorder: receives one sample per tick.
         rate_hz: formation tick rate, Hz of vehicle time.
         lost_after_s: a vehicle silent this long (fleet time) is lost, see :mod:`gcs.flight.health`.
+        world: the live world the target and obstacles come from (None: the scenario's models).
     """
 
     def __init__(self, scenario: Scenario, fleet: Fleet, adapters: Sequence[AutopilotAdapter],
-                 recorder: MetricsRecorder, *, rate_hz: float, lost_after_s: float = DEFAULT_LOST_AFTER_S) -> None:
+                 recorder: MetricsRecorder, *, rate_hz: float, lost_after_s: float = DEFAULT_LOST_AFTER_S,
+                 world: LiveWorld | None = None) -> None:
         self.scenario = scenario
+        self.world = world
         self.fleet = fleet
         self.adapters = list(adapters)
         self.recorder = recorder
@@ -101,10 +116,18 @@ class FormationSampler:
             active[i] = (k - fresh_at[i] < self._stale_ticks and vehicle.armed and adapter.in_external_mode
                          and not lost[i])
             tilt[i] = vehicle.tilt_rad if vehicle.tilt_rad is not None else 0.0
-        scenario = self.scenario
-        return TickSample(t_s=t, pos_m=pos, active=active.copy(), target_m=scenario.target.position_m(t),
-                          obstacles_m=scenario.obstacles.position_m(t), leader=health.leader, tilt_rad=tilt.copy(),
-                          events=tuple(events))
+        scenario, world = self.scenario, self.world
+        if world is None:
+            return TickSample(t_s=t, pos_m=pos, active=active.copy(), target_m=scenario.target.position_m(t),
+                              obstacles_m=scenario.obstacles.position_m(t), leader=health.leader,
+                              tilt_rad=tilt.copy(), events=tuple(events))
+        t_world = world.clock_origin_s + t
+        around = world.surroundings(t_world, pos[health.leader])
+        world.note_fleet(t_world, pos, active)
+        return TickSample(t_s=t, pos_m=pos, active=active.copy(), target_m=around.target_pos_m,
+                          obstacles_m=around.obstacle_pos_m, leader=health.leader, tilt_rad=tilt.copy(),
+                          events=tuple(events), surroundings=around, tracks=world.views(t_world),
+                          target_lost=world.target_lost)
 
     def record(self, sample: TickSample) -> ClockEvent | None:
         """Add a sample to the metrics, and the fleet's clocks to their judge (:mod:`gcs.flight.clocks`).
