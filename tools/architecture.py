@@ -34,7 +34,7 @@ class Layer:
     exceptions: dict[str, tuple[tuple[str, ...], str]] = field(default_factory=dict)
 
 
-_GCS_BASE = ("gcs.defaults", "gcs.formation", "gcs.scenarios", "gcs.record")
+_GCS_BASE = ("gcs.defaults", "gcs.formation", "gcs.scenarios", "gcs.environment", "gcs.record")
 LAYERS: tuple[Layer, ...] = (
     Layer(package="protocol", may_import=()),
     Layer(package="sitl_sim", may_import=("protocol",),
@@ -47,6 +47,7 @@ LAYERS: tuple[Layer, ...] = (
           exceptions={"gcs.scenarios.live": (("protocol",),
                                              "a live target or traffic names the MAVLink message it reports "
                                              "in by protocol.track_report's source names")}),
+    Layer(package="gcs.environment", may_import=("protocol", "gcs.defaults", "gcs.formation", "gcs.scenarios")),
     Layer(package="gcs.record", may_import=("gcs.defaults", "gcs.formation", "gcs.scenarios")),
     Layer(package="gcs.offline", may_import=(*_GCS_BASE, "sitl_sim")),
     Layer(package="gcs.flight", may_import=("protocol", *_GCS_BASE)),

@@ -12,10 +12,16 @@ import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 
+import numpy as np
+
 from gcs.environment.tracks import Observation
+from gcs.environment.world import LiveWorld
+from gcs.formation.controller import Surroundings
 from gcs.formation.targets import TargetModel
 from gcs.scenarios.scenario import Scenario
 from protocol.track_report import SOURCE_ADSB
+
+DEFAULT_TARGET_SYSTEM_ID = 200  # the scripted FOLLOW_TARGET sender's, when the scenario names none
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -58,3 +64,31 @@ def scripted_senders(scenario: Scenario, *, target_system_id: int) -> tuple[Scri
                                       rate_hz=traffic.rate_hz, silences_s=traffic.silences_s,
                                       callsign=traffic.callsign))
     return tuple(senders)
+
+
+class OfflineFeed:
+    """The live world of an offline run: the scenario's scripted senders fed to a :class:`LiveWorld`
+    on formation time, each report arriving at its sample time.
+
+    Args:
+        scenario: a scenario with a live target or traffic (:func:`is_live`).
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.world = LiveWorld(scenario)
+        self.senders = scripted_senders(scenario, target_system_id=DEFAULT_TARGET_SYSTEM_ID)
+        self._fed_s = -math.inf
+
+    def surroundings(self, t_s: float, leader_pos_m: np.ndarray) -> Surroundings:
+        """Every report due up to ``t_s`` observed, in time order, then the tick's target and obstacles."""
+        due = sorted((item for sender in self.senders for item in sender.reports(self._fed_s, t_s)),
+                     key=lambda item: item[0])
+        for t, obs in due:
+            self.world.observe(obs, t)
+        self._fed_s = t_s
+        return self.world.surroundings(t_s, leader_pos_m)
+
+
+def is_live(scenario: Scenario) -> bool:
+    """Whether ``scenario`` has anything that reports itself (a live target, traffic)."""
+    return scenario.live_target is not None or bool(scenario.traffic)

@@ -19,6 +19,12 @@ which is what a MAVLink flight looks like once the vehicles have taken off and t
 formation starts; a 3-D scenario (case 1) starts at rest at its initial positions. The
 formation starts at t = 0, the time origin of the target and obstacle models.
 
+A scenario with a live target or traffic (:mod:`gcs.scenarios.live`) flies its scripted senders
+through the ground station's own track filter and table (:class:`gcs.environment.script_feed.OfflineFeed`):
+the target and obstacles of each tick are the tracks' estimates, reports sampled at each sender's
+rate with its silences, so the offline run sees what ``gcs run`` hears; ``metrics["live"]`` has
+the same figures.
+
 Progress goes to the ``on_progress`` callback; the command line (:mod:`gcs.cli.simulate`)
 draws it as a progress bar and prints the metrics.
 """
@@ -34,6 +40,7 @@ import numpy as np
 
 from gcs.defaults import (DEFAULT_MODEL, DEFAULT_RATE_HZ, DEFAULT_SETPOINT_FORM, MODELS, SETPOINT_FORMS, Model,
                           SetpointForm)
+from gcs.environment.script_feed import OfflineFeed, is_live
 from gcs.formation.controller import FormationController
 from gcs.record.metrics import MetricsRecorder, scenario_fields
 from gcs.record.setpoint_lag import setpoint_lag
@@ -177,6 +184,7 @@ def simulate(scenario: Scenario, *, duration_s: float | None = None, model: Mode
     leader = scenario.leader
     # The leader's setpoint of each tick, and where it was at the end of that tick.
     leader_setpoints_m, leader_positions_m = np.zeros((ticks, 3)), np.zeros((ticks, 3))
+    feed = OfflineFeed(scenario) if is_live(scenario) else None
 
     wall_start = time.perf_counter()
     for k in range(ticks + 1):
@@ -185,13 +193,19 @@ def simulate(scenario: Scenario, *, duration_s: float | None = None, model: Mode
         if k:
             leader_positions_m[k - 1] = pos[leader]
         recorder.count_telemetry(n)
-        recorder.record(t, pos, target_pos_m=controller.target_pos_m(t), leader=scenario.leader,
-                        tilt_rad=plant.tilt_rad, obstacle_pos_m=controller.obstacle_pos_m(t))
+        around = feed.surroundings(t, pos[leader]) if feed is not None else None
+        if around is None:
+            recorder.record(t, pos, target_pos_m=controller.target_pos_m(t), leader=scenario.leader,
+                            tilt_rad=plant.tilt_rad, obstacle_pos_m=controller.obstacle_pos_m(t))
+        else:
+            recorder.record(t, pos, target_pos_m=around.target_pos_m, leader=scenario.leader,
+                            tilt_rad=plant.tilt_rad, obstacle_pos_m=around.obstacle_pos_m)
+            feed.world.note_fleet(t, pos, active)
         if on_progress is not None and k % progress_every == 0:
             on_progress(t)
         if k == ticks:
             break
-        sent = controller.tick(t, pos, active)
+        sent = controller.tick(t, pos, active, surroundings=around)
         leader_setpoints_m[k] = sent.pos_m[leader]
         recorder.count_setpoints(n)
         plant.track(sent, dt, form=setpoints)
@@ -202,5 +216,7 @@ def simulate(scenario: Scenario, *, duration_s: float | None = None, model: Mode
     metrics.update(model=model, rate_hz=rate_hz, planned_time_s=ticks * dt, setpoints=setpoints,
                    leader_setpoint_lag_m=lag.lag_m if lag is not None else None,
                    leader_setpoint_speed_mps=lag.speed_mps if lag is not None else None, **scenario_fields(scenario))
+    if feed is not None:
+        metrics["live"] = feed.world.summary(ticks * dt)
     metrics["verdict"] = judge(metrics)
     return SimulationResult(metrics=metrics, wall_time_s=wall)
