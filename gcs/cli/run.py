@@ -34,6 +34,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--connect", action="extend", nargs="+", metavar="URL",
                         help="one connection string per vehicle, in scenario order "
                              "(default: udpout:127.0.0.1:BASE_PORT+i)")
+    parser.add_argument("--track-link", action="append", default=[], metavar="URL", dest="track_links",
+                        help="a link that carries only tracks (FOLLOW_TARGET of a live target, ADSB_VEHICLE, "
+                             "GLOBAL_POSITION_INT of other systems), e.g. udpin:0.0.0.0:14570; repeatable. "
+                             "The vehicles' own links are always listened to")
     add_flight_arguments(parser)
     parser.add_argument("--base-port", type=port, default=DEFAULT_BASE_PORT,
                         help=f"UDP port of vehicle 0 for the default links (default {DEFAULT_BASE_PORT})")
@@ -81,7 +85,7 @@ def _run(args: argparse.Namespace) -> int:
                            rate_hz=args.rate_hz, heartbeat_timeout_s=args.heartbeat_timeout,
                            gcs_system_id=args.gcs_sysid, leader_system_id=args.leader, px4_takeoff=args.px4_takeoff,
                            lost_after_s=args.lost_after, command_retries=args.command_retries,
-                           busy_poll=args.busy_poll, setpoints=args.setpoints)
+                           busy_poll=args.busy_poll, setpoints=args.setpoints, track_urls=tuple(args.track_links))
     except (ScenarioError, ValueError) as exc:
         return error("gcs run", exc)
     return fly_and_report("gcs run", scenario,
