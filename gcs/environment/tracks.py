@@ -7,7 +7,7 @@ only if it is plausible:
 * *invalid* (NaN, a latitude beyond ±90°, ...): dropped by the caller before it gets here
   and counted with :meth:`TrackTable.count_invalid`;
 * *jump*: it implies a speed above the source's limit since the track's last sample;
-* *stale*: not newer than the track's last sample by :data:`MIN_SAMPLE_GAP_S` (a duplicate:
+* *duplicate*: not newer than the track's last sample by :data:`MIN_SAMPLE_GAP_S` (a duplicate:
   one ADS-B aircraft forwarded by every vehicle of the fleet, a reordered packet).
 
 Dropped reports are counted per reason and change nothing. A track that stops reporting is
@@ -27,7 +27,7 @@ from gcs.environment.sender_clock import SenderClock
 from gcs.environment.track_filter import AlphaBetaFilter, FilterGains
 
 MIN_SAMPLE_GAP_S = 0.02  # reports of one body closer in time than this are one report, heard twice
-DROP_REASONS = ("invalid", "jump", "stale")
+DROP_REASONS = ("invalid", "jump", "duplicate")
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -164,7 +164,7 @@ class TrackTable:
     def _problem(self, track: Track, obs: Observation, t_s: float) -> str | None:
         dt = t_s - track.last_s
         if dt < MIN_SAMPLE_GAP_S:
-            return "stale"
+            return "duplicate"
         limit = self.max_speed_mps(obs.key)
         last_pos, _ = track.state_at(track.last_s)
         if float(np.linalg.norm(np.asarray(obs.pos_m) - last_pos)) > limit * dt:

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from gcs.environment.live_target import TrackedTarget
-from gcs.environment.tracks import Observation, Track, TrackTable, TrackView
+from gcs.environment.tracks import DROP_REASONS, Observation, Track, TrackTable, TrackView
 from gcs.formation.controller import Surroundings, scripted_surroundings
 from gcs.scenarios.scenario import Scenario
 from protocol.track_report import SOURCE_ADSB, SOURCE_FOLLOW_TARGET, SOURCE_GLOBAL_POSITION
@@ -158,7 +158,7 @@ class LiveWorld:
                                for a, b in self.target.losses]}  # type: ignore[operator]
         return {"tracks_seen": len(self.table.seen), "tracks_timed_out": counts.timed_out,
                 "tracks_started": counts.started, "reports_accepted": counts.accepted,
-                "reports_dropped": {reason: counts.dropped[reason] for reason in ("invalid", "jump", "stale")},
+                "reports_dropped": {reason: counts.dropped[reason] for reason in DROP_REASONS},
                 "reports_ignored": self.ignored, "target": target,
                 "closest_approach_m": {f"{source}:{ident}": round(d, 3)
                                        for (source, ident), d in sorted(self.closest_m.items())}}

@@ -1,5 +1,6 @@
-"""The live world over MAVLink (issue 18): ``sitl-fleet`` and ``gcs run`` as subprocesses, a live
-target and traffic sent by the test over real UDP sockets to ``gcs run --track-link``."""
+"""The live world over MAVLink (issue 18): ``sitl-fleet`` and ``gcs run`` as subprocesses; a live
+target and traffic sent by the test over real UDP sockets to ``gcs run --track-link``, or played by
+``sitl-fleet`` from the packaged live scenarios, compared with ``gcs simulate``."""
 from __future__ import annotations
 
 import dataclasses
@@ -12,7 +13,9 @@ from gcs.formation.targets import StaticTarget
 from gcs.scenarios.scenario import load_scenario
 from protocol.frames import GeoPoint
 from protocol.track_report import SOURCE_ADSB, SOURCE_FOLLOW_TARGET
+from benchmarks.common import reap
 from tests.fleet_process import GCS_RUN_TIMEOUT_S, free_udp_base
+from tests.integration.conftest import run_gcs, start_sitl
 from tests.integration.track_sender import TrackSender
 
 pytestmark = pytest.mark.slow  # loopback flights: tens of seconds each
@@ -87,4 +90,78 @@ def test_live_target_is_tracked_and_bad_packets_are_dropped_and_counted(sitl, gc
     dropped = live["reports_dropped"]
     assert dropped["invalid"] >= 4 and dropped["jump"] >= 2
     assert live["closest_approach_m"][f"adsb:{ICAO}"] > 1500.0
+    assert m["verdict"]["passed"], m["verdict"]
+
+
+INTRUDER = "live-intruder-adsb"
+INTRUDER_DURATION_S = 120.0  # the aircraft crosses the swarm's path about 50 s in
+SILENT = "live-target-silent"  # its target is silent from 100 to 140 s
+SILENT_DURATION_S = 160.0
+HOLD_FROM_S, HOLD_TO_S = 110.0, 137.0  # the loss starts at 103 s; by 110 s the leader has braked
+# sitl-fleet starts its world up to 2 s before the formation starts (it waits for every vehicle at
+# z_d, the ground station also for it to be at rest vertically): the silence comes that much earlier.
+WORLD_LEAD_S = 2.5
+
+
+@pytest.fixture(scope="module")
+def intruder_runs(tmp_path_factory: pytest.TempPathFactory):
+    """(MAVLink metrics, offline metrics) of the ADS-B intruder scenario, sitl-fleet playing the traffic."""
+    tmp_path = tmp_path_factory.mktemp("intruder")
+    started: list = []
+    try:
+        fleet = start_sitl(started, tmp_path, "--scenario", INTRUDER, "--speedup", f"{SPEEDUP:g}", count=3)
+        flight = run_gcs(started, tmp_path, "run", INTRUDER, "--base-port", str(fleet.base_port), "--duration",
+                         f"{INTRUDER_DURATION_S:g}", "--no-dashboard", timeout_s=GCS_RUN_TIMEOUT_S,
+                         metrics_name="mavlink.json")
+        assert flight.returncode == 0, (flight.stderr, flight.metrics and flight.metrics["lag"])
+        offline = run_gcs(started, tmp_path, "simulate", INTRUDER, "--duration", f"{INTRUDER_DURATION_S:g}",
+                          timeout_s=GCS_RUN_TIMEOUT_S, metrics_name="offline.json")
+        assert offline.returncode == 0, offline.stderr
+        yield flight.metrics, offline.metrics
+    finally:
+        for process in reversed(started):
+            reap(process)
+
+
+def test_an_intruder_crossing_keeps_its_clearance_and_the_swarm_its_distances(intruder_runs):
+    m, _ = intruder_runs
+    scenario = load_scenario(INTRUDER)
+    key = f"adsb:{scenario.traffic[0].ident}"
+    assert m["live"]["tracks_seen"] == 1 and m["live"]["tracks_timed_out"] == 0
+    assert m["live"]["closest_approach_m"][key] >= scenario.min_obstacle_clearance_m
+    assert m["min_obstacle_distance_m"] >= scenario.min_obstacle_clearance_m
+    assert m["min_pair_distance_m"] >= scenario.safety_distance_m
+    # Three vehicles forward each report: two of every three copies are duplicates, nothing worse.
+    assert m["live"]["reports_dropped"]["invalid"] == m["live"]["reports_dropped"]["jump"] == 0
+    assert m["live"]["reports_dropped"]["duplicate"] >= m["live"]["reports_accepted"]
+    assert m["verdict"]["passed"], m["verdict"]
+
+
+def test_the_intruder_offline_and_over_mavlink_agree(intruder_runs):
+    # The closest approach, not the final positions: the damping term (10), (20) drags the swarm
+    # along with the aircraft for some 300 m, so the final positions move with the second or two by
+    # which sitl-fleet's world start (every vehicle within 0.2 m of z_d) precedes the formation's
+    # (also at rest vertically).
+    m, offline = intruder_runs
+    key = next(iter(offline["live"]["closest_approach_m"]))
+    assert abs(m["live"]["closest_approach_m"][key] - offline["live"]["closest_approach_m"][key]) < 2.0
+
+
+def test_a_silent_target_leaves_the_swarm_holding_with_its_distances_kept(sitl, gcs):
+    fleet = sitl("--scenario", SILENT, "--speedup", f"{SPEEDUP:g}", count=3)
+    flight = gcs("run", SILENT, "--base-port", str(fleet.base_port), "--duration", f"{SILENT_DURATION_S:g}",
+                 "--no-dashboard", timeout_s=GCS_RUN_TIMEOUT_S)
+    assert flight.returncode == 0, (flight.stderr, flight.metrics and flight.metrics["lag"])
+    m = flight.metrics
+    [(lost_s, back_s)] = m["live"]["target"]["lost"]
+    assert 103.0 - WORLD_LEAD_S <= lost_s <= 103.5 and 140.0 - WORLD_LEAD_S <= back_s <= 140.5, (lost_s, back_s)
+    held = [np.array(e["pos_m"]) for e in m["trajectory"] if HOLD_FROM_S <= e["t_s"] < HOLD_TO_S]
+    pairs = [(0, 1), (0, 2), (1, 2)]
+    start = held[0]
+    for pos in held:
+        assert np.linalg.norm(pos[0] - start[0]) < 1.0
+        for i, j in pairs:
+            assert abs(np.linalg.norm(pos[i] - pos[j]) - np.linalg.norm(start[i] - start[j])) < 1.0
+    after = [e for e in m["trajectory"] if e["t_s"] >= 155.0]
+    assert np.linalg.norm(np.array(after[0]["pos_m"][0]) - start[0]) > 5.0  # it resumed the chase
     assert m["verdict"]["passed"], m["verdict"]

@@ -28,10 +28,10 @@ def test_a_jump_beyond_the_speed_limit_is_dropped_and_counted_and_changes_nothin
     assert table.counts.dropped["jump"] == 1 and table.counts.accepted == 2
 
 
-def test_duplicates_are_stale_and_a_silent_track_is_extrapolated_then_dropped():
+def test_duplicates_are_dropped_and_a_silent_track_is_extrapolated_then_dropped():
     table = _table(timeout_s=5.0)
     table.observe(_obs(0.0, vel=[4.0, 0, 0]), 0.0)
-    assert table.observe(_obs(0.0, vel=[4.0, 0, 0]), 0.005) == "stale"  # the same aircraft via a second vehicle
+    assert table.observe(_obs(0.0, vel=[4.0, 0, 0]), 0.005) == "duplicate"  # the same aircraft via a second vehicle
     pos, vel = table.tracks[("adsb", 7)].state_at(4.0)
     assert pos[0] == 16.0 and vel[0] == 4.0
     assert table.expire(5.0) == []
