@@ -9,7 +9,9 @@ as they did live), and samples the fleet with :class:`gcs.flight.sampling.Format
 each recorded tick, from the state the packets before it gave: the metrics are the live
 run's, except ``setpoints_sent``, which counts the setpoints actually recorded (the live run
 also counts those it did not send to a released vehicle); ``setpoints``, the form, is read from
-the type_mask of the formation's setpoints.
+the type_mask of the formation's setpoints. The live world's reports (:mod:`gcs.flight.live_tracks`) are
+taken at the points of the stream where they were recorded, on the same clock: its tracks, target
+losses and ``metrics["live"]`` are the live run's.
 
 Scenario: the one the log names, or one given (needed when it was a file that is not where
 the name finds it). A log truncated or damaged is replayed up to the damage, and the replay
@@ -28,10 +30,12 @@ from pathlib import Path
 from typing import Any
 
 from gcs.defaults import DEFAULT_REPLAY_SPEED, SetpointForm
+from gcs.environment.world import LiveWorld
 from gcs.flight.adapters import adapter_for
 from gcs.flight.adapters.base import AutopilotAdapter
 from gcs.flight.fleet_view import FlightStatus
 from gcs.flight.flight_log import Note, parse_note
+from gcs.flight.live_tracks import TrackListener
 from gcs.record.metrics import MetricsRecorder, scenario_fields
 from gcs.record.verdict import judge
 from gcs.flight.sampling import FormationSampler
@@ -87,6 +91,8 @@ class FlightReplay:
         self._adapters: list[AutopilotAdapter] = []
         self._in_formation = False
         self._setpoint_form: SetpointForm | None = None
+        self._world: LiveWorld | None = None
+        self._listener: TrackListener | None = None
 
     def feed(self, record: TlogRecord) -> None:
         """Take one record: a vehicle's packet, the ground station's, or a note.
@@ -108,12 +114,13 @@ class FlightReplay:
                 self._on_setpoint(msg.target_system, msg.type_mask)
             return
         vehicle = self._vehicles.get(sysid)
-        if vehicle is None:
-            if is_autopilot_heartbeat(msg):
-                self._add_vehicle(msg)
-            return
-        self._stats[sysid].record(msg, msg.get_header())
-        vehicle.receive(msg)
+        if vehicle is not None:
+            self._stats[sysid].record(msg, msg.get_header())
+            vehicle.receive(msg)
+        elif is_autopilot_heartbeat(msg):
+            self._add_vehicle(msg)
+        if self._listener is not None and self._listener.wants(msg):
+            self._listener.take(msg)  # after the vehicle, as the live link offers it to its subscriptions
 
     def _add_vehicle(self, heartbeat: Message) -> None:
         sysid = heartbeat.get_srcSystem()
@@ -163,8 +170,13 @@ class FlightReplay:
             raise ReplayError(f"{self.path}: {exc}") from None
         scenario = self.scenario = replace(self.scenario, leader=self._order.index(leader_system_id))
         recorder = MetricsRecorder(scenario=scenario.name, vehicles=len(fleet), z_d_m=scenario.z_d_m)
-        self._sampler = FormationSampler(scenario, fleet, self._adapters, recorder, rate_hz=rate_hz)
-        self.status.lost = self._sampler.health.lost
+        world = self._world = LiveWorld(scenario, formation_system_ids=set(self._order))
+        leader_position = self._vehicles[leader_system_id].local_position
+        world.clock_origin_s = leader_position.time_s if leader_position is not None else 0.0
+        self._sampler = FormationSampler(scenario, fleet, self._adapters, recorder, rate_hz=rate_hz, world=world)
+        health = self._sampler.health
+        self._listener = TrackListener(world, origin=self._origin, clock_s=lambda: health.now_s)
+        self.status.lost = health.lost
         self._rate_hz = rate_hz
         self._in_formation = True
         status = self.status
@@ -189,6 +201,8 @@ class FlightReplay:
                        autopilots=[a.family for a in self._adapters],
                        clock_rate_spread=clocks.worst_spread if clocks is not None else None,
                        replayed_from=str(self.path), **scenario_fields(self.scenario))
+        if self._world is not None:
+            metrics["live"] = self._world.summary(self._world.clock_origin_s + metrics["sim_time_s"])
         metrics["verdict"] = judge(metrics)
         return metrics
 

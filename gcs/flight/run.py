@@ -65,7 +65,7 @@ from protocol import busy_poll
 from protocol.connection import parse_connection
 from protocol.defaults import DEFAULT_BASE_PORT, DEFAULT_HOST, GCS_SYSTEM_ID
 from protocol.frames import GeoPoint
-from protocol.link import Link, LinkError
+from protocol.link import LinkError
 
 # time_boot_ms has 1 ms resolution: a report within this of a tick's due time counts for it.
 TICK_TOLERANCE_S = 0.0015
@@ -248,14 +248,12 @@ class FormationFlight:
         self.world = LiveWorld(self.scenario, formation_system_ids={v.system_id for v in fleet
                                                                     if v.system_id is not None})
         listener = TrackListener(self.world, origin=GeoPoint(origin.lat_deg, origin.lon_deg, origin.alt_m),
-                                 clock_s=lambda: self.health.now_s if self.health is not None
-                                 else fleet[self.scenario.leader].time_s)
-        links: list[Link] = [v.link for v in fleet if v.link is not None]
-        listening = asyncio.get_running_loop().create_task(listener.listen(links + track_links))
+                                 clock_s=lambda: self.health.now_s if self.health is not None else None)
+        listener.attach([v.link for v in fleet if v.link is not None] + track_links)
         try:
             return await self._fly_fleet(fleet, wall0)
         finally:
-            listening.cancel()
+            listener.detach()
             for link in track_links:
                 await link.aclose()
 

@@ -4,11 +4,13 @@ target and traffic sent by the test over real UDP sockets to ``gcs run --track-l
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from gcs.cli.main import main
 from gcs.formation.targets import StaticTarget
 from gcs.scenarios.scenario import load_scenario
 from protocol.frames import GeoPoint
@@ -111,20 +113,20 @@ def intruder_runs(tmp_path_factory: pytest.TempPathFactory):
     try:
         fleet = start_sitl(started, tmp_path, "--scenario", INTRUDER, "--speedup", f"{SPEEDUP:g}", count=3)
         flight = run_gcs(started, tmp_path, "run", INTRUDER, "--base-port", str(fleet.base_port), "--duration",
-                         f"{INTRUDER_DURATION_S:g}", "--no-dashboard", timeout_s=GCS_RUN_TIMEOUT_S,
-                         metrics_name="mavlink.json")
+                         f"{INTRUDER_DURATION_S:g}", "--no-dashboard", "--tlog", str(tmp_path / "run.tlog"),
+                         timeout_s=GCS_RUN_TIMEOUT_S, metrics_name="mavlink.json")
         assert flight.returncode == 0, (flight.stderr, flight.metrics and flight.metrics["lag"])
         offline = run_gcs(started, tmp_path, "simulate", INTRUDER, "--duration", f"{INTRUDER_DURATION_S:g}",
                           timeout_s=GCS_RUN_TIMEOUT_S, metrics_name="offline.json")
         assert offline.returncode == 0, offline.stderr
-        yield flight.metrics, offline.metrics
+        yield flight.metrics, offline.metrics, tmp_path / "run.tlog"
     finally:
         for process in reversed(started):
             reap(process)
 
 
 def test_an_intruder_crossing_keeps_its_clearance_and_the_swarm_its_distances(intruder_runs):
-    m, _ = intruder_runs
+    m, _, _ = intruder_runs
     scenario = load_scenario(INTRUDER)
     key = f"adsb:{scenario.traffic[0].ident}"
     assert m["live"]["tracks_seen"] == 1 and m["live"]["tracks_timed_out"] == 0
@@ -142,7 +144,7 @@ def test_the_intruder_offline_and_over_mavlink_agree(intruder_runs):
     # along with the aircraft for some 300 m, so the final positions move with the second or two by
     # which sitl-fleet's world start (every vehicle within 0.2 m of z_d) precedes the formation's
     # (also at rest vertically).
-    m, offline = intruder_runs
+    m, offline, _ = intruder_runs
     key = next(iter(offline["live"]["closest_approach_m"]))
     assert abs(m["live"]["closest_approach_m"][key] - offline["live"]["closest_approach_m"][key]) < 2.0
 
@@ -165,3 +167,13 @@ def test_a_silent_target_leaves_the_swarm_holding_with_its_distances_kept(sitl, 
     after = [e for e in m["trajectory"] if e["t_s"] >= 155.0]
     assert np.linalg.norm(np.array(after[0]["pos_m"][0]) - start[0]) > 5.0  # it resumed the chase
     assert m["verdict"]["passed"], m["verdict"]
+
+
+def test_the_intruder_flight_replays_to_its_tracks(intruder_runs, tmp_path: Path):
+    m, _, tlog = intruder_runs
+    out = tmp_path / "replayed.json"
+    assert main(["replay", str(tlog), "--metrics-json", str(out)]) == 0
+    replayed = json.loads(out.read_text())
+    assert replayed["live"] == m["live"]
+    assert replayed["min_obstacle_distance_m"] == pytest.approx(m["min_obstacle_distance_m"], rel=1e-12)
+    assert [e.get("obstacles_m") for e in replayed["trajectory"]] == [e.get("obstacles_m") for e in m["trajectory"]]
