@@ -12,7 +12,11 @@ scaled to the space left. A terminal too small for the map gets the table and th
 Colours mean something: red is a problem (a vehicle closer than the scenario's safety
 distance, a failsafe or unexpected mode, a lost link, an error message, an empty battery),
 yellow a warning (a stale link, a low battery, a warning message), green what is expected.
-The leader is red on the map, as in the paper's figures.
+The leader is red on the map, as in the paper's figures. Live tracks (:mod:`gcs.environment`)
+are yellow on the map (A an ADS-B aircraft, V a MAVLink vehicle, F a FOLLOW_TARGET sender) with
+an arrow for their heading, and listed in the fleet panel with their speed and the age of their
+last report (yellow once it is extrapolated for more than ``TRACK_AGE_WARN_S``); a live target
+that went quiet shows "LOST: holding" in red.
 """
 from __future__ import annotations
 
@@ -30,9 +34,11 @@ from rich.console import Console, ConsoleOptions, RenderResult
 from rich.live import Live
 from rich.segment import Segment
 
+from gcs.environment.tracks import TrackView
 from gcs.flight.fleet_view import FORMATION_PHASE, FleetObserver, FleetSnapshot, FlightStatus, VehicleRow, status_line
 from gcs.record.definitions import DEFAULT_STEADY_WINDOW_S
 from protocol.dialect import mavlink
+from protocol.track_report import SOURCE_ADSB, SOURCE_FOLLOW_TARGET, SOURCE_GLOBAL_POSITION
 
 REFRESH_HZ = 4.0
 STATUS_LINE_INTERVAL_S = 2.0
@@ -46,6 +52,11 @@ MIN_MAP_COLS = 24
 MIN_MAP_ROWS = 8
 MAX_MAP_ROWS = 40
 MIN_MAP_SPAN_M = 20.0
+TRACK_MARKS = {SOURCE_ADSB: "A", SOURCE_GLOBAL_POSITION: "V", SOURCE_FOLLOW_TARGET: "F"}
+TRACK_LABELS = {SOURCE_ADSB: "aircraft", SOURCE_GLOBAL_POSITION: "vehicle", SOURCE_FOLLOW_TARGET: "followed"}
+MAX_TRACK_LINES = 4  # tracks listed in the fleet panel (the map shows them all)
+TRACK_AGE_WARN_S = 2.0  # a track whose last report is older is shown in yellow: extrapolated
+TRACK_MOVING_MPS = 0.2  # slower tracks get no heading arrow
 MAP_MARGIN = 0.08
 # A terminal cell is about twice as tall as it is wide.
 CELL_ASPECT = 2.0
@@ -268,7 +279,13 @@ def fleet_panel(snapshot: FleetSnapshot) -> list[Line]:
              line("time", (f"t {_num(s.formation_time_s)} s (vehicle {_num(s.vehicle_time_s)} s){speedup}", ""))]
     if s.target_m is not None:
         x, y, z = s.target_m
-        lines.append(line("target", (f"{x:.1f} {y:.1f} {z:.1f} m, leader {_num(s.leader_target_m)} m", "")))
+        if s.target_lost:
+            lines.append(line("target", ("LOST: the leader holds", _BAD)))
+        else:
+            lines.append(line("target", (f"{x:.1f} {y:.1f} {z:.1f} m, leader {_num(s.leader_target_m)} m", "")))
+    for track in s.tracks[:MAX_TRACK_LINES]:
+        lines.append(line(TRACK_LABELS.get(track.source, track.source),
+                          (_track_text(track), _WARN if track.age_s > TRACK_AGE_WARN_S else "")))
     lines.append(line("min pair", *_distance_cell(s.min_pair_m, s.safety_distance_m),
                       (f" m (safety {s.safety_distance_m:g} m)", "")))
     if s.obstacles_m:
@@ -278,6 +295,19 @@ def fleet_panel(snapshot: FleetSnapshot) -> list[Line]:
     lines.append(line(f"steady ({DEFAULT_STEADY_WINDOW_S:g} s)", steady))
     lines.append(line("setpoints", (f"{_num(s.setpoint_rate_hz)} Hz per vehicle", "")))
     return _boxed(lines, width=FLEET_PANEL_WIDTH, title=s.scenario)
+
+
+def _track_text(track: TrackView) -> str:
+    """One track: who (ICAO address in hex, or system id), how fast, how old its last report is (the map
+    shows where)."""
+    name = f"{track.ident:06X}" if track.source == SOURCE_ADSB else f"sys {track.ident}"
+    callsign = f" {track.callsign}" if track.callsign else ""
+    return f"{name}{callsign} {math.hypot(*track.vel_mps[:2]):.1f} m/s, age {track.age_s:.1f} s"
+
+
+def _arrow(vx: float, vy: float) -> str:
+    """The arrow of the heading (x east, y north) among eight."""
+    return "→↗↑↖←↙↓↘"[round(math.atan2(vy, vx) / (math.pi / 4)) % 8]
 
 
 def fleet_map(snapshot: FleetSnapshot, *, cols: int, rows: int) -> list[Line]:
@@ -314,6 +344,13 @@ def fleet_map(snapshot: FleetSnapshot, *, cols: int, rows: int) -> list[Line]:
                 put(ox + clearance * math.cos(a), oy + clearance * math.sin(a), "·", "magenta")
     for ox, oy, _ in s.obstacles_m:
         put(ox, oy, "O", "bold magenta")
+    for track in s.tracks:
+        x, y, _ = track.pos_m
+        vx, vy, _ = track.vel_mps
+        if math.hypot(vx, vy) > TRACK_MOVING_MPS:
+            put(x + vx / math.hypot(vx, vy) * m_per_col, y + vy / math.hypot(vx, vy) * m_per_row,
+                _arrow(vx, vy), "yellow")
+        put(x, y, TRACK_MARKS.get(track.source, "T"), "bold yellow")
     if s.target_m is not None:
         put(s.target_m[0], s.target_m[1], "X", "bold green")
     for row, (x, y, _) in vehicles:
@@ -331,7 +368,8 @@ def fleet_map(snapshot: FleetSnapshot, *, cols: int, rows: int) -> list[Line]:
             column = c + 1
         line.append((" " * (cols - column), ""))
         lines.append(line)
-    lines.append([(f"L leader  X target  O obstacle  {m_per_col:.3g} m/col", "dim")])
+    legend = "L leader  X target  O obstacle" + ("  A aircraft  V vehicle (arrow: heading)" if s.tracks else "")
+    lines.append([(f"{legend}  {m_per_col:.3g} m/col", "dim")])
     return lines
 
 

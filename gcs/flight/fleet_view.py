@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gcs.environment.tracks import TrackView
 from gcs.flight.adapters.base import AutopilotAdapter
 from gcs.record.definitions import DEFAULT_STEADY_WINDOW_S
 from gcs.record.metrics import MetricsRecorder
@@ -132,6 +133,8 @@ class FleetSnapshot:
     altitude_tolerance_m: float
     safety_distance_m: float
     obstacle_clearance_m: float
+    tracks: tuple[TrackView, ...] = ()
+    target_lost: bool = False
 
 
 @dataclass
@@ -204,7 +207,8 @@ class FleetObserver:
             min_obstacle_m=recorder.min_obstacle_distance_m if recorder is not None else None,
             steady=recorder.steady_over(DEFAULT_STEADY_WINDOW_S) if recorder is not None else None,
             setpoint_rate_hz=setpoint_rate, z_d_m=scenario.z_d_m, altitude_tolerance_m=status.altitude_tolerance_m,
-            safety_distance_m=scenario.safety_distance_m, obstacle_clearance_m=scenario.min_obstacle_clearance_m)
+            safety_distance_m=scenario.safety_distance_m, obstacle_clearance_m=scenario.min_obstacle_clearance_m,
+            tracks=tick.tracks if tick is not None else (), target_lost=tick.target_lost if tick is not None else False)
 
     @staticmethod
     def _leader(status: FlightStatus) -> int | None:

@@ -206,3 +206,19 @@ def test_dashboard_follows_a_status_from_the_event_loop_and_draws_the_last_frame
     asyncio.run(body())
     text = console.export_text()
     assert "connecting" in text and "landed" in text
+
+
+def test_live_tracks_show_on_the_map_with_heading_and_in_the_panel_with_speed_and_age():
+    from gcs.environment.tracks import TrackView
+    aircraft = TrackView(source="adsb", ident=0xA1B2C3, callsign="DEHBX", pos_m=(200.0, 100.0, 10.0),
+                         vel_mps=(0.0, 7.0, 0.0), age_s=3.5)
+    vehicle = TrackView(source="global-position", ident=60, callsign="", pos_m=(180.0, 80.0, 10.0),
+                        vel_mps=(-4.9, 0.0, 0.0), age_s=0.1)
+    live = FleetSnapshot(**{**SEVEN.__dict__, "tracks": (aircraft, vehicle), "target_lost": True})
+    text = _text(render_dashboard(live, width=180, height=50), 180, 50)
+    assert "aircraft   A1B2C3 DEHBX 7.0 m/s, age 3.5 s" in text
+    assert "vehicle    sys 60 4.9 m/s, age 0.1 s" in text
+    assert "LOST: the leader holds" in text
+    assert "A aircraft  V vehicle" in text
+    assert "↑" in text and "←" in text  # the aircraft flies north, the vehicle west
+    assert "LOST" not in _text(render_dashboard(SEVEN, width=180, height=50), 180, 50)
