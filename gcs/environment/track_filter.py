@@ -10,9 +10,9 @@ sender's own velocity is better than any difference of its positions.
 Tuning: α = 0.5, β = α²/(2 − α) = 1/6, the Benedict-Bordner pair (the least squared error for a
 step in velocity at a given noise gain). A constant velocity is tracked without lag; after a
 turn or a stop the error decays over a few samples. ``python -m tools.track_filter_lag`` prints
-the measured lag (`README`, "The live world"): at 5 Hz reports, a 5 m/s target that turns
-by 90° is off by at most 1.4 m and within 0.1 m again 2.8 s later when the reports carry
-no velocity, and follows within one sample when they do.
+the measured lag at the report times (README, "The live world"): a 5 m/s body that turns by
+90° is off by at most 0.94 m and within 0.1 m again 1.6 s later with reports at 5 Hz that carry
+no velocity (2 Hz: 2.36 m and 4.5 s); with the reported velocity it is followed at once.
 
 Between samples the filter extrapolates at constant velocity (:meth:`AlphaBetaFilter.predict`):
 that is how a report's age and the link's latency are made up for, and how a silent track is

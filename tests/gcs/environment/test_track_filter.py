@@ -51,3 +51,11 @@ def test_out_of_order_samples_and_unstable_gains_are_refused():
         f.update(1.0, np.ones(3))
     with pytest.raises(ValueError, match="stable"):
         FilterGains(alpha=1.0, beta=2.5)
+
+
+def test_the_measured_lag_shrinks_with_the_rate_and_vanishes_with_reported_velocity():
+    from tools.track_filter_lag import lag
+    slow, fast = lag(2.0, "turn", with_velocity=False), lag(5.0, "turn", with_velocity=False)
+    assert fast[0] < slow[0] and fast[1] < slow[1]
+    assert 0.5 < fast[0] < 1.5 and fast[1] < 2.0
+    assert lag(5.0, "stop", with_velocity=True) == (0.0, 0.0)
