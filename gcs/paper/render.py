@@ -20,6 +20,7 @@ from gcs.paper.flight_analysis import DEFAULT_REACH_M, Track, farthest_member
 from gcs.defaults import DEFAULT_RATE_HZ, MAVLINK_SPEEDUP_BUDGET, MAX_MAVLINK_SPEEDUP
 from gcs.paper.runs import (CaseRun, MavlinkRun,
                             Reproduction)
+from gcs.paper import moving_obstacles
 from gcs.paper.sweeps import (DEFAULT_GRID_JITTER_M, DEFAULT_GRID_SPACING_M, DEFAULT_SEED, FLEET_SIZE_GRID, K4_GRID,
                               TARGET_SPEED_GRID_MPS, SweepPoint)
 from gcs.paper.text import fmt_at, fmt_m, fmt_s, fmt_t
@@ -116,6 +117,8 @@ def render(rep: Reproduction) -> str:
     _render_shape(rep, out, para)
     if rep.sweeps is not None:
         _render_sweeps(rep, out, para)
+    if rep.moving is not None:
+        moving_obstacles.render(rep.moving, para, out)
     _render_models(rep, out, para)
     _render_variants(rep, out, para)
     _render_limits(rep, out, para)

@@ -28,7 +28,9 @@ from gcs.defaults import (DEFAULT_MODEL, DEFAULT_OUT_DIR, DEFAULT_RATE_HZ, MAVLI
                           DEFAULT_SETPOINT_FORM, MODELS, Model, SetpointForm)
 from gcs.flight.events import SetpointGapWarning
 from gcs.offline.simulate import SETPOINT_LAG_WINDOW_S, SimulationError, simulate
+from gcs.paper import moving_obstacles
 from gcs.paper.claims import CASES, SWARM_BASES, Case, group_of
+from gcs.paper.moving_obstacles import MovingObstacles
 from gcs.paper.flight_analysis import AnalysisError, FlightSummary, end_difference_m, summarise
 from gcs.paper.sweeps import SweepPoint, fleet_size_variants, k4_variants, run_sweep, speed_variants, with_field
 from gcs.paper.verdicts import (ClaimVerdicts, K4Verdict, RunVerdict, Trouble, check_run, flight_troubles,
@@ -198,6 +200,7 @@ class Reproduction:
     runs: list[CaseRun]
     claims: ClaimVerdicts
     sweeps: Sweeps | None
+    moving: MovingObstacles | None = None
     offline_wall_s: float = 0.0
     mavlink_wall_s: float = 0.0
     total_wall_s: float = 0.0
@@ -368,5 +371,12 @@ def fly_reproduction(config: ReproduceConfig, *, progress: Callable[[str], None]
                 mav += flown.wall_time_s
         runs.append(run)
     sweeps = run_sweeps(config, progress=progress) if config.sweeps else None
-    return Reproduction(config=config, runs=runs, claims=judge_claims(runs), sweeps=sweeps, offline_wall_s=offline,
-                        mavlink_wall_s=mav)
+    moving = None
+    if config.sweeps:
+        try:
+            moving = moving_obstacles.sweep(model=config.sweep_model,
+                                            on_run=lambda s: progress(f"moving obstacles: {s.name}, {config.sweep_model}"))
+        except (ScenarioError, SimulationError) as exc:
+            raise ReproduceError(f"moving obstacles: {exc}") from None
+    return Reproduction(config=config, runs=runs, claims=judge_claims(runs), sweeps=sweeps, moving=moving,
+                        offline_wall_s=offline, mavlink_wall_s=mav)
