@@ -133,11 +133,17 @@ def render(mo: MovingObstacles, para: Callable[[str], None], out: list[str]) -> 
     with_d, without = mo.smallest(damped=True), mo.smallest(damped=False)
     pair_d = min(r.closest_pair_m for r in mo.runs if r.k_vo == mo.k_vo)
     pair_n = min(r.closest_pair_m for r in mo.runs if r.k_vo == NO_DAMPING_K_VO)
+    damped = [r for r in mo.runs if r.k_vo == mo.k_vo]
+    undamped = [mo.run(r.speed_mps, r.angle_deg, damped=False) for r in damped]
+    gain = float(np.mean([d.closest_approach_m - u.closest_approach_m for d, u in zip(damped, undamped)]))
+    moved_d = float(np.mean([r.displaced_m for r in damped]))
+    moved_n = float(np.mean([r.displaced_m for r in undamped]))
     para(f"Smallest closest approach over the sweep: {with_d.closest_approach_m:.1f} m with the damping "
          f"({with_d.speed_mps:g} m/s at {with_d.angle_deg:g}°), {without.closest_approach_m:.1f} m without "
          f"({without.speed_mps:g} m/s at {without.angle_deg:g}°); the clearance is {mo.clearance_m:g} m. Closest pair: "
          f"{pair_d:.1f} m with the damping, {pair_n:.1f} m without (safety {mo.safety_m:g} m). What the damping term "
-         f"does: it keeps the aircraft further off, but by matching the swarm's velocity to the aircraft's it carries "
-         f"the swarm along with it while the aircraft is within r^β: the leader ends up hundreds of metres from where "
-         f"it would have been, the further the longer the aircraft stays in range (slow, and flying with the swarm). "
-         f"A law meant for traffic would damp only the closing speed, not the whole relative velocity.")
+         f"does: it keeps the aircraft {gain:.1f} m further off at the closest (mean over the sweep), but while the "
+         f"aircraft is within r^β it pulls the swarm's velocity towards the aircraft's and carries the swarm along: "
+         f"the leader ends {moved_d:.0f} m from its flight without the aircraft on average, against {moved_n:.0f} m "
+         f"pushed by the repulsion alone. A law meant for traffic would damp only the closing speed, not the whole relative "
+         f"velocity; and a radius of influence wide enough for traffic pushes the swarm far off its path by itself.")
