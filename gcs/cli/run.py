@@ -34,6 +34,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--connect", action="extend", nargs="+", metavar="URL",
                         help="one connection string per vehicle, in scenario order "
                              "(default: udpout:127.0.0.1:BASE_PORT+i)")
+    parser.add_argument("--target-source", metavar="SOURCE[:SYSID]",
+                        help="follow a live target instead of the scenario's: follow-target (FOLLOW_TARGET of SYSID, "
+                             "or of the first sender heard) or global-position:SYSID (GLOBAL_POSITION_INT of SYSID)")
     parser.add_argument("--track-link", action="append", default=[], metavar="URL", dest="track_links",
                         help="a link that carries only tracks (FOLLOW_TARGET of a live target, ADSB_VEHICLE, "
                              "GLOBAL_POSITION_INT of other systems), e.g. udpin:0.0.0.0:14570; repeatable. "
@@ -65,11 +68,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from gcs.flight.run import RunConfig, default_urls, run_flight
+    from gcs.flight.run import RunConfig, default_urls, run_flight, with_live_target
     from gcs.scenarios.scenario import ScenarioError, load_scenario
 
     try:
         scenario = load_scenario(args.scenario)
+        if args.target_source is not None:
+            scenario = with_live_target(scenario, args.target_source)
         n = scenario.vehicle_count
         if args.connect:
             urls, expected = tuple(args.connect), None

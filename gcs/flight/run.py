@@ -58,6 +58,7 @@ from gcs.record.metrics import MetricsRecorder, scenario_fields
 from gcs.record.verdict import judge
 from gcs.flight.sampling import FormationSampler
 from gcs.flight.startup import STARTUP_REPORT_INTERVAL_S, ReadinessStep, describe_progress, not_ready
+from gcs.scenarios.live import TARGET_SOURCES, LiveTarget
 from gcs.scenarios.scenario import Scenario
 from gcs.flight.fleet import Fleet
 from gcs.flight.vehicle import Vehicle, VehicleError, open_gcs_link
@@ -66,6 +67,7 @@ from protocol.connection import parse_connection
 from protocol.defaults import DEFAULT_BASE_PORT, DEFAULT_HOST, GCS_SYSTEM_ID
 from protocol.frames import GeoPoint
 from protocol.link import LinkError
+from protocol.track_report import SOURCE_GLOBAL_POSITION
 
 # time_boot_ms has 1 ms resolution: a report within this of a tick's due time counts for it.
 TICK_TOLERANCE_S = 0.0015
@@ -482,6 +484,24 @@ class FormationFlight:
             metrics["live"] = self.world.summary(self.world.clock_origin_s + metrics["sim_time_s"])
         metrics["verdict"] = judge(metrics)
         return metrics
+
+
+def with_live_target(scenario: Scenario, source: str) -> Scenario:
+    """``scenario`` following the live target ``source`` ("follow-target", "follow-target:SYSID" or
+    "global-position:SYSID"), its other live settings the scenario's or the defaults.
+
+    Raises:
+        ValueError: a source that is none of those (one line).
+    """
+    kind, _, sysid = source.partition(":")
+    if kind not in TARGET_SOURCES or (kind == SOURCE_GLOBAL_POSITION and not sysid):
+        raise ValueError(f"--target-source {source!r}: expected follow-target, follow-target:SYSID or "
+                         f"global-position:SYSID")
+    if sysid and not (sysid.isdigit() and 1 <= int(sysid) <= 255):
+        raise ValueError(f"--target-source {source!r}: the system id must be 1..255")
+    spec = replace(scenario.live_target or LiveTarget(source=kind, system_id=None), source=kind,
+                   system_id=int(sysid) if sysid else None)
+    return replace(scenario, live_target=spec)
 
 
 def _ignore(msg: object) -> None:

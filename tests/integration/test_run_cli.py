@@ -24,6 +24,10 @@ from gcs.scenarios.scenario import load_scenario
     (["run", "paper-case1", "--signing-key", "ab" * 31], "a hex signing key has 64 digits, this one has 62"),
     (["run", "paper-case1", "--signing-key", "/no/such/key"], "no such key file"),
     (["demo", "--signing-key", ""], "empty signing key"),
+    (["run", "paper-case1", "--target-source", "adsb:5"], "expected follow-target"),
+    (["run", "paper-case1", "--target-source", "global-position"], "expected follow-target"),
+    (["run", "paper-case1", "--target-source", "follow-target:300"], "must be 1..255"),
+    (["run", "paper-case1", "--track-link", "serial:/dev/ttyUSB0"], "unknown scheme"),
 ])
 def test_bad_input_exits_2_with_one_line(argv, message, capsys):
     with pytest.raises(SystemExit) as info:
@@ -39,3 +43,12 @@ def test_bad_input_exits_2_with_one_line(argv, message, capsys):
 def test_demo_flies_a_scenario_in_about_a_minute():
     assert demo_speedup(load_scenario("paper-three-continuous")) == pytest.approx(1000.0 / 60.0)
     assert demo_speedup(load_scenario("paper-case1"), duration_s=30.0) == 1.0
+
+
+def test_target_source_makes_any_scenario_follow_a_live_target():
+    from gcs.flight.run import with_live_target
+    scenario = with_live_target(load_scenario("paper-three-continuous"), "global-position:42")
+    assert (scenario.live_target.source, scenario.live_target.system_id) == ("global-position", 42)
+    assert scenario.live_target.lost_after_s == 3.0
+    silent = with_live_target(load_scenario("live-target-silent"), "follow-target")
+    assert silent.live_target.system_id is None and silent.live_target.silences_s  # the scenario's own settings kept
