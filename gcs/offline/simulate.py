@@ -20,7 +20,7 @@ formation starts; a 3-D scenario (case 1) starts at rest at its initial position
 formation starts at t = 0, the time origin of the target and obstacle models.
 
 A scenario with a live target or traffic (:mod:`gcs.scenarios.live`) flies its scripted senders
-through the ground station's own track filter and table (:class:`gcs.environment.script_feed.OfflineFeed`):
+through the ground station's own track filter and table (:class:`gcs.offline.live_feed.OfflineFeed`):
 the target and obstacles of each tick are the tracks' estimates, reports sampled at each sender's
 rate with its silences, so the offline run sees what ``gcs run`` hears; ``metrics["live"]`` has
 the same figures.
@@ -40,7 +40,7 @@ import numpy as np
 
 from gcs.defaults import (DEFAULT_MODEL, DEFAULT_RATE_HZ, DEFAULT_SETPOINT_FORM, MODELS, SETPOINT_FORMS, Model,
                           SetpointForm)
-from gcs.environment.script_feed import OfflineFeed, is_live
+from gcs.offline.live_feed import OfflineFeed, is_live
 from gcs.formation.controller import FormationController
 from gcs.record.metrics import MetricsRecorder, scenario_fields
 from gcs.record.setpoint_lag import setpoint_lag

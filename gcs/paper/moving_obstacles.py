@@ -6,7 +6,7 @@ target, and one ADS-B aircraft flying in the formation's plane through the point
 :data:`CROSSING_POINT_M`, where the swarm passes about :data:`CROSSING_TIME_S` into the formation. Each
 variant flies the aircraft through that point at that time at another speed and heading (angle from
 east, counter-clockwise: 90° is the base's northbound crossing), through the ground station's own
-track table and filter (:class:`gcs.environment.script_feed.OfflineFeed`), twice: with the paper's
+track table and filter (:class:`gcs.offline.live_feed.OfflineFeed`), twice: with the paper's
 obstacle damping k_vo (eq. 10, 20) and with it all but off (:data:`NO_DAMPING_K_VO`; FieldParams
 refuses zero). Each run gives the aircraft's closest approach to the swarm, the closest pair, and how
 far the leader ends from where it ends without the aircraft (how far the intruder carried the swarm).

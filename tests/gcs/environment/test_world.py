@@ -4,10 +4,8 @@ import numpy as np
 import pytest
 
 from gcs.environment.reports import InvalidReport, observation, observation_from_message
-from gcs.environment.script_feed import OfflineFeed, ScriptedSender
 from gcs.environment.tracks import Observation
 from gcs.environment.world import LiveWorld
-from gcs.formation.targets import ConstantVelocityTarget
 from gcs.scenarios.scenario import load_scenario
 from protocol.dialect import mavlink
 from protocol.frames import GeoPoint
@@ -63,22 +61,3 @@ def test_absurd_messages_are_refused_with_one_line():
     msg = mav.decode(bytearray(follow_target_message(mav, good, timestamp_ms=2000).pack(mav)))
     assert observation_from_message(msg, origin).stamp_s == 2.0
     assert observation_from_message(mav.decode(bytearray(mav.heartbeat_encode(2, 3, 0, 0, 0).pack(mav))), origin) is None
-
-
-def test_scripted_senders_keep_their_rate_and_their_silences():
-    sender = ScriptedSender(source=SOURCE_ADSB, ident=1, rate_hz=2.0, silences_s=((1.0, 2.0),),
-                            script=ConstantVelocityTarget(pos0_m=np.zeros(3), vel_mps=np.array([3.0, 0.0, 0.0])))
-    times = [t for t, _ in sender.reports(-1.0, 3.0)]
-    assert times == [0.0, 0.5, 2.0, 2.5, 3.0]
-    assert [t for t, _ in sender.reports(2.0, 3.0)] == [2.5, 3.0]
-    _, obs = next(iter(sender.reports(2.0, 3.0)))
-    assert obs.pos_m[0] == 7.5 and obs.stamp_s is None  # ADS-B carries no time stamp
-
-
-def test_the_offline_feed_flies_the_scenario_script_through_the_filter():
-    scenario = load_scenario("live-target-silent")
-    feed = OfflineFeed(scenario)
-    around = feed.surroundings(50.0, np.zeros(3))
-    np.testing.assert_allclose(around.target_pos_m, scenario.target.position_m(50.0), atol=1e-9)
-    lost = feed.surroundings(120.0, np.array([1.0, 2.0, 10.0]))
-    assert feed.world.target_lost and lost.target_pos_m.tolist() == [1.0, 2.0, 10.0]
