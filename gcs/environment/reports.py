@@ -4,8 +4,15 @@ decodes them, :func:`protocol.track_report.report_problem` rejects the absurd on
 from __future__ import annotations
 
 from gcs.environment.tracks import Observation
+from gcs.scenarios.scenario import Scenario
 from protocol.frames import GeoPoint
 from protocol.track_report import TrackReport, report_from_message, report_problem
+
+
+def fleet_origin(scenario: Scenario) -> GeoPoint:
+    """The geodetic origin of ``scenario``'s fleet frame, as :mod:`protocol.frames` takes it."""
+    o = scenario.origin
+    return GeoPoint(o.lat_deg, o.lon_deg, o.alt_m)
 
 
 class InvalidReport(ValueError):

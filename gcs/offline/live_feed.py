@@ -8,11 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from gcs.environment.reports import observation
+from gcs.environment.reports import fleet_origin, observation
 from gcs.environment.world import LiveWorld
 from gcs.formation.controller import Surroundings
 from gcs.scenarios.scenario import Scenario
-from protocol.frames import GeoPoint
 from sitl_sim.traffic import WorldSchedule, scenario_senders
 
 
@@ -21,8 +20,7 @@ class OfflineFeed:
 
     def __init__(self, scenario: Scenario) -> None:
         self.world = LiveWorld(scenario)
-        o = scenario.origin
-        self.origin = GeoPoint(o.lat_deg, o.lon_deg, o.alt_m)
+        self.origin = fleet_origin(scenario)
         self.schedule = WorldSchedule(scenario_senders(scenario), self.origin)
 
     def surroundings(self, t_s: float, leader_pos_m: np.ndarray) -> Surroundings:

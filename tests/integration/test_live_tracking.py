@@ -98,6 +98,8 @@ def test_live_target_is_tracked_and_bad_packets_are_dropped_and_counted(sitl, gc
 INTRUDER = "live-intruder-adsb"
 INTRUDER_DURATION_S = 120.0  # the aircraft crosses the swarm's path about 50 s in
 SILENT = "live-target-silent"  # its target is silent from 100 to 140 s
+TURNS = "live-target-turns"  # its target walks at 1 m/s, turns and stops at 160 s
+TURNS_DURATION_S = 320.0  # offline, the leader is within 1 m of the target's end from about 275 s on
 SILENT_DURATION_S = 160.0
 HOLD_FROM_S, HOLD_TO_S = 110.0, 137.0  # the loss starts at 103 s; by 110 s the leader has braked
 # sitl-fleet starts its world up to 2 s before the formation starts (it waits for every vehicle at
@@ -177,3 +179,21 @@ def test_the_intruder_flight_replays_to_its_tracks(intruder_runs, tmp_path: Path
     assert replayed["live"] == m["live"]
     assert replayed["min_obstacle_distance_m"] == pytest.approx(m["min_obstacle_distance_m"], rel=1e-12)
     assert [e.get("obstacles_m") for e in replayed["trajectory"]] == [e.get("obstacles_m") for e in m["trajectory"]]
+
+
+def test_a_target_that_turns_and_stops_is_followed_as_offline(sitl, gcs):
+    scenario = load_scenario(TURNS)
+    final_target = scenario.target.position_m(TURNS_DURATION_S)
+    fleet = sitl("--scenario", TURNS, "--speedup", f"{SPEEDUP:g}", count=3)
+    flight = gcs("run", TURNS, "--base-port", str(fleet.base_port), "--duration", f"{TURNS_DURATION_S:g}",
+                 "--no-dashboard", timeout_s=GCS_RUN_TIMEOUT_S)
+    assert flight.returncode == 0, (flight.stderr, flight.metrics and flight.metrics["lag"])
+    offline = gcs("simulate", TURNS, "--duration", f"{TURNS_DURATION_S:g}", timeout_s=GCS_RUN_TIMEOUT_S,
+                  metrics_name="offline.json")
+    assert offline.returncode == 0, offline.stderr
+    m = flight.metrics
+    final = np.array(m["trajectory"][-1]["pos_m"])
+    assert np.linalg.norm(final[0] - final_target) < 1.0
+    assert m["live"]["target"]["lost"] == [] and m["live"]["tracks_started"] == 1
+    gap_m = np.linalg.norm(final - np.array(offline.metrics["trajectory"][-1]["pos_m"]), axis=1)
+    assert gap_m.max() < 2.0, gap_m
