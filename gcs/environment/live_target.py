@@ -6,8 +6,9 @@ are the track's estimate extrapolated to t (:mod:`gcs.environment.track_filter`)
 older, the target is *lost*: p_t becomes the leader's position at that moment and v_t zero, so
 the target term brakes the leader to a stop where it is, and the members, who follow the leader
 (22)-(23), keep their distances around it. The next accepted report ends the loss: the formation
-resumes the chase. A target never heard yet is lost from the start (the leader holds at its
-first position). Each loss is kept as (start, end) of formation time for the metrics.
+resumes the chase. Until the target is first heard the leader holds too (at its first position);
+that wait is kept as :attr:`TrackedTarget.first_heard_s`, not as a loss. Each loss after it is kept
+as [start, end] for the metrics.
 """
 from __future__ import annotations
 
@@ -34,20 +35,27 @@ class TrackedTarget:
         self.track: Track | None = None
         self.lost = True
         self.losses: list[list[float | None]] = []  # [start, end (None: still lost)], clock of update()
+        self.first_heard_s: float | None = None  # when a fresh report first led it
         self._hold_m = np.zeros(3)
-        self._now_s = -math.inf
+        self._waiting_since_s = -math.inf  # when the wait for a first report started holding
 
     def update(self, t_s: float, track: Track | None, leader_pos_m: np.ndarray) -> None:
         """Decide at ``t_s`` whether ``track`` (None: not heard yet, or dropped) still leads the target;
         on a loss the leader holds at ``leader_pos_m``."""
         self.track = track
-        self._now_s = t_s
         fresh = track is not None and t_s - track.last_s <= self.lost_after_s
+        if self.first_heard_s is None:
+            if not fresh:  # waiting for its first report: hold where the leader first was
+                if not math.isfinite(self._waiting_since_s):
+                    self._hold_m = np.array(leader_pos_m, dtype=float)
+                    self._waiting_since_s = t_s
+                return
+            self.first_heard_s = t_s
         if fresh and self.lost:
             self.lost = False
             if self.losses:
                 self.losses[-1][1] = t_s
-        elif not fresh and (not self.lost or not self.losses):
+        elif not fresh and not self.lost:
             self.lost = True
             self._hold_m = np.array(leader_pos_m, dtype=float)
             self.losses.append([t_s, None])

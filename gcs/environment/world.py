@@ -153,6 +153,8 @@ class LiveWorld:
         if self.target is not None and self.spec is not None:
             target = {"source": self.spec.source,
                       "system_id": None if self._target_key is None else self._target_key[1],
+                      "first_heard_s": None if self.target.first_heard_s is None
+                      else round(self.target.first_heard_s - origin, 3),
                       "lost_time_s": round(self.target.lost_time_s(end_s), 3),
                       "lost": [[round(a - origin, 3), None if b is None else round(b - origin, 3)]
                                for a, b in self.target.losses]}  # type: ignore[operator]

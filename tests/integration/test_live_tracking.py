@@ -195,5 +195,6 @@ def test_a_target_that_turns_and_stops_is_followed_as_offline(sitl, gcs):
     final = np.array(m["trajectory"][-1]["pos_m"])
     assert np.linalg.norm(final[0] - final_target) < 1.0
     assert m["live"]["target"]["lost"] == [] and m["live"]["tracks_started"] == 1
+    assert m["live"]["target"]["first_heard_s"] < 1.0  # reports before the formation start are not used
     gap_m = np.linalg.norm(final - np.array(offline.metrics["trajectory"][-1]["pos_m"]), axis=1)
     assert gap_m.max() < 2.0, gap_m

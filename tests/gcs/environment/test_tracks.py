@@ -69,5 +69,6 @@ def test_the_target_holds_the_leader_while_lost_and_resumes():
     table.observe(_obs(56.0, vel=[1.0, 0, 0], source="follow-target"), 6.0)
     target.update(6.0, track, np.zeros(3))
     assert not target.lost
-    assert target.losses == [[0.0, 1.0], [4.05, 6.0]]
-    assert math.isclose(target.lost_time_s(10.0), 1.0 + 1.95)
+    assert target.first_heard_s == 1.0  # the wait for a first report is no loss
+    assert target.losses == [[4.05, 6.0]]
+    assert math.isclose(target.lost_time_s(10.0), 1.95)
