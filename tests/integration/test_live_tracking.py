@@ -184,9 +184,10 @@ def test_the_intruder_flight_replays_to_its_tracks(intruder_runs, tmp_path: Path
 def test_a_target_that_turns_and_stops_is_followed_as_offline(sitl, gcs):
     scenario = load_scenario(TURNS)
     final_target = scenario.target.position_m(TURNS_DURATION_S)
-    fleet = sitl("--scenario", TURNS, "--speedup", f"{SPEEDUP:g}", count=3)
+    # Lock-step: the longest of these flights, which a loaded machine would otherwise fail on lag.
+    fleet = sitl("--scenario", TURNS, "--lockstep", count=3)
     flight = gcs("run", TURNS, "--base-port", str(fleet.base_port), "--duration", f"{TURNS_DURATION_S:g}",
-                 "--no-dashboard", timeout_s=GCS_RUN_TIMEOUT_S)
+                 "--no-dashboard", timeout_s=2 * GCS_RUN_TIMEOUT_S)  # as fast as the machine allows: 70-100 s
     assert flight.returncode == 0, (flight.stderr, flight.metrics and flight.metrics["lag"])
     offline = gcs("simulate", TURNS, "--duration", f"{TURNS_DURATION_S:g}", timeout_s=GCS_RUN_TIMEOUT_S,
                   metrics_name="offline.json")
