@@ -7,8 +7,9 @@ only if it is plausible:
 * *invalid* (NaN, a latitude beyond ±90°, ...): dropped by the caller before it gets here
   and counted with :meth:`TrackTable.count_invalid`;
 * *jump*: it implies a speed above the source's limit since the track's last sample;
-* *duplicate*: not newer than the track's last sample by :data:`MIN_SAMPLE_GAP_S` (a duplicate:
-  one ADS-B aircraft forwarded by every vehicle of the fleet, a reordered packet).
+* *duplicate*: not newer than the track's last sample by :data:`MIN_SAMPLE_GAP_S` (a reordered
+  packet), or the same position as the last one taken within :data:`DUPLICATE_WINDOW_S` (one ADS-B
+  aircraft forwarded by every vehicle of the fleet: the copies arrive a telemetry period apart).
 
 Dropped reports are counted per reason and change nothing. A track that stops reporting is
 extrapolated at its last velocity for ``timeout_s`` of formation time after its last sample,
@@ -27,6 +28,9 @@ from gcs.environment.sender_clock import SenderClock
 from gcs.environment.track_filter import AlphaBetaFilter, FilterGains
 
 MIN_SAMPLE_GAP_S = 0.02  # reports of one body closer in time than this are one report, heard twice
+# The same position again within this is the same report forwarded again; a body that stands still
+# and reports at 2 Hz or slower is not one.
+DUPLICATE_WINDOW_S = 0.2
 DROP_REASONS = ("invalid", "jump", "duplicate")
 
 
@@ -66,6 +70,7 @@ class Track:
     callsign: str
     filter: AlphaBetaFilter
     first_s: float
+    last_report_m: np.ndarray
     accepted: int = 1
 
     @property
@@ -145,7 +150,7 @@ class TrackTable:
         if track is None:
             self.tracks[obs.key] = Track(source=obs.source, ident=obs.ident, callsign=obs.callsign,
                                          filter=AlphaBetaFilter(t, obs.pos_m, obs.vel_mps, gains=self.gains),
-                                         first_s=t)
+                                         first_s=t, last_report_m=np.asarray(obs.pos_m))
             self.seen.add(obs.key)
             self.counts.started += 1
             self.counts.accepted += 1
@@ -155,6 +160,7 @@ class TrackTable:
             self.counts.dropped[reason] += 1
             return reason
         track.filter.update(t, obs.pos_m, obs.vel_mps)
+        track.last_report_m = np.asarray(obs.pos_m)
         track.accepted += 1
         if obs.callsign:
             track.callsign = obs.callsign
@@ -163,7 +169,7 @@ class TrackTable:
 
     def _problem(self, track: Track, obs: Observation, t_s: float) -> str | None:
         dt = t_s - track.last_s
-        if dt < MIN_SAMPLE_GAP_S:
+        if dt < MIN_SAMPLE_GAP_S or (dt < DUPLICATE_WINDOW_S and np.array_equal(obs.pos_m, track.last_report_m)):
             return "duplicate"
         limit = self.max_speed_mps(obs.key)
         last_pos, _ = track.state_at(track.last_s)

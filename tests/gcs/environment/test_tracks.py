@@ -32,8 +32,10 @@ def test_duplicates_are_dropped_and_a_silent_track_is_extrapolated_then_dropped(
     table = _table(timeout_s=5.0)
     table.observe(_obs(0.0, vel=[4.0, 0, 0]), 0.0)
     assert table.observe(_obs(0.0, vel=[4.0, 0, 0]), 0.005) == "duplicate"  # the same aircraft via a second vehicle
+    assert table.observe(_obs(0.0, vel=[4.0, 0, 0]), 0.03) == "duplicate"  # ... and a third, a tick later
     pos, vel = table.tracks[("adsb", 7)].state_at(4.0)
     assert pos[0] == 16.0 and vel[0] == 4.0
+    assert table.counts.accepted == 1 and table.counts.dropped["duplicate"] == 2
     assert table.expire(5.0) == []
     gone = table.expire(5.1)
     assert [t.ident for t in gone] == [7] and not table.tracks and table.counts.timed_out == 1
