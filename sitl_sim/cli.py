@@ -104,15 +104,7 @@ def _fault(kind: str) -> Callable[[str], Fault]:
 
 
 def _world_start(text: str) -> str | float:
-    if text == WORLD_START_UP:
-        return text
-    try:
-        start_s = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected {WORLD_START_UP} or seconds of sim time, got {text!r}") from None
-    if not (math.isfinite(start_s) and start_s >= 0):
-        raise argparse.ArgumentTypeError(f"{text!r}: the start must be a non-negative number of seconds")
-    return start_s
+    return text if text == WORLD_START_UP else non_negative(f"seconds of sim time (or {WORLD_START_UP})")(text)
 
 
 def _parent_pid(text: str) -> int:
@@ -168,7 +160,8 @@ def build_parser() -> argparse.ArgumentParser:
                              f"ticks with a 20 Hz ground station's work, faster, each answer acting one tick later)")
     parser.add_argument("--lockstep-timeout", type=positive_float, default=DEFAULT_TIMEOUT_S, metavar="S",
                         help=f"wall time a silent ground station holds the fleet before sim time goes on without "
-                             f"it, so the failsafes run (default {DEFAULT_TIMEOUT_S:g} s)")
+                             f"it, in real time until it answers, so the failsafes run (default "
+                             f"{DEFAULT_TIMEOUT_S:g} s)")
     parser.add_argument("--busy-poll", action="store_true",
                         help=f"poll the sockets for up to {DEFAULT_SPIN_S * 1000:g} ms before sleeping in each wait "
                              "(a core kept busy): with --lockstep and a gcs run --busy-poll on the same machine, the "
@@ -271,12 +264,16 @@ def _layout(args: argparse.Namespace) -> tuple[np.ndarray, GeoPoint, Scenario | 
 
 def _world(args: argparse.Namespace, scenario: Scenario | None) -> dict[str, object]:
     """The FleetConfig fields of the scenario's live world, as the options leave it."""
+    from protocol.track_report import SOURCE_ADSB
     from sitl_sim.fleet import FleetError
     from sitl_sim.traffic import scenario_senders
 
     if scenario is None:
         return {}
     senders = scenario_senders(scenario, traffic=not args.no_traffic, target=not args.no_target)
+    if args.shard is not None and args.shard[0] != 0:
+        # Every shard's vehicles forward the ADS-B they hear; a MAVLink sender is one system, so one shard plays it.
+        senders = tuple(s for s in senders if s.source == SOURCE_ADSB)
     if not senders:
         return {}
     if args.world_start == WORLD_START_UP:

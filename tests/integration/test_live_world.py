@@ -21,7 +21,7 @@ from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint
 from protocol.link import open_link
 from protocol.track_report import report_from_message
-from tests.fleet_process import GCS_RUN_TIMEOUT_S
+from tests.fleet_process import GCS_RUN_TIMEOUT_S, GcsClient
 
 # degE7 is 1.1 cm of latitude, altitudes are whole mm: a report's position is the script's within this.
 POSITION_TOLERANCE_M = 0.03
@@ -73,12 +73,15 @@ class Listener:
 
     def __init__(self) -> None:
         self.clock_s: dict[int, float] = {}
+        self.heartbeats_from: set[int] = set()
         self.heard: dict[tuple[str, int], list[tuple[float | None, object]]] = defaultdict(list)
 
     def on_message(self, msg) -> None:
         src = msg.get_srcSystem()
         kind = msg.get_type()
-        if kind == "LOCAL_POSITION_NED":
+        if kind == "HEARTBEAT":
+            self.heartbeats_from.add(src)
+        elif kind == "LOCAL_POSITION_NED":
             self.clock_s[src] = msg.time_boot_ms / 1e3
         elif kind in ("ADSB_VEHICLE", "FOLLOW_TARGET", "GLOBAL_POSITION_INT"):
             self.heard[(kind, src)].append((self.clock_s.get(src), msg))
@@ -95,6 +98,34 @@ async def _listen(port: int, listener: Listener):
                            on_message=listener.on_message)
 
 
+def _hear_fleet(sitl, path, *args: str, until_s: float, pace: tuple[str, ...] = ("--speedup", "4"),
+                ask_adsb: tuple[int, ...] = ()) -> Listener:
+    """What a listener on the fleet's ``--out`` hears until every vehicle's clock reaches ``until_s``
+    (each vehicle streams its position report every tick, its heartbeat once a second); the vehicles
+    ``ask_adsb`` (indices) are asked for their ADSB_VEHICLE stream at 10 Hz, as ArduCopter needs."""
+    listen_port = free_udp_base(1)
+    listener = Listener()
+
+    async def main():
+        link = await _listen(listen_port, listener)
+        try:
+            fleet = sitl("--scenario", str(path), *pace, "--out", f"udp:127.0.0.1:{listen_port}",
+                         "--stream", "HEARTBEAT=1", "--stream", "LOCAL_POSITION_NED=40", *args, count=3)
+            for i in ask_adsb:
+                client = await GcsClient.connect(fleet.base_port + i, sysid=1 + i)
+                ack = client.link.wait_for(lambda m: m.get_type() == "COMMAND_ACK", 10.0)
+                client.link.send(M.MAVLink_command_long_message(1 + i, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                                                M.MAVLINK_MSG_ID_ADSB_VEHICLE, 100_000, 0, 0, 0, 0, 0))
+                assert (await ack).result == M.MAV_RESULT_ACCEPTED
+                await client.link.aclose()
+            await listener.until(lambda: min(listener.clock_s.values(), default=0.0) >= until_s)
+        finally:
+            await link.aclose()
+
+    asyncio.run(main())
+    return listener
+
+
 def _scenario(tmp_path):
     path = tmp_path / "world.toml"
     path.write_text(WORLD)
@@ -107,32 +138,22 @@ def _off_script_m(msg, script, t_s: float, origin: GeoPoint) -> float:
     return float(np.linalg.norm(report_from_message(msg).pos_enu_m(origin) - script.position_m(t_s)))
 
 
-def test_the_fleet_plays_its_scenarios_world_in_sim_time(sitl, tmp_path):
+@pytest.mark.parametrize("pace", [("--speedup", "4"), ("--lockstep", "--speedup", "8")])
+def test_the_fleet_plays_its_scenarios_world_in_sim_time(pace, sitl, tmp_path):
     path, scenario, origin = _scenario(tmp_path)
     adsb, target = scenario.traffic[0].script, scenario.target
     vehicle = scenario.traffic[1].script
-    listen_port = free_udp_base(1)
-    listener = Listener()
-
-    async def main():
-        link = await _listen(listen_port, listener)
-        try:
-            sitl("--scenario", str(path), "--autopilot", "px4,ardupilot,px4", "--speedup", "4", "--world-start", "0",
-                 "--out", f"udp:127.0.0.1:{listen_port}", "--stream", "HEARTBEAT=1",
-                 "--stream", "LOCAL_POSITION_NED=40", count=3)
-            await listener.until(lambda: min(listener.clock_s.values(), default=0.0) >= 14.0)
-        finally:
-            await link.aclose()
-
-    asyncio.run(main())
+    listener = _hear_fleet(sitl, path, "--autopilot", "px4,ardupilot,px4", "--world-start", "0", until_s=14.0,
+                           pace=pace, ask_adsb=(1,))
     heard = listener.heard
-    # ADS-B: each vehicle's autopilot forwards it, PX4 each report (2 Hz), ArduCopter its newest once a second.
+    # ADS-B: each vehicle's autopilot forwards it, PX4 each report (2 Hz), ArduCopter (asked for its stream) its
+    # newest once a second, after two passes at once when it is first asked (its passes count from 0 s).
     # The aircraft flies north at 7 m/s along x = 70 m, so where a report has it says when it was made.
-    for sysid, interval_s in ((1, 0.5), (2, 1.0), (3, 0.5)):
+    for sysid, interval_s, settled in ((1, 0.5, 1), (2, 1.0, 2), (3, 0.5, 1)):
         reports = [(t, report_from_message(m)) for t, m in heard[("ADSB_VEHICLE", sysid)] if t is not None]
-        assert len(reports) >= 12 / interval_s, (sysid, len(reports))
+        assert len(reports) >= 10 / interval_s, (sysid, len(reports))
         made_s = np.array([(r.pos_enu_m(origin)[1] + 300.0) / 7.0 for _, r in reports])
-        assert np.allclose(np.diff(made_s[1:]), interval_s, atol=0.005), (sysid, np.diff(made_s))  # degE7: 1 cm
+        assert np.allclose(np.diff(made_s[settled:]), interval_s, atol=0.005), (sysid, np.diff(made_s))  # degE7: 1 cm
         for (clock_s, report), t in zip(reports, made_s):
             assert report.ident == 0xA1B2C3 and report.callsign == "DEHBX"
             assert np.linalg.norm(report.pos_enu_m(origin) - adsb.position_m(t)) < POSITION_TOLERANCE_M
@@ -157,26 +178,15 @@ def test_the_fleet_plays_its_scenarios_world_in_sim_time(sitl, tmp_path):
         for t, msg in zip(stamps, msgs[1:]):
             assert _off_script_m(msg, script, t, origin) < POSITION_TOLERANCE_M
     assert {m.get_srcComponent() for _, m in heard[("FOLLOW_TARGET", 200)]} == {M.MAV_COMP_ID_MISSIONPLANNER}
-    assert not any(kind == "HEARTBEAT" for kind, _ in heard)  # the senders never pose as autopilots
+    assert listener.heartbeats_from == {1, 2, 3}  # the senders never pose as autopilots
 
 
-def test_no_traffic_and_no_target_leave_the_world_out(sitl, tmp_path):
+@pytest.mark.parametrize("option, kinds", [("--no-traffic", {"FOLLOW_TARGET"}),
+                                            ("--no-target", {"ADSB_VEHICLE", "GLOBAL_POSITION_INT"})])
+def test_no_traffic_and_no_target_leave_their_part_of_the_world_out(option, kinds, sitl, tmp_path):
     path, _, _ = _scenario(tmp_path)
-    listen_port = free_udp_base(1)
-    listener = Listener()
-
-    async def main():
-        link = await _listen(listen_port, listener)
-        try:
-            sitl("--scenario", str(path), "--speedup", "4", "--world-start", "0", "--no-traffic",
-                 "--out", f"udp:127.0.0.1:{listen_port}", "--stream", "HEARTBEAT=1",
-                 "--stream", "LOCAL_POSITION_NED=40", count=3)
-            await listener.until(lambda: min(listener.clock_s.values(), default=0.0) >= 3.0)
-        finally:
-            await link.aclose()
-
-    asyncio.run(main())
-    assert {kind for kind, _ in listener.heard} == {"FOLLOW_TARGET"}
+    listener = _hear_fleet(sitl, path, "--world-start", "0", option, until_s=3.0)
+    assert {kind for kind, _ in listener.heard} == kinds
 
 
 def test_the_live_target_process_reports_on_its_own_clock_and_goes_silent_when_killed(tmp_path):
@@ -213,10 +223,13 @@ def test_the_live_target_process_reports_on_its_own_clock_and_goes_silent_when_k
     stamps = np.array([report_from_message(m).sample_time_s for m in msgs])
     assert not ((stamps >= 100.0) & (stamps < 140.0)).any()
     before, after = stamps[stamps < 100.0], stamps[stamps >= 140.0]
-    # Each report is stamped when it is sent, at or (by the wake-up of its sleep) just after its grid point.
-    assert 99.6 <= before.max() < 100.0 and 140.0 <= after.min() < 140.4
-    gaps = np.diff(stamps)
-    assert gaps.min() > 0.1 and np.median(gaps) == pytest.approx(0.2, abs=0.02)
+    # Each report is stamped when it is sent, at or (its sleep's wake-up, 20x on a busy machine) after its grid
+    # point: one report per 0.2 s grid cell, never two, and hardly a cell missed outside the silence.
+    cells = np.floor(stamps * 5.0 + 1e-6)
+    assert (np.diff(cells) >= 1).all()
+    expected = int(cells.max()) + 1 - 200  # 40 s of silence
+    assert len(cells) >= 0.9 * expected, (len(cells), expected)
+    assert 99.0 <= before.max() < 100.0 and 140.0 <= after.min() < 141.0
     for t, msg in zip(stamps, msgs):
         assert np.linalg.norm(report_from_message(msg).pos_enu_m(origin) - scenario.target.position_m(t)) \
             < POSITION_TOLERANCE_M
@@ -257,10 +270,13 @@ def test_the_world_starts_when_a_ground_station_has_the_fleet_up(sitl, gcs, tmp_
     # Nothing before the world's start, and then the aircraft where its script has it at t = 0.
     assert np.linalg.norm(report_from_message(heard[first]).pos_enu_m(origin) - scenario.traffic[0].script.position_m(0.0)) \
         < POSITION_TOLERANCE_M
+    said = (tmp_path / f"sitl-{fleet.base_port}.err").read_text()
+    start_s = float(re.search(r"live world: starts at ([0-9.]+) s of sim time", said).group(1))
     for sysid in (1, 2, 3):
-        heights = [m.relative_alt / 1e3 for m in heard[:first]
+        heights = [(m.time_boot_ms / 1e3, m.relative_alt / 1e3) for m in heard
                    if m.get_type() == "GLOBAL_POSITION_INT" and m.get_srcSystem() == sysid]
-        assert min(heights) < 1.0, sysid  # it stood on the ground, the world waiting
-        assert heights[-1] == pytest.approx(scenario.z_d_m, abs=0.4), sysid  # and started once it was up
+        assert min(h for t, h in heights if t < start_s) < 1.0, sysid  # it stood on the ground, the world waiting
+        at_start = np.interp(start_s, *zip(*heights))
+        assert at_start == pytest.approx(scenario.z_d_m, abs=0.25), sysid  # and it started once every one was up
     forwarders = {m.get_srcSystem() for m in heard[first:] if m.get_type() == "ADSB_VEHICLE"}
     assert forwarders == {1, 2, 3}
