@@ -34,6 +34,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--connect", action="extend", nargs="+", metavar="URL",
                         help="one connection string per vehicle, in scenario order "
                              "(default: udpout:127.0.0.1:BASE_PORT+i)")
+    parser.add_argument("--target-source", metavar="SOURCE[:SYSID]",
+                        help="follow a live target instead of the scenario's: follow-target (FOLLOW_TARGET of SYSID, "
+                             "or of the first sender heard) or global-position:SYSID (GLOBAL_POSITION_INT of SYSID)")
+    parser.add_argument("--track-link", action="append", default=[], metavar="URL", dest="track_links",
+                        help="a link that carries only tracks (FOLLOW_TARGET of a live target, ADSB_VEHICLE, "
+                             "GLOBAL_POSITION_INT of other systems), e.g. udpin:0.0.0.0:14570; repeatable. "
+                             "The vehicles' own links are always listened to")
     add_flight_arguments(parser)
     parser.add_argument("--base-port", type=port, default=DEFAULT_BASE_PORT,
                         help=f"UDP port of vehicle 0 for the default links (default {DEFAULT_BASE_PORT})")
@@ -61,11 +68,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from gcs.flight.run import RunConfig, default_urls, run_flight
+    from gcs.flight.run import RunConfig, default_urls, run_flight, with_live_target
     from gcs.scenarios.scenario import ScenarioError, load_scenario
 
     try:
         scenario = load_scenario(args.scenario)
+        if args.target_source is not None:
+            scenario = with_live_target(scenario, args.target_source)
         n = scenario.vehicle_count
         if args.connect:
             urls, expected = tuple(args.connect), None
@@ -81,7 +90,7 @@ def _run(args: argparse.Namespace) -> int:
                            rate_hz=args.rate_hz, heartbeat_timeout_s=args.heartbeat_timeout,
                            gcs_system_id=args.gcs_sysid, leader_system_id=args.leader, px4_takeoff=args.px4_takeoff,
                            lost_after_s=args.lost_after, command_retries=args.command_retries,
-                           busy_poll=args.busy_poll, setpoints=args.setpoints)
+                           busy_poll=args.busy_poll, setpoints=args.setpoints, track_urls=tuple(args.track_links))
     except (ScenarioError, ValueError) as exc:
         return error("gcs run", exc)
     return fly_and_report("gcs run", scenario,
