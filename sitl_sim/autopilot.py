@@ -68,6 +68,8 @@ from protocol.dialect import mavlink
 from protocol.px4 import PX4
 from sitl_sim.boot import Boot, make_boot
 from sitl_sim.control import DEFAULT_LAMBDAS
+from sitl_sim.mission_flight import (COPTER_MISSION_FAMILY, COPTER_MISSION_PARAMS, PX4_MISSION_FAMILY,
+                                     PX4_MISSION_PARAMS, MissionFlight)
 from sitl_sim.param_table import INT8, INT16, INT32, REAL32, ParameterTable, ParamSpec
 
 MAX_ABS_POSITION_M = 100_000.0
@@ -92,6 +94,7 @@ class Behaviour(enum.Enum):
     EXTERNAL = "external"  # OFFBOARD / GUIDED: tracks the GCS's setpoints
     LAND = "land"
     RTL = "rtl"
+    MISSION = "mission"  # AUTO.MISSION / AUTO: flies the uploaded mission (sitl_sim.mission_flight)
 
 
 class LandedState(enum.IntEnum):
@@ -186,7 +189,7 @@ def _common_specs(facts: AutopilotFamily, *, sysid_type: int, tilt_type: int) ->
     return specs
 
 
-class Autopilot(abc.ABC):
+class Autopilot(MissionFlight, abc.ABC):
     """Shared state machine; the subclasses supply their family's rules, :attr:`facts` its facts."""
 
     facts: ClassVar[AutopilotFamily]
@@ -280,7 +283,7 @@ class Autopilot(abc.ABC):
         distance = math.hypot(east, north)
         if distance > radius_m:
             return f"Target outside fence: {distance:.0f} m from home > {radius_m:g}"
-        return None
+        return self.uploaded_fence_problem(pos_m)
 
     def heard_heartbeat(self, system_id: int) -> None:
         """A HEARTBEAT from another system (a GCS) arrived; families with a GCS failsafe note it."""
@@ -355,6 +358,10 @@ class Autopilot(abc.ABC):
         if problem is not None:
             self.say(mavlink.MAV_SEVERITY_WARNING, problem)
             return TEMPORARILY_REJECTED
+        problem = self.mission_mode_problem() if mode == self.mission_family.mode else None
+        if problem is not None:
+            self.say(mavlink.MAV_SEVERITY_CRITICAL, problem)
+            return self.facts.refused_result
         self._enter(mode)
         return ACCEPTED
 
@@ -404,6 +411,7 @@ class Autopilot(abc.ABC):
         if now_s >= self.boot.next_event_s:
             self.boot.update(now_s, armed=self.armed, say=self.say)
         self._failsafes(now_s, view)
+        self._check_uploaded_fence(view)
         self._landing_logic(now_s, view)
         if not self.armed:
             self._hold_m = view.pos_m.copy()
@@ -432,6 +440,8 @@ class Autopilot(abc.ABC):
                                 track_pos=np.array([True, True, False]), yaw_rad=self._hold_yaw)
         if self.behaviour is Behaviour.RTL:
             return self._rtl_reference(view, dt)
+        if self.behaviour is Behaviour.MISSION:
+            return self._mission_reference(now_s, view)
         if self.behaviour is Behaviour.EXTERNAL and self.target is not None and self.landed_state != LandedState.ON_GROUND:
             return self._target_reference(view)
         if self.landed_state == LandedState.ON_GROUND:
@@ -496,7 +506,8 @@ class Autopilot(abc.ABC):
 
     def _rtl_reference(self, view: VehicleView, dt_s: float) -> ReferenceRow:
         alt = max(self.rtl_alt_m, view.pos_m[2] - self.home_enu_m[2])
-        above_home = np.array([self.home_enu_m[0], self.home_enu_m[1], self.home_enu_m[2] + alt])
+        destination = self.rtl_destination_m(view.pos_m)  # home or a rally point
+        above_home = np.array([destination[0], destination[1], self.home_enu_m[2] + alt])
         climb = np.array([view.pos_m[0], view.pos_m[1], above_home[2]])
         if self._carrot_m is None or self._carrot_m[2] < above_home[2] - 0.5:
             goal = climb if view.pos_m[2] < above_home[2] - 0.5 else above_home
@@ -507,7 +518,7 @@ class Autopilot(abc.ABC):
             self._hold_m = above_home
             self.behaviour = Behaviour.LAND
             self.landed_state = LandedState.LANDING
-            self.say(mavlink.MAV_SEVERITY_INFO, "RTL: landing at home")
+            self.say(mavlink.MAV_SEVERITY_INFO, "RTL: landing")
         return row
 
     # ----- transitions -----
@@ -525,6 +536,7 @@ class Autopilot(abc.ABC):
         if self.behaviour is Behaviour.LAND and self.landed_state != LandedState.ON_GROUND:
             self.landed_state = LandedState.LANDING
         self.say(mavlink.MAV_SEVERITY_INFO, f"Mode {mode}")
+        self._mission_entered() if self.behaviour is Behaviour.MISSION else self._mission_left()
 
     def _start_takeoff(self) -> None:
         """Climb to ``_takeoff_alt_m``: from the ground after the spool-up (ON_GROUND, then TAKEOFF); in the
@@ -545,6 +557,7 @@ class Autopilot(abc.ABC):
         self.armed = False
         self.landed_state = LandedState.ON_GROUND
         self.target = None
+        self._auto_armed = False
         self.say(mavlink.MAV_SEVERITY_INFO, why)
 
     def _landing_logic(self, now_s: float, view: VehicleView) -> None:
@@ -576,9 +589,10 @@ PREVENTS_ARMING = frozenset({"AUTO.RTL", "AUTO.LAND", "AUTO.PRECLAND", "AUTO.FOL
 
 class Px4Autopilot(Autopilot):
     facts = PX4
+    mission_family = PX4_MISSION_FAMILY
 
     _BEHAVIOURS = {px4.TAKEOFF_MODE: Behaviour.TAKEOFF, PX4.land_mode: Behaviour.LAND, PX4.rtl_mode: Behaviour.RTL,
-                   PX4.external_mode: Behaviour.EXTERNAL}
+                   PX4.external_mode: Behaviour.EXTERNAL, PX4_MISSION_FAMILY.mode: Behaviour.MISSION}
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
@@ -600,7 +614,7 @@ class Px4Autopilot(Autopilot):
             ParamSpec("COM_SPOOLUP_TIME", 1.0, 0.0, 5.0, doc="motor spool-up before a takeoff climbs, s"),
             ParamSpec("MPC_TKO_RAMP_T", 3.0, 0.1, 1.0e3, doc="takeoff climb speed ramp-up time, s"),
             ParamSpec("MPC_LAND_SPEED", 0.7, 0.1, 5.0, doc="landing descent speed, m/s"),
-            ParamSpec("MPC_XY_CRUISE", 5.0, 0.5, 20.0, doc="RTL horizontal speed, m/s"),
+            ParamSpec("MPC_XY_CRUISE", 5.0, 0.5, 20.0, doc="mission, reposition and RTL horizontal speed, m/s"),
             ParamSpec("RTL_RETURN_ALT", 30.0, 2.0, 500.0, doc="RTL altitude above home, m"),
             ParamSpec("GF_MAX_HOR_DIST", 0.0, 0.0, 10000.0,
                       doc="setpoint fence: max horizontal distance from home, m (0: off)"),
@@ -612,12 +626,12 @@ class Px4Autopilot(Autopilot):
             ParamSpec("COM_RC_IN_MODE", 1, 0, 4, INT32, doc="manual control input source (no RC here)"),
             ParamSpec("NAV_DLL_ACT", 0, 0, 6, INT32, doc="data link loss action (0: off, as here)"),
             ParamSpec("MPC_XY_VEL_MAX", 12.0, 0.0, 20.0, doc="max horizontal velocity, m/s (not flown here)"),
-            ParamSpec("MPC_ACC_HOR", 3.0, 2.0, 15.0, doc="horizontal acceleration (auto), m/s² (not flown here)"),
+            ParamSpec("MPC_ACC_HOR", 3.0, 2.0, 15.0, doc="horizontal acceleration of mission and reposition legs, m/s²"),
             ParamSpec("MPC_ACC_HOR_MAX", 5.0, 2.0, 15.0, doc="max horizontal acceleration, m/s² (not flown here)"),
             ParamSpec("MPC_JERK_AUTO", 4.0, 1.0, 80.0, doc="jerk limit (auto), m/s³ (not flown here)"),
             ParamSpec("MPC_JERK_MAX", 8.0, 0.5, 500.0, doc="max jerk, m/s³ (not flown here)"),
             ParamSpec("MPC_Z_VEL_MAX_UP", 3.0, 0.5, 8.0, doc="max climb rate, m/s (not flown here)"),
-        ]
+        ] + PX4_MISSION_PARAMS
 
     def behaviour_of(self, mode: str) -> Behaviour:
         return self._BEHAVIOURS.get(mode, Behaviour.HOLD)
@@ -798,9 +812,11 @@ class Px4Autopilot(Autopilot):
 
 class ArduCopterAutopilot(Autopilot):
     facts = ARDUCOPTER
+    mission_family = COPTER_MISSION_FAMILY
 
     _BEHAVIOURS = {ARDUCOPTER.external_mode: Behaviour.EXTERNAL, ARDUCOPTER.land_mode: Behaviour.LAND,
-                   ARDUCOPTER.rtl_mode: Behaviour.RTL, "SMART_RTL": Behaviour.RTL}
+                   ARDUCOPTER.rtl_mode: Behaviour.RTL, "SMART_RTL": Behaviour.RTL,
+                   COPTER_MISSION_FAMILY.mode: Behaviour.MISSION}
     _ARMABLE = frozenset({"STABILIZE", "ALT_HOLD", "LOITER", "GUIDED", "POSHOLD", "ACRO", "SPORT", "DRIFT",
                           "BRAKE", "AUTO"})
     _NEEDS_POSITION = frozenset({"AUTO", "GUIDED", "LOITER", "RTL", "CIRCLE", "DRIFT", "POSHOLD", "BRAKE",
@@ -826,10 +842,10 @@ class ArduCopterAutopilot(Autopilot):
             ParamSpec("MOT_SPOOL_TIME", 0.5, 0.05, 2.0, doc="motor spool-up before a takeoff climbs, s"),
             ParamSpec("WPNAV_ACCEL_Z", 100.0, 50.0, 500.0, doc="takeoff climb acceleration, cm/s²"),
             ParamSpec("LAND_SPEED", 50.0, 30.0, 200.0, doc="final descent speed, cm/s"),
-            ParamSpec("WPNAV_SPEED", 1000.0, 20.0, 2000.0, doc="RTL horizontal speed, cm/s"),
+            ParamSpec("WPNAV_SPEED", 1000.0, 20.0, 2000.0, doc="mission and RTL horizontal speed, cm/s"),
             # Stored with the firmware's defaults for a ground station that reads them; the simulated
             # vehicle flies the paper's backstepping loops (sitl_sim.control), which have none of these.
-            ParamSpec("WPNAV_ACCEL", 250.0, 50.0, 500.0, doc="horizontal acceleration, cm/s² (not flown here)"),
+            ParamSpec("WPNAV_ACCEL", 250.0, 50.0, 500.0, doc="horizontal acceleration of mission legs, cm/s²"),
             ParamSpec("PSC_JERK_XY", 5.0, 1.0, 20.0, doc="horizontal jerk limit, m/s³ (not flown here)"),
             ParamSpec("PSC_JERK_Z", 5.0, 5.0, 50.0, doc="vertical jerk limit, m/s³ (not flown here)"),
             ParamSpec("PSC_POSXY_P", 1.0, 0.5, 2.0, doc="horizontal position P gain, 1/s (not flown here: BS_LAMBDA3..6)"),
@@ -851,7 +867,7 @@ class ArduCopterAutopilot(Autopilot):
                       doc="setpoint fence: max horizontal distance from home, m"),
             ParamSpec("FENCE_ALT_MAX", 100.0, 10.0, 1000.0,
                       doc="setpoint fence: max height above home, m"),
-        ]
+        ] + COPTER_MISSION_PARAMS
 
     def behaviour_of(self, mode: str) -> Behaviour:
         return self._BEHAVIOURS.get(mode, Behaviour.HOLD)

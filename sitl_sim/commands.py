@@ -85,6 +85,8 @@ class CommandHandler:
             return ACCEPTED
         if command == M.MAV_CMD_DO_REPOSITION:
             return self._reposition(p, frame)
+        if command == M.MAV_CMD_MISSION_START:
+            return ap.start_mission(p[0])
         return UNSUPPORTED
 
     def _reposition(self, p: tuple[float, ...], frame: int | None) -> int:

@@ -27,6 +27,7 @@ from sitl_sim.battery import Battery
 from sitl_sim.commands import CommandHandler, follow_up_message
 from sitl_sim.ftp import ftp_reply
 from sitl_sim.links import LinkGroup
+from sitl_sim.mission_runner import item_position_enu
 from sitl_sim.mission_server import MissionServer
 from sitl_sim.param_server import ParamServer
 from sitl_sim.setpoints import BadCoordinates, global_target, local_target
@@ -90,6 +91,8 @@ class VehicleEndpoint:
         self.param_server = ParamServer(table=autopilot.params, encoding=facts.param_encoding, warn=self._warn,
                                         unknown_error=facts.unknown_param_error)
         self.mission = MissionServer(facts=facts.mission, home=self.home, say=autopilot.say)
+        autopilot.attach_mission(self.mission, lambda item: item_position_enu(item, fleet_origin=fleet_origin,
+                                                                              home_alt_amsl_m=self.home.alt_m))
         self._handlers: dict[int, Callable[[M.MAVLink_message], None]] = {
             M.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
             M.MAVLINK_MSG_ID_COMMAND_LONG: self._on_command_long,

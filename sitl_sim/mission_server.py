@@ -119,6 +119,14 @@ class MissionServer:
         if facts.home_is_item_zero:
             self.items[MISSION].append(self._home_item)
         self.current_seq = 0
+        self.revision = 0
+        """Counts the changes of the stored items (a flying mission or fence knows it is stale)."""
+        self.flight_state: int | None = None
+        """MISSION_STATE_* of the mission being flown (None: none flown yet)."""
+        self.flight_mission_mode: int | None = None
+        """MISSION_CURRENT.mission_mode while it flies (None: not in the mission mode)."""
+        self._outbox: list[M.MAVLink_message] = []
+        self._progress_sent: tuple[int, int, int | None] | None = None
         self.state = State.IDLE
         self._int_mode = True  # PX4's _int_mode: the message kind the ground station spoke last
         self._warned: set[str] = set()
@@ -159,7 +167,7 @@ class MissionServer:
 
     def poll(self, now_s: float) -> list[M.MAVLink_message]:
         """What is due at ``now_s``: a re-request, a timed-out transfer's answer, MISSION_CURRENT."""
-        out: list[M.MAVLink_message] = []
+        out, self._outbox = self._outbox, []
         facts = self.facts
         if self.state is not State.IDLE and now_s - self._last_recv_s > facts.upload_timeout_s:
             was_upload = self.state is State.UPLOAD
@@ -177,14 +185,35 @@ class MissionServer:
         return out
 
     def mission_current(self) -> M.MAVLink_message:
-        """MISSION_CURRENT now (not flying: NO_MISSION without items, else NOT_STARTED)."""
+        """MISSION_CURRENT now: NO_MISSION without items, NOT_STARTED before the first flight, then
+        the flight's state (ACTIVE, PAUSED, COMPLETE)."""
         count = len(self.items[MISSION])
         if self.facts.home_is_item_zero:
             total = max(count - 1, 0)  # ArduPilot counts the items after home
         else:
             total = count if count > 0 else UINT16_MAX
-        state = M.MISSION_STATE_NOT_STARTED if count > 0 else M.MISSION_STATE_NO_MISSION
-        return M.MAVLink_mission_current_message(self.current_seq, total, state, self.facts.current_mission_mode)
+        if count == 0:
+            state = M.MISSION_STATE_NO_MISSION
+        else:
+            state = self.flight_state if self.flight_state is not None else M.MISSION_STATE_NOT_STARTED
+        mode = self.flight_mission_mode if self.flight_mission_mode is not None else self.facts.current_mission_mode
+        return M.MAVLink_mission_current_message(self.current_seq, total, state, mode)
+
+    # ----- the flight's reports -----
+    def item_reached(self, seq: int) -> None:
+        """The flight reached item ``seq``: MISSION_ITEM_REACHED goes out at the next :meth:`poll`."""
+        self._outbox.append(M.MAVLink_mission_item_reached_message(seq))
+        self.next_poll_s = -math.inf
+
+    def set_progress(self, state: int, mission_mode: int | None) -> None:
+        """The flight's MISSION_STATE_* and mission_mode now; MISSION_CURRENT goes out when they or
+        the current item change, as both firmwares send it on a change."""
+        key = (self.current_seq, state, mission_mode)
+        if key != self._progress_sent:
+            self._progress_sent = key
+            self.flight_state, self.flight_mission_mode = state, mission_mode
+            self._outbox.append(self.mission_current())
+            self.next_poll_s = -math.inf
 
     # ----- upload -----
     def _on_count(self, msg: M.MAVLink_message, partner: Partner, now_s: float) -> list[M.MAVLink_message]:
@@ -214,6 +243,7 @@ class MissionServer:
         self._last_recv_s = now_s
         if not self._atomic():
             del self.items[mission_type][msg.count:]
+            self._changed(mission_type)
         if msg.count == 0:
             return [self._complete(partner)]
         self.state = State.UPLOAD
@@ -277,6 +307,7 @@ class MissionServer:
             items[self._next_seq] = item
         else:
             items.append(item)
+        self._changed(self._type)
 
     def _atomic(self) -> bool:
         # ArduPilot's fence is checked as a whole before it is stored; its waypoints are written as they come.
@@ -293,6 +324,7 @@ class MissionServer:
                 self._say(M.MAV_SEVERITY_WARNING, "Fence validation failed")
                 return self._ack(partner, M.MAV_MISSION_ERROR, self._type)
             self.items[self._type] = self._received
+            self._changed(self._type)
         if self._type == MISSION:
             flagged = [seq for seq, item in enumerate(self.items[MISSION]) if item.current]
             self.current_seq = flagged[0] if flagged else 0
@@ -410,6 +442,7 @@ class MissionServer:
             self.state = State.IDLE  # ArduPilot: the uploader's clear cancels its upload
         for t in types:
             self.items[t] = []
+            self._changed(t)
         if MISSION in types:
             self.current_seq = 0
         return [self._ack(partner, M.MAV_MISSION_ACCEPTED, mission_type)]
@@ -426,6 +459,12 @@ class MissionServer:
         return [self.mission_current()]
 
     # ----- helpers -----
+    def _changed(self, mission_type: int) -> None:
+        """Items of ``mission_type`` were stored or cleared: a new mission is not yet flown."""
+        self.revision += 1
+        if mission_type == MISSION:
+            self.flight_state, self.flight_mission_mode = None, None
+
     def _ack(self, to: Partner, result: int, mission_type: int) -> M.MAVLink_message:
         return M.MAVLink_mission_ack_message(to[0], to[1], result, mission_type)
 
