@@ -86,6 +86,7 @@ ARDUCOPTER_MISSION = MissionFacts(
     count_restarts_upload=True,
     unknown_type_result=M.MAV_MISSION_UNSUPPORTED,
     current_mission_mode=0,  # measured
+    guided_item_goto=True,
 )
 """ArduPilot's mission protocol (``libraries/GCS_MAVLink/MissionItemProtocol*.cpp``)."""
 

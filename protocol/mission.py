@@ -107,6 +107,10 @@ class MissionFacts:
             as busy after (PX4).
         unknown_type_result: the answer to a mission type the family lacks.
         current_mission_mode: MISSION_CURRENT.mission_mode while not flying a mission.
+        guided_item_goto: a MISSION_ITEM(_INT) of the mission type with ``current`` 2, outside an upload,
+            is a GUIDED go-to, answered with MISSION_ACK ACCEPTED or ERROR (ArduPilot's
+            GCS_MAVLINK::handle_mission_item, as MAVProxy's ``guided`` sends it); else it is an item
+            without a transfer (PX4).
     """
 
     max_items: Mapping[int, int]
@@ -137,3 +141,4 @@ class MissionFacts:
     count_restarts_upload: bool
     unknown_type_result: int
     current_mission_mode: int
+    guided_item_goto: bool = False

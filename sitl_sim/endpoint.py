@@ -22,13 +22,14 @@ from protocol.autopilot_family import MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME
 from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint, enu_to_geodetic, used_fields
 from protocol.link import Link
+from protocol.mission import MISSION
 from sitl_sim.autopilot import Autopilot
 from sitl_sim.battery import Battery
 from sitl_sim.commands import CommandHandler, follow_up_message
 from sitl_sim.ftp import ftp_reply
 from sitl_sim.links import LinkGroup
 from sitl_sim.mission_runner import item_position_enu
-from sitl_sim.mission_server import MissionServer
+from sitl_sim.mission_server import MissionItem, MissionServer
 from sitl_sim.param_server import ParamServer
 from sitl_sim.setpoints import BadCoordinates, global_target, local_target
 from sitl_sim.streams import DUE_TOLERANCE_S, StreamSchedule
@@ -40,6 +41,7 @@ from sitl_sim.telemetry import PhysicalState, VehicleTelemetry
 SIGNING_REPORT_INTERVAL_S = 5.0
 SIGNING_CHECK_INTERVAL_S = 0.5
 STATUSTEXT_LEN = 50
+GUIDED_ITEM_IDS = frozenset({M.MAVLINK_MSG_ID_MISSION_ITEM, M.MAVLINK_MSG_ID_MISSION_ITEM_INT})
 
 
 class VehicleEndpoint:
@@ -230,9 +232,22 @@ class VehicleEndpoint:
         self.link.send(ftp_reply(msg))
 
     def _on_mission(self, msg: M.MAVLink_message) -> None:
-        for reply in self.mission.handle(msg, self.clock()):
-            self.link.send(reply)
+        if self.mission.facts.guided_item_goto and getattr(msg, "current", 0) == 2 \
+                and msg.mission_type == MISSION and msg.get_msgId() in GUIDED_ITEM_IDS:
+            self.link.send(self._guided_item(msg))
+        else:
+            for reply in self.mission.handle(msg, self.clock()):
+                self.link.send(reply)
         self.flush_events()
+
+    def _guided_item(self, msg: M.MAVLink_message) -> M.MAVLink_message:
+        """ArduPilot's GUIDED go-to by a MISSION_ITEM(_INT) with current 2: a NAV_WAYPOINT flown to in
+        GUIDED (ModeAuto::do_guided), ACCEPTED; anything else, or outside GUIDED, MAV_MISSION_ERROR."""
+        item = MissionItem.from_message(msg)
+        point = item_position_enu(item, fleet_origin=self.fleet_origin, home_alt_amsl_m=self.home.alt_m)
+        ok = item.command == M.MAV_CMD_NAV_WAYPOINT and point is not None and self.autopilot.guided_goto(point)
+        return M.MAVLink_mission_ack_message(msg.get_srcSystem(), msg.get_srcComponent(),
+                                             M.MAV_MISSION_ACCEPTED if ok else M.MAV_MISSION_ERROR, MISSION)
 
     # ----- sending -----
     def flush_events(self) -> None:

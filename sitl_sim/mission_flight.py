@@ -22,8 +22,8 @@ As the firmware does it:
 
 Geofence (the protocol's polygons and circles, beside the parameter fence of ``fence_limits_m``):
 PX4 enforces an uploaded fence whenever armed and airborne, inside any inclusion zone, with
-GF_ACTION (2: hold in AUTO.LOITER) and GF_PREDICT (the breach is predicted at the braking
-point, MPC_ACC_HOR); ArduCopter with FENCE_ENABLE 1 and FENCE_TYPE's polygon bit (4), inside
+GF_ACTION (2: hold in AUTO.LOITER) and GF_PREDICT (off by default; on, the breach is tested
+at the braking point, MPC_ACC_HOR); ArduCopter with FENCE_ENABLE 1 and FENCE_TYPE's polygon bit (4), inside
 every inclusion zone, with FENCE_ACTION (1: RTL), and refuses GUIDED destinations outside it.
 
 Rally points: RTL flies to the closest of home and the rally points (PX4 RTL_TYPE 0;
@@ -147,13 +147,13 @@ COPTER_MISSION_FAMILY = MissionFamily(
 )
 
 PX4_MISSION_PARAMS = [
-    ParamSpec("NAV_ACC_RAD", 10.0, 0.05, 200.0, doc="waypoint acceptance radius, m"),
+    ParamSpec("NAV_ACC_RAD", 2.0, 0.05, 200.0, doc="waypoint acceptance radius, m (rc.mc_defaults: 2)"),
     ParamSpec("NAV_MC_ALT_RAD", 0.8, 0.05, 200.0, doc="waypoint altitude acceptance (multicopter), m"),
     ParamSpec("GF_ACTION", 2, 0, 5, INT32, doc="geofence breach: 0 none, 1 warn, 2 hold, 3 RTL, 4 terminate, 5 land"),
-    ParamSpec("GF_PREDICT", 1, 0, 1, INT32, doc="geofence: predict the breach at the braking point"),
+    ParamSpec("GF_PREDICT", 0, 0, 1, INT32, doc="geofence: predict the breach at the braking point"),
     ParamSpec("RTL_TYPE", 0, 0, 3, INT32, doc="RTL destination: 0 the closest of home and the rally points"),
 ]
-"""PX4's mission, geofence and rally parameters (names and defaults of PX4 v1.15)."""
+"""PX4's mission, geofence and rally parameters, with the defaults the PX4 SIH quadrotor of ../shared/peers reads back."""
 COPTER_MISSION_PARAMS = [
     ParamSpec("WPNAV_RADIUS", 200.0, 5.0, 1000.0, doc="waypoint radius, cm"),
     ParamSpec("MIS_RESTART", 0, 0, 1, INT8, doc="0: AUTO resumes the mission, 1: restarts it"),
@@ -340,6 +340,11 @@ class MissionFlight:
                 np.array_equal(self._carrot_m, goal):
             return self._land_over(destination, self.rtl_speed_mps, view, dt)
         return row
+
+    def guided_goto(self, goal_m: np.ndarray) -> bool:
+        """A GUIDED go-to (ArduPilot's MISSION_ITEM with current 2): taken in the external mode only, as a
+        position target (refused as one is: on the ground, outside the fence)."""
+        return self.mode == self.facts.external_mode and self.offer_target(ap.Target(pos_m=goal_m))
 
     # ----- rally points -----
     def rtl_destination_m(self, here_m: np.ndarray) -> np.ndarray:

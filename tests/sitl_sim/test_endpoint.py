@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from protocol.dialect import mavlink as M
-from protocol.frames import GeoPoint, position_target_type_mask
+from protocol.frames import GeoPoint, enu_to_geodetic, position_target_type_mask
 from sitl_sim.autopilot import make_autopilot
 from sitl_sim.endpoint import VehicleEndpoint
 from sitl_sim.telemetry import FleetTelemetry
@@ -221,3 +221,36 @@ def test_do_reposition_as_mavsdk_sends_it_names_the_point_in_degrees_e7_and_amsl
     px4.on_message(_from(long_form, 255))
     assert [m.result for m in link.sent if m.get_type() == "COMMAND_ACK"][-1] == M.MAV_RESULT_ACCEPTED
     np.testing.assert_allclose(px4.autopilot._goto_m, HOME_M + [0.0, 0.0, 10.0], atol=0.02)  # NaN: here
+
+
+def _guided_item(east_m: float, north_m: float, up_m: float, *, command: int = M.MAV_CMD_NAV_WAYPOINT):
+    lat, lon, _ = enu_to_geodetic(HOME_M + [east_m, north_m, 0.0], ORIGIN)
+    return M.MAVLink_mission_item_int_message(1, 1, 0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, command, 2, 1, 0, 0, 0, 0,
+                                              round(float(lat) * 1e7), round(float(lon) * 1e7), up_m,
+                                              M.MAV_MISSION_TYPE_MISSION)
+
+
+def _last_mission_ack(link: _Link) -> int:
+    return [m for m in link.sent if m.get_type() == "MISSION_ACK"][-1].type
+
+
+def test_arducopter_guided_go_to_by_a_mission_item_with_current_2_in_guided_only():
+    endpoint, link = _endpoint("ardupilot")
+    ap = endpoint.autopilot
+    endpoint.on_message(_from(_guided_item(20.0, 10.0, 15.0), 255))
+    assert _last_mission_ack(link) == M.MAV_MISSION_ERROR  # not in GUIDED
+    ap.set_mode("GUIDED")
+    ap.landed_state = ap.landed_state.IN_AIR
+    endpoint.on_message(_from(_guided_item(20.0, 10.0, 15.0), 255))
+    assert _last_mission_ack(link) == M.MAV_MISSION_ACCEPTED
+    assert np.allclose(ap.target.pos_m, HOME_M + [20.0, 10.0, 15.0], atol=0.01)
+    assert not endpoint.mission.items[M.MAV_MISSION_TYPE_MISSION][1:]  # the mission is untouched
+    endpoint.on_message(_from(_guided_item(20.0, 10.0, 15.0, command=M.MAV_CMD_NAV_LAND), 255))
+    assert _last_mission_ack(link) == M.MAV_MISSION_ERROR
+
+
+def test_px4_takes_a_mission_item_with_current_2_as_an_item_without_a_transfer():
+    endpoint, link = _endpoint("px4")
+    endpoint.on_message(_from(_guided_item(20.0, 10.0, 15.0), 255))
+    assert _last_mission_ack(link) == M.MAV_MISSION_ERROR
+    assert endpoint.autopilot.target is None

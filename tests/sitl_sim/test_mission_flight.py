@@ -224,15 +224,18 @@ def airborne_in(flight: MissionFlightStub) -> None:
     flight.run(10.0, target=Target(pos_m=above))
 
 
-def test_px4_breach_of_an_uploaded_inclusion_circle_holds_before_the_fence_by_predicting_it():
+@pytest.mark.parametrize("predict", [0, 1])
+def test_px4_breach_of_an_uploaded_inclusion_circle_holds_there_or_before_it_with_gf_predict(predict):
     flight = MissionFlightStub("px4")
+    flight.ap.params.set("GF_PREDICT", predict)
     flight.upload(FENCE, [circle(0.0, 0.0, 30.0)])
     airborne_in(flight)
     flight.run(30.0, target=Target(vel_mps=np.array([4.0, 0.0, 0.0])), until=lambda f: f.ap.mode != "OFFBOARD")
     assert flight.ap.mode == "AUTO.LOITER"  # GF_ACTION 2
     assert any(text.startswith("Geofence breached") for text in flight.texts)
     flight.run(5.0)
-    assert np.linalg.norm(flight.pos[:2] - HOME_M[:2]) < 30.0  # GF_PREDICT: it stopped inside
+    # Braking from 4 m/s at MPC_ACC_HOR (3 m/s²) takes 2.7 m: with GF_PREDICT it stops inside.
+    assert bool(np.linalg.norm(flight.pos[:2] - HOME_M[:2]) < 30.0) == bool(predict)
 
 
 def test_copter_uploaded_fence_off_until_fence_enable_then_rtl_on_breach_and_destinations_refused():
