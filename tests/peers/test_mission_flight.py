@@ -118,8 +118,16 @@ async def arm_and_start(link: Link, sysid: int, family: str) -> float:
     return time.monotonic()
 
 
-def compare(real: list[tuple[int, float]], ours: list[tuple[int, float]]) -> tuple[float, float]:
-    """The same items reached in the same order; the (firmware, ours) time from the first waypoint to the last."""
+PEER_HOME = Home(lat_deg=HOME.lat_deg, lon_deg=HOME.lon_deg, alt_m=HOME.alt_m)
+
+
+async def fly_both(peer, sitl, family: str) -> tuple[float, float]:
+    """The mission on the firmware, then on a personality at the same home: the same items must be
+    reached in the same order; the (firmware, ours) time from the first waypoint to the last."""
+    real = await fly(peer.url, peer.sysid, family)
+    fleet = sitl("--count", "1", "--autopilot", family, "--home", f"{HOME.lat_deg},{HOME.lon_deg},{HOME.alt_m}",
+                 count=1)
+    ours = await fly(f"udpout:127.0.0.1:{fleet.base_port}", 1, family)
     assert [seq for seq, _ in ours] == [seq for seq, _ in real]
     span = [pair[-1][1] - pair[-3][1] for pair in (real, ours)]  # the three waypoints are the last three items
     print(f"\nreached (seq, s): firmware {real}\n                  ours     {ours}\n"
@@ -129,12 +137,7 @@ def compare(real: list[tuple[int, float]], ours: list[tuple[int, float]]) -> tup
 
 @pytest.mark.async_timeout_s(420.0)
 async def test_px4_and_its_personality_fly_a_mission_alike(px4, sitl) -> None:
-    (peer,) = px4(1, homes=[Home(lat_deg=HOME.lat_deg, lon_deg=HOME.lon_deg, alt_m=HOME.alt_m)])
-    real = await fly(peer.url, peer.sysid, "px4")
-    fleet = sitl("--count", "1", "--autopilot", "px4", "--home", f"{HOME.lat_deg},{HOME.lon_deg},{HOME.alt_m}",
-                 count=1)
-    ours = await fly(f"udpout:127.0.0.1:{fleet.base_port}", 1, "px4")
-    real_s, ours_s = compare(real, ours)
+    real_s, ours_s = await fly_both(px4(1, homes=[PEER_HOME])[0], sitl, "px4")
     # PX4 flies a jerk-limited trajectory (MPC_JERK_AUTO) that the personality's acceleration-limited
     # reference lacks: measured 24.7 s against 15.4 s here. A wrong acceptance radius (NAV_ACC_RAD 10
     # instead of the multicopter's 2) took 12.1 s.
@@ -143,11 +146,6 @@ async def test_px4_and_its_personality_fly_a_mission_alike(px4, sitl) -> None:
 
 @pytest.mark.async_timeout_s(420.0)
 async def test_arducopter_and_its_personality_fly_a_mission_alike(arducopter, sitl) -> None:
-    (peer,) = arducopter(1, homes=[Home(lat_deg=HOME.lat_deg, lon_deg=HOME.lon_deg, alt_m=HOME.alt_m)])
-    real = await fly(peer.url, peer.sysid, "ardupilot")
-    fleet = sitl("--count", "1", "--autopilot", "ardupilot", "--home", f"{HOME.lat_deg},{HOME.lon_deg},{HOME.alt_m}",
-                 count=1)
-    ours = await fly(f"udpout:127.0.0.1:{fleet.base_port}", 1, "ardupilot")
-    real_s, ours_s = compare(real, ours)
+    real_s, ours_s = await fly_both(arducopter(1, homes=[PEER_HOME])[0], sitl, "ardupilot")
     # ArduCopter shapes its legs with PSC_JERK_XY, which the personality does not: 16.2 s against 11.2 s.
     assert 0.55 * real_s <= ours_s <= 1.2 * real_s
