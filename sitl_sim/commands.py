@@ -107,7 +107,7 @@ class CommandHandler:
             ap.say(M.MAV_SEVERITY_WARNING, "Reposition denied: bad coordinates")
             return DENIED
         goal_m = np.asarray(geodetic_to_enu(lat, lon, alt, self.fleet_origin), float).reshape(3)
-        problem = ap.fence_problem(goal_m)
+        problem = ap.fence_problem(goal_m) or ap.uploaded_fence_problem(goal_m, setpoint=False)
         if problem is not None:
             ap.say(M.MAV_SEVERITY_WARNING, problem)
             return DENIED

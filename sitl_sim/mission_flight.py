@@ -24,7 +24,8 @@ Geofence (the protocol's polygons and circles, beside the parameter fence of ``f
 PX4 enforces an uploaded fence whenever armed and airborne, inside any inclusion zone, with
 GF_ACTION (2: hold in AUTO.LOITER) and GF_PREDICT (off by default; on, the breach is tested
 at the braking point, MPC_ACC_HOR); ArduCopter with FENCE_ENABLE 1 and FENCE_TYPE's polygon bit (4), inside
-every inclusion zone, with FENCE_ACTION (1: RTL), and refuses GUIDED destinations outside it.
+every inclusion zone, with FENCE_ACTION (1: RTL), and refuses GUIDED destinations outside it;
+PX4 refuses a reposition outside it (Navigator), not offboard setpoints.
 
 Rally points: RTL flies to the closest of home and the rally points (PX4 RTL_TYPE 0;
 ArduCopter AP_Rally with RALLY_INCL_HOME and RALLY_LIMIT_KM) and lands there.
@@ -66,6 +67,9 @@ class MissionFamily:
         arms_on_start: MAV_CMD_MISSION_START also arms (PX4's Commander).
         fence_enabled: whether an uploaded fence is enforced, from the parameters.
         fence_inclusion_union: inside any inclusion zone will do (PX4); else every one (ArduPilot).
+        fence_refuses_setpoints: position setpoints outside the fence are refused (ArduCopter's
+            check_destination_within_fence); else only repositions are (PX4's Navigator), and an
+            offboard vehicle flown out breaches.
         fence_action_mode: the mode a breach switches to, from the parameters (None: only said).
         fence_braking_accel_mps2: the breach is tested at the braking point at this deceleration
             (PX4 GF_PREDICT); None: at the vehicle.
@@ -80,6 +84,7 @@ class MissionFamily:
     arms_on_start: bool
     fence_enabled: Callable[[ParameterTable], bool]
     fence_inclusion_union: bool
+    fence_refuses_setpoints: bool
     fence_action_mode: Callable[[ParameterTable], str | None]
     fence_braking_accel_mps2: Callable[[ParameterTable], float | None]
     rally_point: Callable[[ParameterTable, np.ndarray, np.ndarray, list[np.ndarray]], np.ndarray]
@@ -125,6 +130,7 @@ PX4_MISSION_FAMILY = MissionFamily(
     arms_on_start=True,
     fence_enabled=lambda p: True,
     fence_inclusion_union=True,
+    fence_refuses_setpoints=False,
     fence_action_mode=lambda p: _PX4_FENCE_MODES.get(int(p["GF_ACTION"])),
     fence_braking_accel_mps2=lambda p: p["MPC_ACC_HOR"] if p["GF_PREDICT"] else None,
     rally_point=_px4_rally,
@@ -141,6 +147,7 @@ COPTER_MISSION_FAMILY = MissionFamily(
     arms_on_start=False,
     fence_enabled=lambda p: bool(p["FENCE_ENABLE"]) and bool(int(p["FENCE_TYPE"]) & 4),
     fence_inclusion_union=False,
+    fence_refuses_setpoints=True,
     fence_action_mode=lambda p: _COPTER_FENCE_MODES.get(int(p["FENCE_ACTION"])),
     fence_braking_accel_mps2=lambda p: None,
     rally_point=_copter_rally,
@@ -372,10 +379,12 @@ class MissionFlight:
             self._fence_cache = cached = (store.revision, fence)
         return None if cached[1].empty else cached[1]
 
-    def uploaded_fence_problem(self, pos_m: np.ndarray) -> str | None:
-        """Why a destination lies outside the enforced uploaded fence, or None."""
+    def uploaded_fence_problem(self, pos_m: np.ndarray, *, setpoint: bool = True) -> str | None:
+        """Why a destination (``setpoint``: a position setpoint; else a reposition's point) lies outside
+        the enforced uploaded fence, or None."""
         fence = self.uploaded_fence()
-        if fence is None or not self.mission_family.fence_enabled(self.params):
+        family = self.mission_family
+        if fence is None or not family.fence_enabled(self.params) or (setpoint and not family.fence_refuses_setpoints):
             return None
         breach = fence.breach(pos_m[:2], inclusion_union=self.mission_family.fence_inclusion_union)
         return None if breach is None else f"Target outside fence: {breach}"

@@ -277,3 +277,13 @@ def test_copter_rally_point_beyond_rally_limit_km_is_passed_over_for_home():
     assert np.allclose(flight.ap.rtl_destination_m(flight.pos)[:2], HOME_M[:2])
     assert np.allclose(flight.ap.rtl_destination_m(HOME_M + [390.0, 0.0, 10.0])[:2], HOME_M[:2] + [400.0, 0.0],
                        atol=0.01)
+
+
+def test_px4_takes_offboard_setpoints_outside_the_uploaded_fence_but_refuses_a_reposition_there():
+    flight = MissionFlightStub("px4")
+    flight.upload(FENCE, [circle(0.0, 0.0, 30.0)])
+    airborne_in(flight)
+    outside = HOME_M + np.array([40.0, 0.0, 10.0])
+    assert flight.ap.offer_target(Target(pos_m=outside))
+    assert flight.ap.uploaded_fence_problem(outside, setpoint=False) == \
+        "Target outside fence: outside every inclusion zone"
