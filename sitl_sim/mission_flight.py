@@ -252,7 +252,9 @@ class MissionFlight:
         """The reference in the mission mode at ``now_s``."""
         runner = self._runner
         on_ground = self.landed_state == ap.LandedState.ON_GROUND
-        if runner is None or (on_ground and self.mission_family.needs_mission_start and not self._auto_armed):
+        # ArduCopter's auto_armed: set by MISSION_START, or by having taken off (GUIDED's takeoff sets it).
+        waiting = on_ground and self.mission_family.needs_mission_start and not (self._auto_armed or self._has_flown)
+        if runner is None or waiting:
             return self._idle_or_hold(view)
         store = self._mission_store
         if store.current_seq != self._published_seq and self._published_seq >= 0:
