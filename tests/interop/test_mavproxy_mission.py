@@ -22,6 +22,7 @@ from tests.interop.test_mission_protocol import HOME_LAT_DEG, HOME_LON_DEG
 pytestmark = pytest.mark.slow
 
 FLIGHT_TIMEOUT_S = 120.0
+LIST_WAIT_S = 3.0
 SPEEDUP = "2"  # MAVProxy's heartbeat is 1 Hz of wall time: FS_GCS_TIMEOUT (5 s) must stay above 1 s of it
 STEP_DEG = 3e-4  # about 33 m north
 
@@ -51,6 +52,7 @@ async def watch(port: int) -> tuple[list[int], bool]:
                 reached.append(msg.seq)
         beat = await client.wait("HEARTBEAT", lambda m: not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED,
                                  timeout_s=FLIGHT_TIMEOUT_S)
+        await asyncio.sleep(LIST_WAIT_S)  # MAVProxy's ``wp list`` download, typed at the last item
         return reached, beat is not None
     finally:
         await client.close()
@@ -71,5 +73,7 @@ def test_mavproxy_loads_a_mission_and_a_fence_flies_it_in_auto_and_lists_it(sitl
     assert reached == [1, 2, 3, 4], output  # item 0 is home; the RTL item lands it
     assert disarmed
     for line in ("Sent all 5 waypoints", "Got MISSION_ACK: TYPE_MISSION: ACCEPTED", "Sent all 1 fence items",
-                 "Got MISSION_ACK: TYPE_FENCE: ACCEPTED"):
+                 "Got MISSION_ACK: TYPE_FENCE: ACCEPTED", "Requesting 5 waypoints"):
         assert line in output, output
+    listed = [line.split()[:2] for line in output.splitlines() if line.startswith(("16 ", "20 ", "22 "))]
+    assert listed == [["16", "0"], ["22", "3"], ["16", "3"], ["16", "3"], ["20", "3"]], output  # wp list: as loaded
