@@ -849,7 +849,7 @@ class ArduCopterAutopilot(Autopilot):
             ParamSpec("PSC_JERK_XY", 5.0, 1.0, 20.0, doc="horizontal jerk limit, m/s³ (not flown here)"),
             ParamSpec("PSC_JERK_Z", 5.0, 5.0, 50.0, doc="vertical jerk limit, m/s³ (not flown here)"),
             ParamSpec("PSC_POSXY_P", 1.0, 0.5, 2.0, doc="horizontal position P gain, 1/s (not flown here: BS_LAMBDA3..6)"),
-            ParamSpec("RTL_ALT", 1500.0, 200.0, 300000.0, doc="RTL altitude above home, cm"),
+            ParamSpec("RTL_ALT", 1500.0, 200.0, 300000.0, INT32, doc="RTL altitude above home, cm"),
             ParamSpec("SR0_EXT_STAT", 0.0, 0.0, 50.0, INT16, doc="SYS_STATUS, GPS_RAW_INT, ... rate, Hz"),
             ParamSpec("SR0_POSITION", 0.0, 0.0, 50.0, INT16, doc="GLOBAL/LOCAL_POSITION rate, Hz"),
             ParamSpec("SR0_EXTRA1", 0.0, 0.0, 50.0, INT16, doc="ATTITUDE rate, Hz"),
