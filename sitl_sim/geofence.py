@@ -10,15 +10,14 @@ one (their intersection); both want it outside every exclusion zone.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from protocol.dialect import mavlink as M
+from sitl_sim.mission_runner import ItemPosition
 from sitl_sim.mission_server import MissionItem
-
-ItemPosition = Callable[[MissionItem], np.ndarray | None]
 
 
 @dataclass(frozen=True)

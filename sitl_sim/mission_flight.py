@@ -74,6 +74,8 @@ class MissionFamily:
         fence_braking_accel_mps2: the breach is tested at the braking point at this deceleration
             (PX4 GF_PREDICT); None: at the vehicle.
         rally_point: the RTL destination among home and the rally points (fleet ENU, m).
+        restarts: entering the mission mode starts the mission from its first item (ArduCopter
+            MIS_RESTART 1); else it resumes at the current one.
     """
 
     mode: str
@@ -88,6 +90,7 @@ class MissionFamily:
     fence_action_mode: Callable[[ParameterTable], str | None]
     fence_braking_accel_mps2: Callable[[ParameterTable], float | None]
     rally_point: Callable[[ParameterTable, np.ndarray, np.ndarray, list[np.ndarray]], np.ndarray]
+    restarts: Callable[[ParameterTable], bool]
 
 
 def closest_point(here_m: np.ndarray, points: list[np.ndarray]) -> np.ndarray:
@@ -134,6 +137,7 @@ PX4_MISSION_FAMILY = MissionFamily(
     fence_action_mode=lambda p: _PX4_FENCE_MODES.get(int(p["GF_ACTION"])),
     fence_braking_accel_mps2=lambda p: p["MPC_ACC_HOR"] if p["GF_PREDICT"] else None,
     rally_point=_px4_rally,
+    restarts=lambda p: False,
 )
 COPTER_MISSION_FAMILY = MissionFamily(
     mode="AUTO",
@@ -151,6 +155,7 @@ COPTER_MISSION_FAMILY = MissionFamily(
     fence_action_mode=lambda p: _COPTER_FENCE_MODES.get(int(p["FENCE_ACTION"])),
     fence_braking_accel_mps2=lambda p: None,
     rally_point=_copter_rally,
+    restarts=lambda p: bool(p["MIS_RESTART"]),
 )
 
 PX4_MISSION_PARAMS = [
@@ -240,6 +245,8 @@ class MissionFlight:
             finished = False
         if finished:
             return
+        if family.restarts(self.params):
+            store.current_seq = 0
         self._runner = MissionRunner(store.items[MISSION], rules=family.rules(self.params),
                                      position=self._mission_position, home_m=self.home_enu_m,
                                      start_seq=store.current_seq)

@@ -287,3 +287,18 @@ def test_px4_takes_offboard_setpoints_outside_the_uploaded_fence_but_refuses_a_r
     assert flight.ap.offer_target(Target(pos_m=outside))
     assert flight.ap.uploaded_fence_problem(outside, setpoint=False) == \
         "Target outside fence: outside every inclusion zone"
+
+
+def test_copter_mis_restart_starts_a_paused_mission_again_from_its_first_item():
+    flight = MissionFlightStub("ardupilot")
+    flight.upload(MISSION, [item(M.MAV_CMD_NAV_TAKEOFF, up=10.0, here=True), waypoint(30.0, 0.0),
+                            waypoint(30.0, 30.0)])
+    flight.ap.set_mode("GUIDED")
+    flight.ap.arm(True, force=False)
+    flight.ap.start_mission(0.0)
+    flight.run(60.0, until=lambda f: f.reached() == [1, 2])
+    flight.ap.set_mode("BRAKE")  # paused at item 3
+    flight.ap.params.set("MIS_RESTART", 1)
+    flight.ap.set_mode("AUTO")
+    flight.run(60.0, until=lambda f: len(f.reached()) == 4)
+    assert flight.reached() == [1, 2, 1, 2]  # the takeoff item (already above it) and the first waypoint again
