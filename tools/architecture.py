@@ -40,7 +40,10 @@ LAYERS: tuple[Layer, ...] = (
     Layer(package="sitl_sim", may_import=("protocol",),
           exceptions={"sitl_sim.cli": (("gcs.scenarios",),
                                        "`sitl-fleet --scenario` reads the fleet's homes from the GCS's scenario "
-                                       "files, imported only when the option is given")}),
+                                       "files, imported only when the option is given"),
+                      "sitl_sim.live_target": (("gcs.scenarios",),
+                                               "the live-target process plays a scenario's [target] script, read "
+                                               "from the GCS's scenario files")}),
     Layer(package="gcs.defaults", may_import=()),
     Layer(package="gcs.formation", may_import=("gcs.defaults",)),
     Layer(package="gcs.scenarios", may_import=("gcs.defaults", "gcs.formation"),
@@ -49,10 +52,11 @@ LAYERS: tuple[Layer, ...] = (
                                              "in by protocol.track_report's source names")}),
     Layer(package="gcs.record", may_import=("gcs.defaults", "gcs.formation", "gcs.scenarios")),
     Layer(package="gcs.offline", may_import=(*_GCS_BASE, "sitl_sim")),
+    Layer(package="gcs.study", may_import=(*_GCS_BASE, "gcs.offline")),
     Layer(package="gcs.flight", may_import=("protocol", *_GCS_BASE)),
     Layer(package="gcs.display", may_import=("protocol", *_GCS_BASE, "gcs.flight")),
-    Layer(package="gcs.paper", may_import=(*_GCS_BASE, "gcs.offline", "gcs.flight")),
-    Layer(package="gcs.cli", may_import=("protocol", "sitl_sim", *_GCS_BASE, "gcs.offline", "gcs.flight",
+    Layer(package="gcs.paper", may_import=(*_GCS_BASE, "gcs.offline", "gcs.study", "gcs.flight")),
+    Layer(package="gcs.cli", may_import=("protocol", "sitl_sim", *_GCS_BASE, "gcs.offline", "gcs.study", "gcs.flight",
                                          "gcs.display", "gcs.paper")),
 )
 
