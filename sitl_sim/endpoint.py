@@ -29,6 +29,7 @@ from protocol.autopilot_family import MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME
 from protocol.dialect import mavlink as M
 from protocol.frames import GeoPoint, enu_to_geodetic, ned_to_enu, used_fields
 from protocol.link import Link
+from protocol.mission import MISSION
 from protocol.track_report import TrackReport, adsb_vehicle_message, report_from_message, report_problem
 from sitl_sim.autopilot import Autopilot
 from sitl_sim.battery import Battery
@@ -36,7 +37,8 @@ from sitl_sim.commands import CommandHandler, follow_up_message
 from sitl_sim.follow import TargetFix
 from sitl_sim.ftp import ftp_reply
 from sitl_sim.links import LinkGroup
-from sitl_sim.mission_server import MissionServer
+from sitl_sim.mission_runner import item_position_enu
+from sitl_sim.mission_server import MissionItem, MissionServer
 from sitl_sim.param_server import ParamServer
 from sitl_sim.setpoints import BadCoordinates, global_target, local_target
 from sitl_sim.streams import DUE_TOLERANCE_S, StreamSchedule
@@ -49,6 +51,7 @@ from sitl_sim.traffic import AdsbRelay
 SIGNING_REPORT_INTERVAL_S = 5.0
 SIGNING_CHECK_INTERVAL_S = 0.5
 STATUSTEXT_LEN = 50
+GUIDED_ITEM_IDS = frozenset({M.MAVLINK_MSG_ID_MISSION_ITEM, M.MAVLINK_MSG_ID_MISSION_ITEM_INT})
 
 
 class VehicleEndpoint:
@@ -104,6 +107,8 @@ class VehicleEndpoint:
         self.param_server = ParamServer(table=autopilot.params, encoding=facts.param_encoding, warn=self._warn,
                                         unknown_error=facts.unknown_param_error)
         self.mission = MissionServer(facts=facts.mission, home=self.home, say=autopilot.say)
+        autopilot.attach_mission(self.mission, lambda item: item_position_enu(item, fleet_origin=fleet_origin,
+                                                                              home_alt_amsl_m=self.home.alt_m))
         self._handlers: dict[int, Callable[[M.MAVLink_message], None]] = {
             M.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
             M.MAVLINK_MSG_ID_COMMAND_LONG: self._on_command_long,
@@ -255,9 +260,22 @@ class VehicleEndpoint:
         self.autopilot.hear_target(fix, msg.get_srcSystem())
 
     def _on_mission(self, msg: M.MAVLink_message) -> None:
-        for reply in self.mission.handle(msg, self.clock()):
-            self.link.send(reply)
+        if self.mission.facts.guided_item_goto and getattr(msg, "current", 0) == 2 \
+                and msg.mission_type == MISSION and msg.get_msgId() in GUIDED_ITEM_IDS:
+            self.link.send(self._guided_item(msg))
+        else:
+            for reply in self.mission.handle(msg, self.clock()):
+                self.link.send(reply)
         self.flush_events()
+
+    def _guided_item(self, msg: M.MAVLink_message) -> M.MAVLink_message:
+        """ArduPilot's GUIDED go-to by a MISSION_ITEM(_INT) with current 2: a NAV_WAYPOINT flown to in
+        GUIDED (ModeAuto::do_guided), ACCEPTED; anything else, or outside GUIDED, MAV_MISSION_ERROR."""
+        item = MissionItem.from_message(msg)
+        point = item_position_enu(item, fleet_origin=self.fleet_origin, home_alt_amsl_m=self.home.alt_m)
+        ok = item.command == M.MAV_CMD_NAV_WAYPOINT and point is not None and self.autopilot.guided_goto(point)
+        return M.MAVLink_mission_ack_message(msg.get_srcSystem(), msg.get_srcComponent(),
+                                             M.MAV_MISSION_ACCEPTED if ok else M.MAV_MISSION_ERROR, MISSION)
 
     def _on_adsb_vehicle(self, msg: M.MAVLink_message) -> None:
         # An ADS-B receiver speaks MAVLink on one of the autopilot's ports: what it sends is what it heard.
