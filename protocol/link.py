@@ -29,7 +29,9 @@ Source binding (``bind_sources=True``, what the ground station opens): on a ``ud
 each sender ``(system id, component id)`` is bound to the address it was first heard from,
 on a ``tcpin`` link to its connection (until it closes); a frame claiming the same ids from anywhere else is
 dropped before anyone sees it (not delivered, tapped or learnt as a peer) and counted in
-``stats.foreign_drops``, with a warning at most every :data:`DROP_REPORT_INTERVAL_S`.
+``stats.foreign_drops``, with a warning at most every :data:`DROP_REPORT_INTERVAL_S`;
+:attr:`Link.foreign_sources` keeps the first other address (or connection) each bound id was
+claimed from, so that a ground station can name both senders of a duplicate system id.
 Without it (the SITL's links) a link answers whoever sends, as ArduPilot and PX4 do on an
 unsigned link. Only signing stops a sender that uses the bound address itself.
 
@@ -38,7 +40,14 @@ waiters and subscriptions. Exceptions from ``on_message`` are logged and counted
 ``stats.callback_errors``; the reader carries on. Garbage, bad CRCs, unknown message ids and
 truncated frames are counted in ``stats.parse_errors`` and never delivered. MAVLink 1 frames
 are accepted. A UDP datagram is parsed on its own: a frame cut at the end of a datagram is
-dropped rather than glued to the next datagram.
+dropped rather than glued to the next datagram. A datagram may hold several frames, as a
+router or ``sitl-fleet --shared-port`` packs them; whole MAVLink 2 frames are split by their
+headers and decoded one by one without the byte-wise parser.
+
+Packing (UDP): between :meth:`UdpLink.cork` and :meth:`UdpLink.uncork` the frames sent are
+held and then sent packed several to a datagram of at most :data:`MAX_DATAGRAM_BYTES` (one
+system call for many frames: how one port serves a whole fleet). ``stats.tx_packets`` counts
+frames either way.
 
 Sending never raises on a socket error and never blocks: errors, and frames dropped while
 asyncio has paused writing (its buffer in front of a full socket is above the high-water
@@ -96,19 +105,39 @@ PacketTap: TypeAlias = Callable[[Direction, bytes], None]
 
 DROP_REPORT_INTERVAL_S = 5.0  # at most one warning per link this often about frames from foreign sources
 
+# A packed datagram stays within one Ethernet frame (1500 - 20 IP - 8 UDP): a radio, a router or
+# an autopilot's receive buffer (PX4 reads 1600 bytes at a time) takes it whole.
+MAX_DATAGRAM_BYTES = 1472
+FOREIGN_SOURCES_KEPT = 1024  # at most this many (sysid, compid) keys are remembered in Link.foreign_sources
+
 _PARSER_RESET_LENGTH = mavlink.HEADER_LEN_V1 + 2
 _V2_OVERHEAD = mavlink.HEADER_LEN_V2 + 2  # header and CRC around the payload
 
 
-def _is_one_v2_frame(data: bytes) -> bool:
-    """Whether ``data`` is exactly one MAVLink 2 frame by its header (length, signature flag)."""
-    if len(data) < _V2_OVERHEAD or data[0] != mavlink.PROTOCOL_MARKER_V2:
-        return False
-    flags = data[2]
+def _v2_frame_length(data: bytes, start: int) -> int:
+    """The length of the MAVLink 2 frame at ``data[start:]`` by its header (length, signature flag),
+    or 0 where no whole one starts there."""
+    if len(data) - start < _V2_OVERHEAD or data[start] != mavlink.PROTOCOL_MARKER_V2:
+        return 0
+    flags = data[start + 2]
     if flags & ~mavlink.MAVLINK_IFLAG_SIGNED:
-        return False  # unknown incompatibility flags: the parser reports them
+        return 0  # unknown incompatibility flags: the parser reports them
     signature = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN if flags & mavlink.MAVLINK_IFLAG_SIGNED else 0
-    return len(data) == data[1] + _V2_OVERHEAD + signature
+    length = data[start + 1] + _V2_OVERHEAD + signature
+    return length if start + length <= len(data) else 0
+
+
+def _split_v2_frames(data: bytes) -> list[bytes] | None:
+    """The MAVLink 2 frames ``data`` consists of, by their headers; None unless it is whole frames only."""
+    frames = []
+    start = 0
+    while start < len(data):
+        length = _v2_frame_length(data, start)
+        if not length:
+            return None
+        frames.append(data[start:start + length] if start or length != len(data) else data)
+        start += length
+    return frames or None
 
 
 class LinkError(Exception):
@@ -244,6 +273,7 @@ class Link(abc.ABC):
         self._on_message = on_message
         self._bind_sources = bind_sources
         self._bound: dict[tuple[int, int], object] = {}  # (sysid, compid) -> the address or connection it is bound to
+        self.foreign_sources: dict[tuple[int, int], object] = {}  # bound (sysid, compid) -> first other origin claiming it
         self._foreign_report = DropReport(f"link {name}: dropped {{count}} frames from a sender using a bound "
                                           "(system, component) id from another address{since}",
                                           interval_s=DROP_REPORT_INTERVAL_S, log=logger)
@@ -324,8 +354,10 @@ class Link(abc.ABC):
         (TCP) it is bound to."""
         return dict(self._bound)
 
-    def _count_foreign(self) -> None:
+    def _count_foreign(self, key: tuple[int, int], origin: object) -> None:
         self.stats.foreign_drops += 1
+        if key not in self.foreign_sources and len(self.foreign_sources) < FOREIGN_SOURCES_KEPT:
+            self.foreign_sources[key] = origin
         self._foreign_report.count(self.stats.now())
 
     def _dispatch(self, msgs: Iterable[Message], origin: object = None) -> int:
@@ -350,7 +382,7 @@ class Link(abc.ABC):
                 key = (header.srcSystem, header.srcComponent)
                 home = bound.setdefault(key, origin)
                 if home != origin:
-                    self._count_foreign()
+                    self._count_foreign(key, origin)
                     continue
             delivered += 1
             stats.record(msg, header)
@@ -448,6 +480,7 @@ class UdpLink(Link, asyncio.DatagramProtocol):
         self._destinations: dict[Address, None] = {}
         self._targets: tuple[Address, ...] = ()
         self._paused = False
+        self._corked: list[bytes] | None = None  # frames held by cork() until uncork()
         self.rx_impairment: Impairment | None = None
         self.tx_impairment: Impairment | None = None
 
@@ -517,19 +550,49 @@ class UdpLink(Link, asyncio.DatagramProtocol):
     def _write(self, buf: bytes) -> None:
         if not self._targets:
             return  # nobody to send to yet (a udpin link before its first peer)
-        if self.tx_impairment is not None:
+        if self._corked is not None:
+            self._corked.append(buf)
+        elif self.tx_impairment is not None:
             self.tx_impairment.process(buf, self._send_datagram)
         else:
             self._send_datagram(buf)
 
-    def _send_datagram(self, buf: bytes) -> None:
+    def cork(self) -> None:
+        """Hold every frame sent from now until :meth:`uncork`, which sends them packed."""
+        if self._corked is None:
+            self._corked = []
+
+    def uncork(self) -> None:
+        """Send the frames held since :meth:`cork`, in order, several to a datagram of at most
+        :data:`MAX_DATAGRAM_BYTES`; from now on each frame goes at once again."""
+        frames, self._corked = self._corked, None
+        if not frames or self._closed:
+            return
+        datagram: list[bytes] = []
+        size = 0
+        for frame in frames:
+            if size + len(frame) > MAX_DATAGRAM_BYTES and datagram:
+                self._send_packed(datagram)
+                datagram, size = [], 0
+            datagram.append(frame)
+            size += len(frame)
+        self._send_packed(datagram)
+
+    def _send_packed(self, frames: list[bytes]) -> None:
+        buf = frames[0] if len(frames) == 1 else b"".join(frames)
+        if self.tx_impairment is not None:
+            self.tx_impairment.process(buf, functools.partial(self._send_datagram, frames=len(frames)))
+        else:
+            self._send_datagram(buf, len(frames))
+
+    def _send_datagram(self, buf: bytes, frames: int = 1) -> None:
         transport = self._transport
         stats = self.stats
         assert transport is not None
         if transport.is_closing():
             return  # a frame the impairment held back past the close
         if self._paused:
-            stats.send_errors += len(self._targets)
+            stats.send_errors += len(self._targets) * frames
             return
         connected = self.spec.scheme == "udpout"
         for address in self._targets:
@@ -537,7 +600,7 @@ class UdpLink(Link, asyncio.DatagramProtocol):
             # reports OSError through error_received; a connected socket takes no address
             transport.sendto(buf, None if connected else address)
             if stats.send_errors == errors:
-                stats.tx_packets += 1
+                stats.tx_packets += frames
                 stats.tx_bytes += len(buf)
 
     def impair(self, config: ImpairmentConfig, *, seed: int, time_scale: float = 1.0) -> None:
@@ -559,17 +622,25 @@ class UdpLink(Link, asyncio.DatagramProtocol):
         if self._closed:
             return  # a datagram the impairment held back past the close
         parser = self._parser
-        if _is_one_v2_frame(data):
-            if self._bind_sources and self._bound.get((data[5], data[6]), addr[:2]) != addr[:2]:
-                # Ids bound to another address, read off the header: a flood of them is not even decoded.
-                self._count_foreign()
-                return
-            # The rule on UDP: decode the frame at once (pymavlink's decode checks CRC and signature),
+        frames = _split_v2_frames(data)
+        peer = addr[:2]
+        if frames is not None:
+            # The rule on UDP: decode each frame at once (pymavlink's decode checks CRC and signature),
             # skipping the byte-wise parser, a third of the cost of a small message.
-            try:
-                msgs: list[Message] | None = [parser.decode(bytearray(data))]
-            except mavlink.MAVError as reason:
-                msgs = [mavlink.MAVLink_bad_data(bytearray(data), reason.message)]
+            msgs: list[Message] | None = []
+            assert msgs is not None
+            bound = self._bound if self._bind_sources else None
+            for frame in frames:
+                if bound is not None and bound.get((frame[5], frame[6]), peer) != peer:
+                    # Ids bound to another address, read off the header: a flood of them is not even decoded.
+                    self._count_foreign((frame[5], frame[6]), peer)
+                    continue
+                try:
+                    msgs.append(parser.decode(bytearray(frame)))
+                except mavlink.MAVError as reason:
+                    msgs.append(mavlink.MAVLink_bad_data(bytearray(frame), reason.message))
+            if not msgs:
+                return
         else:
             msgs = parser.parse_buffer(data)
         if parser.buf_len():
@@ -580,7 +651,6 @@ class UdpLink(Link, asyncio.DatagramProtocol):
             parser.expected_length = _PARSER_RESET_LENGTH
         if msgs is None:
             return
-        peer = addr[:2]
         if self._learn_peers and peer not in self._peers:
             # Learn before dispatching, so that a reply sent from on_message reaches the peer; a
             # sender all of whose frames were dropped is forgotten again.

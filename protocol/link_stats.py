@@ -70,8 +70,9 @@ class LinkStats:
     """Counters of one link; every field is a plain attribute, read it directly.
 
     ``rx_packets`` counts decoded messages, ``rx_bytes`` every byte received (garbage
-    included). ``tx_packets`` / ``tx_bytes`` count what was handed to the OS, once per
-    destination (a udpin link with three peers counts three per send). ``parse_errors``
+    included). ``tx_packets`` / ``tx_bytes`` count the frames and bytes handed to the OS, once per
+    destination (a udpin link with three peers counts three per send; frames packed into one
+    datagram count one each). ``parse_errors``
     counts bad CRCs, unknown message ids, garbage runs and truncated frames;
     ``signing_rejects`` frames a signed link dropped for their signature (missing, wrong key,
     replayed; see :mod:`protocol.signing`);

@@ -135,8 +135,14 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f"vehicle i listens on UDP base-port+i (default {DEFAULT_BASE_PORT})")
     parser.add_argument("--tcp-base-port", type=port, metavar="P",
                         help="vehicle i is also served on TCP P+i (ArduPilot SITL's 5760 style), same telemetry")
+    parser.add_argument("--shared-port", type=port, metavar="P",
+                        help="serve every vehicle on the one UDP port P, as a router does (a fleet of several "
+                             "networks: network k on P+k), each tick's frames packed several to a datagram; "
+                             "instead of one port per vehicle")
     parser.add_argument("--sysid-base", type=system_id, default=DEFAULT_SYSID_BASE,
-                        help=f"system id of vehicle 0 (default {DEFAULT_SYSID_BASE})")
+                        help=f"system id of vehicle 0 (default {DEFAULT_SYSID_BASE}); a fleet with more vehicles "
+                             "than system ids from there to 254 is several networks of equal size, each numbered "
+                             "from it (--count 1000: four networks of 250)")
     parser.add_argument("--home", type=_home, help="fleet origin LAT,LON,ALT (deg, deg, m AMSL)")
     parser.add_argument("--out", action="append", default=[], metavar="udp:HOST:PORT",
                         help="also stream every vehicle to this address (repeatable)")
@@ -252,7 +258,11 @@ def _record(fleet: SitlFleet, tlog: TlogWriter) -> None:
         if direction == "rx":
             tlog.tap(direction, frame)
 
+    for port in fleet.ports:
+        port.link.packet_tap = tlog.tap
     for endpoint in fleet.endpoints:
+        if fleet.ports:
+            break
         links = endpoint.link.links if isinstance(endpoint.link, LinkGroup) else (endpoint.link,)
         links[0].packet_tap = tlog.tap
         for other in links[1:]:
@@ -271,12 +281,19 @@ async def _serve(config: FleetConfig, tlog: TlogWriter | None, parent_pid: int |
     await fleet.open()
     if tlog is not None:
         _record(fleet, tlog)
+    many = len(fleet.endpoints) > 1000 // 4  # a line per vehicle would bury the rest
     for i, endpoint in enumerate(fleet.endpoints):
+        if many and endpoint.sysid != config.sysid_base:
+            continue
         h = endpoint.home
         tcp = f"tcp {config.bind_host}:{config.tcp_base_port + i} " if config.tcp_base_port is not None else ""
-        print(f"vehicle sysid={endpoint.sysid} {endpoint.autopilot.family} "
+        network = f"network {config.network_of(i)} " if config.network_count > 1 else ""
+        print(f"{network}vehicle sysid={endpoint.sysid} {endpoint.autopilot.family} "
               f"udp {config.bind_host}:{endpoint.link.local_address[1]} {tcp}"
               f"home {h.lat_deg:.7f},{h.lon_deg:.7f},{h.alt_m:.2f}", flush=True)
+    for k, port in enumerate(fleet.ports):
+        print(f"network {k}: {len(port.system_ids)} vehicles (system {port.system_ids[0]}..{port.system_ids[-1]}) "
+              f"on udp {config.bind_host}:{port.link.local_address[1]}", flush=True)
     signed = "; MAVLink 2 signing on" if config.signing_key is not None else ""
     pace = f"in lock-step (--speedup {config.speedup:g})" if config.lockstep else f"at --speedup {config.speedup:g}"
     print(f"sitl-fleet: {len(fleet.endpoints)} vehicles {pace}{signed}; Ctrl-C stops",
@@ -322,7 +339,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         autopilots = args.autopilot * len(positions) if len(args.autopilot) == 1 else args.autopilot
         config = FleetConfig(initial_positions_m=positions, origin=origin, autopilots=tuple(autopilots),
                              bind_host=args.bind, base_port=args.base_port, tcp_base_port=args.tcp_base_port,
-                             sysid_base=args.sysid_base,
+                             shared_port=args.shared_port, sysid_base=args.sysid_base,
                              outs=tuple(args.out),
                              speedup=args.speedup or (math.inf if args.lockstep else DEFAULT_SPEEDUP),
                              lockstep=args.lockstep, lockstep_lead_s=args.lockstep_lead,

@@ -29,6 +29,7 @@ from sitl_sim.ftp import ftp_reply
 from sitl_sim.links import LinkGroup
 from sitl_sim.mission_server import MissionServer
 from sitl_sim.param_server import ParamServer
+from sitl_sim.shared_port import PortVoice
 from sitl_sim.setpoints import BadCoordinates, global_target, local_target
 from sitl_sim.streams import DUE_TOLERANCE_S, StreamSchedule
 from sitl_sim.telemetry import PhysicalState, VehicleTelemetry
@@ -46,7 +47,7 @@ class VehicleEndpoint:
 
     Args:
         autopilot: the vehicle's personality.
-        link: its link (or the UDP and TCP links of one vehicle).
+        link: its link (or the UDP and TCP links of one vehicle, or its voice on a shared port).
         fleet_origin: geodetic origin of the fleet frame.
         clock: sim time now, s.
         read_state: the vehicle's row of the latest telemetry snapshot.
@@ -57,7 +58,7 @@ class VehicleEndpoint:
     :attr:`streams` (rates and due times), :attr:`commands`, :attr:`param_server`.
     """
 
-    def __init__(self, *, autopilot: Autopilot, link: Link | LinkGroup, fleet_origin: GeoPoint,
+    def __init__(self, *, autopilot: Autopilot, link: Link | LinkGroup | PortVoice, fleet_origin: GeoPoint,
                  clock: Callable[[], float], read_state: Callable[[], PhysicalState],
                  default_intervals_s: Mapping[int, float] | None = None,
                  read_consumed_mah: Callable[[], float] | None = None) -> None:

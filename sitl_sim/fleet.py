@@ -15,6 +15,13 @@ at the loop rate, 40 Hz); the physics of the whole fleet is one compiled call, a
 telemetry of all vehicles is converted once per tick from the fleet's arrays
 (:class:`sitl_sim.telemetry.FleetTelemetry`).
 
+Ports: vehicle i listens on UDP ``base_port + i`` (and TCP ``tcp_base_port + i``); with
+``shared_port`` every vehicle of network k is served on the one UDP port ``shared_port + k``
+instead, as a router serves a fleet (:mod:`sitl_sim.shared_port`), each tick's frames packed
+several to a datagram. A fleet larger than one network's system ids (254 - ``sysid_base`` + 1)
+is several networks of equal size, each with system ids from ``sysid_base``:
+``--count 1000`` is four networks of 250 (:attr:`FleetConfig.network_count`).
+
 Signing: with ``signing_key`` every vehicle signs all it sends (MAVLink 2, link id 0) and
 accepts unsigned only :data:`protocol.signing.READ_ONLY_MESSAGES`, so a ground station
 without the key still sees the vehicles and reads their parameters but cannot command them.
@@ -46,6 +53,7 @@ from sitl_sim.endpoint import VehicleEndpoint
 from sitl_sim.links import LinkGroup
 from sitl_sim.lockstep import DEFAULT_LEAD_S, DEFAULT_TIMEOUT_S, LockstepGate
 from sitl_sim.param_table import ParamRejected
+from sitl_sim.shared_port import PortVoice, SharedPort
 from sitl_sim.sim import MIN_STEPS_PER_FASTEST_TIME_CONSTANT, QuadrotorFleet, hover_state
 from sitl_sim.telemetry import FleetTelemetry
 
@@ -109,6 +117,7 @@ class FleetConfig:
     bind_host: str = DEFAULT_HOST
     base_port: int = DEFAULT_BASE_PORT
     tcp_base_port: int | None = None
+    shared_port: int | None = None  # every vehicle of network k on UDP shared_port + k (sitl_sim.shared_port)
     sysid_base: int = DEFAULT_SYSID_BASE
     outs: tuple[str, ...] = ()
     speedup: float = DEFAULT_SPEEDUP
@@ -129,8 +138,13 @@ class FleetConfig:
         n = len(self.initial_positions_m)
         if len(self.autopilots) != n:
             raise FleetError(f"--autopilot lists {len(self.autopilots)} autopilots for {n} vehicles")
-        if not (1 <= self.sysid_base and self.sysid_base + n - 1 <= 254):
-            raise FleetError(f"system ids {self.sysid_base}..{self.sysid_base + n - 1} must lie in 1..254")
+        if not 1 <= self.sysid_base <= 254:
+            raise FleetError(f"--sysid-base {self.sysid_base} must lie in 1..254")
+        shared = self.shared_port
+        if shared is not None and not (0 < shared and shared + self.network_count - 1 <= 65535):
+            raise FleetError(f"shared ports {shared}..{shared + self.network_count - 1} must lie in 1..65535")
+        if shared is not None and self.tcp_base_port is not None:
+            raise FleetError("--shared-port and --tcp-base-port: give one (the shared port serves UDP only)")
         if not (0 < self.base_port and self.base_port + n - 1 <= 65535):
             raise FleetError(f"ports {self.base_port}..{self.base_port + n - 1} must lie in 1..65535")
         tcp = self.tcp_base_port
@@ -154,10 +168,29 @@ class FleetConfig:
             raise FleetError(f"--boot {self.boot!r}: choose from {', '.join(BOOT_CHOICES)}")
         if self.signing_key is not None and len(self.signing_key) != KEY_BYTES:
             raise FleetError(f"the signing key must be {KEY_BYTES} bytes, got {len(self.signing_key)}")
+        last = self.sysid_base + min(n, self.network_size) - 1
         for fault in self.faults:
-            if not self.sysid_base <= fault.system_id < self.sysid_base + n:
+            if not self.sysid_base <= fault.system_id <= last:
                 raise FleetError(f"{fault}: no vehicle has system id {fault.system_id} "
-                                 f"(the fleet has {self.sysid_base}..{self.sysid_base + n - 1})")
+                                 f"(the fleet's first network has {self.sysid_base}..{last})")
+
+    @property
+    def network_count(self) -> int:
+        """How many MAVLink networks the fleet needs: each holds at most the 254 - sysid_base + 1 system ids."""
+        return -(-len(self.initial_positions_m) // (255 - self.sysid_base))
+
+    @property
+    def network_size(self) -> int:
+        """Vehicles per network: the fleet split evenly (1000 vehicles: four networks of 250)."""
+        return -(-len(self.initial_positions_m) // self.network_count)
+
+    def network_of(self, index: int) -> int:
+        """The network of vehicle ``index`` (0 for a fleet of up to 254 - sysid_base + 1 vehicles)."""
+        return index // self.network_size
+
+    def system_id_of(self, index: int) -> int:
+        """The system id of vehicle ``index``, within its network."""
+        return self.sysid_base + index % self.network_size
 
 
 @dataclass(frozen=True)
@@ -207,7 +240,8 @@ class SitlFleet:
         pos = np.asarray(config.initial_positions_m, float).reshape(-1, 3)
         self.sim = QuadrotorFleet(hover_state(pos), physics_hz=config.physics_hz, shaping=config.setpoint_shaping)
         self.dt_s = 1.0 / config.loop_hz
-        self.autopilots = [make_autopilot(family, system_id=config.sysid_base + i, home_enu_m=pos[i], boot=config.boot)
+        self.autopilots = [make_autopilot(family, system_id=config.system_id_of(i), home_enu_m=pos[i],
+                                          boot=config.boot)
                            for i, family in enumerate(config.autopilots)]
         for i, ap in enumerate(self.autopilots):
             ap.set_tick(self.dt_s)
@@ -215,14 +249,16 @@ class SitlFleet:
             ap.params.on_change(lambda name, value, i=i: self._param_changed(i, name))
         self.endpoints: list[VehicleEndpoint] = []
         self.links: list[Link] = []
+        self.ports: list[SharedPort] = []  # with --shared-port: one per network
         self._home_enu_m = pos.copy()
         self.setpoints = [SetpointStream() for _ in self.autopilots]
         self.real_time_factor = 1.0
         self.lowest_real_time_factor: float | None = None
         self.run_wall_s = 0.0
         self.run_sim_s = 0.0
-        first = config.sysid_base
-        self._faults = [[f for f in config.faults if f.system_id == first + i] for i in range(len(self.autopilots))]
+        # A fault names a vehicle by its system id in the first network.
+        self._faults = [[f for f in config.faults if f.system_id == ap.system_id and config.network_of(i) == 0]
+                        for i, ap in enumerate(self.autopilots)]
         self._killed = [False] * len(self.autopilots)
         self._armed_at_s: list[float | None] = [None] * len(self.autopilots)
         self.radio_up = [True] * len(self.autopilots)
@@ -240,45 +276,86 @@ class SitlFleet:
         return self.sim.t_s
 
     async def open(self) -> None:
-        """Bind every vehicle's UDP port (and TCP port if asked); FleetError names a busy one."""
+        """Bind every vehicle's UDP port (and TCP port if asked), or each network's shared port;
+        FleetError names a busy one."""
         cfg = self.config
         signing = None if cfg.signing_key is None else SigningConfig(key=cfg.signing_key,
                                                                      allow_unsigned=READ_ONLY_MESSAGES)
+        voices = await self._open_shared_ports(signing) if cfg.shared_port is not None else None
         for i, ap in enumerate(self.autopilots):
-            urls = [f"udpin:{cfg.bind_host}:{cfg.base_port + i}"]
-            if cfg.tcp_base_port is not None:
-                urls.append(f"tcpin:{cfg.bind_host}:{cfg.tcp_base_port + i}")
             links: list[Link] = []
-            for url in urls:
-                try:
-                    links.append(await open_link(url, source_system=ap.system_id,
-                                                 source_component=mavlink.MAV_COMP_ID_AUTOPILOT1,
-                                                 on_message=lambda msg, i=i: self._on_message(i, msg),
-                                                 clock=time.monotonic, name=f"vehicle {ap.system_id}",
-                                                 signing=signing))
-                except LinkOpenError as exc:
-                    self.links.extend(links)
-                    await self.close()
-                    raise FleetError(f"cannot bind {url} for vehicle {ap.system_id}: {exc}") from exc
-            for out in cfg.outs:
-                links[0].add_destination(*_host_port(out))
-            if cfg.impairment is not None and cfg.impairment.active:
-                assert isinstance(links[0], UdpLink)
-                # One seed per vehicle, so vehicles do not lose the same packets in lock-step.
-                links[0].impair(cfg.impairment, seed=cfg.impairment.seed * 256 + ap.system_id,
-                                time_scale=1.0 / cfg.speedup if math.isfinite(cfg.speedup) else 1.0)
-            for other in links[1:]:
-                share_replay_window(links[0].mav, other.mav)  # a frame heard on UDP is a replay on TCP
-            self.links.extend(links)
-            link = links[0] if len(links) == 1 else LinkGroup(links)
+            if voices is None:
+                links = await self._open_vehicle_links(i, signing)
+                link: Link | LinkGroup | PortVoice = links[0] if len(links) == 1 else LinkGroup(links)
+            else:
+                link = voices[i]
             endpoint = VehicleEndpoint(autopilot=ap, link=link, fleet_origin=cfg.origin,
                                        clock=lambda: self.sim.t_s, read_state=lambda i=i: self._telemetry.row(i),
                                        default_intervals_s=self._unasked_intervals_s(ap),
                                        read_consumed_mah=lambda i=i: float(self.consumed_mah[i]))
             endpoint.param_server.validate = self._param_validator(i)
             if signing is not None:
-                endpoint.count_signing_rejects = lambda links=links: sum(one.stats.signing_rejects for one in links)
+                counted = links or [voices[i].port.link]
+                endpoint.count_signing_rejects = lambda links=counted: sum(one.stats.signing_rejects for one in links)
             self.endpoints.append(endpoint)
+
+    async def _open_vehicle_links(self, index: int, signing: SigningConfig | None) -> list[Link]:
+        """Vehicle ``index``'s own UDP link, and its TCP link if asked."""
+        cfg = self.config
+        ap = self.autopilots[index]
+        urls = [f"udpin:{cfg.bind_host}:{cfg.base_port + index}"]
+        if cfg.tcp_base_port is not None:
+            urls.append(f"tcpin:{cfg.bind_host}:{cfg.tcp_base_port + index}")
+        links: list[Link] = []
+        for url in urls:
+            try:
+                links.append(await open_link(url, source_system=ap.system_id,
+                                             source_component=mavlink.MAV_COMP_ID_AUTOPILOT1,
+                                             on_message=lambda msg, i=index: self._on_message(i, msg),
+                                             clock=time.monotonic, name=f"vehicle {ap.system_id}",
+                                             signing=signing))
+            except LinkOpenError as exc:
+                self.links.extend(links)
+                await self.close()
+                raise FleetError(f"cannot bind {url} for vehicle {ap.system_id}: {exc}") from exc
+        self._serve_outs_and_impair(links[0], seed_id=ap.system_id)
+        for other in links[1:]:
+            share_replay_window(links[0].mav, other.mav)  # a frame heard on UDP is a replay on TCP
+        self.links.extend(links)
+        return links
+
+    async def _open_shared_ports(self, signing: SigningConfig | None) -> list[PortVoice]:
+        """One shared port per network (``shared_port + k``); each vehicle's voice on its network's port."""
+        cfg = self.config
+        assert cfg.shared_port is not None
+        voices: list[PortVoice] = []
+        for k in range(cfg.network_count):
+            members = [i for i in range(len(self.autopilots)) if cfg.network_of(i) == k]
+            url = f"udpin:{cfg.bind_host}:{cfg.shared_port + k}"
+            try:
+                port = await SharedPort.open(url, [self.autopilots[i].system_id for i in members],
+                                             deliver=lambda index, msg, first=members[0]: self._on_message(
+                                                 first + index, msg),
+                                             clock=lambda: self.sim.t_s, signing=signing)
+            except LinkOpenError as exc:
+                await self.close()
+                raise FleetError(f"cannot bind {url} for network {k}: {exc}") from exc
+            self._serve_outs_and_impair(port.link, seed_id=k)
+            self.ports.append(port)
+            self.links.append(port.link)
+            voices += port.voices
+        return voices
+
+    def _serve_outs_and_impair(self, link: Link, *, seed_id: int) -> None:
+        """Stream ``link`` to every ``--out`` too, and impair it if asked (seeded by ``seed_id``)."""
+        cfg = self.config
+        for out in cfg.outs:
+            link.add_destination(*_host_port(out))
+        if cfg.impairment is not None and cfg.impairment.active:
+            assert isinstance(link, UdpLink)
+            # One seed per link, so vehicles do not lose the same packets in lock-step.
+            link.impair(cfg.impairment, seed=cfg.impairment.seed * 256 + seed_id,
+                        time_scale=1.0 / cfg.speedup if math.isfinite(cfg.speedup) else 1.0)
 
     def _unasked_intervals_s(self, ap: Autopilot) -> Mapping[int, float] | None:
         """What ``ap`` streams before a ground station asks: ``--stream``, the firmware's rates, or (None) its own."""
@@ -370,12 +447,20 @@ class SitlFleet:
         states = [snapshot.row(i) for i in range(len(self.endpoints))]
         # Every vehicle's position report before anyone's other streams: the ground station's
         # control tick waits for the reports, and the rest is sent while it computes.
+        ports = self.ports
+        for port in ports:
+            port.link.cork()
         for endpoint, state, up in zip(self.endpoints, states, radio_up):
             if up:
                 endpoint.send_due(now, state, reports_only=True)
+        for port in ports:  # the reports leave packed, before the rest is built
+            port.link.uncork()
+            port.link.cork()
         for endpoint, state, up in zip(self.endpoints, states, radio_up):
             if up:
                 endpoint.send_due(now, state)
+        for port in ports:
+            port.link.uncork()
 
     def _apply_faults(self, index: int, now_s: float) -> None:
         """Bring vehicle ``index``'s scheduled kill or outage into effect at sim time ``now_s``."""
@@ -523,6 +608,7 @@ class SitlFleet:
         for link in self.links:
             await link.aclose()
         self.links.clear()
+        self.ports.clear()
 
 
 def _host_port(url: str) -> tuple[str, int]:
