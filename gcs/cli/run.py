@@ -2,7 +2,9 @@
 
 The flight is :mod:`gcs.flight.run`'s; this module reads the options and reports. Links
 default to ``udpout:127.0.0.1:<base port + i>``, what ``sitl-fleet`` serves, each bound to
-system id ``--sysid-base + i``; ``--connect`` gives them instead. Metrics (``--metrics-json``)
+system id ``--sysid-base + i``; ``--connect`` gives them instead, each carrying one vehicle or
+many (``--vehicles`` picks them), and ``--network NAME=URL,...`` groups links into networks of
+their own system ids (:mod:`gcs.flight.roster`). Metrics (``--metrics-json``)
 have the schema of ``gcs simulate``.
 
 Watching: on a terminal the rich dashboard (:mod:`gcs.display.dashboard`), else a status line
@@ -31,9 +33,18 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("run", help="fly a scenario over MAVLink (sitl-fleet or real vehicles)",
                                    description=__doc__.split("\n\n")[0], epilog=FLIGHT_EXIT_STATUS)
     parser.add_argument("scenario", help="packaged scenario name or path of a .toml file")
-    parser.add_argument("--connect", action="extend", nargs="+", metavar="URL",
-                        help="one connection string per vehicle, in scenario order "
-                             "(default: udpout:127.0.0.1:BASE_PORT+i)")
+    links = parser.add_mutually_exclusive_group()
+    links.add_argument("--connect", action="extend", nargs="+", metavar="URL",
+                       help="the links: one connection string per vehicle, in scenario order, or fewer, each carrying "
+                            "several vehicles (a router, a radio, sitl-fleet --shared-port), which fly in ascending "
+                            "system id (default: udpout:127.0.0.1:BASE_PORT+i)")
+    links.add_argument("--network", action="append", type=_network, metavar="NAME=URL[,URL...]",
+                       help="a MAVLink network: these links, with system ids of their own (a fleet past 254 is "
+                            "several); vehicles are NAME:SYSID, in ascending (network in the order given, system id) "
+                            "(repeatable)")
+    parser.add_argument("--vehicles", type=_vehicle_ids, metavar="SYSID,...",
+                        help="fly exactly these autopilots, in scenario order: system ids, or NAME:SYSID with "
+                             "--network (default: ascending system id); the others heard are left alone")
     add_flight_arguments(parser)
     parser.add_argument("--base-port", type=port, default=DEFAULT_BASE_PORT,
                         help=f"UDP port of vehicle 0 for the default links (default {DEFAULT_BASE_PORT})")
@@ -44,8 +55,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         f"position estimate) and armed within S s of the start (default {DEFAULT_HEARTBEAT_TIMEOUT_S:g})")
     parser.add_argument("--gcs-sysid", type=system_id, default=GCS_SYSTEM_ID, metavar="SYSID",
                         help=f"the ground station's own system id (default {GCS_SYSTEM_ID})")
-    parser.add_argument("--leader", type=system_id, metavar="SYSID",
-                        help="system id of the leader (default: the scenario's)")
+    parser.add_argument("--leader", type=_vehicle_id, metavar="SYSID",
+                        help="system id (or NAME:SYSID) of the leader (default: the scenario's)")
     parser.add_argument("--lost-after", type=positive_float, default=DEFAULT_LOST_AFTER_S, metavar="S",
                         help="a vehicle unheard this long (vehicle time) is lost: out of the formation until it is "
                              f"heard again; a lost leader hands the lead on (default {DEFAULT_LOST_AFTER_S:g} s)")
@@ -60,6 +71,29 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(handler=_run)
 
 
+def _network(text: str) -> tuple[str, tuple[str, ...]]:
+    name, _, urls = text.partition("=")
+    if not name.strip() or ":" in name or not urls.strip():
+        raise argparse.ArgumentTypeError(f"expected NAME=URL[,URL...] (a name without ':'), got {text!r}")
+    return name.strip(), tuple(url.strip() for url in urls.split(","))
+
+
+def _vehicle_ids(text: str):
+    from gcs.flight.roster import parse_vehicle_ids
+
+    try:
+        return parse_vehicle_ids(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--vehicles: ")) from None
+
+
+def _vehicle_id(text: str):
+    ids = _vehicle_ids(text)
+    if len(ids) != 1:
+        raise argparse.ArgumentTypeError(f"expected one SYSID or NAME:SYSID, got {text!r}")
+    return ids[0]
+
+
 def _run(args: argparse.Namespace) -> int:
     from gcs.flight.run import RunConfig, default_urls, run_flight
     from gcs.scenarios.scenario import ScenarioError, load_scenario
@@ -67,19 +101,38 @@ def _run(args: argparse.Namespace) -> int:
     try:
         scenario = load_scenario(args.scenario)
         n = scenario.vehicle_count
-        if args.connect:
-            urls, expected = tuple(args.connect), None
+        networks = None
+        expected = None
+        if args.network:
+            names = [name for name, _ in args.network]
+            if len(set(names)) != len(names):
+                raise ValueError(f"--network {names}: a network is named twice")
+            urls = tuple(url for _, group in args.network for url in group)
+            networks = tuple(name for name, group in args.network for _ in group)
+        elif args.connect:
+            urls = tuple(args.connect)
         else:
             urls = default_urls(n, base_port=args.base_port)
             expected = tuple(args.sysid_base + i for i in range(n))
-        if len(urls) != n:
+            if expected[-1] > 254:
+                raise ValueError(f"--sysid-base {args.sysid_base}: system ids up to {expected[-1]} exceed 254")
+        if len(urls) > n:
             raise ValueError(f"scenario {scenario.name!r} has {n} vehicles but --connect gave {len(urls)} URLs")
-        if expected is not None and expected[-1] > 254:
-            raise ValueError(f"--sysid-base {args.sysid_base}: system ids up to {expected[-1]} exceed 254")
-        config = RunConfig(urls=urls, expected_system_ids=expected, duration_s=args.duration,
-                           signing_key=args.signing_key,
+        vehicle_ids = args.vehicles
+        if vehicle_ids is not None:
+            known = set(networks or [""])
+            unknown = [f"{net}:{sysid}" for net, sysid in vehicle_ids if net not in known]
+            if unknown:
+                raise ValueError(f"--vehicles {', '.join(unknown)}: no such network"
+                                 + (f" (--network gives {', '.join(sorted(known))})" if networks else
+                                    "; NAME:SYSID needs --network NAME=..."))
+            expected = None
+        leader_network, leader = (None, None) if args.leader is None else args.leader
+        config = RunConfig(urls=urls, networks=networks, vehicle_ids=vehicle_ids, expected_system_ids=expected,
+                           duration_s=args.duration, signing_key=args.signing_key,
                            rate_hz=args.rate_hz, heartbeat_timeout_s=args.heartbeat_timeout,
-                           gcs_system_id=args.gcs_sysid, leader_system_id=args.leader, px4_takeoff=args.px4_takeoff,
+                           gcs_system_id=args.gcs_sysid, leader_system_id=leader,
+                           leader_network=leader_network or None, px4_takeoff=args.px4_takeoff,
                            lost_after_s=args.lost_after, command_retries=args.command_retries,
                            busy_poll=args.busy_poll, setpoints=args.setpoints)
     except (ScenarioError, ValueError) as exc:

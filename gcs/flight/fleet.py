@@ -1,25 +1,29 @@
-"""The vehicles of one flight, one MAVLink link each: connected, bound, fed their setpoints together.
+"""The vehicles of one flight on their MAVLink links: connected, assigned, fed their setpoints together.
 
-A :class:`Fleet` opens one link per vehicle, sends the ground station's HEARTBEAT on each
-(1 Hz, MAV_TYPE_GCS, system id 255 unless told otherwise), and binds each link to the first
-autopilot that answers on it (see :mod:`gcs.flight.vehicle`). Two links reaching one system
-id, or an autopilot using the GCS's own id, are refused. With a ``signing_key`` link ``i``
-signs with link id ``i mod 256``.
-
-Shared links. A connection string given for several vehicles opens one link for all of them
-(``udpin:0.0.0.0:14550`` hearing a whole ``sitl-fleet --out udp:127.0.0.1:14550``, or a
-router): its vehicles bind to distinct autopilots heard on it, those with an expected system
-id to theirs, the others to the first others heard, in order of system id (all of them, when
-the link reaches as many autopilots as it has vehicles). Each (system id, component id) is
-bound to the address it was first heard from (:mod:`protocol.link`), so another sender on the
-same link cannot speak for it.
+A :class:`Fleet` opens each link once, sends the ground station's HEARTBEAT on it (1 Hz,
+MAV_TYPE_GCS, system id 255 unless told otherwise), hears the autopilots on every link and
+assigns them to the scenario's vehicles (:mod:`gcs.flight.roster`): with one link per vehicle,
+vehicle i is the first autopilot heard on link i; otherwise, once enough are heard across all
+links, in ascending (network, system id), or as ``vehicle_ids`` (``--vehicles``) says. Links
+that carry one vehicle and links that carry many (``udpin:0.0.0.0:14550`` hearing a whole
+``sitl-fleet --out``, ``udpout`` to a ``sitl-fleet --shared-port``, a router) mix freely.
+Two autopilots with one (network, system id), or one using the GCS's own id, stop the start
+naming both; those not needed are listed once and left alone (:meth:`Fleet.other_systems`),
+as is one that appears after the start. Each (system id, component id) is bound to the
+address it was first heard from (:mod:`protocol.link`), so another sender on the same link
+cannot speak for it. Every message reaches its vehicle by one look-up
+(:mod:`gcs.flight.link_router`); on a link shared by several vehicles one GCS HEARTBEAT
+serves them all, and a tick's setpoints leave packed several to a datagram. With a
+``signing_key`` link ``i`` signs with link id ``i mod 256``.
 """
 from __future__ import annotations
 
 import asyncio
 import collections
+import contextlib
 import functools
 import time
+from dataclasses import replace
 from collections.abc import Callable, Iterator, Sequence
 
 import numpy as np
@@ -28,18 +32,19 @@ from gcs.defaults import DEFAULT_HEARTBEAT_TIMEOUT_S
 from gcs.flight.events import SetpointGapWarning
 from gcs.flight.ground_station import GCS_HEARTBEAT_INTERVAL_S, gcs_heartbeat
 from gcs.flight.setpoints import setpoint_local_ned
-from gcs.flight.telemetry import is_autopilot_heartbeat
+from gcs.flight.link_router import LinkRouter, OtherSystem, describe_origin
+from gcs.flight.roster import HeardAutopilot, Roster, VehicleId, duplicate, format_vehicle_id
 from gcs.flight.vehicle import (DEFAULT_SILENCE_TIMEOUT_S, SILENCE_CHECK_PERIOD_S, DuplicateSystemId, NoHeartbeat,
                                 TelemetryLost, Vehicle, VehicleError, open_gcs_link)
 from protocol.defaults import GCS_SYSTEM_ID
 from protocol.dialect import mavlink
 from protocol.frames import GeoPoint, ned_to_enu
-from protocol.link import Link, LinkTimeout, Message, PacketTap
+from protocol.link import Link, PacketTap, UdpLink
 from protocol.signing import SigningConfig
 
 
 class Fleet:
-    """The vehicles of one flight, one link each, in scenario order.
+    """The vehicles of one flight, in scenario order, on their links.
 
     Use :meth:`connect`, as an async context manager::
 
@@ -54,7 +59,14 @@ class Fleet:
     def __init__(self, vehicles: Sequence[Vehicle]) -> None:
         self.vehicles: list[Vehicle] = []
         self.setpoint_gap_warnings: list[SetpointGapWarning] = []
+        self.routers: list[LinkRouter] = []  # one per link, in the order given
+        self.roster = Roster(gcs_system_id=GCS_SYSTEM_ID)
+        self.network_order: list[str] = [""]
         self._heartbeat_task: asyncio.Task[None] | None = None
+        self._gcs_heartbeat = gcs_heartbeat()
+        self._heard = asyncio.Event()  # a new autopilot was heard (while assigning)
+        self._duplicate: DuplicateSystemId | None = None
+        self._packed_links: list[UdpLink] = []  # links with several vehicles: a tick's setpoints leave packed
         for vehicle in vehicles:
             self.add(vehicle)
 
@@ -62,6 +74,7 @@ class Fleet:
         """Make ``vehicle`` the fleet's last; its setpoint-gap warnings go to the fleet's from now on."""
         self.setpoint_gap_warnings += vehicle.setpoints.gap_warnings
         vehicle.setpoints.gap_warnings = self.setpoint_gap_warnings
+        vehicle.gcs_heartbeat = self._gcs_heartbeat
         self.vehicles.append(vehicle)
 
     def __len__(self) -> int:
@@ -74,100 +87,189 @@ class Fleet:
         return self.vehicles[index]
 
     @classmethod
-    async def connect(cls, urls: Sequence[str], *, fleet_origin: GeoPoint,
+    async def connect(cls, urls: Sequence[str], *, fleet_origin: GeoPoint, vehicle_count: int | None = None,
+                      networks: Sequence[str] | None = None, vehicle_ids: Sequence[VehicleId] | None = None,
                       expected_system_ids: Sequence[int | None] | None = None,
                       heartbeat_timeout_s: float = DEFAULT_HEARTBEAT_TIMEOUT_S,
                       silence_timeout_s: float = DEFAULT_SILENCE_TIMEOUT_S,
                       packet_tap: PacketTap | None = None, gcs_system_id: int = GCS_SYSTEM_ID,
                       signing_key: bytes | None = None) -> Fleet:
-        """Open every link, announce the GCS (as ``gcs_system_id``), and bind each link to its autopilot.
+        """Open every link, announce the GCS (as ``gcs_system_id``), and assign the autopilots heard on
+        them to the vehicles (:mod:`gcs.flight.roster`).
 
-        ``packet_tap`` sees every frame of every link (see :mod:`protocol.link`). ``signing_key``
-        (32 bytes) signs every link, link ``i`` with link id ``i mod 256`` (see the module docstring).
+        ``urls``: the links (a URL given several times is one link); ``vehicle_count``: how many
+        vehicles (default: ``len(vehicle_ids)``, else one per URL); ``networks``: the network of each
+        URL (default: all one network ``""``); ``vehicle_ids``: exactly these (network, system id), in
+        scenario order (``--vehicles``); ``expected_system_ids``: one per vehicle, the system id it must
+        have (None: any). ``packet_tap`` sees every frame of every link (see :mod:`protocol.link`).
+        ``signing_key`` (32 bytes) signs every link, link ``i`` with link id ``i mod 256``.
 
         Raises:
-            NoHeartbeat: a link heard no (matching) autopilot within ``heartbeat_timeout_s``.
-            DuplicateSystemId: two links reach the same system id, or an autopilot uses ``gcs_system_id``.
-            ValueError: a bad connection string; LinkOpenError: a link cannot be opened.
+            NoHeartbeat: too few (or not the named) autopilots answered within ``heartbeat_timeout_s``.
+            DuplicateSystemId: two autopilots answer with one (network, system id), or one uses ``gcs_system_id``.
+            ValueError: a bad connection string or layout; LinkOpenError: a link cannot be opened.
         """
-        expected = list(expected_system_ids) if expected_system_ids is not None else [None] * len(urls)
-        if len(expected) != len(urls):
-            raise ValueError(f"{len(urls)} links but {len(expected)} expected system ids")
+        nets = list(networks) if networks is not None else [""] * len(urls)
+        if len(nets) != len(urls):
+            raise ValueError(f"{len(urls)} links but {len(nets)} networks")
+        count = vehicle_count if vehicle_count is not None else (
+            len(vehicle_ids) if vehicle_ids is not None else len(urls))
+        if vehicle_ids is not None and len(vehicle_ids) != count:
+            raise ValueError(f"{count} vehicles but --vehicles names {len(vehicle_ids)}")
+        if expected_system_ids is not None and len(expected_system_ids) != count:
+            raise ValueError(f"{count} vehicles but {len(expected_system_ids)} expected system ids")
+        links = list(dict.fromkeys(zip(nets, urls)))
+        clash = collections.Counter(url for _, url in links)
+        if (url := next((u for u, n in clash.items() if n > 1), None)) is not None:
+            raise ValueError(f"{url} is in two networks; a link belongs to one")
+        # One link per vehicle: link i flies vehicle i (as before links were shared).
+        per_link = vehicle_ids is None and len(links) == len(urls) == count
         fleet = cls([])
-        uses = collections.Counter(urls)
-        shared: dict[str, list[Vehicle]] = {}  # URL -> the vehicles on its one link
+        fleet.roster = Roster(gcs_system_id=gcs_system_id)
+        fleet.network_order = list(dict.fromkeys(nets))
         try:
-            for i, (url, sysid) in enumerate(zip(urls, expected)):
+            for i, (network, url) in enumerate(links):
+                router = LinkRouter(url=url, network=network, index=i, on_autopilot=fleet._hear)
                 signing = None if signing_key is None else SigningConfig(key=signing_key, link_id=i % 256)
-                if uses[url] == 1:
-                    fleet.add(await Vehicle.open(url, fleet_origin=fleet_origin, expected_system_id=sysid,
-                                                  silence_timeout_s=silence_timeout_s, packet_tap=packet_tap,
-                                                  gcs_system_id=gcs_system_id, signing=signing))
-                    continue
-                vehicle = Vehicle(url, fleet_origin=fleet_origin, expected_system_id=sysid,
-                                  silence_timeout_s=silence_timeout_s)
-                if url not in shared:
-                    group = shared[url] = []
-                    vehicle.link = await open_gcs_link(url, on_message=functools.partial(_deliver, group),
-                                                       packet_tap=packet_tap, gcs_system_id=gcs_system_id,
-                                                       signing=signing)
-                else:
-                    group = shared[url]
-                    vehicle.link = group[0].link
-                group.append(vehicle)
-                fleet.add(vehicle)
-            await fleet._bind_all(heartbeat_timeout_s)
+                router.link = await open_gcs_link(url, on_message=router, packet_tap=packet_tap,
+                                                  gcs_system_id=gcs_system_id, signing=signing)
+                fleet.routers.append(router)
+            if per_link:
+                choose = functools.partial(fleet.roster.per_link, expected_system_ids or [None] * count)
+            else:
+                wanted = list(vehicle_ids) if vehicle_ids is not None else [
+                    None if sysid is None else (nets[0], sysid) for sysid in expected_system_ids or [None] * count]
+                choose = functools.partial(fleet.roster.pooled, count, networks=fleet.network_order, wanted=wanted)
+            chosen = await fleet._assign(choose, heartbeat_timeout_s, per_link=per_link, count=count,
+                                         expected=expected_system_ids, wanted=vehicle_ids)
+            for heard in chosen:
+                fleet._fly(heard, fleet_origin=fleet_origin, silence_timeout_s=silence_timeout_s)
+            fleet._leave_the_others_alone(chosen)
         except BaseException:
             await fleet.aclose()
             raise
         return fleet
 
-    async def _bind_all(self, timeout_s: float) -> None:
-        groups: dict[int, list[Vehicle]] = {}  # id(link) -> its vehicles, in fleet order
-        for vehicle in self.vehicles:
-            groups.setdefault(id(vehicle.link), []).append(vehicle)
+    def _hear(self, heard: HeardAutopilot) -> None:
+        """A router heard an autopilot that is not a vehicle yet (while the fleet assigns them)."""
+        if self._duplicate is not None:
+            return
+        try:
+            if self.roster.hear(heard):
+                self._heard.set()
+        except DuplicateSystemId as exc:
+            self._duplicate = exc
+            self._heard.set()
+
+    def _claimed_elsewhere(self) -> DuplicateSystemId | None:
+        """An autopilot heard whose (system id, component id) another address of its link also sent."""
+        for heard in self.roster.heard.values():
+            link = self.routers[heard.link_index].link
+            assert link is not None
+            origin = link.foreign_sources.get((heard.system_id, heard.component_id))
+            if origin is not None:
+                return duplicate(heard, replace(heard, origin=describe_origin(origin)))
+        return None
+
+    async def _assign(self, choose: Callable[[], list[HeardAutopilot] | None], timeout_s: float, *, per_link: bool,
+                      count: int, expected: Sequence[int | None] | None,
+                      wanted: Sequence[VehicleId] | None) -> list[HeardAutopilot]:
+        """Wait until ``choose()`` names the vehicles' autopilots, at most ``timeout_s``, sending the GCS
+        HEARTBEAT meanwhile; NoHeartbeat past it, DuplicateSystemId as soon as two share an id."""
         self._heartbeat_task = asyncio.get_running_loop().create_task(self._send_heartbeats())
-        results = await asyncio.gather(*(_autopilots_for(group, timeout_s) for group in groups.values()),
-                                       return_exceptions=True)
-        missing = []
-        heartbeats: dict[Vehicle, Message] = {}
-        for group, result in zip(groups.values(), results):
-            if isinstance(result, LinkTimeout):
-                missing.append(_no_heartbeat(group[0], timeout_s) if len(group) == 1
-                               else _too_few_autopilots(group, timeout_s))
-            elif isinstance(result, BaseException):
-                raise result
-            else:
-                heartbeats.update(zip(group, result))
-        if missing:
-            raise NoHeartbeat("; ".join(missing))
-        seen: dict[int, Vehicle] = {}
-        for vehicle in self.vehicles:
-            heartbeat = heartbeats[vehicle]
-            sysid = heartbeat.get_srcSystem()
-            assert vehicle.link is not None
-            if sysid == vehicle.link.source_system:
-                raise DuplicateSystemId(f"the autopilot on {vehicle.url} has system id {sysid}, the ground "
-                                        f"station's own; give the GCS another one (--gcs-sysid)")
-            if sysid in seen:
-                raise DuplicateSystemId(f"system id {sysid} answers on both {seen[sysid].url} and {vehicle.url}; "
-                                        f"give every vehicle its own system id")
-            seen[sysid] = vehicle
-            vehicle.bind(heartbeat)
+        loop = asyncio.get_running_loop()
+        deadline_s = loop.time() + timeout_s
+        while True:
+            error = self._duplicate or self._claimed_elsewhere()
+            if error is not None:
+                raise error
+            chosen = choose()
+            if chosen is not None:
+                return chosen
+            remaining_s = deadline_s - loop.time()
+            if remaining_s <= 0:
+                raise NoHeartbeat(self._missing(per_link=per_link, count=count, expected=expected, wanted=wanted,
+                                                timeout_s=timeout_s))
+            self._heard.clear()
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(remaining_s):
+                    await self._heard.wait()
+
+    def _fly(self, heard: HeardAutopilot, *, fleet_origin: GeoPoint, silence_timeout_s: float) -> None:
+        """Make the autopilot ``heard`` the fleet's next vehicle, bound to it on its link."""
+        router = self.routers[heard.link_index]
+        vehicle = Vehicle(router.url, fleet_origin=fleet_origin, expected_system_id=heard.system_id,
+                          silence_timeout_s=silence_timeout_s)
+        vehicle.network = heard.network
+        vehicle.link = router.link
+        router.vehicles[heard.system_id] = vehicle
+        self.add(vehicle)
+        vehicle.bind(heard.heartbeat)
+        for shared in self.routers:
+            if len(shared.vehicles) > 1:
+                for member in shared.vehicles.values():
+                    member.on_gcs_heartbeat_sent = shared.heartbeat_sent
+
+    def _leave_the_others_alone(self, chosen: Sequence[HeardAutopilot]) -> None:
+        """List every autopilot heard and not chosen once; from now on a new one is late."""
+        flown = {heard.key for heard in chosen}
+        for heard in self.roster.heard.values():
+            if heard.key not in flown:
+                self.routers[heard.link_index].add_other(heard, late=False)
+        for router in self.routers:
+            router.on_autopilot = None
+        self._packed_links = [r.link for r in self.routers if len(r.vehicles) > 1 and isinstance(r.link, UdpLink)]
+
+    def other_systems(self) -> list[OtherSystem]:
+        """The autopilots heard that the formation does not fly (late ones included), by link and system id."""
+        return [other for router in self.routers for _, other in sorted(router.others.items())]
+
+    def _missing(self, *, per_link: bool, count: int, expected: Sequence[int | None] | None,
+                 wanted: Sequence[VehicleId] | None, timeout_s: float) -> str:
+        """Why the autopilots the vehicles need were not all heard in time (one line)."""
+        heard = self.roster.heard
+        if per_link:
+            lines = []
+            for i, router in enumerate(self.routers):
+                sysid = expected[i] if expected is not None else None
+                on_link = sorted(key[1] for key, a in heard.items() if a.link_index == i)
+                if any(sysid is None or s == sysid for s in on_link):
+                    continue
+                lines.append(_no_heartbeat(router, sysid, on_link, timeout_s))
+            return "; ".join(lines)
+        links = ", ".join(router.url for router in self.routers)
+        names = ", ".join(format_vehicle_id(key) for key in heard)
+        if wanted is not None:
+            missing = ", ".join(format_vehicle_id(key) for key in wanted if key not in heard)
+            text = (f"no heartbeat from system {missing} (--vehicles) on {links} within {timeout_s:g} s"
+                    + (f" (heard system {names})" if names else ""))
+        else:
+            where = f"share {links}" if len(self.routers) == 1 else f"are needed on {links}"
+            text = (f"{count} vehicles {where}, but {len(heard)} autopilots answered on "
+                    f"{'it' if len(self.routers) == 1 else 'them'} within {timeout_s:g} s"
+                    + (f" (system {names})" if names else ""))
+        hints = [hint for router in self.routers if router.link is not None
+                 and (hint := _signing_hint(router.link)) is not None]
+        return "; ".join([text, *hints])
 
     async def _send_heartbeats(self) -> None:
         # 1 Hz of each vehicle's own clock (see gcs.flight.ground_station). Each vehicle sends its
-        # own as its telemetry advances that clock (Vehicle._send_gcs_heartbeat, when due); this task
-        # covers, at 1 Hz of wall time, a vehicle whose clock is not known yet or has not advanced
-        # for a second (silent, or not time-stamping).
-        heartbeat = gcs_heartbeat()
-        for vehicle in self.vehicles:
-            vehicle.gcs_heartbeat = heartbeat
+        # own as its telemetry advances that clock (Vehicle._send_gcs_heartbeat, when due; on a shared
+        # link one serves all); this task covers, at 1 Hz of wall time, a link whose vehicles are not
+        # assigned yet, or one of whose vehicles has a clock not known yet or not advanced for a second
+        # (silent, or not time-stamping): one HEARTBEAT per link reaches every vehicle on it.
+        heartbeat = self._gcs_heartbeat
         while True:
             now = time.monotonic()
+            groups: dict[int, tuple[Link | None, list[Vehicle]]] = {
+                id(router.link): (router.link, []) for router in self.routers}
             for vehicle in self.vehicles:
-                if vehicle.clock.time_s is None or now - vehicle.clock.advanced_wall_s >= GCS_HEARTBEAT_INTERVAL_S:
-                    vehicle.send(heartbeat)
+                groups.setdefault(id(vehicle.link), (vehicle.link, []))[1].append(vehicle)
+            for link, vehicles in groups.values():
+                if link is not None and (not vehicles or any(
+                        v.clock.time_s is None or now - v.clock.advanced_wall_s >= GCS_HEARTBEAT_INTERVAL_S
+                        for v in vehicles)):
+                    link.send(heartbeat)
             await asyncio.sleep(GCS_HEARTBEAT_INTERVAL_S)
 
     async def when(self, condition: Callable[[Vehicle | None], bool], *, what: str,
@@ -243,28 +345,32 @@ class Fleet:
         # One conversion for the fleet, to Python floats (what the messages take): this runs between
         # the last position report of a tick and the first setpoint that answers it.
         ned = setpoint_local_ned(pos_m, vel_mps, acc_mps2, origin).tolist()
+        packed = self._packed_links
+        for link in packed:
+            link.cork()
         for vehicle, rows in zip(self.vehicles, ned):
             if vehicle.released is None:
                 vehicle.setpoints.send_local_ned(rows)
+        for link in packed:  # a shared link's setpoints leave several to a datagram
+            link.uncork()
 
     def drops(self) -> dict[str, dict[str, int]]:
         """What each link dropped, by its connection string: ``foreign`` frames claiming the ids of a
         sender bound to another address or connection (a udpout link's socket drops those in the
         kernel, uncounted), ``implausible`` messages of its vehicles that no vehicle can send."""
-        counts: dict[str, dict[str, int]] = {}
-        for vehicle in self.vehicles:
-            assert vehicle.link is not None
-            entry = counts.setdefault(vehicle.url, {"foreign": vehicle.link.stats.foreign_drops, "implausible": 0})
-            entry["implausible"] += vehicle.rejected_messages
-        return counts
+        return {router.url: {"foreign": router.link.stats.foreign_drops,
+                             "implausible": sum(v.rejected_messages for v in router.vehicles.values())}
+                for router in self.routers if router.vehicles and router.link is not None}
 
-    def index_of(self, system_id: int) -> int:
-        """Position in the fleet of the vehicle with ``system_id``; VehicleError if there is none."""
+    def index_of(self, system_id: int, network: str | None = None) -> int:
+        """Position in the fleet of the vehicle with ``system_id`` (in ``network``; None: the first network
+        that has one); VehicleError if there is none."""
         for i, vehicle in enumerate(self.vehicles):
-            if vehicle.system_id == system_id:
+            if vehicle.system_id == system_id and network in (None, vehicle.network):
                 return i
-        raise VehicleError(f"no vehicle has system id {system_id}; the fleet has "
-                           f"{', '.join(str(v.system_id) for v in self.vehicles)}")
+        named = f"network {network}, system id {system_id}" if network else f"system id {system_id}"
+        raise VehicleError(f"no vehicle has {named}; the fleet has "
+                           f"{', '.join(format_vehicle_id((v.network, v.system_id or 0)) for v in self.vehicles)}")
 
     async def aclose(self) -> None:
         """Stop the GCS heartbeat and close every link."""
@@ -272,6 +378,9 @@ class Fleet:
             self._heartbeat_task.cancel()
         for vehicle in self.vehicles:
             await vehicle.aclose()
+        for router in self.routers:
+            if router.link is not None:
+                await router.link.aclose()
 
     async def __aenter__(self) -> Fleet:
         return self
@@ -280,56 +389,18 @@ class Fleet:
         await self.aclose()
 
 
-def _deliver(vehicles: list[Vehicle], msg: Message) -> None:
-    """A shared link's ``on_message``: every vehicle on it takes what is its own."""
-    for vehicle in vehicles:
-        vehicle.receive(msg)
-
-
-async def _autopilots_for(vehicles: list[Vehicle], timeout_s: float) -> list[Message]:
-    """The HEARTBEAT each of ``vehicles`` (all on one link) binds to; LinkTimeout if too few autopilots
-    answer within ``timeout_s``. One vehicle takes the first that it accepts; several take distinct
-    ones, those with an expected system id theirs, the others those heard first, in order of system id."""
-    link = vehicles[0].link
-    assert link is not None
-    if len(vehicles) == 1:
-        return [await link.wait_for(vehicles[0].accepts_heartbeat, timeout_s)]
-    heard: dict[int, Message] = {}
-    loop = asyncio.get_running_loop()
-    deadline_s = loop.time() + timeout_s
-    with link.subscribe(is_autopilot_heartbeat) as heartbeats:
-        while (chosen := _assign(vehicles, heard)) is None:
-            heartbeat = await heartbeats.get(timeout_s=max(deadline_s - loop.time(), 0.0))
-            heard.setdefault(heartbeat.get_srcSystem(), heartbeat)
-    return chosen
-
-
-def _assign(vehicles: list[Vehicle], heard: dict[int, Message]) -> list[Message] | None:
-    """Distinct heartbeats of ``heard`` (by system id) for ``vehicles``, or None while there are too few."""
-    wanted = {v.expected_system_id for v in vehicles} - {None}
-    if not wanted <= heard.keys():
-        return None
-    free = iter(sorted(heard.keys() - wanted))
-    chosen = []
-    for vehicle in vehicles:
-        sysid = vehicle.expected_system_id if vehicle.expected_system_id is not None else next(free, None)
-        if sysid is None:
-            return None
-        chosen.append(heard[sysid])
-    return chosen
-
-
-def _too_few_autopilots(vehicles: list[Vehicle], timeout_s: float) -> str:
-    heard = sorted(vehicles[0].heard_system_ids)
-    text = (f"{len(vehicles)} vehicles share {vehicles[0].url}, but {len(heard)} autopilots answered on it within "
-            f"{timeout_s:g} s" + (f" (system {', '.join(map(str, heard))})" if heard else ""))
-    hint = _signing_hint(vehicles[0].link) if vehicles[0].link is not None else None
-    return text if hint is None else f"{text}; {hint}"
-
-
-def _no_heartbeat(vehicle: Vehicle, timeout_s: float) -> str:
-    message = _missing_autopilot(vehicle, timeout_s)
-    hint = _signing_hint(vehicle.link) if vehicle.link is not None else None
+def _no_heartbeat(router: LinkRouter, sysid: int | None, heard: Sequence[int], timeout_s: float) -> str:
+    """Why link ``router`` has no vehicle: no autopilot (with ``sysid``) among those ``heard`` on it."""
+    if sysid is not None and heard:
+        message = (f"no heartbeat from autopilot system {sysid} on {router.url} after {timeout_s:g} s "
+                   f"(heard system {', '.join(map(str, heard))} instead)")
+    elif router.heard_non_autopilots:
+        others = ", ".join(f"{_type_name(mav_type)} (system {system}, component {component})"
+                           for (system, component), mav_type in sorted(router.heard_non_autopilots.items()))
+        message = f"no autopilot on {router.url}: only heard {others} within {timeout_s:g} s"
+    else:
+        message = f"no autopilot heartbeat on {router.url} after {timeout_s:g} s"
+    hint = _signing_hint(router.link) if router.link is not None else None
     return message if hint is None else f"{message}; {hint}"
 
 
@@ -346,18 +417,6 @@ def _signing_hint(link: Link) -> str | None:
     if not badly_signed:
         return f"dropped {unsigned} unsigned packets: does the vehicle sign (sitl-fleet --signing-key)?"
     return f"dropped {badly_signed} packets signed with another key and {unsigned} unsigned: check --signing-key"
-
-
-def _missing_autopilot(vehicle: Vehicle, timeout_s: float) -> str:
-    others = sorted(vehicle.heard_system_ids - {vehicle.expected_system_id})
-    if vehicle.expected_system_id is not None and others:
-        return (f"no heartbeat from autopilot system {vehicle.expected_system_id} on {vehicle.url} after "
-                f"{timeout_s:g} s (heard system {', '.join(map(str, others))} instead)")
-    if vehicle.heard_others:
-        heard = ", ".join(f"{_type_name(mav_type)} (system {system}, component {component})"
-                          for (system, component), mav_type in sorted(vehicle.heard_others.items()))
-        return f"no autopilot on {vehicle.url}: only heard {heard} within {timeout_s:g} s"
-    return f"no autopilot heartbeat on {vehicle.url} after {timeout_s:g} s"
 
 
 def _type_name(mav_type: int) -> str:

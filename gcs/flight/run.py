@@ -53,6 +53,7 @@ from gcs.flight.sampling import FormationSampler
 from gcs.flight.startup import STARTUP_REPORT_INTERVAL_S, ReadinessStep, describe_progress, not_ready
 from gcs.scenarios.scenario import Scenario
 from gcs.flight.fleet import Fleet
+from gcs.flight.roster import VehicleId
 from gcs.flight.vehicle import Vehicle, VehicleError
 from protocol import busy_poll
 from protocol.connection import parse_connection
@@ -90,8 +91,11 @@ class RunConfig:
     """How to reach the vehicles and fly.
 
     Attributes:
-        urls: one connection string per vehicle, in scenario order.
-        expected_system_ids: bind link i only to this system id (None entries: any autopilot).
+        urls: the links: one connection string per vehicle, in scenario order, or fewer, each carrying
+            any number of vehicles (see :mod:`gcs.flight.roster`).
+        networks: the network of each URL (None: one network); vehicles are (network, system id).
+        vehicle_ids: fly exactly these (network, system id), in scenario order (``--vehicles``).
+        expected_system_ids: the system id each vehicle must have (None entries: any autopilot).
         duration_s: formation time to fly, s (None: the scenario's).
         rate_hz: formation tick and setpoint rate, Hz of vehicle time.
         heartbeat_timeout_s: the start-up limit: wall time, from the start of the run, by which every
@@ -109,6 +113,8 @@ class RunConfig:
     """
 
     urls: tuple[str, ...]
+    networks: tuple[str, ...] | None = None
+    vehicle_ids: tuple[VehicleId, ...] | None = None
     expected_system_ids: tuple[int | None, ...] | None = None
     duration_s: float | None = None
     rate_hz: float = DEFAULT_RATE_HZ
@@ -116,6 +122,7 @@ class RunConfig:
     gcs_system_id: int = GCS_SYSTEM_ID
     signing_key: bytes | None = field(default=None, repr=False)
     leader_system_id: int | None = None
+    leader_network: str | None = None  # the leader's network (None: the first with leader_system_id)
     px4_takeoff: str = DEFAULT_PX4_TAKEOFF
     lost_after_s: float = DEFAULT_LOST_AFTER_S
     command_retries: int = DEFAULT_COMMAND_RETRIES
@@ -129,6 +136,8 @@ class RunConfig:
             raise ValueError(f"RunConfig.setpoints must be one of {', '.join(SETPOINT_FORMS)}, got {self.setpoints!r}")
         for url in self.urls:
             parse_connection(url)
+        if self.networks is not None and len(self.networks) != len(self.urls):
+            raise ValueError(f"RunConfig.networks: {len(self.networks)} networks for {len(self.urls)} links")
         for name in ("rate_hz", "heartbeat_timeout_s", "lost_after_s") + (("duration_s",) if self.duration_s is not None else ()):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
@@ -170,9 +179,9 @@ class FormationFlight:
 
     def __init__(self, scenario: Scenario, config: RunConfig, *, status: FlightStatus | None = None,
                  log: FlightLog | None = None) -> None:
-        if len(config.urls) != scenario.vehicle_count:
+        if config.vehicle_ids is not None and len(config.vehicle_ids) != scenario.vehicle_count:
             raise ValueError(f"scenario {scenario.name!r} has {scenario.vehicle_count} vehicles "
-                             f"but {len(config.urls)} links were given")
+                             f"but --vehicles names {len(config.vehicle_ids)}")
         self.scenario = scenario
         self.config = config
         self.settings = FlightSettings(setpoint_rate_hz=config.rate_hz, px4_takeoff=config.px4_takeoff,
@@ -215,7 +224,8 @@ class FormationFlight:
         try:
             fleet = await self._phase(Fleet.connect(
                 self.config.urls, fleet_origin=GeoPoint(origin.lat_deg, origin.lon_deg, origin.alt_m),
-                expected_system_ids=self.config.expected_system_ids,
+                vehicle_count=self.scenario.vehicle_count, networks=self.config.networks,
+                vehicle_ids=self.config.vehicle_ids, expected_system_ids=self.config.expected_system_ids,
                 heartbeat_timeout_s=self.config.heartbeat_timeout_s, gcs_system_id=self.config.gcs_system_id,
                 packet_tap=self.log.tap if self.log is not None else None, signing_key=self.config.signing_key))
         except (VehicleError, LinkError) as exc:
@@ -233,7 +243,8 @@ class FormationFlight:
             interrupted = False
             try:
                 if self.config.leader_system_id is not None:
-                    self.scenario = replace(self.scenario, leader=fleet.index_of(self.config.leader_system_id))
+                    self.scenario = replace(self.scenario, leader=fleet.index_of(self.config.leader_system_id,
+                                                                                 self.config.leader_network))
                     status.scenario = self.scenario
                 adapters = [adapter_for(v, self.settings) for v in fleet]
                 self._autopilots = [a.family for a in adapters]

@@ -97,6 +97,7 @@ class VehicleTelemetry:
         self.url = url
         self.fleet_origin = fleet_origin
         self.clock = VehicleClock()
+        self.network = ""  # the MAVLink network of its link (gcs.flight.roster); "" with one network
         self.system_id: int | None = None
         self.component_id: int | None = None
         self.autopilot = mavlink.MAV_AUTOPILOT_INVALID
@@ -130,8 +131,11 @@ class VehicleTelemetry:
 
     @property
     def name(self) -> str:
-        """``URL (system N)`` once the system id is known, else the URL."""
-        return self.url if self.system_id is None else f"{self.url} (system {self.system_id})"
+        """``URL (system N)`` (``URL (network NAME, system N)`` with several networks) once the system id
+        is known, else the URL."""
+        if self.system_id is None:
+            return self.url
+        return f"{self.url} ({f'network {self.network}, ' if self.network else ''}system {self.system_id})"
 
     @property
     def time_s(self) -> float | None:

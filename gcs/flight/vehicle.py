@@ -223,6 +223,8 @@ class Vehicle(VehicleTelemetry):
         self.guard: Problem | None = None
         self.released: str | None = None
         self.gcs_heartbeat: Message | None = None  # the ground station's, sent each second of vehicle time
+        # On a link shared with other vehicles: called once the HEARTBEAT went out, to count it for all of them.
+        self.on_gcs_heartbeat_sent: Callable[[], None] | None = None
         self._next_gcs_heartbeat_s = -math.inf
         self.waits = StateWaits(self)
         self._watchdog: asyncio.Task[None] | None = None
@@ -336,6 +338,14 @@ class Vehicle(VehicleTelemetry):
         assert self.gcs_heartbeat is not None
         self._next_gcs_heartbeat_s = vehicle_time_s + GCS_HEARTBEAT_INTERVAL_S
         self.send(self.gcs_heartbeat)
+        if self.on_gcs_heartbeat_sent is not None:
+            self.on_gcs_heartbeat_sent()
+
+    def gcs_heartbeat_reached(self) -> None:
+        """The ground station's HEARTBEAT just went out on this vehicle's link (for another vehicle on it):
+        the next one this vehicle needs is due a second of its own time from now."""
+        if self.clock.time_s is not None:
+            self._next_gcs_heartbeat_s = self.clock.time_s + GCS_HEARTBEAT_INTERVAL_S
 
     def when(self, condition: Condition, *, timeout_s: float, what: str,
              problem: Problem | None = None) -> asyncio.Future[None]:
