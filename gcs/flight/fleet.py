@@ -4,7 +4,8 @@ A :class:`Fleet` opens each link once, sends the ground station's HEARTBEAT on i
 MAV_TYPE_GCS, system id 255 unless told otherwise), hears the autopilots on every link and
 assigns them to the scenario's vehicles (:mod:`gcs.flight.roster`): with one link per vehicle,
 vehicle i is the first autopilot heard on link i; otherwise, once enough are heard across all
-links, in ascending (network, system id), or as ``vehicle_ids`` (``--vehicles``) says. Links
+links (and heard a second longer, :data:`ASSIGN_SETTLE_S`), in ascending (network, system id),
+or as ``vehicle_ids`` (``--vehicles``) says. Links
 that carry one vehicle and links that carry many (``udpin:0.0.0.0:14550`` hearing a whole
 ``sitl-fleet --out``, ``udpout`` to a ``sitl-fleet --shared-port``, a router) mix freely.
 Two autopilots with one (network, system id), or one using the GCS's own id, stop the start
@@ -41,6 +42,12 @@ from protocol.dialect import mavlink
 from protocol.frames import GeoPoint, ned_to_enu
 from protocol.link import Link, PacketTap, UdpLink
 from protocol.signing import SigningConfig
+
+
+# Once enough autopilots are heard on shared links, listen this much longer (wall time, an autopilot's
+# heartbeat period) before assigning them: every autopilot there is heard, so the lowest system ids
+# fly whatever order they came in, and two with one id are seen before either flies.
+ASSIGN_SETTLE_S = 1.0
 
 
 class Fleet:
@@ -179,20 +186,24 @@ class Fleet:
         self._heartbeat_task = asyncio.get_running_loop().create_task(self._send_heartbeats())
         loop = asyncio.get_running_loop()
         deadline_s = loop.time() + timeout_s
+        settled_s: float | None = None  # shared links: when every autopilot on them has been heard once
         while True:
             error = self._duplicate or self._claimed_elsewhere()
             if error is not None:
                 raise error
             chosen = choose()
-            if chosen is not None:
+            if chosen is not None and settled_s is None and not per_link:
+                settled_s = min(loop.time() + ASSIGN_SETTLE_S, deadline_s)
+            if chosen is not None and (per_link or loop.time() >= settled_s):
                 return chosen
-            remaining_s = deadline_s - loop.time()
-            if remaining_s <= 0:
+            wake_s = deadline_s if settled_s is None else settled_s
+            remaining_s = wake_s - loop.time()
+            if remaining_s <= 0 and chosen is None:
                 raise NoHeartbeat(self._missing(per_link=per_link, count=count, expected=expected, wanted=wanted,
                                                 timeout_s=timeout_s))
             self._heard.clear()
             with contextlib.suppress(TimeoutError):
-                async with asyncio.timeout(remaining_s):
+                async with asyncio.timeout(max(remaining_s, 0.0)):
                     await self._heard.wait()
 
     def _fly(self, heard: HeardAutopilot, *, fleet_origin: GeoPoint, silence_timeout_s: float) -> None:
@@ -218,7 +229,21 @@ class Fleet:
                 self.routers[heard.link_index].add_other(heard, late=False)
         for router in self.routers:
             router.on_autopilot = None
+            router.on_clash = self._clash
         self._packed_links = [r.link for r in self.routers if len(r.vehicles) > 1 and isinstance(r.link, UdpLink)]
+
+    def _clash(self, heard: HeardAutopilot) -> None:
+        """A second autopilot with a vehicle's id (another component) spoke after the assignment."""
+        if self._duplicate is None:
+            self._duplicate = duplicate(self.roster.heard[heard.key], heard)
+
+    def check_unique(self) -> None:
+        """Before the vehicles take off: DuplicateSystemId if, since the assignment, a second autopilot
+        (another component) answered with a vehicle's system id. From now on such a one is ignored."""
+        for router in self.routers:
+            router.on_clash = None
+        if self._duplicate is not None:
+            raise self._duplicate
 
     def other_systems(self) -> list[OtherSystem]:
         """The autopilots heard that the formation does not fly (late ones included), by link and system id."""

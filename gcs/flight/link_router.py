@@ -50,6 +50,8 @@ class LinkRouter:
         on_autopilot: while the fleet assigns vehicles, called with every autopilot HEARTBEAT of a
             system that is no vehicle and no other system yet; None afterwards.
         on_other_message: called with (network, message) for every message of an other system.
+        on_clash: called with an autopilot HEARTBEAT from a vehicle's system id but another component
+            (a second autopilot with the vehicle's id), until the vehicles take off; None afterwards.
     """
 
     def __init__(self, *, url: str, network: str, index: int,
@@ -63,16 +65,20 @@ class LinkRouter:
         self.heard_non_autopilots: dict[SourceKey, int] = {}
         self.on_autopilot = on_autopilot
         self.on_other_message: Callable[[str, Message], None] | None = None
+        self.on_clash: Callable[[HeardAutopilot], None] | None = None
 
     def __repr__(self) -> str:
         return f"<LinkRouter {self.url} {len(self.vehicles)} vehicles>"
 
     def __call__(self, msg: Message) -> None:
         vehicle = self.vehicles.get(msg.get_srcSystem())
+        key = (msg.get_srcSystem(), msg.get_srcComponent())
         if vehicle is not None:
+            if (msg.get_msgId() == mavlink.MAVLINK_MSG_ID_HEARTBEAT and key[1] != vehicle.component_id
+                    and self.on_clash is not None and is_autopilot_heartbeat(msg)):
+                self.on_clash(self._heard(key, msg))
             vehicle.receive(msg)
             return
-        key = (msg.get_srcSystem(), msg.get_srcComponent())
         other = self.others.get(key)
         if other is not None:
             other.messages[msg.get_type()] = msg
@@ -84,12 +90,15 @@ class LinkRouter:
         if not is_autopilot_heartbeat(msg):
             self.heard_non_autopilots[key] = msg.type
             return
-        heard = HeardAutopilot(network=self.network, link_index=self.index, url=self.url,
-                               origin=self.origin_of(key), heartbeat=msg)
+        heard = self._heard(key, msg)
         if self.on_autopilot is not None:
             self.on_autopilot(heard)
         else:
             self.add_other(heard, late=True)
+
+    def _heard(self, key: SourceKey, heartbeat: Message) -> HeardAutopilot:
+        return HeardAutopilot(network=self.network, link_index=self.index, url=self.url, origin=self.origin_of(key),
+                              heartbeat=heartbeat)
 
     def origin_of(self, key: SourceKey) -> str:
         """Where the sender ``key`` is bound on the link: ``HOST:PORT``."""

@@ -313,6 +313,7 @@ class FormationFlight:
                 await _all(a.prepare() for a in adapters)
             except StartupTimeout:
                 raise StartupTimeout(not_ready(fleet_steps, self.config.heartbeat_timeout_s)) from None
+            fleet.check_unique()  # before anyone climbs
             status.phase = "taking off"
             await _all(a.take_off(self.scenario.z_d_m) for a in adapters)
         finally:

@@ -217,15 +217,16 @@ def test_floods_of_spoofed_packets_change_nothing_on_udpout_or_on_a_shared_udpin
     _assert_undisturbed(flown, baseline, safety_m)
     assert all(d == {"foreign": 0, "implausible": 0} for d in flown["drops"].values())
 
-    # One udpin link for the whole fleet, which streams to it (--out). The flood starts a second after
-    # the ground station has its socket: by then it has heard every vehicle (binding is to the first
-    # sender heard).
+    # One udpin link for the whole fleet, which streams to it (--out). The flood starts 2.5 s after
+    # the ground station has its socket: by then it has heard every vehicle and assigned them (it
+    # listens a second after it heard enough, fleet.ASSIGN_SETTLE_S; binding is to the first sender
+    # heard, and a second sender with the same ids before the assignment would stop the start).
     port = free_udp_base(1)
     fleet = sitl("--scenario", SCENARIO, "--speedup", SPEEDUP, "--out", f"udp:127.0.0.1:{port}", count=3)
     url = f"udpin:127.0.0.1:{port}"
     gcs_pid = []
     flood = Flood(lambda: [("127.0.0.1", port)] if any(p == port for p, _ in _udp_sockets(gcs_pid[0])) else [],
-                  delay_s=1.0)
+                  delay_s=2.5)
     flown = _fly(processes, tmp_path, "shared", *[arg for _ in range(3) for arg in ("--connect", url)],
                  during=_beside(flood, gcs_pid))
     print(f"shared udpin: {flood.sent} spoofed frames sent")

@@ -513,3 +513,54 @@ async def test_foreign_frames_are_reported_once_in_a_while_not_per_packet(caplog
         # at 0 s (the first), then at 5 s and 10 s (everything since the last report)
         assert len(reports) == 3
         assert "dropped 1 frames" in reports[0] and "dropped 100 frames" in reports[1] and "in the last 5 s" in reports[1]
+
+
+async def test_corked_frames_leave_packed_within_the_datagram_limit_and_arrive_each_decoded() -> None:
+    import socket
+
+    from protocol.link import MAX_DATAGRAM_BYTES
+
+    listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    listener.bind(("127.0.0.1", 0))
+    listener.setblocking(False)
+    received: list[mavlink.MAVLink_message] = []
+    try:
+        async with link_pool() as open_:
+            sender = await open_(f"udpout:127.0.0.1:{listener.getsockname()[1]}")
+            assert isinstance(sender, UdpLink)
+            sender.cork()
+            for i in range(100):
+                sender.send(heartbeat(custom_mode=i))  # 21 bytes each: 2100 bytes, two datagrams
+            sender.uncork()
+            await asyncio.sleep(0.05)
+            datagrams = []
+            with pytest.raises(BlockingIOError):
+                while True:
+                    datagrams.append(listener.recv(65536))
+            assert [len(d) for d in datagrams] == [MAX_DATAGRAM_BYTES // 21 * 21, (100 - MAX_DATAGRAM_BYTES // 21) * 21]
+            assert sender.stats.tx_packets == 100 and sender.stats.tx_bytes == 2100
+            sender.send(heartbeat(custom_mode=100))  # uncorked: at once, alone
+            await asyncio.sleep(0.05)
+            assert len(listener.recv(65536)) == 21
+
+            # A link takes a packed datagram frame by frame, bound senders checked on each.
+            gcs = await open_("udpin:127.0.0.1:0", bind_sources=True, on_message=received.append)
+            target = ("127.0.0.1", gcs.local_address[1])
+            listener.sendto(b"".join(pack(packer(system=s, component=1), heartbeat(custom_mode=s)) for s in (1, 2, 3)),
+                            target)
+            await eventually(lambda: len(received) == 3)
+            assert [m.get_srcSystem() for m in received] == [1, 2, 3] and gcs.stats.parse_errors == 0
+            impostor = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            impostor.bind(("127.0.0.1", 0))
+            impostor.sendto(pack(packer(system=2, component=1), heartbeat()) +
+                            pack(packer(system=4, component=1), heartbeat()), target)
+            await eventually(lambda: len(received) == 4)
+            assert received[-1].get_srcSystem() == 4 and gcs.stats.foreign_drops == 1
+            assert gcs.foreign_sources == {(2, 1): impostor.getsockname()}  # who claimed a bound id, for the error
+            impostor.close()
+            # A datagram that is no sequence of whole frames goes to the byte-wise parser: what it holds is read.
+            listener.sendto(b"\x00garbage" + pack(packer(system=5, component=1), heartbeat()), target)
+            await eventually(lambda: len(received) == 5)
+            assert received[-1].get_srcSystem() == 5
+    finally:
+        listener.close()
