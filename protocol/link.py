@@ -108,6 +108,16 @@ DROP_REPORT_INTERVAL_S = 5.0  # at most one warning per link this often about fr
 # A packed datagram stays within one Ethernet frame (1500 - 20 IP - 8 UDP): a radio, a router or
 # an autopilot's receive buffer (PX4 reads 1600 bytes at a time) takes it whole.
 MAX_DATAGRAM_BYTES = 1472
+# A socket that carries a fleet takes a burst of every vehicle's replies at once (a start-up's
+# commands to 150 vehicles): the default buffer (212 KiB, a few hundred small datagrams) overflows
+# and the kernel drops them (Udp RcvbufErrors). Asked for with ``receive_buffer_bytes``; the kernel
+# caps it at net.core.rmem_max.
+SHARED_RECEIVE_BUFFER_BYTES = 4 * 1024 * 1024
+# asyncio reads one datagram per socket per pass of its loop: a socket that carries a fleet (opened
+# with receive_buffer_bytes) is drained of up to this many more at each wake-up, or a busy loop (a
+# sitl-fleet that runs behind) would read the datagrams of a whole fleet at the pace of one vehicle.
+DRAIN_MAX_DATAGRAMS = 256
+_MAX_UDP_BYTES = 65535
 FOREIGN_SOURCES_KEPT = 1024  # at most this many (sysid, compid) keys are remembered in Link.foreign_sources
 
 _PARSER_RESET_LENGTH = mavlink.HEADER_LEN_V1 + 2
@@ -483,6 +493,8 @@ class UdpLink(Link, asyncio.DatagramProtocol):
         self._corked: list[bytes] | None = None  # frames held by cork() until uncork()
         self.rx_impairment: Impairment | None = None
         self.tx_impairment: Impairment | None = None
+        self.receive_buffer_bytes: int | None = None  # SO_RCVBUF asked for at open (None: the system's)
+        self._drain_socket: socket.socket | None = None
 
     async def _open(self) -> None:
         loop = asyncio.get_running_loop()
@@ -500,6 +512,12 @@ class UdpLink(Link, asyncio.DatagramProtocol):
                 self._update_targets()
         except OSError as exc:
             raise LinkOpenError(f"cannot open {spec}: {exc}") from exc
+        if self.receive_buffer_bytes is not None:
+            sock = self._transport.get_extra_info("socket") if self._transport is not None else None
+            if sock is not None:
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, self.receive_buffer_bytes)
+                self._drain_socket = sock.dup()  # the same socket, for reads of our own (see datagram_received)
+                self._drain_socket.setblocking(False)
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         # asyncio's selector datagram transport does not subclass DatagramTransport.
@@ -610,6 +628,23 @@ class UdpLink(Link, asyncio.DatagramProtocol):
         self.tx_impairment = Impairment(config, seed=2 * seed + 1, time_scale=time_scale)
 
     def datagram_received(self, data: bytes, addr: tuple[Any, ...]) -> None:
+        self._take(data, addr)
+        drain = self._drain_socket
+        if drain is None:
+            return
+        for _ in range(DRAIN_MAX_DATAGRAMS):
+            if self._closed:
+                return
+            try:
+                data, addr = drain.recvfrom(_MAX_UDP_BYTES)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError as exc:
+                self._socket_error(exc)
+                return
+            self._take(data, addr)
+
+    def _take(self, data: bytes, addr: tuple[Any, ...]) -> None:
         if self._closed:
             return
         self.stats.rx_bytes += len(data)
@@ -664,6 +699,8 @@ class UdpLink(Link, asyncio.DatagramProtocol):
 
     def _close_transports(self) -> None:
         assert self._transport is not None
+        if self._drain_socket is not None:
+            self._drain_socket.close()
         self._transport.close()
 
 
@@ -789,14 +826,16 @@ async def open_link(
     packet_tap: PacketTap | None = None,
     signing: SigningConfig | None = None,
     bind_sources: bool = False,
+    receive_buffer_bytes: int | None = None,
 ) -> Link:
     """Open a link for a connection string (``udpin:``, ``udpout:``, ``udp:``, ``tcp:``, ``tcpin:``).
 
     ``source_system`` / ``source_component`` are the ids this link packs with; ``clock``
     timestamps heartbeats in ``stats``; ``name`` (default: the URL) appears in logs and errors;
     ``packet_tap`` sees every frame; ``signing`` signs the link; ``bind_sources`` binds each sender
-    to the address or connection it was first heard on (all three in the module docstring).
-    Raises ValueError for a bad URL and LinkOpenError when binding or connecting fails.
+    to the address or connection it was first heard on (all three in the module docstring);
+    ``receive_buffer_bytes`` asks for that socket receive buffer on a UDP link (a link carrying a
+    fleet: :data:`SHARED_RECEIVE_BUFFER_BYTES`). Raises ValueError for a bad URL and LinkOpenError when binding or connecting fails.
     """
     spec = parse_connection(url)
     kind = UdpLink if spec.scheme in ("udpin", "udpout") else TcpLink
@@ -811,5 +850,7 @@ async def open_link(
         signing=signing,
         bind_sources=bind_sources,
     )
+    if isinstance(link, UdpLink):
+        link.receive_buffer_bytes = receive_buffer_bytes
     await link._open()
     return link

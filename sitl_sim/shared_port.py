@@ -18,7 +18,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 
 from protocol.dialect import mavlink
-from protocol.link import Address, Message, UdpLink, open_link
+from protocol.link import SHARED_RECEIVE_BUFFER_BYTES, Address, Message, UdpLink, open_link
 from protocol.link_stats import LinkStats
 from protocol.signing import SigningConfig, SigningMAVLink
 
@@ -85,7 +85,8 @@ class SharedPort:
         a received message to the vehicle at ``index``, ``clock`` is sim time. LinkOpenError if it cannot bind."""
         port = cls(system_ids, deliver=deliver, clock=clock)
         link = await open_link(url, source_system=system_ids[0], source_component=mavlink.MAV_COMP_ID_AUTOPILOT1,
-                               on_message=port.on_message, name=f"shared port {url}", signing=signing)
+                               on_message=port.on_message, name=f"shared port {url}", signing=signing,
+                               receive_buffer_bytes=SHARED_RECEIVE_BUFFER_BYTES)
         assert isinstance(link, UdpLink)
         port.link = link
         port.voices = [PortVoice(port, sysid) for sysid in system_ids]
