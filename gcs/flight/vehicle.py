@@ -1,7 +1,7 @@
 """One autopilot on one MAVLink link: bound to it, its telemetry, waits on its state, its setpoints.
 
-A :class:`Vehicle` is bound to the first autopilot that answers on its link (see
-:class:`gcs.flight.fleet.Fleet`): a HEARTBEAT whose ``autopilot`` is not MAV_AUTOPILOT_INVALID
+A :class:`Vehicle` is bound to the autopilot the fleet assigns it (see :class:`gcs.flight.fleet.Fleet`
+and :mod:`gcs.flight.roster`): one whose HEARTBEAT's ``autopilot`` is not MAV_AUTOPILOT_INVALID
 and whose ``type`` is a vehicle, not a GCS, camera, gimbal or companion computer. From then on
 it keeps the state of that (system id, component id) (:class:`gcs.flight.telemetry.VehicleTelemetry`)
 and ignores everyone else.
@@ -43,7 +43,7 @@ from collections.abc import Callable
 from gcs.defaults import DEFAULT_RATE_HZ
 from gcs.flight.ground_station import GCS_COMPONENT_ID, GCS_HEARTBEAT_INTERVAL_S
 from gcs.flight.setpoints import SetpointSource, SetpointStream
-from gcs.flight.telemetry import DECODERS, VehicleTelemetry, is_autopilot_heartbeat
+from gcs.flight.telemetry import DECODERS, VehicleTelemetry
 from protocol.defaults import GCS_SYSTEM_ID
 from protocol.dialect import mavlink
 from protocol.frames import GeoPoint
@@ -219,8 +219,6 @@ class Vehicle(VehicleTelemetry):
         self.silence_timeout_s = silence_timeout_s
         self.link: Link | None = None
         self.setpoints = SetpointStream(self, self.send)
-        self.heard_system_ids: set[int] = set()
-        self.heard_others: dict[tuple[int, int], int] = {}  # (system, component) -> MAV_TYPE, before binding
         self.on_update: Callable[[Vehicle], None] | None = None  # called with self after every message
         self.guard: Problem | None = None
         self.released: str | None = None
@@ -261,12 +259,6 @@ class Vehicle(VehicleTelemetry):
         in wall time (command ACKs); see :meth:`gcs.flight.vehicle_clock.VehicleClock.wall_timeout_s`."""
         return self.clock.wall_timeout_s(vehicle_s)
 
-    def accepts_heartbeat(self, msg: Message) -> bool:
-        """Whether ``msg`` is the HEARTBEAT of the autopilot this vehicle should bind to."""
-        if not is_autopilot_heartbeat(msg):
-            return False
-        return self.expected_system_id is None or msg.get_srcSystem() == self.expected_system_id
-
     def bind(self, heartbeat: Message) -> None:
         """Follow the autopilot that sent ``heartbeat`` from now on, and watch it for silence (which
         fails every pending wait, see :meth:`when`)."""
@@ -287,13 +279,7 @@ class Vehicle(VehicleTelemetry):
 
     def _on_message(self, msg: Message) -> None:
         kind = msg.get_type()
-        if self.system_id is None:
-            if kind == "HEARTBEAT" and is_autopilot_heartbeat(msg):
-                self.heard_system_ids.add(msg.get_srcSystem())
-            elif kind == "HEARTBEAT":
-                self.heard_others[(msg.get_srcSystem(), msg.get_srcComponent())] = msg.type
-            return
-        if msg.get_srcSystem() != self.system_id:
+        if msg.get_srcSystem() != self.system_id:  # not bound yet, or another system's
             return
         self.rx_wall_s = time.monotonic()
         rejected = self.rejected_messages

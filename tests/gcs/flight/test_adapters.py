@@ -22,6 +22,7 @@ from gcs.flight.adapters.ardupilot import ArduCopterAdapter
 from gcs.flight.adapters.base import CommandRefused, FlightSettings, StartupTimeout, UnsupportedAutopilot, climb_source
 from gcs.flight.adapters.px4 import OFFBOARD_ATTEMPTS, Px4Adapter
 from gcs.flight.fleet import Fleet
+from gcs.flight.link_router import LinkRouter
 from gcs.flight.run import FlightFailed, FormationFlight, RunConfig
 from gcs.flight.setpoints import SETPOINT_FRAME, SETPOINT_TYPE_MASK
 from gcs.flight.vehicle import DuplicateSystemId, NoHeartbeat, Vehicle, VehicleError, VehicleTimeout
@@ -183,13 +184,18 @@ def _origin_message(east_north_up_m: tuple[float, float, float]) -> Any:
                                                int(round(float(alt) * 1000)), 0)
 
 
-def test_only_an_autopilot_heartbeat_binds():
-    vehicle = Vehicle("udpout:127.0.0.1:9", fleet_origin=ORIGIN)
-    gcs = _received(_heartbeat(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID), 255, 190)
-    camera = _received(_heartbeat(M.MAV_TYPE_CAMERA, M.MAV_AUTOPILOT_INVALID), 3, M.MAV_COMP_ID_CAMERA)
-    companion = _received(_heartbeat(M.MAV_TYPE_ONBOARD_CONTROLLER, M.MAV_AUTOPILOT_PX4), 3, 191)
-    autopilot = _received(_heartbeat(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4), 3)
-    assert [vehicle.accepts_heartbeat(m) for m in (gcs, camera, companion, autopilot)] == [False, False, False, True]
+def test_only_an_autopilot_heartbeat_is_taken_for_a_vehicle():
+    heard = []
+    router = LinkRouter(url="udpin:127.0.0.1:9", network="", index=0, on_autopilot=heard.append)
+    router.link = type("BoundLink", (), {"bound_sources": {(3, 1): ("127.0.0.1", 14540)}})()
+    for msg in (_received(_heartbeat(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID), 255, 190),
+                _received(_heartbeat(M.MAV_TYPE_CAMERA, M.MAV_AUTOPILOT_INVALID), 3, M.MAV_COMP_ID_CAMERA),
+                _received(_heartbeat(M.MAV_TYPE_ONBOARD_CONTROLLER, M.MAV_AUTOPILOT_PX4), 3, 191),
+                _received(_heartbeat(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4), 3)):
+        router(msg)
+    assert [(h.system_id, h.component_id, h.origin) for h in heard] == [(3, 1, "127.0.0.1:14540")]
+    assert router.heard_non_autopilots == {(255, 190): M.MAV_TYPE_GCS, (3, M.MAV_COMP_ID_CAMERA): M.MAV_TYPE_CAMERA,
+                                           (3, 191): M.MAV_TYPE_ONBOARD_CONTROLLER}
 
 
 def test_fleet_position_and_setpoints_use_the_vehicles_own_origin():
