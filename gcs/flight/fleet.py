@@ -40,7 +40,7 @@ from gcs.flight.vehicle import (DEFAULT_SILENCE_TIMEOUT_S, SILENCE_CHECK_PERIOD_
 from protocol.defaults import GCS_SYSTEM_ID
 from protocol.dialect import mavlink
 from protocol.frames import GeoPoint, ned_to_enu
-from protocol.link import Link, PacketTap, UdpLink
+from protocol.link import Link, Message, PacketTap, UdpLink
 from protocol.signing import SigningConfig
 
 
@@ -248,6 +248,12 @@ class Fleet:
     def other_systems(self) -> list[OtherSystem]:
         """The autopilots heard that the formation does not fly (late ones included), by link and system id."""
         return [other for router in self.routers for _, other in sorted(router.others.items())]
+
+    def watch_others(self, callback: Callable[[str, Message], None] | None) -> None:
+        """Call ``callback(network, message)`` with every message of an other system from now on (None: stop);
+        e.g. their GLOBAL_POSITION_INT, for obstacles."""
+        for router in self.routers:
+            router.on_other_message = callback
 
     def _missing(self, *, per_link: bool, count: int, expected: Sequence[int | None] | None,
                  wanted: Sequence[VehicleId] | None, timeout_s: float) -> str:

@@ -1,7 +1,8 @@
 """Fly a scenario's formation over MAVLink (``gcs run``), on simulated or real vehicles.
 
-Connect one link per vehicle (default ``udpout:127.0.0.1:<base port + i>``, what
-``sitl-fleet`` serves), bind each to its autopilot, let each vehicle's adapter
+Connect the links (default one per vehicle, ``udpout:127.0.0.1:<base port + i>``, what
+``sitl-fleet`` serves; any link may carry several vehicles, :mod:`gcs.flight.roster`), bind each
+vehicle to its autopilot, let each vehicle's adapter
 (:mod:`gcs.flight.adapters`) take it to z_d, then fly the formation (:mod:`gcs.formation.controller`) and
 land everyone: at the end of the scenario, on an error, or on Ctrl-C / SIGTERM / SIGHUP.
 

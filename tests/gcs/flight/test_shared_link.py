@@ -95,8 +95,11 @@ def test_one_url_carries_the_whole_fleet_and_the_autopilots_not_flown_are_listed
                 assert [v.system_id for v in fleet] == [1, 2, 3]
                 others = fleet.other_systems()
                 assert [(o.heard.system_id, o.late) for o in others] == [(9, False)]
+                seen = []
+                fleet.watch_others(lambda network, msg: seen.append((network, msg.get_srcSystem())))
                 async with _autopilots(port, [12]):  # after the start: reported, not flown
                     await asyncio.sleep(0.2)
+                assert ("", 9) in seen and ("", 12) in seen and not {s for _, s in seen} & {1, 2, 3}
                 assert [(o.heard.system_id, o.late) for o in fleet.other_systems()] == [(9, False), (12, True)]
                 assert fleet.other_systems()[1].messages["HEARTBEAT"].get_srcSystem() == 12
                 assert len(fleet) == 3
