@@ -119,6 +119,8 @@ def _run(args: argparse.Namespace) -> int:
         if len(urls) > n:
             raise ValueError(f"scenario {scenario.name!r} has {n} vehicles but --connect gave {len(urls)} URLs")
         vehicle_ids = args.vehicles
+        if vehicle_ids is not None and len(vehicle_ids) != n:
+            raise ValueError(f"scenario {scenario.name!r} has {n} vehicles but --vehicles names {len(vehicle_ids)}")
         if vehicle_ids is not None:
             known = set(networks or [""])
             unknown = [f"{net}:{sysid}" for net, sysid in vehicle_ids if net not in known]

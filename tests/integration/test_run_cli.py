@@ -10,7 +10,14 @@ from gcs.scenarios.scenario import load_scenario
 
 @pytest.mark.parametrize("argv, message", [
     (["run", "paper-nine"], "unknown scenario"),
-    (["run", "paper-three-continuous", "--connect", "udpout:127.0.0.1:14540"], "has 3 vehicles but --connect gave 1"),
+    (["run", "paper-three-continuous", "--connect", *(f"udpout:127.0.0.1:{14540 + i}" for i in range(4))],
+     "has 3 vehicles but --connect gave 4"),
+    (["run", "paper-three-continuous", "--vehicles", "1,2,1"], "a vehicle is named twice"),
+    (["run", "paper-three-continuous", "--vehicles", "1,2"], "has 3 vehicles but --vehicles names 2"),
+    (["run", "paper-three-continuous", "--vehicles", "east:1,east:2,east:3"], "NAME:SYSID needs --network"),
+    (["run", "paper-three-continuous", "--network", "udpout:127.0.0.1:14540"], "expected NAME=URL"),
+    (["run", "paper-three-continuous", "--network", "a=udpout:127.0.0.1:14540", "--network", "a=udpin:0.0.0.0:1"],
+     "a network is named twice"),
     (["run", "paper-case1", "--connect", "serial:/dev/ttyUSB0"], "unknown scheme"),
     (["run", "paper-case1", "--rate-hz", "0"], "must be a positive number"),
     (["run", "paper-case1", "--base-port", "70000"], "port must be within"),
