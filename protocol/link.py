@@ -110,8 +110,8 @@ DROP_REPORT_INTERVAL_S = 5.0  # at most one warning per link this often about fr
 MAX_DATAGRAM_BYTES = 1472
 # A socket that carries a fleet takes a burst of every vehicle's replies at once (a start-up's
 # commands to 150 vehicles): the default buffer (212 KiB, a few hundred small datagrams) overflows
-# and the kernel drops them (Udp RcvbufErrors). Asked for with ``receive_buffer_bytes``; the kernel
-# caps it at net.core.rmem_max.
+# and the kernel drops them (Udp RcvbufErrors). Asked for with ``receive_buffer_bytes`` or
+# UdpLink.carry_fleet; the kernel caps it at net.core.rmem_max.
 SHARED_RECEIVE_BUFFER_BYTES = 4 * 1024 * 1024
 # asyncio reads one datagram per socket per pass of its loop: a socket that carries a fleet (opened
 # with receive_buffer_bytes) is drained of up to this many more at each wake-up, or a busy loop (a
@@ -513,11 +513,18 @@ class UdpLink(Link, asyncio.DatagramProtocol):
         except OSError as exc:
             raise LinkOpenError(f"cannot open {spec}: {exc}") from exc
         if self.receive_buffer_bytes is not None:
-            sock = self._transport.get_extra_info("socket") if self._transport is not None else None
-            if sock is not None:
-                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, self.receive_buffer_bytes)
-                self._drain_socket = sock.dup()  # the same socket, for reads of our own (see datagram_received)
-                self._drain_socket.setblocking(False)
+            self.carry_fleet(self.receive_buffer_bytes)
+
+    def carry_fleet(self, receive_buffer_bytes: int = SHARED_RECEIVE_BUFFER_BYTES) -> None:
+        """Make this link fit to carry many vehicles: ask for ``receive_buffer_bytes`` of socket buffer
+        and drain the socket at each wake-up (see :data:`DRAIN_MAX_DATAGRAMS`). A link of one vehicle
+        is better without: behind its clock, it drops stale datagrams rather than queue seconds of them."""
+        self.receive_buffer_bytes = receive_buffer_bytes
+        sock = self._transport.get_extra_info("socket") if self._transport is not None else None
+        if sock is not None and self._drain_socket is None:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, receive_buffer_bytes)
+            self._drain_socket = sock.dup()  # the same socket, for reads of our own (see datagram_received)
+            self._drain_socket.setblocking(False)
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         # asyncio's selector datagram transport does not subclass DatagramTransport.

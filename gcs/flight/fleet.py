@@ -231,6 +231,8 @@ class Fleet:
             router.on_autopilot = None
             router.on_clash = self._clash
         self._packed_links = [r.link for r in self.routers if len(r.vehicles) > 1 and isinstance(r.link, UdpLink)]
+        for link in self._packed_links:
+            link.carry_fleet()  # a burst of every vehicle's replies at once must not overflow it
 
     def _clash(self, heard: HeardAutopilot) -> None:
         """A second autopilot with a vehicle's id (another component) spoke after the assignment."""

@@ -47,7 +47,7 @@ from gcs.flight.telemetry import DECODERS, VehicleTelemetry
 from protocol.defaults import GCS_SYSTEM_ID
 from protocol.dialect import mavlink
 from protocol.frames import GeoPoint
-from protocol.link import SHARED_RECEIVE_BUFFER_BYTES, Link, Message, PacketTap, open_link
+from protocol.link import Link, Message, PacketTap, open_link
 from protocol.signing import SigningConfig
 
 logger = logging.getLogger(__name__)
@@ -192,11 +192,9 @@ async def open_gcs_link(url: str, *, on_message: Callable[[Message], None], pack
                         gcs_system_id: int = GCS_SYSTEM_ID, signing: SigningConfig | None = None) -> Link:
     """The ground station's link for ``url``: its ids ``gcs_system_id``/MAV_COMP_ID_MISSIONPLANNER, and
     every sender bound to the address or connection it was first heard on (``bind_sources``, see
-    :mod:`protocol.link`), so that nobody else can speak for a vehicle; signed with ``signing`` if given;
-    a UDP link's receive buffer large enough for a fleet's burst (any link may carry many vehicles)."""
+    :mod:`protocol.link`), so that nobody else can speak for a vehicle; signed with ``signing`` if given."""
     return await open_link(url, source_system=gcs_system_id, source_component=GCS_COMPONENT_ID,
-                           on_message=on_message, packet_tap=packet_tap, signing=signing, bind_sources=True,
-                           receive_buffer_bytes=SHARED_RECEIVE_BUFFER_BYTES)
+                           on_message=on_message, packet_tap=packet_tap, signing=signing, bind_sources=True)
 
 
 class Vehicle(VehicleTelemetry):
