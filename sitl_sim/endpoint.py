@@ -3,7 +3,11 @@
 The endpoint holds the vehicle's link and hands each decoded message to the part that
 answers it: commands (:mod:`sitl_sim.commands`), setpoints (:mod:`sitl_sim.setpoints`),
 parameters (:mod:`sitl_sim.param_server`), stream requests (:mod:`sitl_sim.streams`),
-missions, fences and rally points (:mod:`sitl_sim.mission_server`), FTP (:mod:`sitl_sim.ftp`);
+missions, fences and rally points (:mod:`sitl_sim.mission_server`), FTP (:mod:`sitl_sim.ftp`),
+ADS-B traffic (ADSB_VEHICLE from a receiver on its link, or :meth:`VehicleEndpoint.hear_adsb` from
+the fleet's world, forwarded as the family does, :class:`sitl_sim.traffic.AdsbRelay`: at once, or
+as the ADSB_VEHICLE stream once asked for); the reports of a target to follow (FOLLOW_TARGET,
+GLOBAL_POSITION_INT: :mod:`sitl_sim.follow`);
 it sends their replies, the autopilot's events as STATUSTEXT,
 and on every tick the telemetry that is due (:mod:`sitl_sim.telemetry`, built from the
 fleet's state, which the endpoint reads and never integrates). What differs between
@@ -16,15 +20,20 @@ they reach the endpoint; the endpoint only tells the ground station, in one STAT
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
+
+import numpy as np
 
 from protocol.autopilot_family import MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME
 from protocol.dialect import mavlink as M
-from protocol.frames import GeoPoint, enu_to_geodetic, used_fields
+from protocol.frames import GeoPoint, enu_to_geodetic, ned_to_enu, used_fields
 from protocol.link import Link
+from protocol.track_report import TrackReport, adsb_vehicle_message, report_from_message, report_problem
 from sitl_sim.autopilot import Autopilot
 from sitl_sim.battery import Battery
 from sitl_sim.commands import CommandHandler, follow_up_message
+from sitl_sim.follow import TargetFix
 from sitl_sim.ftp import ftp_reply
 from sitl_sim.links import LinkGroup
 from sitl_sim.mission_server import MissionServer
@@ -33,6 +42,7 @@ from sitl_sim.shared_port import PortVoice
 from sitl_sim.setpoints import BadCoordinates, global_target, local_target
 from sitl_sim.streams import DUE_TOLERANCE_S, StreamSchedule
 from sitl_sim.telemetry import PhysicalState, VehicleTelemetry
+from sitl_sim.traffic import AdsbRelay
 
 # At most one STATUSTEXT about packets dropped for their signature per this much sim time
 # (one per packet would flood the link a ground station without the key is reading); the
@@ -79,7 +89,11 @@ class VehicleEndpoint:
         self._global_frames = facts.global_frames
         self.telemetry = VehicleTelemetry(autopilot=autopilot, home=self.home, home_enu_m=self.home_enu_m,
                                           battery=Battery(read_consumed_mah))
+        self.adsb = AdsbRelay(facts.adsb_forwarding)
+        self.adsb_forwarded = 0  # ADSB_VEHICLE messages sent
         builders = self.telemetry.builders
+        # Both have the stream (PX4 ACKs its interval too); only a streaming family has anything for it.
+        builders[M.MAVLINK_MSG_ID_ADSB_VEHICLE] = self._adsb_stream
         self.streams = StreamSchedule(
             defaults_s=default_intervals_s if default_intervals_s is not None else facts.default_intervals_s,
             builders=builders, clock=clock, say=lambda text: autopilot.say(M.MAV_SEVERITY_WARNING, text),
@@ -106,6 +120,9 @@ class VehicleEndpoint:
             **{msg_id: self._on_mission for msg_id in MissionServer.message_ids},
             M.MAVLINK_MSG_ID_PING: self._on_ping,
             M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: self._on_ftp,
+            M.MAVLINK_MSG_ID_ADSB_VEHICLE: self._on_adsb_vehicle,
+            M.MAVLINK_MSG_ID_FOLLOW_TARGET: self._on_target_report,
+            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._on_target_report,
         }
 
     # Set by the fleet when the vehicle signs: packets its links dropped for their signature so far.
@@ -227,12 +244,46 @@ class VehicleEndpoint:
     def _on_ftp(self, msg: M.MAVLink_message) -> None:
         self.link.send(ftp_reply(msg))
 
+    def _on_target_report(self, msg: M.MAVLink_message) -> None:
+        # Decoded as the ground station decodes them (protocol.track_report); what no track can use,
+        # and the (0, 0) a sender without a fix puts in, is dropped as AP_Follow drops it.
+        report = report_from_message(msg)
+        if report is None or report_problem(report) is not None or (report.lat_deg == 0 and report.lon_deg == 0):
+            return
+        fix = TargetFix(pos_enu_m=report.pos_enu_m(self.fleet_origin), vel_enu_mps=report.vel_enu_mps(),
+                        heading_rad=_heading_rad(msg), received_s=self.clock(), source=report.source,
+                        vel_field_enu_mps=_vel_field_enu_mps(msg))
+        self.autopilot.hear_target(fix, msg.get_srcSystem())
+
     def _on_mission(self, msg: M.MAVLink_message) -> None:
         for reply in self.mission.handle(msg, self.clock()):
             self.link.send(reply)
         self.flush_events()
 
+    def _on_adsb_vehicle(self, msg: M.MAVLink_message) -> None:
+        # An ADS-B receiver speaks MAVLink on one of the autopilot's ports: what it sends is what it heard.
+        self.hear_adsb([report_from_message(msg)], self.clock())
+
     # ----- sending -----
+    def hear_adsb(self, reports: list[TrackReport], now_s: float) -> None:
+        """The vehicle's ADS-B receiver hears ``reports`` at sim time ``now_s``: a family that forwards as it
+        hears sends them at once; a streaming one when its ADSB_VEHICLE stream is due."""
+        self.adsb.heard(reports, now_s)
+        kept_flags = self.adsb.forwarding.kept_flags
+        for report in self.adsb.fresh():
+            msg = adsb_vehicle_message(self.link.mav, report)
+            if kept_flags is not None:
+                msg.flags &= kept_flags
+            self.link.send(msg)
+            self.adsb_forwarded += 1
+
+    def _adsb_stream(self, now_s: float, state: PhysicalState) -> M.MAVLink_message | None:
+        report = self.adsb.next_report(now_s)
+        if report is None:
+            return None
+        self.adsb_forwarded += 1
+        return adsb_vehicle_message(self.link.mav, report)
+
     def flush_events(self) -> None:
         """Send the autopilot's pending events as STATUSTEXT."""
         ap = self.autopilot
@@ -267,3 +318,25 @@ class VehicleEndpoint:
             self._next_signing_report_s = now_s + SIGNING_REPORT_INTERVAL_S
         else:
             self._next_signing_report_s = now_s + SIGNING_CHECK_INTERVAL_S
+
+
+_FOLLOW_TARGET_ATTITUDE = 1 << 3  # FOLLOW_TARGET.est_capabilities: attitude_q holds an estimate
+
+
+def _vel_field_enu_mps(msg: M.MAVLink_message) -> np.ndarray | None:
+    """FOLLOW_TARGET's velocity field in the fleet frame whatever its est_capabilities say (None: not finite)."""
+    if msg.get_msgId() != M.MAVLINK_MSG_ID_FOLLOW_TARGET or not all(map(math.isfinite, msg.vel)):
+        return None
+    return ned_to_enu(np.array(msg.vel, float))
+
+
+def _heading_rad(msg: M.MAVLink_message) -> float | None:
+    """The heading a target report carries, from north clockwise (None: unknown): GLOBAL_POSITION_INT's
+    ``hdg``, FOLLOW_TARGET's attitude quaternion's yaw when its est_capabilities say it holds one."""
+    if msg.get_msgId() == M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+        return math.radians(msg.hdg * 0.01) if msg.hdg <= 36000 else None
+    if not msg.est_capabilities & _FOLLOW_TARGET_ATTITUDE:
+        return None
+    w, x, y, z = msg.attitude_q
+    heading = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return heading if math.isfinite(heading) else None

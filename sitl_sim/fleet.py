@@ -56,6 +56,8 @@ from sitl_sim.param_table import ParamRejected
 from sitl_sim.shared_port import PortVoice, SharedPort
 from sitl_sim.sim import MIN_STEPS_PER_FASTEST_TIME_CONSTANT, QuadrotorFleet, hover_state
 from sitl_sim.telemetry import FleetTelemetry
+from sitl_sim.traffic import ScriptedSender, TrafficError
+from sitl_sim.world import FleetWorld
 
 logger = logging.getLogger(__name__)
 
@@ -65,6 +67,8 @@ DEFAULT_LOOP_HZ = 40.0
 RTF_REPORT_BELOW = 0.95
 RTF_WINDOW_S = 5.0
 MIN_SLEEP_S = 0.001
+STALLED_SPEEDUP = 1.0
+"""Lock-step pace while a ground station is stalled (``--speedup`` bounds it too)."""
 SETPOINT_MESSAGE_IDS = frozenset({mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,
                                   mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT})
 
@@ -133,6 +137,9 @@ class FleetConfig:
     lockstep_timeout_s: float = DEFAULT_TIMEOUT_S  # wall time a silent GCS holds the fleet before it goes on
     boot: str = DEFAULT_BOOT  # how the autopilots boot: sitl_sim.boot.BOOT_CHOICES
     firmware_streams: bool = False  # unasked, stream at the firmware's default rates (unless streams_hz is given)
+    world: tuple[ScriptedSender, ...] = ()  # the live world's scripted senders, see sitl_sim.world
+    world_start_s: float | None = 0.0  # sim time the world's clock starts; None: at world_start_altitude_m
+    world_start_altitude_m: float | None = None  # start when every vehicle is armed at this height, m
 
     def __post_init__(self) -> None:
         n = len(self.initial_positions_m)
@@ -269,6 +276,7 @@ class SitlFleet:
         self._holding: set[int] = set()  # the vehicles the waiter waits for
         self._rows: list[ReferenceRow | None] = [None] * len(self.autopilots)  # what sim.reference holds
         self.consumed_mah = np.zeros(len(self.autopilots))  # each battery's charge drawn, mAh
+        self.world: FleetWorld | None = None  # set by open() when the config has a live world
         self._refresh_states()
 
     @property
@@ -298,6 +306,13 @@ class SitlFleet:
                 counted = links or [voices[i].port.link]
                 endpoint.count_signing_rejects = lambda links=counted: sum(one.stats.signing_rejects for one in links)
             self.endpoints.append(endpoint)
+        if cfg.world:
+            try:
+                self.world = FleetWorld(cfg.world, self.endpoints, origin=cfg.origin, start_s=cfg.world_start_s,
+                                        start_altitude_m=cfg.world_start_altitude_m)
+            except TrafficError as exc:
+                await self.close()
+                raise FleetError(str(exc)) from exc
 
     async def _open_vehicle_links(self, index: int, signing: SigningConfig | None) -> list[Link]:
         """Vehicle ``index``'s own UDP link, and its TCP link if asked."""
@@ -456,6 +471,8 @@ class SitlFleet:
         for port in ports:  # the reports leave packed, before the rest is built
             port.link.uncork()
             port.link.cork()
+        if self.world is not None:  # after the reports; before the other streams, which forward its ADS-B
+            self.world.tick(now, heights_m=snapshot.state[:, 2].tolist(), armed=armed, radio_up=radio_up)
         for endpoint, state, up in zip(self.endpoints, states, radio_up):
             if up:
                 endpoint.send_due(now, state)
@@ -532,12 +549,19 @@ class SitlFleet:
         wall0, sim0 = loop.time(), self.sim.t_s
         start_wall, start_sim = wall0, sim0
         window_wall, window_sim = wall0, sim0
+        pace = speedup
         while not stop.is_set():
             if lockstep:
                 await self._wait_for_setpoints(stop)
+                # A stalled ground station's vehicles time out in real time, as they would for real:
+                # one that was only slow (a busy machine) answers again before its failsafe trips.
+                wanted = min(speedup, STALLED_SPEEDUP) if any(self.gate.stalled) else speedup
+                if wanted != pace:
+                    pace = wanted
+                    wall0, sim0 = loop.time(), self.sim.t_s
             self.tick()
             wall_now = loop.time()
-            delay = wall0 + (self.sim.t_s - sim0) / speedup - wall_now
+            delay = wall0 + (self.sim.t_s - sim0) / pace - wall_now
             if delay < -1.0 or (lockstep and delay < 0.0):
                 # Far behind (or, in lock-step, behind after a wait): re-anchor instead of bursting to catch up.
                 wall0, sim0 = wall_now, self.sim.t_s
@@ -580,6 +604,8 @@ class SitlFleet:
                      "packets")
         if self.dropped_in_outage:
             line += f"; {self.dropped_in_outage} packets received during outages ignored"
+        if self.world is not None:
+            line += f"; {self.world.summary()}"
         if self.config.signing_key is not None:
             line += f"; signing rejected {sum(link.stats.signing_rejects for link in self.links)} packets"
         streams = [s for s in self.setpoints if s.rate_hz is not None]
