@@ -1,7 +1,7 @@
 """One autopilot on one MAVLink link: bound to it, its telemetry, waits on its state, its setpoints.
 
-A :class:`Vehicle` is bound to the first autopilot that answers on its link (see
-:class:`gcs.flight.fleet.Fleet`): a HEARTBEAT whose ``autopilot`` is not MAV_AUTOPILOT_INVALID
+A :class:`Vehicle` is bound to the autopilot the fleet assigns it (see :class:`gcs.flight.fleet.Fleet`
+and :mod:`gcs.flight.roster`): one whose HEARTBEAT's ``autopilot`` is not MAV_AUTOPILOT_INVALID
 and whose ``type`` is a vehicle, not a GCS, camera, gimbal or companion computer. From then on
 it keeps the state of that (system id, component id) (:class:`gcs.flight.telemetry.VehicleTelemetry`)
 and ignores everyone else.
@@ -43,7 +43,7 @@ from collections.abc import Callable
 from gcs.defaults import DEFAULT_RATE_HZ
 from gcs.flight.ground_station import GCS_COMPONENT_ID, GCS_HEARTBEAT_INTERVAL_S
 from gcs.flight.setpoints import SetpointSource, SetpointStream
-from gcs.flight.telemetry import DECODERS, VehicleTelemetry, is_autopilot_heartbeat
+from gcs.flight.telemetry import DECODERS, VehicleTelemetry
 from protocol.defaults import GCS_SYSTEM_ID
 from protocol.dialect import mavlink
 from protocol.frames import GeoPoint
@@ -217,12 +217,12 @@ class Vehicle(VehicleTelemetry):
         self.silence_timeout_s = silence_timeout_s
         self.link: Link | None = None
         self.setpoints = SetpointStream(self, self.send)
-        self.heard_system_ids: set[int] = set()
-        self.heard_others: dict[tuple[int, int], int] = {}  # (system, component) -> MAV_TYPE, before binding
         self.on_update: Callable[[Vehicle], None] | None = None  # called with self after every message
         self.guard: Problem | None = None
         self.released: str | None = None
         self.gcs_heartbeat: Message | None = None  # the ground station's, sent each second of vehicle time
+        # On a link shared with other vehicles: called once the HEARTBEAT went out, to count it for all of them.
+        self.on_gcs_heartbeat_sent: Callable[[], None] | None = None
         self._next_gcs_heartbeat_s = -math.inf
         self.waits = StateWaits(self)
         self._watchdog: asyncio.Task[None] | None = None
@@ -257,12 +257,6 @@ class Vehicle(VehicleTelemetry):
         in wall time (command ACKs); see :meth:`gcs.flight.vehicle_clock.VehicleClock.wall_timeout_s`."""
         return self.clock.wall_timeout_s(vehicle_s)
 
-    def accepts_heartbeat(self, msg: Message) -> bool:
-        """Whether ``msg`` is the HEARTBEAT of the autopilot this vehicle should bind to."""
-        if not is_autopilot_heartbeat(msg):
-            return False
-        return self.expected_system_id is None or msg.get_srcSystem() == self.expected_system_id
-
     def bind(self, heartbeat: Message) -> None:
         """Follow the autopilot that sent ``heartbeat`` from now on, and watch it for silence (which
         fails every pending wait, see :meth:`when`)."""
@@ -283,13 +277,7 @@ class Vehicle(VehicleTelemetry):
 
     def _on_message(self, msg: Message) -> None:
         kind = msg.get_type()
-        if self.system_id is None:
-            if kind == "HEARTBEAT" and is_autopilot_heartbeat(msg):
-                self.heard_system_ids.add(msg.get_srcSystem())
-            elif kind == "HEARTBEAT":
-                self.heard_others[(msg.get_srcSystem(), msg.get_srcComponent())] = msg.type
-            return
-        if msg.get_srcSystem() != self.system_id:
+        if msg.get_srcSystem() != self.system_id:  # not bound yet, or another system's
             return
         self.rx_wall_s = time.monotonic()
         rejected = self.rejected_messages
@@ -336,6 +324,14 @@ class Vehicle(VehicleTelemetry):
         assert self.gcs_heartbeat is not None
         self._next_gcs_heartbeat_s = vehicle_time_s + GCS_HEARTBEAT_INTERVAL_S
         self.send(self.gcs_heartbeat)
+        if self.on_gcs_heartbeat_sent is not None:
+            self.on_gcs_heartbeat_sent()
+
+    def gcs_heartbeat_reached(self) -> None:
+        """The ground station's HEARTBEAT just went out on this vehicle's link (for another vehicle on it):
+        the next one this vehicle needs is due a second of its own time from now."""
+        if self.clock.time_s is not None:
+            self._next_gcs_heartbeat_s = self.clock.time_s + GCS_HEARTBEAT_INTERVAL_S
 
     def when(self, condition: Condition, *, timeout_s: float, what: str,
              problem: Problem | None = None) -> asyncio.Future[None]:
