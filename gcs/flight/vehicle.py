@@ -293,7 +293,7 @@ class Vehicle(VehicleTelemetry):
             return  # implausible: it proves nothing, not even that the vehicle is alive
         self.last_heard_wall_s = self.rx_wall_s
         t = self.clock.time_s
-        if (self.gcs_heartbeat is not None and t is not None
+        if (self.gcs_heartbeat is not None and t is not None and self.link is not None  # a replay has no link
                 and not 0.0 <= self._next_gcs_heartbeat_s - t <= GCS_HEARTBEAT_INTERVAL_S):
             # Due: one per second of its time (or its clock went back: the vehicle rebooted).
             self._send_gcs_heartbeat(t)
