@@ -129,6 +129,11 @@ _ARDUCOPTER_CLIMB = ("the personality spools up (MOT_SPOOL_TIME 0.5 s), then cli
                      "jerk-limited (PSC_JERK_Z) z-trajectory through its position controller, some 3 s more, which "
                      "is the position controller's business (another option's, issue #14 item 4), not the "
                      "personality's; a ground station waits for the altitude either way (ours with a margin)")
+_TAKEOFF_BELOW_HOME = (
+    "the firmware is undecided here (see 'How to read it': on the ground in one run, a hop in another, a late climb "
+    "in a third, and the hop reports 'Takeoff detected' and goes on to AUTO.LOITER); the personality does what "
+    "Navigator's Takeoff::set_takeoff_position says, a takeoff to where it is ('not descending'), so it stays on "
+    "the ground in AUTO.TAKEOFF")
 _PX4_CLIMB = ("the personality spools up (COM_SPOOLUP_TIME 1 s), then ramps its climb to MPC_TKO_SPEED over "
               "MPC_TKO_RAMP_T; PX4 also waits for its land detector's 'takeoff detected' and follows its jerk-limited "
               "auto trajectory (MPC_JERK_AUTO), and PX4 SIH took 10.7 s in one run and 19.6 s in another on this "
@@ -198,10 +203,10 @@ EXPLAINED: dict[tuple[str, str], str] = {
         "ALTITUDE", "ATTITUDE_QUATERNION", "ATTITUDE_TARGET", "DISTANCE_SENSOR", "ESTIMATOR_STATUS", "HIGHRES_IMU",
         "MISSION_CURRENT", "ODOMETRY", "OPEN_DRONE_ID_LOCATION", "OPEN_DRONE_ID_SYSTEM", "PING", "SCALED_PRESSURE",
         "SERVO_OUTPUT_RAW", "VIBRATION")},
-    ("px4", "landed states in the 10 s after the takeoff below home"): (
-        "the firmware is undecided here (see 'How to read it': on the ground in one run, a hop in another, a late "
-        "climb in a third); the personality does what Navigator's Takeoff::set_takeoff_position says, a takeoff to "
-        "where it is ('not descending'), so it stays on the ground"),
+    ("px4", "landed states in the 10 s after the takeoff below home"): _TAKEOFF_BELOW_HOME,
+    # The firmware that hopped detected its takeoff, finished it at once and went on to AUTO.LOITER.
+    ("px4", "mode after the takeoff below home"): _TAKEOFF_BELOW_HOME,
+    ("px4", "what the vehicle said after the takeoff below home"): _TAKEOFF_BELOW_HOME,
 }
 
 ARDUCOPTER_MODES = {"STABILIZE": 0, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9,
