@@ -151,8 +151,9 @@ def _source(table: _Table, allowed: tuple[str, ...]) -> str:
     return source
 
 
-def _system_id(table: _Table, key: str, default: object) -> int | None:
-    value = table.integer(key, default) if key in table.data else default
+def _system_id(table: _Table, key: str) -> int | None:
+    """The system id in ``key`` (1..255), None when the table has none."""
+    value = table.integer(key) if key in table.data else None
     if value is not None and not 1 <= value <= 255:
         raise table.error(key, f"must be a MAVLink system id (1..255), got {value!r}")
     return value
@@ -160,11 +161,7 @@ def _system_id(table: _Table, key: str, default: object) -> int | None:
 
 def _silences(table: _Table) -> tuple[tuple[float, float], ...]:
     windows = []
-    if "silences_s" not in table.data:
-        table.used.add("silences_s")
-        return ()
-    raw = table.data["silences_s"]
-    table.used.add("silences_s")
+    raw = table._get("silences_s", [])
     if not isinstance(raw, list):
         raise table.error("silences_s", f"must be a list of [start, end] pairs, got {raw!r}")
     for k, window in enumerate(raw):
@@ -179,7 +176,7 @@ def _silences(table: _Table) -> tuple[tuple[float, float], ...]:
 def parse_live_target(table: _Table) -> LiveTarget:
     """The live part of a ``[target]`` table whose kind is "live" (its script is parsed by the caller)."""
     source = _source(table, TARGET_SOURCES)
-    system_id = _system_id(table, "system_id", None)
+    system_id = _system_id(table, "system_id")
     if source == SOURCE_GLOBAL_POSITION and system_id is None:
         raise table.error("system_id", "is required for source \"global-position\" (whose position to follow)")
     return LiveTarget(source=source, system_id=system_id,
@@ -195,7 +192,7 @@ def parse_traffic(table: _Table, parse_script: Callable[[_Table], TargetModel]) 
     if source == SOURCE_ADSB and not 0 <= ident <= MAX_ICAO_ADDRESS:
         raise table.error("ident", f"must be a 24-bit ICAO address (0..{MAX_ICAO_ADDRESS:#x}), got {ident!r}")
     if source == SOURCE_GLOBAL_POSITION:
-        _system_id(table, "ident", None)
+        _system_id(table, "ident")
     callsign = table.string("callsign", "")
     if len(callsign) > 8 or not callsign.isascii():
         raise table.error("callsign", f"must be at most 8 ASCII characters (ADSB_VEHICLE's field), got {callsign!r}")
