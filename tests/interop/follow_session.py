@@ -32,6 +32,7 @@ class FollowSession:
         self.conn = mavutil.mavlink_connection(url, source_system=255, source_component=190)
         self.sysid, self.speedup, self.encoding, self.lead_source = sysid, speedup, encoding, lead_source
         self.position: M.MAVLink_message | None = None
+        self.local: M.MAVLink_message | None = None
         self.texts: list[str] = []
         self.home: GeoPoint | None = None
         self.heartbeat: M.MAVLink_message | None = None
@@ -43,6 +44,7 @@ class FollowSession:
             self._heartbeat()
         self.pump(STEP_TIMEOUT_S * 2, lambda m: m.get_type() == "HEARTBEAT")
         self.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 100_000)
+        self.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 100_000)
         self.pump(STEP_TIMEOUT_S, lambda m: self.home is not None)
 
     def _heartbeat(self) -> None:
@@ -67,6 +69,8 @@ class FollowSession:
                 self.position = msg
                 if self.home is None and (msg.lat, msg.lon) != (0, 0):  # (0, 0): no fix yet
                     self.home = GeoPoint(msg.lat * 1e-7, msg.lon * 1e-7, (msg.alt - msg.relative_alt) * 1e-3)
+            elif msg.get_type() == "LOCAL_POSITION_NED":
+                self.local = msg
             elif msg.get_type() == "STATUSTEXT":
                 self.texts.append(msg.text)
             elif msg.get_type() == "HEARTBEAT":
@@ -142,11 +146,20 @@ class FollowSession:
         return decode_param_value(reply.param_value, reply.param_type, self.encoding)
 
     def vehicle_enu_m(self) -> np.ndarray:
-        """Where the vehicle is now, from home (fleet ENU, m)."""
+        """Where the vehicle is now (fleet ENU, m): east and north from the home this session
+        took at the first fix, up as the height above the vehicle's local origin.
+
+        Up is what the firmware holds: PX4's follow task keeps local z at -FLW_TGT_HT. Neither
+        the GPS altitude against the first fix nor the height above home (set again at arming)
+        is: SIH's altitude estimate moves a metre or two between boot and arming (seen: 1.2 m
+        and 1.5 m).
+        """
         self.pump(0.5)
         assert self.position is not None and self.home is not None
         p = self.position
-        return geodetic_to_enu(p.lat * 1e-7, p.lon * 1e-7, p.alt * 1e-3, self.home).reshape(3)
+        east, north, _ = geodetic_to_enu(p.lat * 1e-7, p.lon * 1e-7, p.alt * 1e-3, self.home).reshape(3)
+        assert self.local is not None, "no LOCAL_POSITION_NED from the vehicle"
+        return np.array([east, north, -self.local.z])
 
     def relative_alt_m(self) -> float:
         self.pump(0.2)
