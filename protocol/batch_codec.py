@@ -192,7 +192,7 @@ def _payloads(msg_class: MessageClass, layout: _Layout, rows: np.ndarray) -> np.
     payload = np.zeros(len(rows), dtype=layout.dtype)
     names = msg_class.fieldnames
     floats = rows[:, layout.float_columns]
-    with np.errstate(over="ignore"):
+    with np.errstate(over="ignore", invalid="ignore"):
         singles = floats.astype(np.float32)  # IEEE round to nearest even, as struct.pack('<f') does
     # struct.pack('<f') refuses a finite double that rounds to infinity; it keeps inf and NaN.
     overflow = np.isinf(singles) & np.isfinite(floats)
@@ -350,7 +350,8 @@ def unpack_frames(msg_class: MessageClass, frames: Sequence[bytes]) -> UnpackedF
     valid &= _crc_with_extra(data, counted, msg_class.crc_extra) == received_crc
     payload = np.ascontiguousarray(data[:, HEADER_BYTES - 1:HEADER_BYTES - 1 + size]).view(layout.dtype)[:, 0]
     fields = np.empty((n, len(names)))
-    for k, name in enumerate(names):
-        fields[:, k] = payload[name]
+    with np.errstate(invalid="ignore"):  # a signalling NaN comes out quiet, as from struct.unpack('<f')
+        for k, name in enumerate(names):
+            fields[:, k] = payload[name]
     return UnpackedFrames(fields=fields, src_system=buf[:, 5].astype(np.int64),
                           src_component=buf[:, 6].astype(np.int64), seq=buf[:, 4].astype(np.int64), valid=valid)
