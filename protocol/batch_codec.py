@@ -29,6 +29,7 @@ import hashlib
 import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import chain
 from operator import attrgetter
 
 import numpy as np
@@ -137,19 +138,26 @@ def _crc_with_extra(data: np.ndarray, count: np.ndarray, crc_extra: int) -> np.n
 
 # --- the wire layout of each message ------------------------------------------------------------------------------
 
-_STRUCT_TO_NUMPY = {"B": "u1", "b": "i1", "H": "<u2", "h": "<i2", "I": "<u4", "i": "<i4", "Q": "<u8", "q": "<i8",
-                    "f": "<f4", "d": "<f8"}
+_STRUCT_TO_NUMPY = {"B": "u1", "b": "i1", "H": "<u2", "h": "<i2", "I": "<u4", "i": "<i4", "f": "<f4", "d": "<f8"}
+
+
+@dataclass(frozen=True)
+class _Run:
+    """Fields that lie side by side both on the wire and in a row, with one type: one numpy copy."""
+
+    name: str  # the run's field in the layout's structured dtype
+    columns: slice  # where the run's fields are in a row (``fieldnames`` order)
+    kind: str  # "f" float, "i" or "u" integer
+    low: float  # an integer run's range
+    high: float
 
 
 @dataclass(frozen=True)
 class _Layout:
-    """One message's payload as numpy sees it: pymavlink's wire order and each field's limits."""
+    """One message's payload as numpy sees it: pymavlink's wire order, in runs."""
 
-    dtype: np.dtype  # structured, packed, fields in ``ordered_fieldnames`` (wire) order
-    float_columns: tuple[int, ...]  # indices into ``fieldnames`` (the rows' order) of float fields
-    int_columns: tuple[int, ...]
-    int_low: np.ndarray  # (len(int_columns),) float64, each integer field's range
-    int_high: np.ndarray
+    dtype: np.dtype  # structured and packed, a sub-array field per run, runs in ``ordered_fieldnames`` (wire) order
+    runs: tuple[_Run, ...]
     header_tail: bytes  # the 3 msgid bytes that end the header
 
     @property
@@ -160,14 +168,24 @@ class _Layout:
 def _layout(msg_class: MessageClass) -> _Layout:
     letters = msg_class.unpacker.format.lstrip("<")
     assert len(letters) == len(msg_class.ordered_fieldnames), f"{msg_class.msgname} has an array field"
-    dtype = np.dtype([(name, _STRUCT_TO_NUMPY[letter]) for name, letter in zip(msg_class.ordered_fieldnames, letters)])
-    assert dtype.itemsize == msg_class.unpacker.size
-    floats = tuple(k for k, name in enumerate(msg_class.fieldnames) if dtype[name].kind == "f")
-    ints = tuple(k for k, name in enumerate(msg_class.fieldnames) if dtype[name].kind in "iu")
-    info = [np.iinfo(dtype[msg_class.fieldnames[k]]) for k in ints]
-    return _Layout(dtype=dtype, float_columns=floats, int_columns=ints,
-                   int_low=np.array([i.min for i in info], dtype=float),
-                   int_high=np.array([i.max for i in info], dtype=float),
+    # Each wire field as (its row column, its numpy type), grouped where both continue the previous one.
+    wire = [(msg_class.fieldnames.index(name), np.dtype(_STRUCT_TO_NUMPY[letter]))
+            for name, letter in zip(msg_class.ordered_fieldnames, letters)]
+    groups: list[list[tuple[int, np.dtype]]] = []
+    for column, dtype in wire:
+        if groups and groups[-1][-1][1] == dtype and groups[-1][-1][0] + 1 == column:
+            groups[-1].append((column, dtype))
+        else:
+            groups.append([(column, dtype)])
+    runs = []
+    for k, group in enumerate(groups):
+        dtype = group[0][1]
+        low, high = (-np.inf, np.inf) if dtype.kind == "f" else (np.iinfo(dtype).min, np.iinfo(dtype).max)
+        runs.append(_Run(name=f"run{k}", columns=slice(group[0][0], group[-1][0] + 1), kind=dtype.kind,
+                         low=float(low), high=float(high)))
+    structured = np.dtype([(run.name, group[0][1], (len(group),)) for run, group in zip(runs, groups)])
+    assert structured.itemsize == msg_class.unpacker.size
+    return _Layout(dtype=structured, runs=tuple(runs),
                    header_tail=struct.pack("<HB", msg_class.id & 0xFFFF, msg_class.id >> 16))
 
 
@@ -189,47 +207,46 @@ _SENDER_STATE = attrgetter("seq", "srcSystem", "srcComponent", "signing.sign_out
 
 def _payloads(msg_class: MessageClass, layout: _Layout, rows: np.ndarray) -> np.ndarray:
     """(N, size) uint8: each row packed as ``msg_class.unpacker.pack`` would, or BatchCodecError."""
-    payload = np.zeros(len(rows), dtype=layout.dtype)
-    names = msg_class.fieldnames
-    floats = rows[:, layout.float_columns]
-    with np.errstate(over="ignore", invalid="ignore"):
-        singles = floats.astype(np.float32)  # IEEE round to nearest even, as struct.pack('<f') does
-    # struct.pack('<f') refuses a finite double that rounds to infinity; it keeps inf and NaN.
-    overflow = np.isinf(singles) & np.isfinite(floats)
-    if overflow.any():
-        row, col = np.argwhere(overflow)[0]
-        raise BatchCodecError(f"{msg_class.msgname}: row {row} field {names[layout.float_columns[col]]} = "
-                              f"{floats[row, col]!r} is too large for a float32")
-    for k, column in enumerate(layout.float_columns):
-        payload[names[column]] = singles[:, k]
-    integers = np.trunc(rows[:, layout.int_columns])  # the int() the pymavlink path applies to a float
-    bad = ~((integers >= layout.int_low) & (integers <= layout.int_high))  # NaN fails both
-    if bad.any():
-        row, col = np.argwhere(bad)[0]
-        raise BatchCodecError(f"{msg_class.msgname}: row {row} field {names[layout.int_columns[col]]} = "
-                              f"{rows[row, layout.int_columns[col]]!r} is outside its integer type")
-    for k, column in enumerate(layout.int_columns):
-        payload[names[column]] = integers[:, k]
+    payload = np.empty(len(rows), dtype=layout.dtype)  # every byte is one run's
+    for run in layout.runs:
+        values = rows[:, run.columns]
+        if run.kind == "f":
+            with np.errstate(over="ignore", invalid="ignore"):
+                packed = values.astype(np.float32)  # IEEE round to nearest even, as struct.pack('<f') does
+            # struct.pack('<f') refuses a finite double that rounds to infinity; it keeps inf and NaN.
+            bad = np.isinf(packed) & np.isfinite(values)
+            why = "is too large for a float32"
+        else:
+            packed = np.trunc(values)  # the int() the pymavlink path applies to a float
+            bad = ~((packed >= run.low) & (packed <= run.high))  # NaN fails both
+            why = "is outside its integer type"
+        if bad.any():
+            row, col = np.argwhere(bad)[0]
+            raise BatchCodecError(f"{msg_class.msgname}: row {row} field "
+                                  f"{msg_class.fieldnames[run.columns.start + col]} = {values[row, col]!r} {why}")
+        payload[run.name] = packed
     return payload.view(np.uint8).reshape(len(rows), layout.size)
 
 
 def _sender_ids(msg_class: MessageClass, senders: Sequence[M.MAVLink]) -> tuple[np.ndarray, np.ndarray]:
     """(N, 3) int64 seq, srcSystem, srcComponent of each frame and (N,) bool signing, read as
     sequential ``pack`` calls would see them (a codec given twice sends seq, then seq + 1)."""
-    state = [_SENDER_STATE(mav) for mav in senders]
-    if len({id(mav) for mav in senders}) < len(senders):
+    state = np.fromiter(chain.from_iterable(map(_SENDER_STATE, senders)), dtype=np.int64,
+                        count=4 * len(senders)).reshape(len(senders), 4)
+    if len(set(map(id, senders))) < len(senders):
         following: dict[int, int] = {}
         for k, mav in enumerate(senders):
-            seq = following.get(id(mav), state[k][0])
-            state[k] = (seq, *state[k][1:])
+            seq = following.get(id(mav), state[k, 0])
+            state[k, 0] = seq
             following[id(mav)] = (seq + 1) & 0xFF
-    ids = np.array([s[:3] for s in state], dtype=np.int64).reshape(len(senders), 3)
-    if ((ids < 0) | (ids > 255)).any():
-        row = int(np.argwhere((ids < 0) | (ids > 255))[0, 0])
+    ids = state[:, :3]
+    outside = (ids < 0) | (ids > 255)
+    if outside.any():
+        row = int(np.argwhere(outside)[0, 0])
         raise BatchCodecError(f"{msg_class.msgname}: sender {row} has seq, srcSystem, srcComponent "
-                              f"{tuple(ids[row])}, outside 0..255")
-    signing = np.array([bool(s[3]) for s in state], dtype=bool)
-    for k in np.flatnonzero(signing):
+                              f"{tuple(ids[row].tolist())}, outside 0..255")
+    signing = state[:, 3] != 0
+    for k in np.flatnonzero(signing).tolist():
         if senders[k].signing.secret_key is None:
             raise BatchCodecError(f"{msg_class.msgname}: sender {k} signs outgoing frames but has no key")
     return ids, signing
@@ -351,7 +368,7 @@ def unpack_frames(msg_class: MessageClass, frames: Sequence[bytes]) -> UnpackedF
     payload = np.ascontiguousarray(data[:, HEADER_BYTES - 1:HEADER_BYTES - 1 + size]).view(layout.dtype)[:, 0]
     fields = np.empty((n, len(names)))
     with np.errstate(invalid="ignore"):  # a signalling NaN comes out quiet, as from struct.unpack('<f')
-        for k, name in enumerate(names):
-            fields[:, k] = payload[name]
+        for run in layout.runs:
+            fields[:, run.columns] = payload[run.name]
     return UnpackedFrames(fields=fields, src_system=buf[:, 5].astype(np.int64),
                           src_component=buf[:, 6].astype(np.int64), seq=buf[:, 4].astype(np.int64), valid=valid)
