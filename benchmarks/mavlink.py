@@ -1,8 +1,15 @@
-"""MAVLink costs: pack and parse per message (pymavlink), a UDP round trip through two links, and
-the exchange floor of a lock-step flight.
+"""MAVLink costs: pack and parse per message (pymavlink, and the batch path against it), a UDP
+round trip through two links, and the exchange floor of a lock-step flight.
 
 ``python -m benchmarks.mavlink``. Pack: ``Link.send``'s pymavlink ``msg.pack``; parse: the
-links' parser (robust parsing, MAVLink 2) on one frame; round trip: a test GCS link sends a
+links' parser (robust parsing, MAVLink 2) on one frame. Batch path: for each message
+:mod:`protocol.batch_codec` serves, one tick's frames for N senders (N = 250 and 1000, one
+codec per vehicle, unsigned) packed by ``pack_frames`` from an (N, F) array and read back by
+``unpack_frames``, against pymavlink doing the same one message at a time (build the message
+from the row's values, ``msg.pack``, the sequence increment; ``parse_buffer`` frame by frame),
+as CPU µs per message (``time.process_time``, so other load on the machine counts less),
+medians over repeats, the two paths in the same run and checked to give the same bytes first;
+a note gives the same for signing senders. Round trip: a test GCS link sends a
 COMMAND_LONG over loopback to a ``udpin`` link that answers it with a COMMAND_ACK from its
 ``on_message``, as the SITL does, measured until the ACK is decoded (both links in one
 event loop, so one process pays for both ends).
@@ -24,12 +31,14 @@ import multiprocessing
 import statistics
 import time
 import timeit
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from multiprocessing.synchronize import Event
+
+import numpy as np
 
 from benchmarks.common import Table, run_cli
 from gcs.flight.demo import free_udp_base
-from protocol import busy_poll
+from protocol import batch_codec, busy_poll
 from protocol.dialect import mavlink as M
 from protocol.link import Link, open_link
 
@@ -52,6 +61,96 @@ def pack_parse_us(msg: M.MAVLink_message, number: int) -> tuple[float, float]:
     pack = statistics.median(timeit.repeat(lambda: msg.pack(mav), number=number, repeat=5)) / number
     parse = statistics.median(timeit.repeat(lambda: parser.parse_buffer(frame), number=number, repeat=5)) / number
     return pack * 1e6, parse * 1e6
+
+
+BATCH_SIZES = (250, 1000)
+TIMING_REPEATS = 7
+_BENCH_KEY = bytes(range(32))
+
+
+def _batch_rows(msg_class: batch_codec.MessageClass, n: int, rng: np.random.Generator) -> np.ndarray:
+    """(n, F) rows like a fleet's tick: :data:`MESSAGES`'s values, floats scattered around them
+    (m, m/s, rad), every vehicle its own ``time_boot_ms`` and target system."""
+    template = MESSAGES[msg_class.msgname]
+    rows = np.tile([float(getattr(template, name)) for name in msg_class.fieldnames], (n, 1))
+    floats = [k for k, kind in enumerate(msg_class.fieldtypes) if kind == "float"]
+    rows[:, floats] += rng.normal(0.0, 10.0, size=(n, len(floats)))
+    rows[:, msg_class.fieldnames.index("time_boot_ms")] += np.arange(n)
+    if "target_system" in msg_class.fieldnames:
+        rows[:, msg_class.fieldnames.index("target_system")] = 1 + np.arange(n) % 250
+    return rows
+
+
+def _senders(n: int, *, signed: bool) -> list[M.MAVLink]:
+    """One codec per vehicle, as each vehicle's link has."""
+    senders = [M.MAVLink(None, srcSystem=1 + k % 250, srcComponent=1) for k in range(n)]
+    if signed:
+        for k, mav in enumerate(senders):
+            mav.signing.secret_key, mav.signing.link_id, mav.signing.timestamp = _BENCH_KEY, k % 256, 1_000_000
+            mav.signing.sign_outgoing = True
+    return senders
+
+
+def _pymavlink_pack(msg_class: batch_codec.MessageClass, senders: Sequence[M.MAVLink],
+                    rows: Sequence[Sequence[float | int]]) -> list[bytes]:
+    """What ``Link.send`` does for each vehicle in turn: build the message, pack, advance seq."""
+    frames = []
+    for mav, row in zip(senders, rows):
+        frames.append(msg_class(*row).pack(mav))
+        mav.seq = (mav.seq + 1) & 0xFF
+    return frames
+
+
+def _cpu_us_per_message(call: Callable[[], object], calls: int, n: int) -> float:
+    """Median over :data:`TIMING_REPEATS` of ``calls`` calls of ``call`` (n messages each), CPU µs per message."""
+    times = timeit.repeat(call, number=calls, repeat=TIMING_REPEATS, timer=time.process_time)
+    return statistics.median(times) / (calls * n) * 1e6
+
+
+def batch_us(msg_class: batch_codec.MessageClass, n: int, number: int, *,
+             signed: bool = False) -> tuple[float, float, float, float]:
+    """CPU µs per message: pymavlink pack, batch pack, pymavlink parse, batch parse, for a tick of ``n`` frames.
+
+    ``number`` is the budget of messages per timing repeat (as for :func:`pack_parse_us`);
+    each repeat times ``max(1, number // n)`` whole ticks.
+    """
+    rows = _batch_rows(msg_class, n, np.random.default_rng(19))
+    integer = [kind not in ("float", "double") for kind in msg_class.fieldtypes]
+    rows_py = [tuple(int(v) if is_int else v for v, is_int in zip(row, integer)) for row in rows.tolist()]
+    pymavlink_senders, batch_senders = _senders(n, signed=signed), _senders(n, signed=signed)
+    frames = _pymavlink_pack(msg_class, pymavlink_senders, rows_py)
+    if batch_codec.pack_frames(msg_class, batch_senders, rows) != frames:
+        raise RuntimeError(f"{msg_class.msgname}: the batch path's frames differ from pymavlink's")
+    calls = max(1, number // n)
+    pack_old = _cpu_us_per_message(lambda: _pymavlink_pack(msg_class, pymavlink_senders, rows_py), calls, n)
+    pack_new = _cpu_us_per_message(lambda: batch_codec.pack_frames(msg_class, batch_senders, rows), calls, n)
+    parser = M.MAVLink(None)
+    parser.robust_parsing = True
+    parse_old = _cpu_us_per_message(lambda: [parser.parse_buffer(frame) for frame in frames], calls, n)
+    parse_new = _cpu_us_per_message(lambda: batch_codec.unpack_frames(msg_class, frames), calls, n)
+    return pack_old, pack_new, parse_old, parse_new
+
+
+def measure_batch(number: int = 20000, sizes: Sequence[int] = BATCH_SIZES) -> Table:
+    """The batch path against pymavlink for each message it serves, at each tick size."""
+    table = Table("MAVLink 2 batch path (protocol.batch_codec) against pymavlink, CPU per message",
+                  ["message", "N", "pymavlink pack", "batch pack", "pack ratio", "pymavlink parse", "batch parse",
+                   "parse ratio"])
+    for msg_class in batch_codec.BATCH_MESSAGES:
+        for n in sizes:
+            pack_old, pack_new, parse_old, parse_new = batch_us(msg_class, n, number)
+            table.rows.append([msg_class.msgname, str(n), f"{pack_old:.2f} µs", f"{pack_new:.2f} µs",
+                               f"{pack_old / pack_new:.1f}×", f"{parse_old:.2f} µs", f"{parse_new:.2f} µs",
+                               f"{parse_old / parse_new:.1f}×"])
+    n = sizes[0]
+    msg_class = M.MAVLink_local_position_ned_message
+    pack_old, pack_new, _, _ = batch_us(msg_class, n, number, signed=True)
+    table.notes.append(f"signing senders ({msg_class.msgname}, N = {n}): pymavlink pack {pack_old:.2f} µs, batch pack "
+                       f"{pack_new:.2f} µs ({pack_old / pack_new:.1f}×); signed frames are pymavlink's to parse")
+    table.notes.append(f"CPU time (time.process_time), median of {TIMING_REPEATS} repeats of max(1, {number} // N) "
+                       "ticks; pymavlink builds each message from the row's values (Python numbers), the batch path "
+                       "takes the (N, F) float64 array; the same bytes checked before timing")
+    return table
 
 
 async def round_trip_us(count: int) -> float:
@@ -177,14 +276,16 @@ def measure(number: int = 20000, round_trips: int = 2000, floor_periods: int = 5
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """This benchmark's options."""
-    parser.add_argument("--number", type=int, default=20000, help="calls per timing repeat")
+    parser.add_argument("--number", type=int, default=20000, help="calls (batch path: messages) per timing repeat")
+    parser.add_argument("--batch-sizes", type=int, nargs="+", default=list(BATCH_SIZES),
+                        help="frames per batch call (vehicles in a tick)")
     parser.add_argument("--round-trips", type=int, default=2000)
     parser.add_argument("--floor-periods", type=int, default=5000, help="periods of the exchange floor")
 
 
 def tables(args: argparse.Namespace) -> list[Table]:
     """Measure with the parsed options."""
-    return [measure(args.number, args.round_trips, args.floor_periods)]
+    return [measure(args.number, args.round_trips, args.floor_periods), measure_batch(args.number, args.batch_sizes)]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
