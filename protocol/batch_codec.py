@@ -74,8 +74,6 @@ class UnpackedFrames:
     valid: np.ndarray
 
 
-# --- CRC-16/MCRF4XX (X.25), the checksum of MAVLink, for many rows at once --------------------------------------
-
 def _crc_step(crc: np.ndarray, byte: np.ndarray | int) -> np.ndarray:
     """pymavlink's ``x25crc.accumulate`` of one byte, elementwise over int64 arrays."""
     tmp = (byte ^ crc) & 0xFF
@@ -135,8 +133,6 @@ def _crc_with_extra(data: np.ndarray, count: np.ndarray, crc_extra: int) -> np.n
     extra = int(_CRC_TABLE[0, crc_extra])
     return _CRC_UNSHIFT_LO[trailing, register & 0xFF] ^ _CRC_UNSHIFT_HI[trailing, register >> 8] ^ np.uint16(extra)
 
-
-# --- the wire layout of each message ------------------------------------------------------------------------------
 
 _STRUCT_TO_NUMPY = {"B": "u1", "b": "i1", "H": "<u2", "h": "<i2", "I": "<u4", "i": "<i4", "f": "<f4", "d": "<f8"}
 
@@ -199,8 +195,6 @@ def _layout_of(msg_class: MessageClass) -> _Layout:
                               f"it serves {', '.join(c.msgname for c in BATCH_MESSAGES)}")
     return layout
 
-
-# --- packing ------------------------------------------------------------------------------------------------------
 
 _SENDER_STATE = attrgetter("seq", "srcSystem", "srcComponent", "signing.sign_outgoing")
 
@@ -319,8 +313,6 @@ def _signed(frame: bytes, signing: M.MAVLinkSigning) -> bytes:
     signing.timestamp += 1
     return msgbuf + signature
 
-
-# --- unpacking ----------------------------------------------------------------------------------------------------
 
 _LONGEST_FRAME = HEADER_BYTES + MAX_PAYLOAD_BYTES + CRC_BYTES  # unsigned
 
