@@ -8,7 +8,7 @@ codec per vehicle, unsigned) packed by ``pack_frames`` from an (N, F) array and 
 ``unpack_frames``, against pymavlink doing the same one message at a time (build the message
 from the row's values, ``msg.pack``, the sequence increment; ``parse_buffer`` frame by frame),
 as CPU µs per message (``time.process_time``, so other load on the machine counts less),
-medians over repeats, the two paths in the same run and checked to give the same bytes first;
+medians over repeats with the two paths taking turns, checked to give the same bytes first;
 a note gives the same for signing senders. Round trip: a test GCS link sends a
 COMMAND_LONG over loopback to a ``udpin`` link that answers it with a COMMAND_ACK from its
 ``on_message``, as the SITL does, measured until the ACK is decoded (both links in one
@@ -64,7 +64,7 @@ def pack_parse_us(msg: M.MAVLink_message, number: int) -> tuple[float, float]:
 
 
 BATCH_SIZES = (250, 1000)
-TIMING_REPEATS = 7
+TIMING_REPEATS = 9
 _BENCH_KEY = bytes(range(32))
 
 
@@ -101,10 +101,17 @@ def _pymavlink_pack(msg_class: batch_codec.MessageClass, senders: Sequence[M.MAV
     return frames
 
 
-def _cpu_us_per_message(call: Callable[[], object], calls: int, n: int) -> float:
-    """Median over :data:`TIMING_REPEATS` of ``calls`` calls of ``call`` (n messages each), CPU µs per message."""
-    times = timeit.repeat(call, number=calls, repeat=TIMING_REPEATS, timer=time.process_time)
-    return statistics.median(times) / (calls * n) * 1e6
+def _cpu_us_per_message(old: Callable[[], object], new: Callable[[], object], calls: int,
+                        n: int) -> tuple[float, float]:
+    """CPU µs per message of ``old`` and ``new`` (n messages a call): medians over
+    :data:`TIMING_REPEATS` repeats of ``calls`` calls, the two paths taking turns repeat by repeat
+    so that a change in the machine's load weighs on both."""
+    times: tuple[list[float], list[float]] = ([], [])
+    for _ in range(TIMING_REPEATS):
+        for call, out in ((old, times[0]), (new, times[1])):
+            out.append(timeit.timeit(call, number=calls, timer=time.process_time))
+    old_us, new_us = (statistics.median(t) / (calls * n) * 1e6 for t in times)
+    return old_us, new_us
 
 
 def batch_us(msg_class: batch_codec.MessageClass, n: int, number: int, *,
@@ -122,12 +129,12 @@ def batch_us(msg_class: batch_codec.MessageClass, n: int, number: int, *,
     if batch_codec.pack_frames(msg_class, batch_senders, rows) != frames:
         raise RuntimeError(f"{msg_class.msgname}: the batch path's frames differ from pymavlink's")
     calls = max(1, number // n)
-    pack_old = _cpu_us_per_message(lambda: _pymavlink_pack(msg_class, pymavlink_senders, rows_py), calls, n)
-    pack_new = _cpu_us_per_message(lambda: batch_codec.pack_frames(msg_class, batch_senders, rows), calls, n)
+    pack_old, pack_new = _cpu_us_per_message(lambda: _pymavlink_pack(msg_class, pymavlink_senders, rows_py),
+                                             lambda: batch_codec.pack_frames(msg_class, batch_senders, rows), calls, n)
     parser = M.MAVLink(None)
     parser.robust_parsing = True
-    parse_old = _cpu_us_per_message(lambda: [parser.parse_buffer(frame) for frame in frames], calls, n)
-    parse_new = _cpu_us_per_message(lambda: batch_codec.unpack_frames(msg_class, frames), calls, n)
+    parse_old, parse_new = _cpu_us_per_message(lambda: [parser.parse_buffer(frame) for frame in frames],
+                                               lambda: batch_codec.unpack_frames(msg_class, frames), calls, n)
     return pack_old, pack_new, parse_old, parse_new
 
 
@@ -148,7 +155,7 @@ def measure_batch(number: int = 20000, sizes: Sequence[int] = BATCH_SIZES) -> Ta
     table.notes.append(f"signing senders ({msg_class.msgname}, N = {n}): pymavlink pack {pack_old:.2f} µs, batch pack "
                        f"{pack_new:.2f} µs ({pack_old / pack_new:.1f}×); signed frames are pymavlink's to parse")
     table.notes.append(f"CPU time (time.process_time), median of {TIMING_REPEATS} repeats of max(1, {number} // N) "
-                       "ticks; pymavlink builds each message from the row's values (Python numbers), the batch path "
+                       "ticks, the two paths taking turns; pymavlink builds each message from the row's values (Python numbers), the batch path "
                        "takes the (N, F) float64 array; the same bytes checked before timing")
     return table
 
