@@ -155,8 +155,9 @@ def measure_batch(number: int = 20000, sizes: Sequence[int] = BATCH_SIZES) -> Ta
     table.notes.append(f"signing senders ({msg_class.msgname}, N = {n}): pymavlink pack {pack_old:.2f} µs, batch pack "
                        f"{pack_new:.2f} µs ({pack_old / pack_new:.1f}×); signed frames are pymavlink's to parse")
     table.notes.append(f"CPU time (time.process_time), median of {TIMING_REPEATS} repeats of max(1, {number} // N) "
-                       "ticks, the two paths taking turns; pymavlink builds each message from the row's values (Python numbers), the batch path "
-                       "takes the (N, F) float64 array; the same bytes checked before timing")
+                       "ticks, the two paths taking turns; pymavlink builds each message from the row's values "
+                       "(Python numbers), the batch path takes the (N, F) float64 array; the same bytes checked before "
+                       "timing")
     return table
 
 

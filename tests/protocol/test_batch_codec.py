@@ -27,7 +27,12 @@ FLOAT32_ROUNDING_EDGES = [
     FLT_MAX, np.nextafter(FLT_MAX + FLT_HALF_ULP_AT_MAX, 0.0), 2.0 ** -149, 2.0 ** -150, 1.5 * 2.0 ** -149,
     np.nextafter(2.0 ** -150, 1.0), 2.0 ** -126, np.nextafter(2.0 ** -126, 0.0), -0.0, 1.0 + 2.0 ** -24,
 ]
-NAN_PAYLOADS = st.builds(lambda sign, mantissa: struct.unpack("<d", struct.pack("<Q", sign << 63 | 0x7FF << 52 | mantissa))[0],
+def _double(bits: int) -> float:
+    return struct.unpack("<d", struct.pack("<Q", bits))[0]
+
+
+# Quiet and signalling NaNs of either sign, with any payload.
+NAN_PAYLOADS = st.builds(lambda sign, mantissa: _double(sign << 63 | 0x7FF << 52 | mantissa),
                          st.integers(0, 1), st.integers(1, 2 ** 52 - 1))
 PACKABLE_FLOATS = st.one_of(
     st.floats(width=32),  # every float32 value: NaN, ±inf, -0.0 and subnormals included
@@ -118,8 +123,11 @@ def state(mav: M.MAVLink) -> tuple[int, int]:
     return mav.seq, getattr(signing, "_timestamp", signing.timestamp)
 
 
+Batch = tuple[type[M.MAVLink_message], list[SenderSpec], list[int], list[tuple[float, ...]]]
+
+
 @st.composite
-def batches(draw: st.DrawFn) -> tuple[type[M.MAVLink_message], list[SenderSpec], list[int], list[tuple[float, ...]]]:
+def batches(draw: st.DrawFn) -> Batch:
     """A message class, a pool of codecs, which codec sends each frame (repeats allowed), the rows."""
     msg_class = draw(st.sampled_from(BATCH_MESSAGES))
     pool = draw(st.lists(SENDERS, min_size=1, max_size=12))
@@ -132,7 +140,7 @@ def batches(draw: st.DrawFn) -> tuple[type[M.MAVLink_message], list[SenderSpec],
 
 @SETTINGS
 @given(batch=batches(), clock_start=st.integers(0, 2 ** 47), clock_step=st.integers(1, 1000))
-def test_pack_frames_gives_pymavlinks_bytes_and_sender_state(batch, clock_start: int, clock_step: int) -> None:
+def test_pack_frames_gives_pymavlinks_bytes_and_sender_state(batch: Batch, clock_start: int, clock_step: int) -> None:
     msg_class, pool, order, rows = batch
     expected_codecs = [spec.build() for spec in pool]
     with mock.patch("protocol.signing.signing_timestamp_now", FakeWallClock(clock_start, clock_step)):
@@ -187,7 +195,7 @@ def assert_reads_like_pymavlink(msg_class: type[M.MAVLink_message], frames: list
 
 @SETTINGS
 @given(batch=batches())
-def test_unpack_frames_reads_what_pymavlink_decodes(batch) -> None:
+def test_unpack_frames_reads_what_pymavlink_decodes(batch: Batch) -> None:
     msg_class, pool, order, rows = batch
     codecs = [spec.build() for spec in pool]
     frames = []
@@ -266,7 +274,8 @@ def received(draw: st.DrawFn) -> tuple[type[M.MAVLink_message], list[bytes]]:
 
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(batch=received())
-def test_unpack_frames_is_valid_exactly_where_pymavlink_yields_the_message(batch) -> None:
+def test_unpack_frames_is_valid_exactly_where_pymavlink_yields_the_message(
+        batch: tuple[type[M.MAVLink_message], list[bytes]]) -> None:
     msg_class, frames = batch
     assert_reads_like_pymavlink(msg_class, frames)
 
