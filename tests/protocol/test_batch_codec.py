@@ -27,6 +27,8 @@ FLOAT32_ROUNDING_EDGES = [
     FLT_MAX, np.nextafter(FLT_MAX + FLT_HALF_ULP_AT_MAX, 0.0), 2.0 ** -149, 2.0 ** -150, 1.5 * 2.0 ** -149,
     np.nextafter(2.0 ** -150, 1.0), 2.0 ** -126, np.nextafter(2.0 ** -126, 0.0), -0.0, 1.0 + 2.0 ** -24,
 ]
+
+
 def _double(bits: int) -> float:
     return struct.unpack("<d", struct.pack("<Q", bits))[0]
 
@@ -66,7 +68,7 @@ def field_values(msg_class: type[M.MAVLink_message], name: str) -> st.SearchStra
 
 
 def rows_of(msg_class: type[M.MAVLink_message], n: int) -> st.SearchStrategy[list[tuple[float, ...]]]:
-    """``n`` rows of field values; every other row has a zero tail so truncation varies."""
+    """``n`` rows of field values, some ending in zeros so that truncation varies."""
     row = st.tuples(*(field_values(msg_class, name) for name in msg_class.fieldnames))
     tail = st.integers(0, len(msg_class.fieldnames))
     zeroed = st.tuples(row, tail).map(lambda rt: rt[0][:rt[1]] + (0.0,) * (len(rt[0]) - rt[1]))
