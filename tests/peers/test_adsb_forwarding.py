@@ -77,9 +77,9 @@ async def test_arducopter_streams_its_list_once_asked_as_the_personality_does(ar
     parm = Path(tmp_path) / "adsb.parm"
     parm.write_text(ADSB_RECEIVER_PARM)
     (peer,) = arducopter(1, defaults=[parm])
-    real = await forwarding(peer.url, 1, settle_s=ARDUCOPTER_LOCATION_S)
     fleet = sitl("--autopilot", "ardupilot", "--home", "53.567,10.106,10", count=1)
-    ours = await forwarding(f"udpout:127.0.0.1:{fleet.base_port}", 1, settle_s=1.0)
+    real, ours = await asyncio.gather(forwarding(peer.url, 1, settle_s=ARDUCOPTER_LOCATION_S),
+                                      forwarding(f"udpout:127.0.0.1:{fleet.base_port}", 1, settle_s=1.0))
     print(f"ArduCopter: {real}\npersonality: {ours}")
     for side in (real, ours):
         assert side["unasked"] == 0 and side["ack"] == [M.MAV_RESULT_ACCEPTED], side
@@ -92,9 +92,9 @@ async def test_arducopter_streams_its_list_once_asked_as_the_personality_does(ar
 @pytest.mark.async_timeout_s(120.0)
 async def test_px4_forwards_each_report_unasked_as_the_personality_does(px4, sitl):  # noqa: F811
     (peer,) = px4(1)
-    real = await forwarding(peer.url, peer.sysid, settle_s=2.0)
     fleet = sitl("--autopilot", "px4", "--home", "53.567,10.106,10", count=1)
-    ours = await forwarding(f"udpout:127.0.0.1:{fleet.base_port}", 1, settle_s=1.0)
+    real, ours = await asyncio.gather(forwarding(peer.url, peer.sysid, settle_s=2.0),
+                                      forwarding(f"udpout:127.0.0.1:{fleet.base_port}", 1, settle_s=1.0))
     print(f"PX4: {real}\npersonality: {ours}")
     for side in (real, ours):
         assert side["unasked"] == UNASKED_REPORTS and side["ack"] == [M.MAV_RESULT_ACCEPTED], side

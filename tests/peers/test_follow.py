@@ -8,6 +8,9 @@ FOLL_OFS_* the vehicle sets itself and the offset it keeps from the target must 
 """
 from __future__ import annotations
 
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 import pytest
 
@@ -24,6 +27,12 @@ pytestmark = pytest.mark.slow
 CUSTOM = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 NAN = float("nan")
 OFFSET_TOLERANCE_M = 1.5
+
+def both(session: Callable[..., dict], real_args: tuple, ours_args: tuple) -> tuple[dict, dict]:
+    """``session`` on the firmware and on its personality at once (blocking pymavlink: a thread each)."""
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        real, ours = pool.submit(session, *real_args), pool.submit(session, *ours_args)
+        return real.result(), ours.result()
 
 def px4_follow(url: str, sysid: int) -> dict:
     s = FollowSession(url, sysid=sysid, speedup=1.0, encoding=ParamEncoding.BYTEWISE, lead_source=SOURCE_FOLLOW_TARGET)
@@ -45,9 +54,8 @@ def px4_follow(url: str, sysid: int) -> dict:
 
 def test_px4_follow_target_and_its_personality_agree(px4, sitl) -> None:
     (peer,) = px4(1)
-    real = px4_follow(peer.url, peer.sysid)
     fleet = sitl("--count", "1", "--autopilot", "px4", count=1)
-    ours = px4_follow(f"udpout:127.0.0.1:{fleet.base_port}", 1)
+    real, ours = both(px4_follow, (peer.url, peer.sysid), (f"udpout:127.0.0.1:{fleet.base_port}", 1))
     print({"real": real, "ours": ours})
     assert ours["params"] == pytest.approx(real["params"])
     assert ours["mode_ack"] == real["mode_ack"] == M.MAV_RESULT_ACCEPTED
@@ -89,9 +97,8 @@ def ardu_follow(url: str, sysid: int, speedup: float) -> dict:
 def test_arducopter_follow_and_its_personality_agree(arducopter, sitl) -> None:
     speedup = 5.0
     (peer,) = arducopter(1, speedup=speedup)
-    real = ardu_follow(peer.url, peer.sysid, speedup)
     fleet = sitl("--count", "1", "--autopilot", "ardupilot", "--speedup", f"{speedup:g}", count=1)
-    ours = ardu_follow(f"udpout:127.0.0.1:{fleet.base_port}", 1, speedup)
+    real, ours = both(ardu_follow, (peer.url, peer.sysid, speedup), (f"udpout:127.0.0.1:{fleet.base_port}", 1, speedup))
     print({"real": real, "ours": ours})
     assert ours["FOLL_ENABLE"] == real["FOLL_ENABLE"] == 0
     assert ours["disabled_ack"] == real["disabled_ack"]

@@ -122,12 +122,12 @@ PEER_HOME = Home(lat_deg=HOME.lat_deg, lon_deg=HOME.lon_deg, alt_m=HOME.alt_m)
 
 
 async def fly_both(peer, sitl, family: str) -> tuple[float, float]:
-    """The mission on the firmware, then on a personality at the same home: the same items must be
-    reached in the same order; the (firmware, ours) time from the first waypoint to the last."""
-    real = await fly(peer.url, peer.sysid, family)
+    """The mission on the firmware and on a personality at the same home, both at once: the same items
+    must be reached in the same order; the (firmware, ours) time from the first waypoint to the last."""
     fleet = sitl("--count", "1", "--autopilot", family, "--home", f"{HOME.lat_deg},{HOME.lon_deg},{HOME.alt_m}",
                  count=1)
-    ours = await fly(f"udpout:127.0.0.1:{fleet.base_port}", 1, family)
+    real, ours = await asyncio.gather(fly(peer.url, peer.sysid, family),
+                                      fly(f"udpout:127.0.0.1:{fleet.base_port}", 1, family))
     assert [seq for seq, _ in ours] == [seq for seq, _ in real]
     span = [pair[-1][1] - pair[-3][1] for pair in (real, ours)]  # the three waypoints are the last three items
     print(f"\nreached (seq, s): firmware {real}\n                  ours     {ours}\n"

@@ -80,16 +80,16 @@ async def answers(url: str, sysid: int, capacity: int, *, home_item: bool = Fals
 @pytest.mark.async_timeout_s(120.0)
 async def test_arducopter_and_its_personality_answer_the_mission_protocol_alike(arducopter, sitl) -> None:
     (peer,) = arducopter(1)
-    real = await answers(peer.url, peer.sysid, 650, home_item=True)
     fleet = sitl("--count", "1", "--autopilot", "ardupilot", count=1)
-    ours = await answers(f"udpout:127.0.0.1:{fleet.base_port}", 1, 650, home_item=True)
+    real, ours = await asyncio.gather(answers(peer.url, peer.sysid, 650, home_item=True),
+                                      answers(f"udpout:127.0.0.1:{fleet.base_port}", 1, 650, home_item=True))
     assert ours == real
 
 
 @pytest.mark.async_timeout_s(120.0)
 async def test_px4_and_its_personality_answer_the_mission_protocol_alike(px4, sitl) -> None:
     (peer,) = px4(1)
-    real = await answers(peer.url, peer.sysid, 10000)
     fleet = sitl("--count", "1", "--autopilot", "px4", count=1)
-    ours = await answers(f"udpout:127.0.0.1:{fleet.base_port}", 1, 10000)
+    real, ours = await asyncio.gather(answers(peer.url, peer.sysid, 10000),
+                                      answers(f"udpout:127.0.0.1:{fleet.base_port}", 1, 10000))
     assert ours == real
