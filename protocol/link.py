@@ -54,6 +54,15 @@ asyncio has paused writing (its buffer in front of a full socket is above the hi
 mark, 64 KiB by default), are counted in ``stats.send_errors``. Sending on a link closed
 with :meth:`Link.close` raises :class:`LinkClosed`.
 
+Raw frames: :meth:`Link.take_raw` makes a UDP link hand the unsigned MAVLink 2 frames of chosen
+message ids to a receiver as bytes, undecoded (a ground station decodes a tick's LOCAL_POSITION_NED
+of a whole fleet in one :func:`protocol.batch_codec.unpack_frames` pass). Everything else about
+such a frame is as if it had been decoded: the link checks its CRC (a bad one is decoded and
+counted as today), binds and drops by source, counts it in ``stats`` from its header in arrival
+order, taps it and learns its peer. Only ``on_message``, the waiters and the subscriptions do not
+see it. Signed frames, signing links, frames the byte-wise parser reads (a datagram that is not
+whole MAVLink 2 frames only) and TCP links keep the decoded path.
+
 Tapping: ``packet_tap`` (an argument of :func:`open_link`, or the attribute of that name),
 if set, is called as ``packet_tap("rx" | "tx", frame)`` with the bytes of every frame the
 link decodes (before ``on_message`` sees it) or sends (once per send, whatever the number of
@@ -102,6 +111,8 @@ Predicate: TypeAlias = Callable[[Message], bool]
 Address: TypeAlias = tuple[str, int]
 Direction: TypeAlias = Literal["rx", "tx"]
 PacketTap: TypeAlias = Callable[[Direction, bytes], None]
+RawReceiver: TypeAlias = Callable[[list[bytes], object], None]
+"""Takes the raw frames of one datagram, in arrival order, and their origin (the sender's address)."""
 
 DROP_REPORT_INTERVAL_S = 5.0  # at most one warning per link this often about frames from foreign sources
 
@@ -135,6 +146,12 @@ def _v2_frame_length(data: bytes, start: int) -> int:
     signature = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN if flags & mavlink.MAVLINK_IFLAG_SIGNED else 0
     length = data[start + 1] + _V2_OVERHEAD + signature
     return length if start + length <= len(data) else 0
+
+
+def _crc_matches(frame: bytes, crc_extra: bytes) -> bool:
+    """Whether the CRC of the MAVLink 2 frame ``frame`` (unsigned, whole) is right for a message with
+    ``crc_extra``, by pymavlink's CRC (the check its ``decode`` makes)."""
+    return mavlink.x25crc(frame[1:-2] + crc_extra).crc == frame[-2] | frame[-1] << 8
 
 
 def _split_v2_frames(data: bytes) -> list[bytes] | None:
@@ -289,6 +306,8 @@ class Link(abc.ABC):
                                           interval_s=DROP_REPORT_INTERVAL_S, log=logger)
         self._matchers: dict[int, _Waiter | Subscription] = {}
         self._keys = itertools.count()
+        self._raw_crc_extra: dict[int, bytes] = {}  # message id -> its CRC_EXTRA byte, for the ids taken raw
+        self._raw_receiver: RawReceiver | None = None
         self._closed = False
         self._closed_future: asyncio.Future[None] = asyncio.get_running_loop().create_future()
 
@@ -358,6 +377,39 @@ class Link(abc.ABC):
         parser.signing = self.mav.signing
         return parser
 
+    def take_raw(self, msg_ids: Iterable[int], receiver: RawReceiver | None) -> bool:
+        """From now on hand the unsigned MAVLink 2 frames of ``msg_ids`` to ``receiver`` as bytes,
+        once per datagram, instead of decoding them (see "Raw frames" in the module docstring);
+        ``receiver`` None restores decoding for all. Exceptions from ``receiver`` are logged and
+        counted in ``stats.callback_errors``. Returns whether frames will be handed raw at all:
+        False on a signing link and on a TCP link, which keep decoding everything.
+
+        Raises ValueError for an id the dialect does not know and for HEARTBEAT (``stats`` keeps
+        each sender's last one decoded)."""
+        crc_extra: dict[int, bytes] = {}
+        for msg_id in msg_ids:
+            msg_class = mavlink.mavlink_map.get(msg_id)
+            if msg_class is None or msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+                raise ValueError(f"link {self.name}: cannot take message id {msg_id} raw")
+            crc_extra[msg_id] = bytes((msg_class.crc_extra,))
+        if receiver is None or not self._takes_raw():
+            self._raw_crc_extra, self._raw_receiver = {}, None
+            return False
+        self._raw_crc_extra, self._raw_receiver = crc_extra, receiver
+        return True
+
+    def _takes_raw(self) -> bool:
+        """Whether this kind of link can hand frames raw (a signing link never does)."""
+        return self.mav.signing.secret_key is None
+
+    def decode_raw(self, frame: bytes) -> Message | None:
+        """Decode one frame handed raw with pymavlink (a receiver's fallback for a frame its batch
+        decoder does not take); None if pymavlink rejects it. Counts nothing: the link already did."""
+        try:
+            return self._new_parser().decode(bytearray(frame))
+        except mavlink.MAVError:
+            return None
+
     @property
     def bound_sources(self) -> dict[tuple[int, int], object]:
         """With ``bind_sources``: each sender ``(sysid, compid)`` and the address (UDP) or connection
@@ -370,17 +422,31 @@ class Link(abc.ABC):
             self.foreign_sources[key] = origin
         self._foreign_report.count(self.stats.now())
 
-    def _dispatch(self, msgs: Iterable[Message], origin: object = None) -> int:
-        """Count and deliver decoded messages that came from ``origin`` (an address or a connection),
-        dropping bad data and, with ``bind_sources``, frames from a sender bound elsewhere.
-        Returns how many were delivered."""
+    def _dispatch(self, msgs: Iterable[Message | bytes], origin: object = None) -> int:
+        """Count and deliver decoded messages and raw frames (bytes, see :meth:`take_raw`) that came
+        from ``origin`` (an address or a connection), in order, dropping bad data and, with
+        ``bind_sources``, frames from a sender bound elsewhere. Returns how many were delivered."""
         stats = self.stats
         on_message = self._on_message
         matchers = self._matchers
         tap = self.packet_tap
         bound = self._bound if self._bind_sources else None
         delivered = 0
+        raw: list[bytes] = []
         for msg in msgs:
+            if msg.__class__ is bytes:
+                frame = cast(bytes, msg)
+                key = (frame[5], frame[6])
+                if bound is not None and bound.setdefault(key, origin) != origin:
+                    self._count_foreign(key, origin)
+                    continue
+                delivered += 1
+                stats.record_frame(key, frame[4])
+                if tap is not None:
+                    tap("rx", frame)
+                raw.append(frame)
+                continue
+            msg = cast(Message, msg)
             header = msg.get_header()
             if header.msgId < 0:  # MAVLink_bad_data (-1) or MAVLink_unknown (-2)
                 if getattr(msg, "reason", None) == SIGNATURE_REJECTED:
@@ -407,6 +473,13 @@ class Link(abc.ABC):
             if matchers:
                 for matcher in tuple(matchers.values()):
                     matcher.offer(msg)
+        if raw:
+            assert self._raw_receiver is not None
+            try:
+                self._raw_receiver(raw, origin)
+            except Exception:
+                stats.callback_errors += 1
+                logger.exception("link %s: the raw receiver failed on %d frames", self.name, len(raw))
         return delivered
 
     def wait_for(self, predicate: Predicate, timeout_s: float) -> asyncio.Future[Message]:
@@ -669,14 +742,20 @@ class UdpLink(Link, asyncio.DatagramProtocol):
         if frames is not None:
             # The rule on UDP: decode each frame at once (pymavlink's decode checks CRC and signature),
             # skipping the byte-wise parser, a third of the cost of a small message.
-            msgs: list[Message] | None = []
+            msgs: list[Message | bytes] | None = []
             assert msgs is not None
             bound = self._bound if self._bind_sources else None
+            raw_crc_extra = self._raw_crc_extra
             for frame in frames:
                 if bound is not None and bound.get((frame[5], frame[6]), peer) != peer:
                     # Ids bound to another address, read off the header: a flood of them is not even decoded.
                     self._count_foreign((frame[5], frame[6]), peer)
                     continue
+                if raw_crc_extra and not frame[2]:  # unsigned: _split_v2_frames let no other flag through
+                    crc_extra = raw_crc_extra.get(frame[7] | frame[8] << 8 | frame[9] << 16)
+                    if crc_extra is not None and _crc_matches(frame, crc_extra):
+                        msgs.append(frame)  # handed raw; a bad CRC is decoded below and counted as ever
+                        continue
                 try:
                     msgs.append(parser.decode(bytearray(frame)))
                 except mavlink.MAVError as reason:
@@ -779,6 +858,9 @@ class TcpLink(Link):
             self._transport_closed()
         elif self._server is None:
             logger.info("link %s: connection closed by the peer", self.name)
+
+    def _takes_raw(self) -> bool:
+        return False  # a stream goes through the byte-wise parser, which decodes every frame
 
     @property
     def local_address(self) -> Address:

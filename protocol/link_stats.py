@@ -121,17 +121,23 @@ class LinkStats:
 
     def record(self, msg: mavlink.MAVLink_message, header: mavlink.MAVLink_header) -> None:
         """Account for one decoded message (called by the link for each one)."""
-        self.rx_packets += 1
         key = (header.srcSystem, header.srcComponent)
-        source = self.sources.get(key)
-        if source is None:
-            self.sources[key] = SourceStats(received=1, lost=0, last_seq=header.seq)
-        else:
-            source.lost += (header.seq - source.last_seq - 1) & 0xFF
-            source.received += 1
-            source.last_seq = header.seq
+        self.record_frame(key, header.seq)
         if header.msgId == _HEARTBEAT_ID:
             self.last_heartbeat[key] = (self._clock(), msg)
+
+    def record_frame(self, key: SourceKey, seq: int) -> None:
+        """Account for one received frame by its header alone: sender ``key`` and sequence number
+        ``seq`` (what :meth:`record` counts of every message; the link calls it directly for the
+        frames it hands over undecoded, never HEARTBEATs)."""
+        self.rx_packets += 1
+        source = self.sources.get(key)
+        if source is None:
+            self.sources[key] = SourceStats(received=1, lost=0, last_seq=seq)
+        else:
+            source.lost += (seq - source.last_seq - 1) & 0xFF
+            source.received += 1
+            source.last_seq = seq
 
     @property
     def lost_packets(self) -> int:
