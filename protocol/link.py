@@ -60,7 +60,9 @@ of a whole fleet in one :func:`protocol.batch_codec.unpack_frames` pass). Everyt
 such a frame is as if it had been decoded: the link checks its CRC (a bad one is decoded and
 counted as today), binds and drops by source, counts it in ``stats`` from its header in arrival
 order, taps it and learns its peer. Only ``on_message``, the waiters and the subscriptions do not
-see it. Signed frames, signing links, frames the byte-wise parser reads (a datagram that is not
+see it. The receiver gets a datagram's raw frames in one call, or, where decoded messages come
+between them, in several: each run of raw frames before the decoded message that follows it, so
+that an owner sees every frame in arrival order. Signed frames, signing links, frames the byte-wise parser reads (a datagram that is not
 whole MAVLink 2 frames only) and TCP links keep the decoded path.
 
 Tapping: ``packet_tap`` (an argument of :func:`open_link`, or the attribute of that name),
@@ -112,7 +114,7 @@ Address: TypeAlias = tuple[str, int]
 Direction: TypeAlias = Literal["rx", "tx"]
 PacketTap: TypeAlias = Callable[[Direction, bytes], None]
 RawReceiver: TypeAlias = Callable[[list[bytes], object], None]
-"""Takes the raw frames of one datagram, in arrival order, and their origin (the sender's address)."""
+"""Takes raw frames, in arrival order, and their origin (the sender's address)."""
 
 DROP_REPORT_INTERVAL_S = 5.0  # at most one warning per link this often about frames from foreign sources
 
@@ -379,7 +381,7 @@ class Link(abc.ABC):
 
     def take_raw(self, msg_ids: Iterable[int], receiver: RawReceiver | None) -> bool:
         """From now on hand the unsigned MAVLink 2 frames of ``msg_ids`` to ``receiver`` as bytes,
-        once per datagram, instead of decoding them (see "Raw frames" in the module docstring);
+        a datagram's in one call (or one per run between decoded messages), instead of decoding them (see "Raw frames" in the module docstring);
         ``receiver`` None restores decoding for all. Exceptions from ``receiver`` are logged and
         counted in ``stats.callback_errors``. Returns whether frames will be handed raw at all:
         False on a signing link and on a TCP link, which keep decoding everything.
@@ -447,6 +449,9 @@ class Link(abc.ABC):
                 raw.append(frame)
                 continue
             msg = cast(Message, msg)
+            if raw:  # the raw frames that came before this message reach their receiver before it
+                self._hand_raw(raw, origin)
+                raw = []
             header = msg.get_header()
             if header.msgId < 0:  # MAVLink_bad_data (-1) or MAVLink_unknown (-2)
                 if getattr(msg, "reason", None) == SIGNATURE_REJECTED:
@@ -474,13 +479,16 @@ class Link(abc.ABC):
                 for matcher in tuple(matchers.values()):
                     matcher.offer(msg)
         if raw:
-            assert self._raw_receiver is not None
-            try:
-                self._raw_receiver(raw, origin)
-            except Exception:
-                stats.callback_errors += 1
-                logger.exception("link %s: the raw receiver failed on %d frames", self.name, len(raw))
+            self._hand_raw(raw, origin)
         return delivered
+
+    def _hand_raw(self, frames: list[bytes], origin: object) -> None:
+        assert self._raw_receiver is not None
+        try:
+            self._raw_receiver(frames, origin)
+        except Exception:
+            self.stats.callback_errors += 1
+            logger.exception("link %s: the raw receiver failed on %d frames", self.name, len(frames))
 
     def wait_for(self, predicate: Predicate, timeout_s: float) -> asyncio.Future[Message]:
         """A future for the first message matching ``predicate``, registered immediately.

@@ -130,21 +130,20 @@ async def test_raw_frames_change_no_statistic_tap_binding_or_peer(seed: int) -> 
         assert [frame for frame in before if frame not in set(taken_raw)] == [bytes(m.get_msgbuf()) for m in raw.messages]
 
 
-async def test_raw_frames_of_a_datagram_arrive_together_in_order_and_others_are_decoded() -> None:
+async def test_raw_frames_reach_their_receiver_in_arrival_order_with_the_decoded_ones() -> None:
     mav = mavlink.MAVLink(None, srcSystem=7, srcComponent=1)
-    frames = [pack(mav, position(1)), pack(mav, heartbeat()), pack(mav, attitude(1)), pack(mav, position(2))]
-    calls: list[tuple[list[bytes], object]] = []
-    decoded: list[mavlink.MAVLink_message] = []
+    frames = [pack(mav, position(1)), pack(mav, attitude(1)), pack(mav, heartbeat()), pack(mav, position(2))]
+    seen: list[object] = []  # raw calls as (frames, origin), decoded messages by type name
     async with link_pool() as open_:
-        link = await open_("udpin:127.0.0.1:0", on_message=decoded.append)
-        assert link.take_raw(RAW_IDS, lambda raw, origin: calls.append((raw, origin)))
+        link = await open_("udpin:127.0.0.1:0", on_message=lambda msg: seen.append(msg.get_type()))
+        assert link.take_raw(RAW_IDS, lambda raw, origin: seen.append((raw, origin)))
         sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sender.bind(("127.0.0.1", 0))
         try:
             sender.sendto(b"".join(frames), ("127.0.0.1", link.local_address[1]))
-            await eventually(lambda: len(calls) == 1)
-            assert calls == [([frames[0], frames[2], frames[3]], sender.getsockname())]
-            assert [m.get_type() for m in decoded] == ["HEARTBEAT"]
+            await eventually(lambda: len(seen) == 3)
+            origin = sender.getsockname()
+            assert seen == [([frames[0], frames[1]], origin), "HEARTBEAT", ([frames[3]], origin)]
             assert link.peers == (sender.getsockname(),)  # a peer learnt from raw frames is answered
             assert link.stats.rx_packets == 4 and link.stats.sources[(7, 1)].lost == 0
         finally:
