@@ -46,6 +46,14 @@ SetpointForm = Literal["full", "position"]
 SETPOINT_FORMS: tuple[str, ...] = ("full", "position")
 DEFAULT_SETPOINT_FORM: SetpointForm = "full"
 
+# How ``gcs run`` frames the fleet's high-rate messages: "batch" decodes a pass's LOCAL_POSITION_NED and
+# ATTITUDE and packs a tick's SET_POSITION_TARGET_LOCAL_NED for the whole fleet at once
+# (protocol.batch_codec, the bytes pymavlink gives); "pymavlink" one message at a time, as before.
+# Signed links always take the pymavlink path.
+Codec = Literal["batch", "pymavlink"]
+CODECS: tuple[str, ...] = ("batch", "pymavlink")
+DEFAULT_CODEC: Codec = "batch"
+
 # The paper's reproduction (gcs.paper.reproduce): the report and its figures.
 DOC_NAME = "paper-reproduction.md"
 FIGURES_DIR = "figures"

@@ -22,7 +22,7 @@ import argparse
 
 from gcs.cli.flight import add_flight_arguments, fly_and_report
 from gcs.cli.output import FLIGHT_EXIT_STATUS, error
-from gcs.defaults import (DEFAULT_COMMAND_RETRIES, DEFAULT_HEARTBEAT_TIMEOUT_S, DEFAULT_LOST_AFTER_S,
+from gcs.defaults import (CODECS, DEFAULT_CODEC, DEFAULT_COMMAND_RETRIES, DEFAULT_HEARTBEAT_TIMEOUT_S, DEFAULT_LOST_AFTER_S,
                           DEFAULT_PX4_TAKEOFF, PX4_TAKEOFF_METHODS)
 from protocol.cli_types import count, port, positive_float, system_id
 from protocol.defaults import DEFAULT_BASE_PORT, DEFAULT_SPIN_S, DEFAULT_SYSID_BASE, GCS_SYSTEM_ID
@@ -71,6 +71,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         help=f"resend a command this many times without an ACK (default {DEFAULT_COMMAND_RETRIES})")
     parser.add_argument("--px4-takeoff", choices=PX4_TAKEOFF_METHODS, default=DEFAULT_PX4_TAKEOFF,
                         help=f"PX4: climb in OFFBOARD, or AUTO.TAKEOFF then OFFBOARD (default {DEFAULT_PX4_TAKEOFF})")
+    parser.add_argument("--codec", choices=CODECS, default=DEFAULT_CODEC,
+                        help="how the fleet's LOCAL_POSITION_NED, ATTITUDE and SET_POSITION_TARGET_LOCAL_NED are framed: "
+                             "batch (a pass's reports decoded and a tick's setpoints packed for the whole fleet at once, "
+                             "the bytes pymavlink gives) or pymavlink (one message at a time); signed links always "
+                             f"take pymavlink (default {DEFAULT_CODEC})")
     parser.add_argument("--busy-poll", action="store_true",
                         help=f"poll the links for up to {DEFAULT_SPIN_S * 1000:g} ms before sleeping in each wait "
                              "(a core kept busy): the lowest latency to a sitl-fleet --lockstep --busy-poll on the "
@@ -145,7 +150,8 @@ def _run(args: argparse.Namespace) -> int:
                            gcs_system_id=args.gcs_sysid, leader_system_id=leader,
                            leader_network=leader_network or None, px4_takeoff=args.px4_takeoff,
                            lost_after_s=args.lost_after, command_retries=args.command_retries,
-                           busy_poll=args.busy_poll, setpoints=args.setpoints, track_urls=tuple(args.track_links))
+                           busy_poll=args.busy_poll, setpoints=args.setpoints, track_urls=tuple(args.track_links),
+                           codec=args.codec)
     except (ScenarioError, ValueError) as exc:
         return error("gcs run", exc)
     return fly_and_report("gcs run", scenario,

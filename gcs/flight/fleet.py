@@ -16,6 +16,12 @@ cannot speak for it. Every message reaches its vehicle by one look-up
 (:mod:`gcs.flight.link_router`); on a link shared by several vehicles one GCS HEARTBEAT
 serves them all, and a tick's setpoints leave packed several to a datagram. With a
 ``signing_key`` link ``i`` signs with link id ``i mod 256``.
+
+Codec (``codec``, :data:`gcs.defaults.CODECS`): with "batch" (unsigned links) every link's
+LOCAL_POSITION_NED and ATTITUDE are decoded a pass of the event loop at a time
+(:mod:`gcs.flight.raw_telemetry`) and a tick's setpoints for the whole fleet are packed in one
+:func:`protocol.batch_codec.pack_frames` call; the vehicles take and the links carry the same
+as with "pymavlink", one message at a time.
 """
 from __future__ import annotations
 
@@ -29,20 +35,28 @@ from collections.abc import Callable, Iterator, Sequence
 
 import numpy as np
 
-from gcs.defaults import DEFAULT_HEARTBEAT_TIMEOUT_S
+from gcs.defaults import DEFAULT_CODEC, DEFAULT_HEARTBEAT_TIMEOUT_S, Codec
 from gcs.flight.events import SetpointGapWarning
 from gcs.flight.ground_station import GCS_HEARTBEAT_INTERVAL_S, gcs_heartbeat
-from gcs.flight.setpoints import setpoint_local_ned
+from gcs.flight.setpoints import POSITION_ONLY_TYPE_MASK, SETPOINT_FRAME, setpoint_local_ned
 from gcs.flight.link_router import LinkRouter, OtherSystem, describe_origin
+from gcs.flight.raw_telemetry import RawTelemetry
 from gcs.flight.roster import HeardAutopilot, Roster, VehicleId, duplicate, format_vehicle_id
 from gcs.flight.vehicle import (DEFAULT_SILENCE_TIMEOUT_S, SILENCE_CHECK_PERIOD_S, DuplicateSystemId, NoHeartbeat,
                                 TelemetryLost, Vehicle, VehicleError, open_gcs_link)
+from protocol.batch_codec import pack_frames
 from protocol.defaults import GCS_SYSTEM_ID
 from protocol.dialect import mavlink
 from protocol.frames import GeoPoint, ned_to_enu
 from protocol.link import Link, Message, PacketTap, UdpLink
 from protocol.signing import SigningConfig
 
+
+_SETPOINT = mavlink.MAVLink_set_position_target_local_ned_message
+# The columns of a packed setpoint row (fieldnames order), the message send_local_ned builds.
+_SP = {name: _SETPOINT.fieldnames.index(name) for name in _SETPOINT.fieldnames}
+_SP_POSITION = [_SP[name] for name in ("x", "y", "z")]
+_SP_FEED_FORWARD = [_SP[name] for name in ("vx", "vy", "vz", "afx", "afy", "afz")]
 
 # Once enough autopilots are heard on shared links, listen this much longer (wall time, an autopilot's
 # heartbeat period) before assigning them: every autopilot there is heard, so the lowest system ids
@@ -74,6 +88,8 @@ class Fleet:
         self._heard = asyncio.Event()  # a new autopilot was heard (while assigning)
         self._duplicate: DuplicateSystemId | None = None
         self._packed_links: list[UdpLink] = []  # links with several vehicles: a tick's setpoints leave packed
+        self.raw: RawTelemetry | None = None  # codec "batch": the links' telemetry decoded in batches
+        self._pack_setpoints = False  # codec "batch": a tick's setpoints packed in one batch
         for vehicle in vehicles:
             self.add(vehicle)
 
@@ -100,7 +116,7 @@ class Fleet:
                       heartbeat_timeout_s: float = DEFAULT_HEARTBEAT_TIMEOUT_S,
                       silence_timeout_s: float = DEFAULT_SILENCE_TIMEOUT_S,
                       packet_tap: PacketTap | None = None, gcs_system_id: int = GCS_SYSTEM_ID,
-                      signing_key: bytes | None = None) -> Fleet:
+                      signing_key: bytes | None = None, codec: Codec = DEFAULT_CODEC) -> Fleet:
         """Open every link, announce the GCS (as ``gcs_system_id``), and assign the autopilots heard on
         them to the vehicles (:mod:`gcs.flight.roster`).
 
@@ -109,7 +125,8 @@ class Fleet:
         URL (default: all one network ``""``); ``vehicle_ids``: exactly these (network, system id), in
         scenario order (``--vehicles``); ``expected_system_ids``: one per vehicle, the system id it must
         have (None: any). ``packet_tap`` sees every frame of every link (see :mod:`protocol.link`).
-        ``signing_key`` (32 bytes) signs every link, link ``i`` with link id ``i mod 256``.
+        ``signing_key`` (32 bytes) signs every link, link ``i`` with link id ``i mod 256``; ``codec`` as
+        in the module docstring (signed links always take the pymavlink path).
 
         Raises:
             NoHeartbeat: too few (or not the named) autopilots answered within ``heartbeat_timeout_s``.
@@ -141,6 +158,11 @@ class Fleet:
                 router.link = await open_gcs_link(url, on_message=router, packet_tap=packet_tap,
                                                   gcs_system_id=gcs_system_id, signing=signing)
                 fleet.routers.append(router)
+                if codec == "batch" and signing is None:
+                    if fleet.raw is None:
+                        fleet.raw = RawTelemetry()
+                    fleet.raw.attach(router)
+            fleet._pack_setpoints = codec == "batch" and signing_key is None
             if per_link:
                 choose = functools.partial(fleet.roster.per_link, expected_system_ids or [None] * count)
             else:
@@ -357,6 +379,12 @@ class Fleet:
             if timer is not None:
                 timer.cancel()
 
+    def take_telemetry(self) -> None:
+        """Hand the vehicles every report received so far (codec "batch" decodes them a pass of the
+        event loop at a time; call it before reading the fleet's state for a tick)."""
+        if self.raw is not None:
+            self.raw.flush()
+
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """Latest measured positions and velocities (N, 3), fleet frame, m and m/s."""
         rows = []
@@ -375,17 +403,45 @@ class Fleet:
         Released vehicles get nothing.
         """
         origin = np.array([vehicle.origin_enu_m for vehicle in self.vehicles], dtype=float)
-        # One conversion for the fleet, to Python floats (what the messages take): this runs between
-        # the last position report of a tick and the first setpoint that answers it.
-        ned = setpoint_local_ned(pos_m, vel_mps, acc_mps2, origin).tolist()
+        # One conversion for the fleet: this runs between the last position report of a tick and the
+        # first setpoint that answers it.
+        ned = setpoint_local_ned(pos_m, vel_mps, acc_mps2, origin)
         packed = self._packed_links
         for link in packed:
             link.cork()
-        for vehicle, rows in zip(self.vehicles, ned):
-            if vehicle.released is None:
-                vehicle.setpoints.send_local_ned(rows)
+        if self._pack_setpoints:
+            self._send_packed(ned)
+        else:
+            for vehicle, rows in zip(self.vehicles, ned.tolist()):  # Python floats, what the messages take
+                if vehicle.released is None:
+                    vehicle.setpoints.send_local_ned(rows)
         for link in packed:  # a shared link's setpoints leave several to a datagram
             link.uncork()
+
+    def _send_packed(self, ned: np.ndarray) -> None:
+        """Every vehicle not released its setpoint rows of ``ned`` (N, 3, 3: position m, velocity m/s,
+        acceleration m/s², each its local NED), packed in one batch: the frames, sequence numbers and
+        counts that :meth:`gcs.flight.setpoints.SetpointStream.send_local_ned` gives one by one."""
+        flying = [i for i, vehicle in enumerate(self.vehicles) if vehicle.released is None]
+        if not flying:
+            return
+        vehicles = [self.vehicles[i] for i in flying]
+        rows = np.zeros((len(flying), len(_SETPOINT.fieldnames)))
+        # send_local_ned's int(round(ms)) & 0xFFFFFFFF: both round half to even.
+        times_ms = np.rint(np.array([v.clock.time_s or 0.0 for v in vehicles]) * 1000.0)
+        rows[:, _SP["time_boot_ms"]] = np.mod(times_ms, 2.0 ** 32)
+        rows[:, _SP["target_system"]] = [v.system_id for v in vehicles]
+        rows[:, _SP["target_component"]] = [v.component_id for v in vehicles]
+        rows[:, _SP["coordinate_frame"]] = SETPOINT_FRAME
+        masks = np.array([v.setpoints.type_mask for v in vehicles])
+        rows[:, _SP["type_mask"]] = masks
+        rows[:, _SP_POSITION + _SP_FEED_FORWARD] = ned[flying].reshape(len(flying), 9)
+        rows[np.ix_(masks == POSITION_ONLY_TYPE_MASK, _SP_FEED_FORWARD)] = 0.0
+        links = [v.link for v in vehicles]
+        frames = pack_frames(_SETPOINT, [link.mav for link in links], rows)  # type: ignore[union-attr]
+        for vehicle, link, frame in zip(vehicles, links, frames):
+            link.send_bytes(frame)  # type: ignore[union-attr]
+            vehicle.setpoints.note_sent()
 
     def drops(self) -> dict[str, dict[str, int]]:
         """What each link dropped, by its connection string: ``foreign`` frames claiming the ids of a

@@ -13,12 +13,16 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from gcs.flight.roster import HeardAutopilot
 from gcs.flight.telemetry import is_autopilot_heartbeat
 from gcs.flight.vehicle import Vehicle
 from protocol.dialect import mavlink
 from protocol.link import Link, Message
+
+if TYPE_CHECKING:
+    from gcs.flight.raw_telemetry import RawTelemetry
 
 logger = logging.getLogger(__name__)
 
@@ -52,6 +56,9 @@ class LinkRouter:
         on_other_message: called with (network, message) for every message of an other system.
         on_clash: called with an autopilot HEARTBEAT from a vehicle's system id but another component
             (a second autopilot with the vehicle's id), until the vehicles take off; None afterwards.
+        raw: the fleet's batch decoder (:mod:`gcs.flight.raw_telemetry`) when the link hands frames raw:
+            while frames wait there, a decoded message waits behind them, so that every vehicle takes
+            its messages in arrival order.
     """
 
     def __init__(self, *, url: str, network: str, index: int,
@@ -66,11 +73,18 @@ class LinkRouter:
         self.on_autopilot = on_autopilot
         self.on_other_message: Callable[[str, Message], None] | None = None
         self.on_clash: Callable[[HeardAutopilot], None] | None = None
+        self.raw: RawTelemetry | None = None
 
     def __repr__(self) -> str:
         return f"<LinkRouter {self.url} {len(self.vehicles)} vehicles>"
 
     def __call__(self, msg: Message) -> None:
+        if self.raw is not None and self.raw.defer(self, msg):
+            return
+        self.deliver(msg)
+
+    def deliver(self, msg: Message) -> None:
+        """Hand ``msg`` to its vehicle, or note it of an other system (see the module docstring)."""
         vehicle = self.vehicles.get(msg.get_srcSystem())
         key = (msg.get_srcSystem(), msg.get_srcComponent())
         if vehicle is not None:

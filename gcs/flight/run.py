@@ -42,8 +42,9 @@ from typing import Any, Protocol, TypeVar
 
 import numpy as np
 
-from gcs.defaults import (DEFAULT_COMMAND_RETRIES, DEFAULT_HEARTBEAT_TIMEOUT_S, DEFAULT_LOST_AFTER_S, DEFAULT_PX4_TAKEOFF,
-                          DEFAULT_RATE_HZ, DEFAULT_SETPOINT_FORM, SETPOINT_FORMS, SetpointForm)
+from gcs.defaults import (CODECS, DEFAULT_CODEC, DEFAULT_COMMAND_RETRIES, DEFAULT_HEARTBEAT_TIMEOUT_S, DEFAULT_LOST_AFTER_S,
+                          DEFAULT_PX4_TAKEOFF, DEFAULT_RATE_HZ, DEFAULT_SETPOINT_FORM, SETPOINT_FORMS, Codec,
+                          SetpointForm)
 from gcs.environment.world import LiveWorld
 from gcs.flight.adapters import adapter_for
 from gcs.flight.adapters.base import AutopilotAdapter, FlightSettings, StartupTimeout
@@ -122,6 +123,8 @@ class RunConfig:
             "position" (the paper's form), see :attr:`gcs.flight.setpoints.SetpointStream.form`.
         track_urls: links that carry only tracks (a live target's sender, a traffic receiver), besides
             the vehicles' own links, which are always listened to.
+        codec: how the fleet's high-rate messages are framed, "batch" or "pymavlink" (see
+            :data:`gcs.defaults.Codec` and :mod:`gcs.flight.fleet`); the flight is the same.
     """
 
     urls: tuple[str, ...]
@@ -141,12 +144,15 @@ class RunConfig:
     busy_poll: bool = False
     setpoints: SetpointForm = DEFAULT_SETPOINT_FORM
     track_urls: tuple[str, ...] = ()
+    codec: Codec = DEFAULT_CODEC
 
     def __post_init__(self) -> None:
         if not self.urls:
             raise ValueError("RunConfig.urls: at least one vehicle is needed")
         if self.setpoints not in SETPOINT_FORMS:
             raise ValueError(f"RunConfig.setpoints must be one of {', '.join(SETPOINT_FORMS)}, got {self.setpoints!r}")
+        if self.codec not in CODECS:
+            raise ValueError(f"RunConfig.codec must be one of {', '.join(CODECS)}, got {self.codec!r}")
         for url in self.urls + self.track_urls:
             parse_connection(url)
         if self.networks is not None and len(self.networks) != len(self.urls):
@@ -241,7 +247,8 @@ class FormationFlight:
                 vehicle_count=self.scenario.vehicle_count, networks=self.config.networks,
                 vehicle_ids=self.config.vehicle_ids, expected_system_ids=self.config.expected_system_ids,
                 heartbeat_timeout_s=self.config.heartbeat_timeout_s, gcs_system_id=self.config.gcs_system_id,
-                packet_tap=self.log.tap if self.log is not None else None, signing_key=self.config.signing_key))
+                packet_tap=self.log.tap if self.log is not None else None, signing_key=self.config.signing_key,
+                codec=self.config.codec))
         except (VehicleError, LinkError) as exc:
             raise FlightFailed(str(exc), metrics=None) from None
         except asyncio.CancelledError:
@@ -439,6 +446,7 @@ class FormationFlight:
         silent vehicle, the leader included."""
         loop = asyncio.get_running_loop()
         late_s = due_s + LATE_GRACE_S
+        fleet.take_telemetry()  # who was on time is read off every report received so far
         waiting = {i for i, v in enumerate(fleet)
                    if v.released is None and not health.lost[i] and previous_s <= health.position_clock_s(i) < due_s}
         first_s = loop.time() if any(health.position_clock_s(i) >= due_s for i in range(len(fleet))) else None

@@ -100,6 +100,7 @@ class FormationSampler:
     def sample(self, k: int) -> TickSample:
         """Sample tick ``k`` from the vehicles' latest state (health events go to the recorder now)."""
         t = k * self.dt_s
+        self.fleet.take_telemetry()  # every report received before the sample counts, as in a replay
         pos, _ = self.fleet.state()
         recorder = self.recorder
         active, tilt, updates, fresh_at = self._active, self._tilt, self._updates, self._fresh_at

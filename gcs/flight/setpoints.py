@@ -103,6 +103,11 @@ class SetpointStream:
             raise ValueError(f"setpoint form must be one of {', '.join(SETPOINT_TYPE_MASKS)}, got {form!r}")
         self._form, self._type_mask = form, SETPOINT_TYPE_MASKS[form]
 
+    @property
+    def type_mask(self) -> int:
+        """The type_mask of the :attr:`form`: what :meth:`send_local_ned` sends by default."""
+        return self._type_mask
+
     def send_local_ned(self, setpoint_ned: np.ndarray | Sequence[Sequence[float]], *,
                        type_mask: int | None = None) -> None:
         """SET_POSITION_TARGET_LOCAL_NED of rows (position m, velocity m/s, acceleration m/s²) in local NED,
@@ -119,6 +124,11 @@ class SetpointStream:
         self._send(mavlink.MAVLink_set_position_target_local_ned_message(
             time_boot_ms, vehicle.system_id, vehicle.component_id, SETPOINT_FRAME, mask,
             n, e, d, vn, ve, vd, an, ae, ad, 0.0, 0.0))
+        self.note_sent()
+
+    def note_sent(self) -> None:
+        """Count a setpoint that just went out (sent here, or packed with the fleet's by
+        :meth:`gcs.flight.fleet.Fleet.send_setpoints`) and note its gap from the last one."""
         self.sent += 1
         self._note_gap()
 

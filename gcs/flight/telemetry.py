@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gcs.flight.plausibility import (REORDER_TOLERANCE_S, ClockCheck, PositionCheck, attitude_problem,
+from gcs.flight.plausibility import (REORDER_TOLERANCE_S, ClockCheck, PositionCheck, Vector, attitude_problem,
                                     position_bound_problem)
 from gcs.flight.vehicle_clock import VehicleClock
 from protocol.dialect import mavlink
@@ -178,7 +178,7 @@ class VehicleTelemetry:
     def decode_heartbeat(self, msg: Message) -> bool:
         """Take a HEARTBEAT; False (rejected) if its autopilot or type is not the bound vehicle's."""
         if self.system_id is not None and (msg.autopilot, msg.type) != (self.autopilot, self.mav_type):
-            self._reject(msg, f"autopilot {msg.autopilot} type {msg.type}, but the vehicle was bound as "
+            self._reject(msg.get_type(), f"autopilot {msg.autopilot} type {msg.type}, but the vehicle was bound as "
                               f"autopilot {self.autopilot} type {self.mav_type}")
             return False
         self.heartbeat_time_s = self.clock.time_s
@@ -189,28 +189,32 @@ class VehicleTelemetry:
 
     def decode_local_position(self, msg: Message) -> float | None:
         """Take a LOCAL_POSITION_NED; returns its vehicle time, s (None: rejected)."""
-        problem = position_bound_problem((msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz))
+        return self.take_local_position(msg.time_boot_ms, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz))
+
+    def take_local_position(self, time_boot_ms: int, pos_ned_m: Vector, vel_ned_mps: Vector) -> float | None:
+        """Take a LOCAL_POSITION_NED's fields (vehicle time ms, local NED position m and velocity m/s),
+        however it was decoded; returns its vehicle time, s (None: rejected)."""
+        problem = position_bound_problem(pos_ned_m, vel_ned_mps)
         if problem is not None:
-            self._reject(msg, problem)
+            self._reject("LOCAL_POSITION_NED", problem)
             return None
-        t = self._stamp(msg)
+        t = self._stamp(time_boot_ms, "LOCAL_POSITION_NED")
         if t is None:
             return None
-        problem = self._position_check.problem(t, (msg.x, msg.y, msg.z))
+        problem = self._position_check.problem(t, pos_ned_m)
         if problem is not None:
-            self._reject(msg, problem)
+            self._reject("LOCAL_POSITION_NED", problem)
             return None
-        t = self.clock.advance(msg.time_boot_ms, self.rx_wall_s)
-        self.local_position = LocalPosition(time_s=t, pos_ned_m=np.array([msg.x, msg.y, msg.z]),
-                                            vel_ned_mps=np.array([msg.vx, msg.vy, msg.vz]))
+        t = self.clock.advance(time_boot_ms, self.rx_wall_s)
+        self.local_position = LocalPosition(time_s=t, pos_ned_m=np.array(pos_ned_m), vel_ned_mps=np.array(vel_ned_mps))
         self.position_updates += 1
         return t
 
     def decode_global_position(self, msg: Message) -> None:
         if _geo_point(msg.lat, msg.lon, msg.alt) is None:
-            self._reject(msg, "position off the globe")
+            self._reject(msg.get_type(), "position off the globe")
             return
-        t = self._stamp(msg)
+        t = self._stamp(msg.time_boot_ms, msg.get_type())
         if t is None:
             return
         self.global_position = GlobalPosition(time_s=self.clock.advance(msg.time_boot_ms, self.rx_wall_s),
@@ -218,19 +222,23 @@ class VehicleTelemetry:
                                               relative_alt_m=msg.relative_alt * 1e-3)
 
     def decode_attitude(self, msg: Message) -> None:
-        problem = attitude_problem(msg.roll, msg.pitch)
+        self.take_attitude(msg.time_boot_ms, msg.roll, msg.pitch)
+
+    def take_attitude(self, time_boot_ms: int, roll_rad: float, pitch_rad: float) -> None:
+        """Take an ATTITUDE's fields (vehicle time ms, roll and pitch rad), however it was decoded."""
+        problem = attitude_problem(roll_rad, pitch_rad)
         if problem is not None:
-            self._reject(msg, problem)
+            self._reject("ATTITUDE", problem)
             return
-        if self._stamp(msg) is None:
+        if self._stamp(time_boot_ms, "ATTITUDE") is None:
             return
-        self.clock.advance(msg.time_boot_ms, self.rx_wall_s)
-        self.tilt_rad = math.acos(max(-1.0, min(1.0, math.cos(msg.roll) * math.cos(msg.pitch))))
+        self.clock.advance(time_boot_ms, self.rx_wall_s)
+        self.tilt_rad = math.acos(max(-1.0, min(1.0, math.cos(roll_rad) * math.cos(pitch_rad))))
 
     def decode_gps_origin(self, msg: Message) -> None:
         origin = _geo_point(msg.latitude, msg.longitude, msg.altitude)
         if origin is None:
-            self._reject(msg, "origin off the globe")
+            self._reject(msg.get_type(), "origin off the globe")
             return
         self.gps_origin = origin
         self._place_origin()
@@ -238,7 +246,7 @@ class VehicleTelemetry:
     def decode_home(self, msg: Message) -> None:
         home = _geo_point(msg.latitude, msg.longitude, msg.altitude)
         if home is None or not _finite(msg.x, msg.y, msg.z):
-            self._reject(msg, "home off the globe or its local position not finite")
+            self._reject(msg.get_type(), "home off the globe or its local position not finite")
             return
         self.home = home
         self.home_local_ned_m = np.array([msg.x, msg.y, msg.z])
@@ -255,14 +263,15 @@ class VehicleTelemetry:
         self.gps_fix_type = msg.fix_type
         self.satellites_visible = msg.satellites_visible if msg.satellites_visible != 255 else None
 
-    def _stamp(self, msg: Message) -> float | None:
-        """The vehicle time of a time-stamped message, s; None (rejected) if its clock ran backwards
-        with no reboot evident. A reboot evident restarts the clock and the position check."""
-        t = msg.time_boot_ms * 1e-3
+    def _stamp(self, time_boot_ms: int, kind: str) -> float | None:
+        """The vehicle time of a time-stamped message of type ``kind`` (its ``time_boot_ms``), s; None
+        (rejected) if its clock ran backwards with no reboot evident. A reboot evident restarts the
+        clock and the position check."""
+        t = time_boot_ms * 1e-3
         newest_s = self.clock.time_s
         problem = self._clock_check.problem(t, newest_s)
         if problem is not None:
-            self._reject(msg, problem)
+            self._reject(kind, problem)
             return None
         if newest_s is not None and t < newest_s - REORDER_TOLERANCE_S:
             logger.warning("%s: its clock went back from %.3f s to %.3f s and runs on from there: it rebooted",
@@ -271,13 +280,14 @@ class VehicleTelemetry:
             self._position_check.restart()
         return t
 
-    def _reject(self, msg: Message, why: str) -> None:
-        """Ignore one impossible message (the state keeps what it had) and count it; logged once in a while."""
+    def _reject(self, kind: str, why: str) -> None:
+        """Ignore one impossible message of type ``kind`` (the state keeps what it had) and count it;
+        logged once in a while."""
         self.rejected_messages += 1
         if self._reject_report is None:
             self._reject_report = DropReport("{name}: ignored {count} messages no vehicle can send{since}, the latest "
                                              "{kind}: {why}", interval_s=REJECT_REPORT_INTERVAL_S, log=logger)
-        self._reject_report.count(self.rx_wall_s, name=self.name, kind=msg.get_type(), why=why)
+        self._reject_report.count(self.rx_wall_s, name=self.name, kind=kind, why=why)
 
     def _place_origin(self) -> None:
         """The local NED origin in the fleet frame: GPS_GLOBAL_ORIGIN, else (if ``origin_from_home``)

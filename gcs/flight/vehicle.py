@@ -289,6 +289,35 @@ class Vehicle(VehicleTelemetry):
         handler = self._HANDLERS.get(kind)
         if handler is not None:
             handler(self, msg)
+        self._took(rejected)
+
+    def receive_local_position(self, component_id: int, time_boot_ms: int, pos_ned_m: tuple[float, float, float],
+                               vel_ned_mps: tuple[float, float, float], rx_wall_s: float) -> None:
+        """Take a LOCAL_POSITION_NED of this vehicle's system decoded in a batch
+        (:mod:`gcs.flight.raw_telemetry`): its sender's component, vehicle time (ms), local NED position
+        (m) and velocity (m/s), and when it arrived (``time.monotonic``); exactly as a decoded one."""
+        self.rx_wall_s = rx_wall_s
+        if component_id != self.component_id:
+            self.last_heard_wall_s = rx_wall_s
+            return
+        rejected = self.rejected_messages
+        self._stream_after(self.take_local_position(time_boot_ms, pos_ned_m, vel_ned_mps))
+        self._took(rejected)
+
+    def receive_attitude(self, component_id: int, time_boot_ms: int, roll_rad: float, pitch_rad: float,
+                         rx_wall_s: float) -> None:
+        """Take an ATTITUDE of this vehicle's system decoded in a batch, as :meth:`receive_local_position`."""
+        self.rx_wall_s = rx_wall_s
+        if component_id != self.component_id:
+            self.last_heard_wall_s = rx_wall_s
+            return
+        rejected = self.rejected_messages
+        self.take_attitude(time_boot_ms, roll_rad, pitch_rad)
+        self._took(rejected)
+
+    def _took(self, rejected: int) -> None:
+        """After a message of the vehicle's autopilot was taken (``rejected``: the count of rejected
+        messages before it): note it heard, send the GCS HEARTBEAT if due, settle the waits, tell ``on_update``."""
         if self.rejected_messages != rejected:
             return  # implausible: it proves nothing, not even that the vehicle is alive
         self.last_heard_wall_s = self.rx_wall_s
@@ -311,7 +340,10 @@ class Vehicle(VehicleTelemetry):
                 self.release(problem)
 
     def _on_local_position(self, msg: Message) -> None:
-        t = self.decode_local_position(msg)
+        self._stream_after(self.decode_local_position(msg))
+
+    def _stream_after(self, t: float | None) -> None:
+        """After a position report of vehicle time ``t`` (None: rejected), the streamed setpoint if one is due."""
         if t is not None and self.setpoints.source is not None and self.origin_enu_m is not None:
             self.setpoints.send_from_source_if_due(t, self.origin_enu_m)
 
