@@ -153,7 +153,16 @@ def _v2_frame_length(data: bytes, start: int) -> int:
 def _crc_matches(frame: bytes, crc_extra: bytes) -> bool:
     """Whether the CRC of the MAVLink 2 frame ``frame`` (unsigned, whole) is right for a message with
     ``crc_extra``, by pymavlink's CRC (the check its ``decode`` makes)."""
-    return mavlink.x25crc(frame[1:-2] + crc_extra).crc == frame[-2] | frame[-1] << 8
+    return _crc16(frame[1:-2] + crc_extra) == frame[-2] | frame[-1] << 8
+
+
+def _pymavlink_crc16(data: bytes) -> int:
+    return mavlink.x25crc(data).crc
+
+
+# pymavlink's CRC is fastcrc's CRC-16/MCRF4XX where fastcrc is installed: called directly, without the
+# x25crc object around it (a third of the cost of a frame taken raw).
+_crc16: Callable[[bytes], int] = _pymavlink_crc16 if mavlink.mcrf4xx is None else mavlink.mcrf4xx
 
 
 def _split_v2_frames(data: bytes) -> list[bytes] | None:

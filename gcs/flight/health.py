@@ -94,9 +94,11 @@ class FleetHealth:
         self.t_s = 0.0  # formation time of the latest update
         self._fleet_now_s = -math.inf  # fleet time at the latest update
         self._index = {id(v): i for i, v in enumerate(self.vehicles)}
-        self._seen: list[tuple[float | None, float]] = [(None, -math.inf)] * n  # (heartbeat, position) times
-        self._heard_at_s = [0.0] * n  # formation time a tick first saw something new from vehicle i
-        self._position_at_s = [0.0] * n  # ... a new position report
+        # Arrays over the fleet (one update a tick reads every vehicle), -inf for a time not known yet:
+        self._seen_heartbeat_s = np.full(n, -math.inf)  # each vehicle's heartbeat time the last update saw
+        self._seen_position_s = np.full(n, -math.inf)  # ... and its position time
+        self._heard_at_s = np.zeros(n)  # formation time a tick first saw something new from vehicle i
+        self._position_at_s = np.zeros(n)  # ... a new position report
         self._leader_back_since_s: float | None = None  # the scenario's leader can lead again since then
 
     def start(self) -> None:
@@ -105,7 +107,14 @@ class FleetHealth:
         leader_time = self._position_time(self.leader)
         self.offsets_s = [leader_time - t if math.isfinite(t) and math.isfinite(leader_time) else 0.0
                           for t in map(self._position_time, range(len(self.vehicles)))]
-        self._seen = [(v.heartbeat_time_s, self._position_time(i)) for i, v in enumerate(self.vehicles)]
+        self._seen_heartbeat_s, self._seen_position_s = self._times()
+
+    def _times(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each vehicle's latest heartbeat time and position time on its own clock, s (-inf: none yet)."""
+        inf = -math.inf
+        heartbeat = [inf if v.heartbeat_time_s is None else v.heartbeat_time_s for v in self.vehicles]
+        position = [inf if (p := v.local_position) is None else p.time_s for v in self.vehicles]
+        return np.array(heartbeat, dtype=float), np.array(position, dtype=float)
 
     def _position_time(self, i: int) -> float:
         position = self.vehicles[i].local_position
@@ -114,7 +123,7 @@ class FleetHealth:
     @property
     def now_s(self) -> float:
         """Fleet time: the newest vehicle clock, each shifted onto the leader's at the start, s."""
-        return max((v.time_s + off for v, off in zip(self.vehicles, self.offsets_s) if v.time_s is not None),
+        return max((t + off for v, off in zip(self.vehicles, self.offsets_s) if (t := v.time_s) is not None),
                    default=-math.inf)
 
     def clock_of(self, vehicle: Vehicle) -> float:
@@ -140,11 +149,11 @@ class FleetHealth:
         vehicle = self.vehicles[i]
         stamp_s = max(-math.inf if vehicle.heartbeat_time_s is None else vehicle.heartbeat_time_s,
                       self._position_time(i)) + self.offsets_s[i]
-        return min(self.t_s - self._heard_at_s[i], self._fleet_now_s - stamp_s)
+        return min(self.t_s - float(self._heard_at_s[i]), self._fleet_now_s - stamp_s)
 
     def position_age_s(self, i: int) -> float:
         """How old vehicle i's newest position report is at the latest update, s (as :meth:`age_s`)."""
-        return min(self.t_s - self._position_at_s[i], self._fleet_now_s - self.position_clock_s(i))
+        return min(self.t_s - float(self._position_at_s[i]), self._fleet_now_s - self.position_clock_s(i))
 
     def position_time_s(self, i: int) -> float:
         """Vehicle i's latest position time on its own clock, s (-inf before any)."""
@@ -152,7 +161,15 @@ class FleetHealth:
 
     def position_arrival_s(self, i: int) -> float:
         """Formation time at which a tick first saw vehicle i's latest position report, s."""
-        return self._position_at_s[i]
+        return float(self._position_at_s[i])
+
+    def position_times_s(self) -> np.ndarray:
+        """Every vehicle's :meth:`position_time_s`, (N,)."""
+        return self._times()[1]
+
+    def position_arrivals_s(self) -> np.ndarray:
+        """Every vehicle's :meth:`position_arrival_s`, (N,) (a copy)."""
+        return self._position_at_s.copy()
 
     def alive(self, i: int) -> bool:
         """Whether vehicle i was heard (a heartbeat or a position) within ``lost_after_s``."""
@@ -173,22 +190,23 @@ class FleetHealth:
         Returns the events of this update (also appended to :attr:`events`).
         """
         self.t_s = t_s
-        self._fleet_now_s = self.now_s
-        for i, vehicle in enumerate(self.vehicles):
-            seen = (vehicle.heartbeat_time_s, self._position_time(i))
-            if seen != self._seen[i]:
-                if seen[1] != self._seen[i][1]:
-                    self._position_at_s[i] = t_s
-                self._heard_at_s[i] = t_s
-                self._seen[i] = seen
+        self._fleet_now_s = now_s = self.now_s
+        # One pass over the fleet's arrays: what age_s and alive give vehicle by vehicle.
+        heartbeat, position = self._times()
+        new_position = position != self._seen_position_s
+        self._position_at_s[new_position] = t_s
+        self._heard_at_s[new_position | (heartbeat != self._seen_heartbeat_s)] = t_s
+        self._seen_heartbeat_s, self._seen_position_s = heartbeat, position
+        stamp_s = np.maximum(heartbeat, position) + np.asarray(self.offsets_s, dtype=float)
+        # fmin, as min() with a NaN second (no clock yet: -inf - -inf): the arrival age counts.
+        age_s = np.fmin(t_s - self._heard_at_s, now_s - stamp_s)
+        lost_now = ~(age_s < self.lost_after_s)
         events = []
-        was_lost = self.lost.tolist()
-        for i in range(len(self.vehicles)):
-            lost = not self.alive(i)
-            if lost != was_lost[i]:
-                self.lost[i] = lost
-                kind = "lost" if lost else "rejoined" if self._eligible(i) else "heard"
-                events.append(HealthEvent(t_s, kind, i, self.vehicles[i].system_id))
+        for i in np.flatnonzero(lost_now != self.lost).tolist():
+            lost = bool(lost_now[i])
+            self.lost[i] = lost
+            kind = "lost" if lost else "rejoined" if self._eligible(i) else "heard"
+            events.append(HealthEvent(t_s, kind, i, self.vehicles[i].system_id))
         if self.leader_failed():
             candidates = [i for i in range(len(self.vehicles)) if self.can_lead(i)]
             if candidates:

@@ -34,6 +34,7 @@ from gcs.flight.health import STALE_AFTER_S, FleetHealth, HealthEvent
 from gcs.record.metrics import MetricsRecorder
 from gcs.scenarios.scenario import Scenario
 from gcs.flight.fleet import Fleet
+from protocol.dialect import mavlink
 
 
 
@@ -82,11 +83,11 @@ class FormationSampler:
         self.recorder = recorder
         self.dt_s = 1.0 / rate_hz
         self._stale_ticks = max(1, math.ceil(STALE_AFTER_S * rate_hz))
-        self._updates = [v.position_updates for v in fleet]
         n = len(fleet)
-        self._fresh_at = [0] * n
-        self._active = np.ones(n, dtype=bool)
-        self._tilt = np.zeros(n)
+        self._updates = np.array([v.position_updates for v in fleet], dtype=np.int64)
+        self._fresh_at = np.zeros(n, dtype=np.int64)
+        # Each adapter's in_external_mode, for the fleet at once: the custom_mode of its external mode.
+        self._external_modes = np.array([a.custom_mode_of(a.external_mode) for a in self.adapters], dtype=np.int64)
         self.health = FleetHealth(list(fleet), leader=scenario.leader, lost_after_s=lost_after_s,
                                   eligible=self._flying)
         self.health.start()
@@ -103,30 +104,33 @@ class FormationSampler:
         self.fleet.take_telemetry()  # every report received before the sample counts, as in a replay
         pos, _ = self.fleet.state()
         recorder = self.recorder
-        active, tilt, updates, fresh_at = self._active, self._tilt, self._updates, self._fresh_at
         health = self.health
         events = health.update(t)
         for event in events:
             recorder.note_event(event.as_dict())
-        lost = health.lost
-        for i, (vehicle, adapter) in enumerate(zip(self.fleet, self.adapters)):
-            if vehicle.position_updates != updates[i]:
-                recorder.count_telemetry(vehicle.position_updates - updates[i])
-                updates[i] = vehicle.position_updates
-                fresh_at[i] = k
-            active[i] = (k - fresh_at[i] < self._stale_ticks and vehicle.armed and adapter.in_external_mode
-                         and not lost[i])
-            tilt[i] = vehicle.tilt_rad if vehicle.tilt_rad is not None else 0.0
+        # The fleet's state in a few arrays, not a loop of calls per vehicle: this runs every tick.
+        vehicles = self.fleet.vehicles
+        updates = np.array([v.position_updates for v in vehicles], dtype=np.int64)
+        fresh = updates != self._updates
+        if fresh.any():
+            recorder.count_telemetry(int((updates - self._updates).sum()))
+            self._fresh_at[fresh] = k
+            self._updates = updates
+        base_mode = np.array([v.base_mode for v in vehicles], dtype=np.int64)
+        custom_mode = np.array([v.custom_mode for v in vehicles], dtype=np.int64)
+        external = ((base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED) != 0) & (custom_mode == self._external_modes)
+        active = (k - self._fresh_at < self._stale_ticks) & external & ~health.lost
+        tilt = np.array([0.0 if v.tilt_rad is None else v.tilt_rad for v in vehicles])
         scenario, world = self.scenario, self.world
         if world is None:
-            return TickSample(t_s=t, pos_m=pos, active=active.copy(), target_m=scenario.target.position_m(t),
+            return TickSample(t_s=t, pos_m=pos, active=active, target_m=scenario.target.position_m(t),
                               obstacles_m=scenario.obstacles.position_m(t), leader=health.leader,
-                              tilt_rad=tilt.copy(), events=tuple(events))
+                              tilt_rad=tilt, events=tuple(events))
         t_world = world.clock_origin_s + t
         around = world.surroundings(t_world, pos[health.leader])
         world.note_fleet(t_world, pos, active)
-        return TickSample(t_s=t, pos_m=pos, active=active.copy(), target_m=around.target_pos_m,
-                          obstacles_m=around.obstacle_pos_m, leader=health.leader, tilt_rad=tilt.copy(),
+        return TickSample(t_s=t, pos_m=pos, active=active, target_m=around.target_pos_m,
+                          obstacles_m=around.obstacle_pos_m, leader=health.leader, tilt_rad=tilt,
                           events=tuple(events), surroundings=around, tracks=world.views(t_world),
                           target_lost=world.target_lost)
 
@@ -140,9 +144,8 @@ class FormationSampler:
         """
         self.recorder.record(sample.t_s, sample.pos_m, target_pos_m=sample.target_m, leader=sample.leader,
                              active=sample.active, tilt_rad=sample.tilt_rad, obstacle_pos_m=sample.obstacles_m)
-        health, n = self.health, len(self.fleet)
-        event = self.clocks.note(sample.t_s, [health.position_time_s(i) for i in range(n)],
-                                 [health.position_arrival_s(i) for i in range(n)])
+        health = self.health
+        event = self.clocks.note(sample.t_s, health.position_times_s(), health.position_arrivals_s())
         if event is not None:
             self.recorder.note_event(event.as_dict())
         return event

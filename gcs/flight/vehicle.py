@@ -109,6 +109,25 @@ class StateWaits:
     def __init__(self, vehicle: Vehicle) -> None:
         self.vehicle = vehicle
         self.pending: list[_Wait] = []
+        self._watching = False
+        # The silence watch runs only while waits pend: a formation of a thousand vehicles waits on
+        # none, and a thousand tasks waking four times a second would cost it a tenth of a core.
+        self._watcher: asyncio.Task[None] | None = None
+
+    def watch(self) -> None:
+        """From now on fail the pending waits once the vehicle goes silent (:meth:`watch_silence`)."""
+        self._watching = True
+        self._watch_if_waiting()
+
+    def stop_watching(self) -> None:
+        """Stop the silence watch for good."""
+        self._watching = False
+        if self._watcher is not None:
+            self._watcher.cancel()
+
+    def _watch_if_waiting(self) -> None:
+        if self._watching and self.pending and (self._watcher is None or self._watcher.done()):
+            self._watcher = asyncio.get_running_loop().create_task(self.watch_silence())
 
     def when(self, condition: Condition, *, timeout_s: float, what: str,
              problem: Problem | None = None) -> asyncio.Future[None]:
@@ -140,6 +159,7 @@ class StateWaits:
                 future.add_done_callback(lambda _f: timer.cancel())
         wait = _Wait(condition, problem, future, deadline, what, timeout_s)
         self.pending.append(wait)
+        self._watch_if_waiting()
         future.add_done_callback(lambda _f: self.pending.remove(wait) if wait in self.pending else None)
         return future
 
@@ -169,12 +189,11 @@ class StateWaits:
 
     async def watch_silence(self) -> None:
         """Fail every pending wait once the vehicle, or its clock, has been silent for its
-        ``silence_timeout_s`` of wall time; runs until cancelled."""
+        ``silence_timeout_s`` of wall time, checked every :data:`SILENCE_CHECK_PERIOD_S`; runs while
+        waits pend (:meth:`watch` and :meth:`when` start it)."""
         vehicle = self.vehicle
-        while True:
+        while self.pending:
             await asyncio.sleep(SILENCE_CHECK_PERIOD_S)
-            if not self.pending:
-                continue
             now = time.monotonic()
             if now - vehicle.last_heard_wall_s >= vehicle.silence_timeout_s:
                 error = TelemetryLost(f"{vehicle.name}: no telemetry for {now - vehicle.last_heard_wall_s:.0f} s")
@@ -225,7 +244,6 @@ class Vehicle(VehicleTelemetry):
         self.on_gcs_heartbeat_sent: Callable[[], None] | None = None
         self._next_gcs_heartbeat_s = -math.inf
         self.waits = StateWaits(self)
-        self._watchdog: asyncio.Task[None] | None = None
 
     @classmethod
     async def open(cls, url: str, *, fleet_origin: GeoPoint, expected_system_id: int | None = None,
@@ -269,7 +287,7 @@ class Vehicle(VehicleTelemetry):
             logger.warning("%s signs its packets (MAVLink 2 signing) and will ignore our unsigned commands; "
                            "give the ground station its key (--signing-key)", self.name)
         self._on_heartbeat(heartbeat)
-        self._watchdog = asyncio.get_running_loop().create_task(self.waits.watch_silence())
+        self.waits.watch()
 
     def receive(self, msg: Message) -> None:
         """Take ``msg`` as if it had arrived on the link (a replayed log feeds a vehicle so)."""
@@ -391,8 +409,7 @@ class Vehicle(VehicleTelemetry):
         self.setpoints.stream(source, rate_hz=rate_hz)
 
     async def aclose(self) -> None:
-        """Stop the watchdog and close the link."""
-        if self._watchdog is not None:
-            self._watchdog.cancel()
+        """Stop the silence watch and close the link."""
+        self.waits.stop_watching()
         if self.link is not None:
             await self.link.aclose()
