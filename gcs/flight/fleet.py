@@ -255,6 +255,8 @@ class Fleet:
         self._packed_links = [r.link for r in self.routers if len(r.vehicles) > 1 and isinstance(r.link, UdpLink)]
         for link in self._packed_links:
             link.carry_fleet()  # a burst of every vehicle's replies at once must not overflow it
+        if self.raw is not None:
+            self.raw.packed_links = self._packed_links
 
     def _clash(self, heard: HeardAutopilot) -> None:
         """A second autopilot with a vehicle's id (another component) spoke after the assignment."""

@@ -107,14 +107,16 @@ class FleetHealth:
         leader_time = self._position_time(self.leader)
         self.offsets_s = [leader_time - t if math.isfinite(t) and math.isfinite(leader_time) else 0.0
                           for t in map(self._position_time, range(len(self.vehicles)))]
-        self._seen_heartbeat_s, self._seen_position_s = self._times()
+        self._seen_heartbeat_s, self._seen_position_s = self._heartbeat_times(), self._position_times()
 
-    def _times(self) -> tuple[np.ndarray, np.ndarray]:
-        """Each vehicle's latest heartbeat time and position time on its own clock, s (-inf: none yet)."""
-        inf = -math.inf
-        heartbeat = [inf if v.heartbeat_time_s is None else v.heartbeat_time_s for v in self.vehicles]
-        position = [inf if (p := v.local_position) is None else p.time_s for v in self.vehicles]
-        return np.array(heartbeat, dtype=float), np.array(position, dtype=float)
+    def _heartbeat_times(self) -> np.ndarray:
+        """Each vehicle's latest heartbeat time on its own clock, s (-inf: none yet), (N,)."""
+        return np.array([-math.inf if (t := v.heartbeat_time_s) is None else t for v in self.vehicles], dtype=float)
+
+    def _position_times(self) -> np.ndarray:
+        """Each vehicle's latest position time on its own clock, s (-inf: none yet), (N,)."""
+        return np.array([-math.inf if (p := v.local_position) is None else p.time_s for v in self.vehicles],
+                        dtype=float)
 
     def _position_time(self, i: int) -> float:
         position = self.vehicles[i].local_position
@@ -138,6 +140,10 @@ class FleetHealth:
     def position_clock_s(self, i: int) -> float:
         """Vehicle i's latest position time on the fleet clock, s (-inf before any)."""
         return self._position_time(i) + self.offsets_s[i]
+
+    def position_clocks_s(self) -> np.ndarray:
+        """Every vehicle's :meth:`position_clock_s`, (N,)."""
+        return self._position_times() + np.asarray(self.offsets_s, dtype=float)
 
     def leader_clock_s(self) -> float:
         """The current leader's latest position time on the fleet clock, s (-inf before any)."""
@@ -165,7 +171,7 @@ class FleetHealth:
 
     def position_times_s(self) -> np.ndarray:
         """Every vehicle's :meth:`position_time_s`, (N,)."""
-        return self._times()[1]
+        return self._position_times()
 
     def position_arrivals_s(self) -> np.ndarray:
         """Every vehicle's :meth:`position_arrival_s`, (N,) (a copy)."""
@@ -192,7 +198,7 @@ class FleetHealth:
         self.t_s = t_s
         self._fleet_now_s = now_s = self.now_s
         # One pass over the fleet's arrays: what age_s and alive give vehicle by vehicle.
-        heartbeat, position = self._times()
+        heartbeat, position = self._heartbeat_times(), self._position_times()
         new_position = position != self._seen_position_s
         self._position_at_s[new_position] = t_s
         self._heard_at_s[new_position | (heartbeat != self._seen_heartbeat_s)] = t_s

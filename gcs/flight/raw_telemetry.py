@@ -10,7 +10,9 @@ fields (:meth:`gcs.flight.vehicle.Vehicle.receive_local_position`, ``receive_att
 decoded messages as ever, all in arrival order, so each vehicle's state after a flush is the one
 the per-message path gives (and ``gcs replay`` of the flight's ``.tlog`` gives). A frame the batch
 decoder does not take, or of a system that is no vehicle on its link, is decoded by pymavlink and
-routed as any other message.
+routed as any other message. What the vehicles send while a flush hands them their reports (the
+setpoints a climb streams on each position report) leaves packed several to a datagram on the
+links in :attr:`RawTelemetry.packed_links`, as a formation tick's setpoints do.
 """
 from __future__ import annotations
 
@@ -21,7 +23,7 @@ from typing import TYPE_CHECKING
 
 from protocol.batch_codec import unpack_frames
 from protocol.dialect import mavlink
-from protocol.link import Message
+from protocol.link import Message, UdpLink
 
 if TYPE_CHECKING:
     from gcs.flight.link_router import LinkRouter
@@ -44,7 +46,7 @@ class RawTelemetry:
         self._loop = asyncio.get_running_loop()
         self._pending: list[tuple[LinkRouter, bytes | Message]] = []
         self._scheduled = False
-        self.flushes = 0  # how many flushes decoded something (a figure for the benchmark)
+        self.packed_links: list[UdpLink] = []  # links of several vehicles: what a flush makes them send leaves packed
 
     def attach(self, router: LinkRouter) -> bool:
         """Take ``router``'s link's LOCAL_POSITION_NED and ATTITUDE raw; False (and nothing changed)
@@ -75,7 +77,15 @@ class RawTelemetry:
         items, self._pending = self._pending, []
         if not items:
             return
-        self.flushes += 1
+        for link in self.packed_links:
+            link.cork()
+        try:
+            self._hand_over(items)
+        finally:
+            for link in self.packed_links:
+                link.uncork()
+
+    def _hand_over(self, items: list[tuple[LinkRouter, bytes | Message]]) -> None:
         positions = [p for _, p in items if p.__class__ is bytes and p[7] == _POSITION_ID]
         attitudes = [p for _, p in items if p.__class__ is bytes and p[7] != _POSITION_ID]
         pos = unpack_frames(_POSITION, positions)

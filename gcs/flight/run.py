@@ -447,9 +447,10 @@ class FormationFlight:
         loop = asyncio.get_running_loop()
         late_s = due_s + LATE_GRACE_S
         fleet.take_telemetry()  # who was on time is read off every report received so far
-        waiting = {i for i, v in enumerate(fleet)
-                   if v.released is None and not health.lost[i] and previous_s <= health.position_clock_s(i) < due_s}
-        first_s = loop.time() if any(health.position_clock_s(i) >= due_s for i in range(len(fleet))) else None
+        clock_s = health.position_clocks_s()
+        flying = np.array([v.released is None for v in fleet], dtype=bool) & ~health.lost
+        waiting = set(np.flatnonzero(flying & (previous_s <= clock_s) & (clock_s < due_s)).tolist())
+        first_s = loop.time() if bool((clock_s >= due_s).any()) else None
 
         def due(vehicle: Vehicle | None) -> bool:
             nonlocal first_s
