@@ -161,20 +161,12 @@ class FleetHealth:
         """How old vehicle i's newest position report is at the latest update, s (as :meth:`age_s`)."""
         return min(self.t_s - float(self._position_at_s[i]), self._fleet_now_s - self.position_clock_s(i))
 
-    def position_time_s(self, i: int) -> float:
-        """Vehicle i's latest position time on its own clock, s (-inf before any)."""
-        return self._position_time(i)
-
-    def position_arrival_s(self, i: int) -> float:
-        """Formation time at which a tick first saw vehicle i's latest position report, s."""
-        return float(self._position_at_s[i])
-
     def position_times_s(self) -> np.ndarray:
-        """Every vehicle's :meth:`position_time_s`, (N,)."""
+        """Every vehicle's latest position time on its own clock, s (-inf before any), (N,)."""
         return self._position_times()
 
     def position_arrivals_s(self) -> np.ndarray:
-        """Every vehicle's :meth:`position_arrival_s`, (N,) (a copy)."""
+        """The formation time at which a tick first saw each vehicle's latest position report, s, (N,) (a copy)."""
         return self._position_at_s.copy()
 
     def alive(self, i: int) -> bool:
