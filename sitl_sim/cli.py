@@ -16,7 +16,8 @@ from typing import TYPE_CHECKING
 from protocol.cli_types import (OneLineParser, non_negative, port, positive_float, positive_int, probability, signing_key,
                                 system_id)
 from protocol.defaults import DEFAULT_BASE_PORT, DEFAULT_HOST, DEFAULT_REORDER_HOLD_S, DEFAULT_SPIN_S, DEFAULT_SYSID_BASE
-from sitl_sim.defaults import BOOT_CHOICES, DEFAULT_BOOT, DEFAULT_PHYSICS_HZ, DEFAULT_SPEEDUP
+from sitl_sim.defaults import (BOOT_CHOICES, CODEC_CHOICES, DEFAULT_BOOT, DEFAULT_CODEC, DEFAULT_PHYSICS_HZ,
+                               DEFAULT_SPEEDUP)
 from sitl_sim.lockstep import DEFAULT_LEAD_S, DEFAULT_TIMEOUT_S
 
 if TYPE_CHECKING:
@@ -183,6 +184,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--stream", type=_stream, action="append", metavar="NAME=HZ",
                         help="send this message at this rate before any GCS asks, instead of the autopilot's "
                              "default streams (repeatable: --stream HEARTBEAT=1 --stream LOCAL_POSITION_NED=20)")
+    parser.add_argument("--codec", choices=CODEC_CHOICES, default=DEFAULT_CODEC,
+                        help="pack each tick's LOCAL_POSITION_NED and ATTITUDE for the whole fleet at once (batch, "
+                             "the same bytes) or message by message (pymavlink); a signing fleet always goes message "
+                             f"by message (default {DEFAULT_CODEC})")
     parser.add_argument("--boot", choices=BOOT_CHOICES, default=DEFAULT_BOOT,
                         help="how the autopilots boot (sitl_sim.boot): short (default), the firmware's order of "
                              "GPS fix, EKF origin, pre-arm bit and armable within about a second; firmware, at the "
@@ -395,6 +400,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                                          jitter_s=args.jitter / 1e3, duplicate=args.duplicate,
                                                          reorder=args.reorder, seed=args.impair_seed),
                              faults=tuple(args.kill + args.outage), signing_key=args.signing_key, boot=args.boot,
+                             codec=args.codec,
                              firmware_streams=args.firmware_streams, setpoint_shaping=args.setpoint_shaping,
                              **_world(args, scenario))
         tlog = TlogWriter(args.tlog) if args.tlog is not None else None

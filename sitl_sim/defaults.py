@@ -11,3 +11,7 @@ DEFAULT_SPEEDUP = 1.0
 # times, or ready at once.
 BOOT_CHOICES = ("short", "firmware", "instant")
 DEFAULT_BOOT = "short"
+# How sitl-fleet packs its high-rate telemetry (sitl_sim.frame_batch): for the whole fleet at once, or
+# message by message through pymavlink.
+CODEC_CHOICES = ("batch", "pymavlink")
+DEFAULT_CODEC = "batch"

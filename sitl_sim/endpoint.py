@@ -35,6 +35,7 @@ from sitl_sim.autopilot import Autopilot
 from sitl_sim.battery import Battery
 from sitl_sim.commands import CommandHandler, follow_up_message
 from sitl_sim.follow import TargetFix
+from sitl_sim.frame_batch import FrameBatch
 from sitl_sim.ftp import ftp_reply
 from sitl_sim.links import LinkGroup
 from sitl_sim.mission_runner import item_position_enu
@@ -66,6 +67,7 @@ class VehicleEndpoint:
         read_state: the vehicle's row of the latest telemetry snapshot.
         default_intervals_s: message id -> interval streamed unasked, s (None: the family's).
         read_consumed_mah: the charge the fleet has drawn from its battery, mAh.
+        fleet_index: the vehicle's row in the fleet's arrays, where a batch finds its telemetry.
 
     Parts: :attr:`telemetry` (message builders; the fleet sets ``telemetry.reference``),
     :attr:`streams` (rates and due times), :attr:`commands`, :attr:`param_server`.
@@ -74,8 +76,9 @@ class VehicleEndpoint:
     def __init__(self, *, autopilot: Autopilot, link: Link | LinkGroup | PortVoice, fleet_origin: GeoPoint,
                  clock: Callable[[], float], read_state: Callable[[], PhysicalState],
                  default_intervals_s: Mapping[int, float] | None = None,
-                 read_consumed_mah: Callable[[], float] | None = None) -> None:
+                 read_consumed_mah: Callable[[], float] | None = None, fleet_index: int = 0) -> None:
         self.autopilot = autopilot
+        self.fleet_index = fleet_index  # its row in the fleet's arrays (sitl_sim.telemetry.FleetTelemetry)
         self.link = link
         self.sysid = autopilot.system_id
         self.fleet_origin = fleet_origin
@@ -97,6 +100,11 @@ class VehicleEndpoint:
         builders = self.telemetry.builders
         # Both have the stream (PX4 ACKs its interval too); only a streaming family has anything for it.
         builders[M.MAVLINK_MSG_ID_ADSB_VEHICLE] = self._adsb_stream
+        self._batch: FrameBatch | None = None  # the tick's batch, while send_due sends through one
+        # The batched streams' reservations, keyed as StreamSchedule.send_due's ``defer`` (made once, not per tick).
+        self._deferred: dict[int, Callable[[float], bool]] = {
+            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self._reserve_local_position,
+            M.MAVLINK_MSG_ID_ATTITUDE: self._reserve_attitude}
         self.streams = StreamSchedule(
             defaults_s=default_intervals_s if default_intervals_s is not None else facts.default_intervals_s,
             builders=builders, clock=clock, say=lambda text: autopilot.say(M.MAV_SEVERITY_WARNING, text),
@@ -302,28 +310,57 @@ class VehicleEndpoint:
         self.adsb_forwarded += 1
         return adsb_vehicle_message(self.link.mav, report)
 
-    def flush_events(self) -> None:
-        """Send the autopilot's pending events as STATUSTEXT."""
+    def flush_events(self, send: Callable[[M.MAVLink_message], None] | None = None) -> None:
+        """Send the autopilot's pending events as STATUSTEXT (through ``send``, default the link's)."""
         ap = self.autopilot
+        send = send or self.link.send
         for severity, text in ap.events:
-            self.link.send(M.MAVLink_statustext_message(severity, text.encode()[:STATUSTEXT_LEN]))
+            send(M.MAVLink_statustext_message(severity, text.encode()[:STATUSTEXT_LEN]))
         ap.events.clear()
 
-    def send_due(self, now_s: float, state: PhysicalState, *, reports_only: bool = False) -> None:
+    def send_due(self, now_s: float, state: PhysicalState, *, reports_only: bool = False,
+                 batch: FrameBatch | None = None) -> None:
         """Send pending STATUSTEXTs, then every stream whose interval has elapsed; with
         ``reports_only``, only the HEARTBEAT and position reports (a later call sends the rest).
-        The STATUSTEXTs go first so that a mode change's reason comes before the HEARTBEAT showing it."""
+        The STATUSTEXTs go first so that a mode change's reason comes before the HEARTBEAT showing it.
+
+        With ``batch`` everything goes through it, in the same order: LOCAL_POSITION_NED and ATTITUDE
+        to be packed with the fleet's (:mod:`sitl_sim.frame_batch`), the rest packed now; the batch's
+        flush sends them."""
+        if batch is None:
+            send = self.link.send
+            defer = None
+        else:
+            self._batch = batch
+            send = self._send_batched
+            defer = self._deferred
         if not reports_only and self.count_signing_rejects is not None and now_s >= self._next_signing_report_s:
             self._say_signing_rejects(now_s)
         if not reports_only and now_s >= self.mission.next_poll_s:  # re-requests, timeouts, MISSION_CURRENT
             for reply in self.mission.poll(now_s):
-                self.link.send(reply)
+                send(reply)
         if self.autopilot.events:
-            self.flush_events()
+            self.flush_events(send)
         streams = self.streams
         # The schedule's own test, inline: on every other tick nothing is due, and a call costs more than the test.
         if now_s >= streams.next_due_s - DUE_TOLERANCE_S:
-            streams.send_due(now_s, state, self.link.send, reports_only)
+            streams.send_due(now_s, state, send, reports_only, defer)
+
+    def _send_batched(self, msg: M.MAVLink_message) -> None:
+        assert self._batch is not None
+        self._batch.send(self.link, msg)
+
+    def _reserve_local_position(self, now_s: float) -> bool:
+        if not self.telemetry.has_local_position(now_s):
+            return False  # before the EKF origin, as the builder's None
+        assert self._batch is not None
+        self._batch.reserve(self.link, self.fleet_index, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
+        return True
+
+    def _reserve_attitude(self, now_s: float) -> bool:
+        assert self._batch is not None
+        self._batch.reserve(self.link, self.fleet_index, M.MAVLINK_MSG_ID_ATTITUDE)
+        return True
 
     def _say_signing_rejects(self, now_s: float) -> None:
         """Say how many unsigned, wrongly signed or replayed packets were dropped since the last report."""

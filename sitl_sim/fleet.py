@@ -22,6 +22,11 @@ several to a datagram. A fleet larger than one network's system ids (254 - ``sys
 is several networks of equal size, each with system ids from ``sysid_base``:
 ``--count 1000`` is four networks of 250 (:attr:`FleetConfig.network_count`).
 
+Codec (``codec``, ``sitl-fleet --codec``): ``batch`` (the default) packs each tick's
+LOCAL_POSITION_NED and ATTITUDE for every vehicle due in one call per message
+(:mod:`sitl_sim.frame_batch`, the same bytes in the same order), ``pymavlink`` message by
+message, as before; a signing fleet always goes message by message.
+
 Signing: with ``signing_key`` every vehicle signs all it sends (MAVLink 2, link id 0) and
 accepts unsigned only :data:`protocol.signing.READ_ONLY_MESSAGES`, so a ground station
 without the key still sees the vehicles and reads their parameters but cannot command them.
@@ -48,14 +53,16 @@ from protocol.signing import KEY_BYTES, READ_ONLY_MESSAGES, SigningConfig, share
 from sitl_sim.autopilot import Autopilot, Behaviour, ReferenceRow, VehicleView, make_autopilot
 from sitl_sim.battery import battery_current_a
 from sitl_sim.control import BacksteppingGains, SetpointShaping
-from sitl_sim.defaults import BOOT_CHOICES, DEFAULT_BOOT, DEFAULT_PHYSICS_HZ, DEFAULT_SPEEDUP
+from sitl_sim.defaults import (BOOT_CHOICES, CODEC_CHOICES, DEFAULT_BOOT, DEFAULT_CODEC, DEFAULT_PHYSICS_HZ,
+                               DEFAULT_SPEEDUP)
 from sitl_sim.endpoint import VehicleEndpoint
+from sitl_sim.frame_batch import FrameBatch
 from sitl_sim.links import LinkGroup
 from sitl_sim.lockstep import DEFAULT_LEAD_S, DEFAULT_TIMEOUT_S, LockstepGate
 from sitl_sim.param_table import ParamRejected
 from sitl_sim.shared_port import PortVoice, SharedPort
 from sitl_sim.sim import MIN_STEPS_PER_FASTEST_TIME_CONSTANT, QuadrotorFleet, hover_state
-from sitl_sim.telemetry import FleetTelemetry
+from sitl_sim.telemetry import FleetTelemetry, PhysicalState
 from sitl_sim.traffic import ScriptedSender, TrafficError
 from sitl_sim.world import FleetWorld
 
@@ -140,9 +147,12 @@ class FleetConfig:
     world: tuple[ScriptedSender, ...] = ()  # the live world's scripted senders, see sitl_sim.world
     world_start_s: float | None = 0.0  # sim time the world's clock starts; None: at world_start_altitude_m
     world_start_altitude_m: float | None = None  # start when every vehicle is armed at this height, m
+    codec: str = DEFAULT_CODEC  # how telemetry is packed: CODEC_CHOICES, see the module
 
     def __post_init__(self) -> None:
         n = len(self.initial_positions_m)
+        if self.codec not in CODEC_CHOICES:
+            raise FleetError(f"--codec {self.codec!r}: expected one of {', '.join(CODEC_CHOICES)}")
         if len(self.autopilots) != n:
             raise FleetError(f"--autopilot lists {len(self.autopilots)} autopilots for {n} vehicles")
         if not 1 <= self.sysid_base <= 254:
@@ -277,6 +287,8 @@ class SitlFleet:
         self._rows: list[ReferenceRow | None] = [None] * len(self.autopilots)  # what sim.reference holds
         self.consumed_mah = np.zeros(len(self.autopilots))  # each battery's charge drawn, mAh
         self.world: FleetWorld | None = None  # set by open() when the config has a live world
+        # A signing fleet packs message by message: a batch would change the order of the signatures' timestamps.
+        self._batching = config.codec == "batch" and config.signing_key is None
         self._refresh_states()
 
     @property
@@ -300,7 +312,7 @@ class SitlFleet:
             endpoint = VehicleEndpoint(autopilot=ap, link=link, fleet_origin=cfg.origin,
                                        clock=lambda: self.sim.t_s, read_state=lambda i=i: self._telemetry.row(i),
                                        default_intervals_s=self._unasked_intervals_s(ap),
-                                       read_consumed_mah=lambda i=i: float(self.consumed_mah[i]))
+                                       read_consumed_mah=lambda i=i: float(self.consumed_mah[i]), fleet_index=i)
             endpoint.param_server.validate = self._param_validator(i)
             if signing is not None:
                 counted = links or [voices[i].port.link]
@@ -465,19 +477,29 @@ class SitlFleet:
         ports = self.ports
         for port in ports:
             port.link.cork()
-        for endpoint, state, up in zip(self.endpoints, states, radio_up):
-            if up:
-                endpoint.send_due(now, state, reports_only=True)
+        self._send_phase(now, states, reports_only=True)
         for port in ports:  # the reports leave packed, before the rest is built
             port.link.uncork()
             port.link.cork()
         if self.world is not None:  # after the reports; before the other streams, which forward its ADS-B
             self.world.tick(now, heights_m=snapshot.state[:, 2].tolist(), armed=armed, radio_up=radio_up)
-        for endpoint, state, up in zip(self.endpoints, states, radio_up):
-            if up:
-                endpoint.send_due(now, state)
+        self._send_phase(now, states, reports_only=False)
         for port in ports:
             port.link.uncork()
+
+    def _send_phase(self, now_s: float, states: list[PhysicalState], *, reports_only: bool) -> None:
+        """Every vehicle whose radio is up sends what is due (``reports_only``: its reports): message by
+        message (``--codec pymavlink``), or through one :class:`FrameBatch` for the fleet."""
+        if not self._batching:
+            for endpoint, state, up in zip(self.endpoints, states, self.radio_up):
+                if up:
+                    endpoint.send_due(now_s, state, reports_only=reports_only)
+            return
+        batch = FrameBatch(self._telemetry, now_s)
+        for endpoint, state, up in zip(self.endpoints, states, self.radio_up):
+            if up:
+                endpoint.send_due(now_s, state, reports_only=reports_only, batch=batch)
+        batch.flush()
 
     def _apply_faults(self, index: int, now_s: float) -> None:
         """Bring vehicle ``index``'s scheduled kill or outage into effect at sim time ``now_s``."""

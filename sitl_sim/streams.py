@@ -115,9 +115,13 @@ class StreamSchedule:
         self._stream_order = None
 
     def send_due(self, now_s: float, state: PhysicalState, send: Callable[[M.MAVLink_message], None],
-                 reports_only: bool = False) -> None:
+                 reports_only: bool = False, defer: Mapping[int, Callable[[float], bool]] | None = None) -> None:
         """Build and ``send`` every stream whose interval has elapsed at ``now_s``; with
-        ``reports_only``, only the HEARTBEAT and the position reports (a later call sends the rest)."""
+        ``reports_only``, only the HEARTBEAT and the position reports (a later call sends the rest).
+
+        ``defer``: message id -> a function that, instead of the builder and ``send``, gives the
+        message its turn to be packed later with the whole fleet's (:class:`sitl_sim.frame_batch.FrameBatch`)
+        and returns whether the vehicle has one (False: none yet, as a builder's None)."""
         # Sim time is a sum of physics steps: a stream due on a tick may read a rounding error late.
         if now_s < self.next_due_s - DUE_TOLERANCE_S:
             return  # nothing due (at 40 Hz and 20 Hz streams, every other tick)
@@ -134,14 +138,19 @@ class StreamSchedule:
                 return  # the rest is still due, so next_due_s lets the full call through
             due = next_due.get(msg_id, 0.0)
             if now_s >= due - DUE_TOLERANCE_S:
-                msg = builders[msg_id](now_s, state)
+                reserve = defer.get(msg_id) if defer is not None else None
+                if reserve is not None:
+                    sent = reserve(now_s)
+                else:
+                    msg = builders[msg_id](now_s, state)
+                    sent = msg is not None  # None: the vehicle has none yet (sitl_sim.boot)
+                    if sent:
+                        send(msg)
                 # Next due one interval on, keeping the phase; if that is already past (an interval shorter
                 # than the tick, or a late tick), the next tick, never again in this one.
                 due = next_due[msg_id] = max(due + interval, now_s + DUE_TOLERANCE_S)
-                if msg is not None:  # None: the vehicle has none yet (sitl_sim.boot)
-                    send(msg)
-                    if rank == REPORT_RANK:  # LOCAL_POSITION_NED, GLOBAL_POSITION_INT
-                        self.position_report_s = now_s
+                if sent and rank == REPORT_RANK:  # LOCAL_POSITION_NED, GLOBAL_POSITION_INT
+                    self.position_report_s = now_s
             if due < earliest:
                 earliest = due
         self.next_due_s = earliest

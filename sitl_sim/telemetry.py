@@ -85,21 +85,31 @@ class FleetTelemetry:
         return PhysicalState(self, index)
 
     @cached_property
-    def local_ned(self) -> list[list[float]]:
-        """Per vehicle (n, e, d, vn, ve, vd): LOCAL_POSITION_NED relative to its home, m and m/s."""
+    def local_ned_array(self) -> np.ndarray:
+        """(N, 6) per vehicle (n, e, d, vn, ve, vd): LOCAL_POSITION_NED relative to its home, m and m/s."""
         # One gather and one multiply-add: this runs before every tick's position reports, on their path.
         offset = _home_ned_offset(np.ascontiguousarray(self.home_enu_m, dtype=float).tobytes())
-        return (self.state[:, _LOCAL_NED_COLUMNS] * _LOCAL_NED_SIGNS - offset).tolist()
+        return self.state[:, _LOCAL_NED_COLUMNS] * _LOCAL_NED_SIGNS - offset
+
+    @cached_property
+    def local_ned(self) -> list[list[float]]:
+        """:attr:`local_ned_array` as Python numbers, what the message constructors take."""
+        return self.local_ned_array.tolist()
 
     @cached_property
     def _euler_ned_rad(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return euler_enu_to_ned(self.state[:, 3:6])
 
     @cached_property
-    def attitude(self) -> list[list[float]]:
-        """Per vehicle (roll, pitch, yaw, rollspeed, pitchspeed, yawspeed) in NED, see
+    def attitude_array(self) -> np.ndarray:
+        """(N, 6) per vehicle (roll, pitch, yaw, rollspeed, pitchspeed, yawspeed) in NED, rad and rad/s, see
         :func:`protocol.frames.euler_enu_to_ned`."""
-        return np.column_stack((*self._euler_ned_rad, *body_rates_enu_to_ned(self.state[:, 9:12]))).tolist()
+        return np.column_stack((*self._euler_ned_rad, *body_rates_enu_to_ned(self.state[:, 9:12])))
+
+    @cached_property
+    def attitude(self) -> list[list[float]]:
+        """:attr:`attitude_array` as Python numbers."""
+        return self.attitude_array.tolist()
 
     @cached_property
     def heading_cdeg(self) -> list[int]:
@@ -214,6 +224,10 @@ class VehicleTelemetry:
 
     def attitude(self, t: float, s: PhysicalState) -> M.MAVLink_message:
         return M.MAVLink_attitude_message(round(t * 1000), *s.fleet.attitude[s.index])
+
+    def has_local_position(self, t: float) -> bool:
+        """Whether the vehicle has a local position to report at sim time ``t`` (not before its EKF origin)."""
+        return t >= self._origin_s
 
     def local_position(self, t: float, s: PhysicalState) -> M.MAVLink_message | None:
         if t < self._origin_s:

@@ -44,21 +44,25 @@ def test_fleet_telemetry_equals_the_per_vehicle_conversions():
         assert tel.on_ground[i] == bool(state[i, 2] <= 0.0)
 
 
-def test_a_tick_sends_every_vehicles_position_report_before_anyones_other_streams():
+@pytest.mark.parametrize("codec", ["batch", "pymavlink"])
+def test_a_tick_sends_every_vehicles_position_report_before_anyones_other_streams(codec):
     """The ground station's control tick waits for the reports, so they go out first; each vehicle's
     HEARTBEAT before its report (who it is), and a STATUSTEXT before the HEARTBEAT showing its mode."""
+    names = {cls.id: cls.msgname for cls in M.mavlink_map.values()}
+
     async def body() -> list[tuple[int, str]]:
         from gcs.flight.demo import free_udp_base
         streams = {M.MAVLINK_MSG_ID_HEARTBEAT: 20.0, M.MAVLINK_MSG_ID_ATTITUDE: 20.0,
                    M.MAVLINK_MSG_ID_SYS_STATUS: 20.0, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 20.0}
         fleet = SitlFleet(FleetConfig(initial_positions_m=np.array([[0.0, 0, 0], [30, 0, 0], [60, 0, 0]]),
                                       origin=ORIGIN, autopilots=("px4",) * 3, base_port=free_udp_base(3),
-                                      streams_hz=streams))
+                                      streams_hz=streams, codec=codec))
         await fleet.open()
         sent: list[tuple[int, str]] = []
         try:
-            for endpoint in fleet.endpoints:
-                endpoint.link.send = lambda msg, sysid=endpoint.sysid: sent.append((sysid, msg.get_type()))
+            for endpoint in fleet.endpoints:  # what reaches the socket, packed by either codec
+                endpoint.link._write = lambda buf, sysid=endpoint.sysid: sent.append(
+                    (sysid, names[int.from_bytes(buf[7:10], "little")]))
             fleet.tick()
             sent.clear()
             fleet.tick()  # 40 Hz ticks, 20 Hz streams: this one sends, the next one does not
