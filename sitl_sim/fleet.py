@@ -24,8 +24,10 @@ is several networks of equal size, each with system ids from ``sysid_base``:
 
 Codec (``codec``, ``sitl-fleet --codec``): ``batch`` (the default) packs each tick's
 LOCAL_POSITION_NED and ATTITUDE for every vehicle due in one call per message
-(:mod:`sitl_sim.frame_batch`, the same bytes in the same order), ``pymavlink`` message by
-message, as before; a signing fleet always goes message by message.
+(:mod:`sitl_sim.frame_batch`, the same bytes in the same order) and reads the
+SET_POSITION_TARGET_LOCAL_NED of a datagram in one call (:mod:`sitl_sim.setpoint_batch`);
+``pymavlink`` packs and decodes message by message, as before. A signing fleet always goes
+message by message.
 
 Signing: with ``signing_key`` every vehicle signs all it sends (MAVLink 2, link id 0) and
 accepts unsigned only :data:`protocol.signing.READ_ONLY_MESSAGES`, so a ground station
@@ -39,7 +41,7 @@ import asyncio
 import logging
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -60,6 +62,7 @@ from sitl_sim.frame_batch import FrameBatch
 from sitl_sim.links import LinkGroup
 from sitl_sim.lockstep import DEFAULT_LEAD_S, DEFAULT_TIMEOUT_S, LockstepGate
 from sitl_sim.param_table import ParamRejected
+from sitl_sim.setpoint_batch import SetpointFields, read_setpoints
 from sitl_sim.shared_port import PortVoice, SharedPort
 from sitl_sim.sim import MIN_STEPS_PER_FASTEST_TIME_CONSTANT, QuadrotorFleet, hover_state
 from sitl_sim.telemetry import FleetTelemetry, PhysicalState
@@ -346,6 +349,7 @@ class SitlFleet:
                 await self.close()
                 raise FleetError(f"cannot bind {url} for vehicle {ap.system_id}: {exc}") from exc
         self._serve_outs_and_impair(links[0], seed_id=ap.system_id)
+        self._take_setpoints_raw(links[0], lambda msg, i=index: self._on_message(i, msg))
         for other in links[1:]:
             share_replay_window(links[0].mav, other.mav)  # a frame heard on UDP is a replay on TCP
         self.links.extend(links)
@@ -368,6 +372,7 @@ class SitlFleet:
                 await self.close()
                 raise FleetError(f"cannot bind {url} for network {k}: {exc}") from exc
             self._serve_outs_and_impair(port.link, seed_id=k)
+            self._take_setpoints_raw(port.link, port.on_message)
             self.ports.append(port)
             self.links.append(port.link)
             voices += port.voices
@@ -383,6 +388,27 @@ class SitlFleet:
             # One seed per link, so vehicles do not lose the same packets in lock-step.
             link.impair(cfg.impairment, seed=cfg.impairment.seed * 256 + seed_id,
                         time_scale=1.0 / cfg.speedup if math.isfinite(cfg.speedup) else 1.0)
+
+    def _take_setpoints_raw(self, link: Link, on_message: Callable[[mavlink.MAVLink_message | SetpointFields], None]
+                            ) -> None:
+        """``--codec batch``: ``link`` hands its SET_POSITION_TARGET_LOCAL_NED over undecoded, read a datagram's
+        at once (:mod:`sitl_sim.setpoint_batch`) and given to ``on_message`` as the decoded ones are."""
+        if self.config.codec != "batch":
+            return
+
+        def receive(frames: list[bytes], _origin: object) -> None:
+            stats = link.stats
+            for item in read_setpoints(frames, link.decode_raw):
+                if item is None:  # the link counted it received; neither decoder can read it
+                    stats.parse_errors += 1
+                    continue
+                try:
+                    on_message(item)
+                except Exception:  # as the link's own dispatch: one bad handler does not lose the rest
+                    stats.callback_errors += 1
+                    logger.exception("link %s: on_message failed on a setpoint", link.name)
+
+        link.take_raw((mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,), receive)
 
     def _unasked_intervals_s(self, ap: Autopilot) -> Mapping[int, float] | None:
         """What ``ap`` streams before a ground station asks: ``--stream``, the firmware's rates, or (None) its own."""

@@ -130,3 +130,71 @@ def test_a_batched_frame_keeps_its_place_and_its_sequence_number():
             reference.seq = (reference.seq + 1) & 0xFF
         assert voice.sent == expected
         assert voice.mav.seq == reference.seq
+
+
+def _setpoint(target: int, frame: int, mask: int, values: list[float]) -> M.MAVLink_message:
+    return M.MAVLink_set_position_target_local_ned_message(1234, target, 1, frame, mask, *values)
+
+
+async def _receive_setpoints(codec: str, *, shared: bool) -> list:
+    """Send one fleet datagrams of setpoints (good, broadcast, refused, corrupt, in an outage); what it made of them."""
+    count = 4
+    config = FleetConfig(initial_positions_m=_positions(count), origin=ORIGIN, autopilots=("px4", "ardupilot") * 2,
+                         base_port=free_udp_base(count), shared_port=free_udp_base(1) if shared else None,
+                         codec=codec, boot="instant", faults=(Fault("outage", 4, 0.0, 100.0),))
+    fleet = SitlFleet(config)
+    await fleet.open()
+    gcs = M.MAVLink(None, srcSystem=255, srcComponent=190)
+    rng = np.random.default_rng(11)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        fleet.tick()  # the outage starts
+        position_only = 0b0000_1111_1111_1000
+        for round_ in range(3):
+            frames = []
+            for sysid in (1, 2, 3, 4, 0):  # 0: to every vehicle
+                values = rng.normal(scale=20.0, size=11).tolist()
+                frames.append(_setpoint(sysid, M.MAV_FRAME_LOCAL_NED, position_only if sysid % 2 else 0,
+                                        values).pack(gcs))
+            frames.append(_setpoint(2, M.MAV_FRAME_BODY_NED, 0, [1.0] * 11).pack(gcs))
+            frames.append(_setpoint(1, M.MAV_FRAME_LOCAL_NED, 0, [float("nan")] + [0.0] * 10).pack(gcs))
+            corrupt = bytearray(frames[0])
+            corrupt[-1] ^= 0xFF  # bad CRC
+            frames.append(bytes(corrupt))
+            frames.append(M.MAVLink_command_long_message(3, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 4, 0, 0, 0, 0, 0)
+                          .pack(gcs))
+            if shared:
+                datagrams = [b"".join(frames)]
+                addresses = [fleet.ports[0].link.local_address]
+            else:  # each vehicle its own frames
+                datagrams = [b"".join(frames)] * count
+                addresses = [endpoint.link.local_address for endpoint in fleet.endpoints]
+            for datagram, address in zip(datagrams, addresses):
+                sock.sendto(datagram, address)
+            await asyncio.sleep(0.05)
+            fleet.tick()
+            if round_ == 0:  # the stream has begun: in the mode that flies it, armed
+                for ap in fleet.autopilots:
+                    ap.set_mode(ap.facts.external_mode)
+                    ap.arm(True, force=True)
+        stats = [link.stats for link in fleet.links]
+        return [[(None if ap.target is None else
+                  (ap.target.pos_m, ap.target.vel_mps, ap.target.acc_mps2, ap.target.yaw_rad, ap.target.yaw_rate_radps))
+                 for ap in fleet.autopilots],
+                [s.count for s in fleet.setpoints], [e.rejected_packets for e in fleet.endpoints],
+                fleet.dropped_in_outage, [(s.rx_packets, s.parse_errors, s.callback_errors) for s in stats],
+                [ap.events for ap in fleet.autopilots]]
+    finally:
+        sock.close()
+        await fleet.close()
+
+
+@pytest.mark.parametrize("shared", [False, True], ids=["port per vehicle", "shared port"])
+def test_setpoints_read_in_one_pass_do_what_decoded_ones_do(shared):
+    batch = asyncio.run(_receive_setpoints("batch", shared=shared))
+    reference = asyncio.run(_receive_setpoints("pymavlink", shared=shared))
+    np.testing.assert_equal(batch, reference)
+    targets, counts, rejected, outage_drops, stats, _ = reference
+    # Both paths taken: setpoints flown and refused, dropped in the outage, corrupt frames counted.
+    assert sum(t is not None for t in targets) >= 2 and counts[0] > 0 and sum(rejected) > 0 and outage_drops > 0
+    assert all(parse_errors > 0 for _, parse_errors, _ in stats)
