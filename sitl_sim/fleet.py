@@ -473,23 +473,29 @@ class SitlFleet:
         """One loop period of sim time: autopilots, physics, telemetry."""
         now = self.sim.t_s
         snapshot = self._telemetry
-        pos, vel = snapshot.state[:, 0:3], snapshot.state[:, 6:9]
+        # Each vehicle's rows as views made in one call each (the snapshot is never written): indexing
+        # the arrays vehicle by vehicle costs more than the autopilots' own tests.
+        pos, vel = list(snapshot.state[:, 0:3]), list(snapshot.state[:, 6:9])
         yaw = snapshot.state[:, 5].tolist()
-        ref = self.sim.reference
+        on_ground = snapshot.on_ground
         rows = self._rows
+        faults, killed, endpoints = self._faults, self._killed, self.endpoints
+        ref = self.sim.reference
         armed = []
+        motors_on = []
         for i, ap in enumerate(self.autopilots):
-            if self._faults[i]:
+            if faults[i]:
                 self._apply_faults(i, now)
             row, motors = ap.update(now, VehicleView(pos_m=pos[i], vel_mps=vel[i], yaw_rad=yaw[i],
-                                                     on_ground=snapshot.on_ground[i]))
-            self.sim.motors_on[i] = motors and not self._killed[i]
+                                                     on_ground=on_ground[i]))
+            motors_on.append(motors and not killed[i])
             armed.append(ap.armed)
             if row is not rows[i]:  # in OFFBOARD/GUIDED, once per setpoint
-                rows[i] = self.endpoints[i].telemetry.reference = row
+                rows[i] = endpoints[i].telemetry.reference = row
                 ref.pos_m[i], ref.vel_mps[i], ref.acc_mps2[i] = row.pos_m, row.vel_mps, row.acc_mps2
                 ref.track_pos[i], ref.track_yaw[i] = row.track_pos, row.track_yaw
                 ref.yaw_rad[i], ref.yaw_rate_radps[i] = row.yaw_rad, row.yaw_rate_radps
+        self.sim.motors_on[:] = motors_on  # one assignment, not one numpy item write per vehicle
         self.sim.advance(self.dt_s)
         self._refresh_states()
         # The batteries drain on the thrust and the arming after the tick, all in one array operation.

@@ -12,27 +12,29 @@ decoded way; one pymavlink rejects too is counted as unparsable, as the link wou
 """
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
-from typing import Any
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numpy as np
 
 from protocol.batch_codec import unpack_frames
 from protocol.dialect import mavlink as M
 
 SETPOINT_CLASS = M.MAVLink_set_position_target_local_ned_message
-_INTEGER_FIELDS = frozenset(name for name, fmt in zip(SETPOINT_CLASS.ordered_fieldnames,
-                                                      SETPOINT_CLASS.unpacker.format.lstrip("<"))
-                            if fmt not in "fd")
+_FORMATS = dict(zip(SETPOINT_CLASS.ordered_fieldnames, SETPOINT_CLASS.unpacker.format.lstrip("<")))
+_INTEGER_COLUMNS = [k for k, name in enumerate(SETPOINT_CLASS.fieldnames) if _FORMATS[name] not in "fd"]
+_FLOAT_COLUMNS = [k for k, name in enumerate(SETPOINT_CLASS.fieldnames) if _FORMATS[name] in "fd"]
+# A row is rebuilt in fieldnames order from its integer and float columns: they lie in two runs.
+assert _INTEGER_COLUMNS + _FLOAT_COLUMNS == list(range(len(SETPOINT_CLASS.fieldnames)))
 
 
-class SetpointFields:
+class SetpointFields(NamedTuple(SETPOINT_CLASS.msgname, [(name, float) for name in SETPOINT_CLASS.fieldnames])):
     """One SET_POSITION_TARGET_LOCAL_NED's fields, under pymavlink's names (positions m, NED, in the
-    message's ``coordinate_frame``; velocities m/s; yaw rad; integers as int), read from a raw frame."""
+    message's ``coordinate_frame``; velocities m/s; yaw rad; the integer fields as int), read from a raw frame.
 
-    __slots__ = SETPOINT_CLASS.fieldnames
+    A tuple: made in one call per setpoint, thousands a second in a big fleet."""
 
-    def __init__(self, values: list[Any]) -> None:
-        for name, value in zip(SETPOINT_CLASS.fieldnames, values):
-            setattr(self, name, int(value) if name in _INTEGER_FIELDS else value)
+    __slots__ = ()
 
     @staticmethod
     def get_msgId() -> int:  # noqa: N802 - pymavlink's name, which the fleet's dispatch calls
@@ -40,9 +42,13 @@ class SetpointFields:
 
 
 def read_setpoints(frames: list[bytes], decode: Callable[[bytes], M.MAVLink_message | None]
-                   ) -> Iterator[SetpointFields | M.MAVLink_message | None]:
+                   ) -> list[SetpointFields | M.MAVLink_message | None]:
     """Each of ``frames`` (raw SET_POSITION_TARGET_LOCAL_NED, in order) as :class:`SetpointFields`, or, where
     the batch decoder did not take it, as ``decode`` (pymavlink) reads it: a message, or None if it cannot."""
     unpacked = unpack_frames(SETPOINT_CLASS, frames)
-    for frame, valid, row in zip(frames, unpacked.valid.tolist(), unpacked.fields.tolist()):
-        yield SetpointFields(row) if valid else decode(frame)
+    valid = unpacked.valid
+    fields = unpacked.fields[valid]  # an invalid row is undefined (NaN, say), so it is never cast to int
+    make = SetpointFields._make
+    rows = iter([make(ints + floats) for ints, floats in zip(fields[:, _INTEGER_COLUMNS].astype(np.int64).tolist(),
+                                                             fields[:, _FLOAT_COLUMNS].tolist())])
+    return [next(rows) if ok else decode(frame) for frame, ok in zip(frames, valid.tolist())]
