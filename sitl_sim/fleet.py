@@ -292,6 +292,10 @@ class SitlFleet:
         self.world: FleetWorld | None = None  # set by open() when the config has a live world
         # A signing fleet packs message by message: a batch would change the order of the signatures' timestamps.
         self._batching = config.codec == "batch" and config.signing_key is None
+        # --codec batch: the raw setpoint frames of each datagram since they were last read, with their link
+        # and the delivery they are owed (see _take_setpoints_raw).
+        self._pending_setpoints: list[tuple[list[bytes], Link, Callable[[SetpointFields | mavlink.MAVLink_message],
+                                                                         None]]] = []
         self._refresh_states()
 
     @property
@@ -391,24 +395,39 @@ class SitlFleet:
 
     def _take_setpoints_raw(self, link: Link, on_message: Callable[[mavlink.MAVLink_message | SetpointFields], None]
                             ) -> None:
-        """``--codec batch``: ``link`` hands its SET_POSITION_TARGET_LOCAL_NED over undecoded, read a datagram's
-        at once (:mod:`sitl_sim.setpoint_batch`) and given to ``on_message`` as the decoded ones are."""
+        """``--codec batch``: ``link`` hands its SET_POSITION_TARGET_LOCAL_NED over undecoded; they wait for the
+        next tick, or for the next decoded message, and are then read all at once (:mod:`sitl_sim.setpoint_batch`)
+        and given to ``on_message`` in the order they came, as the decoded ones are.
+
+        Sim time stands still between ticks, so a setpoint handled at the tick is handled at the sim time it
+        arrived at; a decoded message (a mode change, say) first has the setpoints before it handled. In
+        lock-step each datagram's are read at once: the fleet waits for them."""
         if self.config.codec != "batch":
             return
 
         def receive(frames: list[bytes], _origin: object) -> None:
-            stats = link.stats
-            for item in read_setpoints(frames, link.decode_raw):
-                if item is None:  # the link counted it received; neither decoder can read it
-                    stats.parse_errors += 1
-                    continue
-                try:
-                    on_message(item)
-                except Exception:  # as the link's own dispatch: one bad handler does not lose the rest
-                    stats.callback_errors += 1
-                    logger.exception("link %s: on_message failed on a setpoint", link.name)
+            self._pending_setpoints.append((frames, link, on_message))
+            if self.gate is not None:
+                self._handle_pending_setpoints()
 
         link.take_raw((mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,), receive)
+
+    def _handle_pending_setpoints(self) -> None:
+        """Read the setpoints taken raw since the last call in one pass and hand each to its vehicle, in order."""
+        pending, self._pending_setpoints = self._pending_setpoints, []
+        frames = [frame for datagram, _, _ in pending for frame in datagram]
+        owners = [(link, on_message) for datagram, link, on_message in pending for _ in datagram]
+        # A frame the batch decoder does not take is decoded by its own link.
+        items = read_setpoints(frames, lambda k: owners[k][0].decode_raw(frames[k]))
+        for item, (link, on_message) in zip(items, owners):
+            if item is None:  # the link counted it received; neither decoder can read it
+                link.stats.parse_errors += 1
+                continue
+            try:
+                on_message(item)
+            except Exception:  # as the link's own dispatch: one bad handler does not lose the rest
+                link.stats.callback_errors += 1
+                logger.exception("link %s: on_message failed on a setpoint", link.name)
 
     def _unasked_intervals_s(self, ap: Autopilot) -> Mapping[int, float] | None:
         """What ``ap`` streams before a ground station asks: ``--stream``, the firmware's rates, or (None) its own."""
@@ -417,7 +436,9 @@ class SitlFleet:
             return {msg_id: 1.0 / hz for msg_id, hz in cfg.streams_hz.items()}
         return ap.facts.firmware_intervals_s if cfg.firmware_streams else None
 
-    def _on_message(self, index: int, msg: mavlink.MAVLink_message) -> None:
+    def _on_message(self, index: int, msg: mavlink.MAVLink_message | SetpointFields) -> None:
+        if self._pending_setpoints and msg.__class__ is not SetpointFields:
+            self._handle_pending_setpoints()  # the setpoints that came before it first
         if not self.radio_up[index]:
             self.dropped_in_outage += 1
             return
@@ -471,6 +492,8 @@ class SitlFleet:
 
     def tick(self) -> None:
         """One loop period of sim time: autopilots, physics, telemetry."""
+        if self._pending_setpoints:
+            self._handle_pending_setpoints()
         now = self.sim.t_s
         snapshot = self._telemetry
         # Each vehicle's rows as views made in one call each (the snapshot is never written): indexing

@@ -7,7 +7,7 @@ counted, tapped and bound them) and :func:`read_setpoints` reads them all in one
 :func:`protocol.batch_codec.unpack_frames` call. Each comes out as a :class:`SetpointFields`,
 which carries the message's fields under their pymavlink names, so the endpoint's handler
 (:mod:`sitl_sim.setpoints`) reads it as it reads the decoded message. A frame the batch
-decoder does not take is decoded by pymavlink (the link's ``decode_raw``) and goes the
+decoder does not take is decoded by pymavlink (its link's ``decode_raw``) and goes the
 decoded way; one pymavlink rejects too is counted as unparsable, as the link would have.
 """
 from __future__ import annotations
@@ -41,14 +41,14 @@ class SetpointFields(NamedTuple(SETPOINT_CLASS.msgname, [(name, float) for name 
         return SETPOINT_CLASS.id
 
 
-def read_setpoints(frames: list[bytes], decode: Callable[[bytes], M.MAVLink_message | None]
+def read_setpoints(frames: list[bytes], decode: Callable[[int], M.MAVLink_message | None]
                    ) -> list[SetpointFields | M.MAVLink_message | None]:
     """Each of ``frames`` (raw SET_POSITION_TARGET_LOCAL_NED, in order) as :class:`SetpointFields`, or, where
-    the batch decoder did not take it, as ``decode`` (pymavlink) reads it: a message, or None if it cannot."""
+    the batch decoder did not take frame k, as ``decode(k)`` (pymavlink) reads it: a message, or None if it cannot."""
     unpacked = unpack_frames(SETPOINT_CLASS, frames)
     valid = unpacked.valid
     fields = unpacked.fields[valid]  # an invalid row is undefined (NaN, say), so it is never cast to int
     make = SetpointFields._make
     rows = iter([make(ints + floats) for ints, floats in zip(fields[:, _INTEGER_COLUMNS].astype(np.int64).tolist(),
                                                              fields[:, _FLOAT_COLUMNS].tolist())])
-    return [next(rows) if ok else decode(frame) for frame, ok in zip(frames, valid.tolist())]
+    return [next(rows) if ok else decode(k) for k, ok in enumerate(valid.tolist())]

@@ -198,3 +198,35 @@ def test_setpoints_read_in_one_pass_do_what_decoded_ones_do(shared):
     # Both paths taken: setpoints flown and refused, dropped in the outage, corrupt frames counted.
     assert sum(t is not None for t in targets) >= 2 and counts[0] > 0 and sum(rejected) > 0 and outage_drops > 0
     assert all(parse_errors > 0 for _, parse_errors, _ in stats)
+
+
+def test_setpoints_taken_raw_are_handled_before_the_next_tick_or_the_next_decoded_message():
+    async def body() -> list[int]:
+        config = FleetConfig(initial_positions_m=_positions(1), origin=ORIGIN, autopilots=("px4",),
+                             base_port=free_udp_base(1), codec="batch", boot="instant")
+        fleet = SitlFleet(config)
+        await fleet.open()
+        gcs = M.MAVLink(None, srcSystem=255, srcComponent=190)
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        address = fleet.endpoints[0].link.local_address
+        counts = []
+        try:
+            for _ in range(2):
+                sock.sendto(_setpoint(1, M.MAV_FRAME_LOCAL_NED, 0, [0.0] * 11).pack(gcs), address)
+                await asyncio.sleep(0.05)
+                counts.append(fleet.setpoints[0].count)  # still waiting
+            sock.sendto(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0)
+                        .pack(gcs), address)
+            await asyncio.sleep(0.05)
+            counts.append(fleet.setpoints[0].count)  # handled before the mode change
+            counts.append(fleet.autopilots[0].mode == "OFFBOARD")
+            sock.sendto(_setpoint(1, M.MAV_FRAME_LOCAL_NED, 0, [0.0] * 11).pack(gcs), address)
+            await asyncio.sleep(0.05)
+            fleet.tick()
+            counts.append(fleet.setpoints[0].count)  # handled at the tick
+        finally:
+            sock.close()
+            await fleet.close()
+        return counts
+
+    assert asyncio.run(body()) == [0, 0, 2, True, 3]
