@@ -285,6 +285,8 @@ class Autopilot(MissionFlight, abc.ABC):
     def fence_problem(self, pos_m: np.ndarray) -> str | None:
         """Why a position (fleet frame, ENU) lies outside the setpoint fence, or None."""
         radius_m, alt_max_m = self.fence_limits_m()
+        if radius_m == math.inf and alt_max_m == math.inf:  # the default: no arithmetic on every setpoint
+            return self.uploaded_fence_problem(pos_m)
         (east, north, up), (home_e, home_n, home_u) = pos_m.tolist(), self.home_enu_m.tolist()
         east, north, up = east - home_e, north - home_n, up - home_u
         if up > alt_max_m:
@@ -405,6 +407,11 @@ class Autopilot(MissionFlight, abc.ABC):
         if problem is not None:
             self.say(mavlink.MAV_SEVERITY_WARNING, f"Setpoint rejected: {problem}")
             return False
+        return self.offer_sane_target(target)
+
+    def offer_sane_target(self, target: Target) -> bool:
+        """:meth:`offer_target` of a target whose values :meth:`Target.problem` passes (checked by the caller,
+        :mod:`sitl_sim.setpoint_batch` for a whole batch): the fence and the mode decide."""
         if target.pos_m is not None:
             outside = self.fence_problem(target.pos_m)
             if outside is not None:

@@ -31,7 +31,7 @@ from protocol.frames import GeoPoint, enu_to_geodetic, ned_to_enu, used_fields
 from protocol.link import Link
 from protocol.mission import MISSION
 from protocol.track_report import TrackReport, adsb_vehicle_message, report_from_message, report_problem
-from sitl_sim.autopilot import Autopilot
+from sitl_sim.autopilot import Autopilot, Target
 from sitl_sim.battery import Battery
 from sitl_sim.commands import CommandHandler, follow_up_message
 from sitl_sim.follow import TargetFix
@@ -201,6 +201,12 @@ class VehicleEndpoint:
             return
         target = local_target(msg, used_fields(msg.type_mask), self.home_enu_m, self.read_state)
         if not self.autopilot.offer_target(target):
+            self._refuse_setpoint(None)
+
+    def offer_local_target(self, target: Target) -> None:
+        """A LOCAL_NED setpoint addressed to this vehicle, converted with its batch (:mod:`sitl_sim.setpoint_batch`:
+        the frame is one the family takes, the values sane): what :meth:`_on_local_target` does with it."""
+        if not self.autopilot.offer_sane_target(target):
             self._refuse_setpoint(None)
 
     def _on_global_target(self, msg: M.MAVLink_message) -> None:

@@ -62,7 +62,7 @@ from sitl_sim.frame_batch import FrameBatch
 from sitl_sim.links import LinkGroup
 from sitl_sim.lockstep import DEFAULT_LEAD_S, DEFAULT_TIMEOUT_S, LockstepGate
 from sitl_sim.param_table import ParamRejected
-from sitl_sim.setpoint_batch import SetpointFields, read_setpoints
+from sitl_sim.setpoint_batch import FastTarget, SetpointFields, read_setpoints
 from sitl_sim.shared_port import PortVoice, SharedPort
 from sitl_sim.sim import MIN_STEPS_PER_FASTEST_TIME_CONSTANT, QuadrotorFleet, hover_state
 from sitl_sim.telemetry import FleetTelemetry, PhysicalState
@@ -295,7 +295,13 @@ class SitlFleet:
         # --codec batch: the raw setpoint frames of each datagram since they were last read, with their link
         # and the delivery they are owed (see _take_setpoints_raw).
         self._pending_setpoints: list[tuple[list[bytes], Link, Callable[[SetpointFields | mavlink.MAVLink_message],
-                                                                         None]]] = []
+                                                                         None], int]] = []
+        # --codec batch: per link taking setpoints raw, target_system -> the one vehicle a setpoint reaches by it
+        # (-1: a broadcast on a shared port, or nobody), see sitl_sim.setpoint_batch.read_setpoints.
+        self._route_tables: list[np.ndarray] = []
+        self._route_array: np.ndarray | None = None  # the tables stacked, made at the first setpoint
+        self._takes_local_ned = np.array([mavlink.MAV_FRAME_LOCAL_NED in ap.facts.local_frames
+                                          for ap in self.autopilots], bool)
         self._refresh_states()
 
     @property
@@ -353,7 +359,8 @@ class SitlFleet:
                 await self.close()
                 raise FleetError(f"cannot bind {url} for vehicle {ap.system_id}: {exc}") from exc
         self._serve_outs_and_impair(links[0], seed_id=ap.system_id)
-        self._take_setpoints_raw(links[0], lambda msg, i=index: self._on_message(i, msg))
+        self._take_setpoints_raw(links[0], lambda msg, i=index: self._on_message(i, msg),
+                                 {0: index, ap.system_id: index})
         for other in links[1:]:
             share_replay_window(links[0].mav, other.mav)  # a frame heard on UDP is a replay on TCP
         self.links.extend(links)
@@ -376,7 +383,8 @@ class SitlFleet:
                 await self.close()
                 raise FleetError(f"cannot bind {url} for network {k}: {exc}") from exc
             self._serve_outs_and_impair(port.link, seed_id=k)
-            self._take_setpoints_raw(port.link, port.on_message)
+            self._take_setpoints_raw(port.link, port.on_message,
+                                     {self.autopilots[i].system_id: i for i in members})  # target 0: to all
             self.ports.append(port)
             self.links.append(port.link)
             voices += port.voices
@@ -393,20 +401,29 @@ class SitlFleet:
             link.impair(cfg.impairment, seed=cfg.impairment.seed * 256 + seed_id,
                         time_scale=1.0 / cfg.speedup if math.isfinite(cfg.speedup) else 1.0)
 
-    def _take_setpoints_raw(self, link: Link, on_message: Callable[[mavlink.MAVLink_message | SetpointFields], None]
-                            ) -> None:
+    def _take_setpoints_raw(self, link: Link, on_message: Callable[[mavlink.MAVLink_message | SetpointFields], None],
+                            reaches: Mapping[int, int]) -> None:
         """``--codec batch``: ``link`` hands its SET_POSITION_TARGET_LOCAL_NED over undecoded; they wait for the
         next tick, or for the next decoded message, and are then read all at once (:mod:`sitl_sim.setpoint_batch`)
         and given to ``on_message`` in the order they came, as the decoded ones are.
 
         Sim time stands still between ticks, so a setpoint handled at the tick is handled at the sim time it
         arrived at; a decoded message (a mode change, say) first has the setpoints before it handled. In
-        lock-step each datagram's are read at once: the fleet waits for them."""
+        lock-step each datagram's are read at once: the fleet waits for them.
+
+        ``reaches``: target_system -> the fleet index of the one vehicle ``on_message`` hands such a setpoint to
+        (the rest, broadcasts on a shared port say, are handed to ``on_message`` one by one)."""
         if self.config.codec != "batch":
             return
+        table = np.full(256, -1, np.int64)
+        for system_id, index in reaches.items():
+            table[system_id] = index
+        route = len(self._route_tables)
+        self._route_tables.append(table)
+        self._route_array = None
 
         def receive(frames: list[bytes], _origin: object) -> None:
-            self._pending_setpoints.append((frames, link, on_message))
+            self._pending_setpoints.append((frames, link, on_message, route))
             if self.gate is not None:
                 self._handle_pending_setpoints()
 
@@ -415,16 +432,30 @@ class SitlFleet:
     def _handle_pending_setpoints(self) -> None:
         """Read the setpoints taken raw since the last call in one pass and hand each to its vehicle, in order."""
         pending, self._pending_setpoints = self._pending_setpoints, []
-        frames = [frame for datagram, _, _ in pending for frame in datagram]
-        owners = [(link, on_message) for datagram, link, on_message in pending for _ in datagram]
+        frames = [frame for datagram, _, _, _ in pending for frame in datagram]
+        owners = [(link, on_message) for datagram, link, on_message, _ in pending for _ in datagram]
+        route_of = np.fromiter((route for datagram, _, _, route in pending for _ in datagram), np.int64, len(frames))
+        if self._route_array is None:
+            self._route_array = np.stack(self._route_tables)
         # A frame the batch decoder does not take is decoded by its own link.
-        items = read_setpoints(frames, lambda k: owners[k][0].decode_raw(frames[k]))
+        items = read_setpoints(frames, lambda k: owners[k][0].decode_raw(frames[k]), route_tables=self._route_array,
+                               route_of=route_of, home_enu_m=self._home_enu_m, takes_local_ned=self._takes_local_ned)
+        radio_up, endpoints = self.radio_up, self.endpoints
         for item, (link, on_message) in zip(items, owners):
             if item is None:  # the link counted it received; neither decoder can read it
                 link.stats.parse_errors += 1
                 continue
             try:
-                on_message(item)
+                if item.__class__ is FastTarget:
+                    # What _on_message and the endpoint's handler do with it, the frame and values checked.
+                    index = item.index
+                    if not radio_up[index]:
+                        self.dropped_in_outage += 1
+                        continue
+                    self._note_setpoint(index)
+                    endpoints[index].offer_local_target(item.target)
+                else:
+                    on_message(item)
             except Exception:  # as the link's own dispatch: one bad handler does not lose the rest
                 link.stats.callback_errors += 1
                 logger.exception("link %s: on_message failed on a setpoint", link.name)
@@ -443,16 +474,20 @@ class SitlFleet:
             self.dropped_in_outage += 1
             return
         if msg.get_msgId() in SETPOINT_MESSAGE_IDS:
-            self.setpoints[index].add(self.sim.t_s)
-            if self.gate is not None:
-                self.gate.note_setpoint(index, self._answered_s(index))
-                waiter = self._setpoint_waiter
-                holding = self._holding
-                holding.discard(index)
-                # Wake the fleet only when the last vehicle holding it has its setpoint, not on each.
-                if waiter is not None and not holding and not waiter.done():
-                    waiter.set_result(None)
+            self._note_setpoint(index)
         self.endpoints[index].on_message(msg)
+
+    def _note_setpoint(self, index: int) -> None:
+        """Vehicle ``index`` received a SET_POSITION_TARGET_* now: its setpoint stream, and in lock-step the gate."""
+        self.setpoints[index].add(self.sim.t_s)
+        if self.gate is not None:
+            self.gate.note_setpoint(index, self._answered_s(index))
+            waiter = self._setpoint_waiter
+            holding = self._holding
+            holding.discard(index)
+            # Wake the fleet only when the last vehicle holding it has its setpoint, not on each.
+            if waiter is not None and not holding and not waiter.done():
+                waiter.set_result(None)
 
     def _answered_s(self, index: int) -> float:
         """Lock-step: the sim time a setpoint arriving now counts for, see :mod:`sitl_sim.lockstep`: the
