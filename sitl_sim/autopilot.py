@@ -432,6 +432,24 @@ class Autopilot(MissionFlight, abc.ABC):
         """Advance the state machine; return the reference to track and motors-on."""
         self._now_s = now_s
         self._view = view
+        # The common tick of a big fleet: armed, airborne, tracking an external target, nothing due. Every test
+        # the full path (_update) would make on such a tick is made here, cheaper; it would then only note that
+        # the vehicle has flown, find the fence clear and fly the target (its cached row if it has not changed).
+        if self.armed and self.behaviour is Behaviour.EXTERNAL and self.landed_state is LandedState.IN_AIR \
+                and self.target is not None and not view.on_ground and now_s < self.boot.next_event_s \
+                and self.uploaded_fence() is None and self._failsafes_quiet(now_s):
+            self._has_flown = True
+            self._fence_breached = False
+            return self._target_reference(view), True
+        return self._update(now_s, view)
+
+    def _failsafes_quiet(self, now_s: float) -> bool:
+        """Whether :meth:`_failsafes` would do nothing at ``now_s`` to an armed, airborne vehicle in the external
+        mode with a target (False: let it run)."""
+        return False
+
+    def _update(self, now_s: float, view: VehicleView) -> tuple[ReferenceRow, bool]:
+        """:meth:`update`, every test made."""
         if now_s >= self.boot.next_event_s:
             self.boot.update(now_s, armed=self.armed, say=self.say)
         self._failsafes(now_s, view)
@@ -843,6 +861,10 @@ class Px4Autopilot(Autopilot):
     def disarm_delay_s(self) -> float:
         return self.params["COM_DISARM_LAND" if self._has_flown else "COM_DISARM_PRFLT"]
 
+    def _failsafes_quiet(self, now_s: float) -> bool:
+        return self._offboard_lost_s is None and self.mode == PX4.external_mode \
+            and not now_s - self._last_setpoint_s > self.params[px4.OFFBOARD_LOSS_TIMEOUT.name]
+
     def _failsafes(self, now_s: float, view: VehicleView) -> None:
         if not self.armed:
             return
@@ -1054,6 +1076,16 @@ class ArduCopterAutopilot(Autopilot):
     @property
     def disarm_delay_s(self) -> float:
         return self.params["DISARM_DELAY"]
+
+    def _failsafes_quiet(self, now_s: float) -> bool:
+        t = self.target
+        if t is not None and (t.vel_mps is not None or t.acc_mps2 is not None) \
+                and now_s - self.target_received_s > self.params[ardupilot.GUIDED_TIMEOUT.name]:
+            return False
+        if self._gcs_seen_s is None or int(self.params["FS_GCS_ENABLE"]) == 0:
+            return True
+        lost = now_s - self._gcs_seen_s > self.params[ardupilot.GCS_FAILSAFE_TIMEOUT.name]
+        return lost == self.gcs_failsafe  # neither raised nor cleared
 
     def _failsafes(self, now_s: float, view: VehicleView) -> None:
         self._gcs_failsafe(now_s)

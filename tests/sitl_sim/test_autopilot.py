@@ -445,3 +445,48 @@ def test_arducopter_reposition_is_a_guided_destination():
     flight.run(20.0, heartbeat_every_s=1.0)
     np.testing.assert_allclose(flight.pos, goal, atol=0.05)
     assert ap.mode == "GUIDED"
+
+
+@pytest.mark.parametrize("family", ["px4", "ardupilot"])
+@pytest.mark.parametrize("seed", range(4))
+def test_the_quick_tick_of_an_airborne_external_vehicle_flies_as_the_full_tick(family, seed):
+    # Two vehicles given the same inputs, one ticked by update (which takes its quick path when it can), one by
+    # the full state machine: setpoint streams that stop (offboard loss, guided timeout), a GCS that falls
+    # silent (GCS failsafe), mode changes and landings; they must fly, say and decide the same.
+    quick, full = _airborne(family), _airborne(family)
+    def full_tick(now_s: float, view: VehicleView, ap: Autopilot = full.ap):
+        ap._now_s, ap._view = now_s, view  # as update, which then takes the quick path or this one
+        return ap._update(now_s, view)
+
+    full.ap.update = full_tick  # type: ignore[method-assign]
+    rng = np.random.default_rng(seed)
+    feeding, beating = True, True
+    for _ in range(3000):
+        if rng.random() < 0.01:
+            feeding = not feeding
+        if rng.random() < 0.005:
+            beating = not beating
+        action = rng.random()
+        position = _above_home(*rng.normal(scale=3.0, size=2), Z_M + rng.normal())
+        velocity = rng.normal(size=3)
+        for flight in (quick, full):
+            ap = flight.ap
+            if beating and round(flight.t / DT_S) % 50 == 0:
+                ap.heard_heartbeat(GCS)
+            if feeding and round(flight.t / DT_S) % 2 == 0:
+                ap.offer_target(Target(pos_m=position) if action < 0.5 else Target(vel_mps=velocity))
+            if action < 0.002:
+                ap.set_mode(ap.facts.external_mode)
+            elif action < 0.003:
+                ap.land()
+            elif action < 0.004 and not ap.armed:
+                ap.arm(True, force=True)
+                ap.takeoff(math.nan if family == "px4" else Z_M, 0.0)
+            elif action < 0.005:
+                ap.params.set("FS_GCS_ENABLE" if family == "ardupilot" else px4.OFFBOARD_LOSS_TIMEOUT.name, 1)
+            flight.step()
+        assert quick.texts == full.texts
+        np.testing.assert_array_equal(quick.pos, full.pos)
+        assert (quick.ap.mode, quick.ap.landed_state, quick.ap.armed) == (full.ap.mode, full.ap.landed_state,
+                                                                           full.ap.armed)
+    assert len(full.texts) > 3  # the script made things happen
