@@ -64,6 +64,7 @@ from sitl_sim.lockstep import DEFAULT_LEAD_S, DEFAULT_TIMEOUT_S, LockstepGate
 from sitl_sim.param_table import ParamRejected
 from sitl_sim.setpoint_batch import FastTarget, SetpointFields, read_setpoints
 from sitl_sim.shared_port import PortVoice, SharedPort
+from sitl_sim.streams import DUE_TOLERANCE_S
 from sitl_sim.sim import MIN_STEPS_PER_FASTEST_TIME_CONSTANT, QuadrotorFleet, hover_state
 from sitl_sim.telemetry import FleetTelemetry, PhysicalState
 from sitl_sim.traffic import ScriptedSender, TrafficError
@@ -289,6 +290,7 @@ class SitlFleet:
         self._holding: set[int] = set()  # the vehicles the waiter waits for
         self._rows: list[ReferenceRow | None] = [None] * len(self.autopilots)  # what sim.reference holds
         self.consumed_mah = np.zeros(len(self.autopilots))  # each battery's charge drawn, mAh
+        self._stream_due_s = np.zeros(len(self.autopilots))  # each vehicle's StreamSchedule.next_due_s, s
         self.world: FleetWorld | None = None  # set by open() when the config has a live world
         # A signing fleet packs message by message: a batch would change the order of the signatures' timestamps.
         self._batching = config.codec == "batch" and config.signing_key is None
@@ -326,6 +328,7 @@ class SitlFleet:
                                        clock=lambda: self.sim.t_s, read_state=lambda i=i: self._telemetry.row(i),
                                        default_intervals_s=self._unasked_intervals_s(ap),
                                        read_consumed_mah=lambda i=i: float(self.consumed_mah[i]), fleet_index=i)
+            endpoint.streams.bind_next_due(self._stream_due_s, i)
             endpoint.param_server.validate = self._param_validator(i)
             if signing is not None:
                 counted = links or [voices[i].port.link]
@@ -561,7 +564,7 @@ class SitlFleet:
         now = self.sim.t_s
         snapshot = self._telemetry
         radio_up = self.radio_up
-        states = [snapshot.row(i) for i in range(len(self.endpoints))]
+        states: list[PhysicalState | None] = [None] * len(self.endpoints)  # made for the vehicles that send
         # Every vehicle's position report before anyone's other streams: the ground station's
         # control tick waits for the reports, and the rest is sent while it computes.
         ports = self.ports
@@ -577,19 +580,28 @@ class SitlFleet:
         for port in ports:
             port.link.uncork()
 
-    def _send_phase(self, now_s: float, states: list[PhysicalState], *, reports_only: bool) -> None:
+    def _send_phase(self, now_s: float, states: list[PhysicalState | None], *, reports_only: bool) -> None:
         """Every vehicle whose radio is up sends what is due (``reports_only``: its reports): message by
-        message (``--codec pymavlink``), or through one :class:`FrameBatch` for the fleet."""
-        if not self._batching:
-            for endpoint, state, up in zip(self.endpoints, states, self.radio_up):
-                if up:
-                    endpoint.send_due(now_s, state, reports_only=reports_only)
-            return
-        batch = FrameBatch(self._telemetry, now_s)
-        for endpoint, state, up in zip(self.endpoints, states, self.radio_up):
-            if up:
+        message (``--codec pymavlink``), or through one :class:`FrameBatch` for the fleet.
+
+        Only the vehicles with something to send are called: a stream due (one array comparison over the
+        fleet's due times), an autopilot event to say, a mission poll due; a signing fleet calls every vehicle
+        (its reports of rejected packets have their own clock). ``states``: each vehicle's row of the snapshot,
+        filled in here as needed."""
+        endpoints = self.endpoints
+        due = (now_s >= self._stream_due_s - DUE_TOLERANCE_S).tolist()
+        every = self.config.signing_key is not None
+        batch = FrameBatch(self._telemetry, now_s) if self._batching else None
+        snapshot = self._telemetry
+        for i, (endpoint, up, stream_due) in enumerate(zip(endpoints, self.radio_up, due)):
+            # The endpoint's own tests of send_due, made here for the fleet: most vehicles on most ticks have nothing.
+            if up and (stream_due or every or endpoint.autopilot.events or now_s >= endpoint.mission.next_poll_s):
+                state = states[i]
+                if state is None:
+                    state = states[i] = snapshot.row(i)
                 endpoint.send_due(now_s, state, reports_only=reports_only, batch=batch)
-        batch.flush()
+        if batch is not None:
+            batch.flush()
 
     def _apply_faults(self, index: int, now_s: float) -> None:
         """Bring vehicle ``index``'s scheduled kill or outage into effect at sim time ``now_s``."""

@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 
+import numpy as np
+
 from protocol.ardupilot import MAX_STREAM_RATE_HZ
 from protocol.autopilot_family import StreamGroup
 from protocol.dialect import mavlink as M
@@ -58,11 +60,27 @@ class StreamSchedule:
         self._stream_groups = stream_groups
         self.intervals_s: dict[int, float] = dict(defaults_s)
         self._next_due_s: dict[int, float] = {msg_id: 0.0 for msg_id in self.intervals_s}
-        self.next_due_s = 0.0
-        """When the earliest stream is due, s of sim time (-inf after a rate change: now)."""
+        # Where next_due_s lives: a cell of its own, or the vehicle's cell of the fleet's array (bind_next_due).
+        self._due_cells = np.zeros(1)
+        self._due_cell = 0
         self._stream_order: list[tuple[int, float, int]] | None = None  # (id, interval, rank) in rank order
         self.position_report_s: float | None = None
         """Sim time of the last LOCAL_POSITION_NED/GLOBAL_POSITION_INT sent."""
+
+    @property
+    def next_due_s(self) -> float:
+        """When the earliest stream is due, s of sim time (-inf after a rate change: now)."""
+        return self._due_cells[self._due_cell]
+
+    @next_due_s.setter
+    def next_due_s(self, due_s: float) -> None:
+        self._due_cells[self._due_cell] = due_s
+
+    def bind_next_due(self, cells: np.ndarray, index: int) -> None:
+        """Keep :attr:`next_due_s` in ``cells[index]`` from now on (float64), so that a fleet sees in one array
+        operation which of its vehicles have a stream due (:meth:`sitl_sim.fleet.SitlFleet.tick`)."""
+        cells[index] = self.next_due_s
+        self._due_cells, self._due_cell = cells, index
 
     def set_interval(self, msg_id: int, interval_us: float) -> int:
         """MAV_CMD_SET_MESSAGE_INTERVAL: stream ``msg_id`` every ``interval_us`` µs (< 0: stop,
