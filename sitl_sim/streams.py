@@ -152,9 +152,13 @@ class StreamSchedule:
                       for msg_id, interval in self.intervals_s.items())
             order = self._stream_order = sorted(ranked, key=lambda stream: stream[2])
         for msg_id, interval, rank in order:
-            if reports_only and rank > REPORT_RANK:
-                return  # the rest is still due, so next_due_s lets the full call through
             due = next_due.get(msg_id, 0.0)
+            if reports_only and rank > REPORT_RANK:
+                if now_s >= due - DUE_TOLERANCE_S:
+                    return  # the rest is still due, so next_due_s lets the full call through
+                # Not due: the full call would only have taken its due time into next_due_s.
+                earliest = min(earliest, due)
+                continue
             if now_s >= due - DUE_TOLERANCE_S:
                 reserve = defer.get(msg_id) if defer is not None else None
                 if reserve is not None:
