@@ -13,7 +13,10 @@ run on whole ticks, so no message comes faster than the loop rate.
 Speed: the tick is per-vehicle Python only where the state machines need it (the autopilots
 at the loop rate, 40 Hz); the physics of the whole fleet is one compiled call, and the
 telemetry of all vehicles is converted once per tick from the fleet's arrays
-(:class:`sitl_sim.telemetry.FleetTelemetry`).
+(:class:`sitl_sim.telemetry.FleetTelemetry`). An airborne vehicle flying its ground station's
+setpoints takes the autopilot's quick tick (:meth:`sitl_sim.autopilot.Autopilot.update`), and a
+send phase calls only the vehicles with something due (each one's earliest stream due time in
+one fleet array).
 
 Ports: vehicle i listens on UDP ``base_port + i`` (and TCP ``tcp_base_port + i``); with
 ``shared_port`` every vehicle of network k is served on the one UDP port ``shared_port + k``
