@@ -13,7 +13,10 @@ run on whole ticks, so no message comes faster than the loop rate.
 Speed: the tick is per-vehicle Python only where the state machines need it (the autopilots
 at the loop rate, 40 Hz); the physics of the whole fleet is one compiled call, and the
 telemetry of all vehicles is converted once per tick from the fleet's arrays
-(:class:`sitl_sim.telemetry.FleetTelemetry`).
+(:class:`sitl_sim.telemetry.FleetTelemetry`). An airborne vehicle flying its ground station's
+setpoints takes the autopilot's quick tick (:meth:`sitl_sim.autopilot.Autopilot.update`), and a
+send phase calls only the vehicles with something due (each one's earliest stream due time in
+one fleet array).
 
 Ports: vehicle i listens on UDP ``base_port + i`` (and TCP ``tcp_base_port + i``); with
 ``shared_port`` every vehicle of network k is served on the one UDP port ``shared_port + k``
@@ -21,6 +24,13 @@ instead, as a router serves a fleet (:mod:`sitl_sim.shared_port`), each tick's f
 several to a datagram. A fleet larger than one network's system ids (254 - ``sysid_base`` + 1)
 is several networks of equal size, each with system ids from ``sysid_base``:
 ``--count 1000`` is four networks of 250 (:attr:`FleetConfig.network_count`).
+
+Codec (``codec``, ``sitl-fleet --codec``): ``batch`` (the default) packs each tick's
+LOCAL_POSITION_NED and ATTITUDE for every vehicle due in one call per message
+(:mod:`sitl_sim.frame_batch`, the same bytes in the same order) and reads the
+SET_POSITION_TARGET_LOCAL_NED of a datagram in one call (:mod:`sitl_sim.setpoint_batch`);
+``pymavlink`` packs and decodes message by message, as before. A signing fleet always goes
+message by message.
 
 Signing: with ``signing_key`` every vehicle signs all it sends (MAVLink 2, link id 0) and
 accepts unsigned only :data:`protocol.signing.READ_ONLY_MESSAGES`, so a ground station
@@ -34,7 +44,7 @@ import asyncio
 import logging
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -48,14 +58,18 @@ from protocol.signing import KEY_BYTES, READ_ONLY_MESSAGES, SigningConfig, share
 from sitl_sim.autopilot import Autopilot, Behaviour, ReferenceRow, VehicleView, make_autopilot
 from sitl_sim.battery import battery_current_a
 from sitl_sim.control import BacksteppingGains, SetpointShaping
-from sitl_sim.defaults import BOOT_CHOICES, DEFAULT_BOOT, DEFAULT_PHYSICS_HZ, DEFAULT_SPEEDUP
+from sitl_sim.defaults import (BOOT_CHOICES, CODEC_CHOICES, DEFAULT_BOOT, DEFAULT_CODEC, DEFAULT_PHYSICS_HZ,
+                               DEFAULT_SPEEDUP)
 from sitl_sim.endpoint import VehicleEndpoint
+from sitl_sim.frame_batch import FrameBatch
 from sitl_sim.links import LinkGroup
 from sitl_sim.lockstep import DEFAULT_LEAD_S, DEFAULT_TIMEOUT_S, LockstepGate
 from sitl_sim.param_table import ParamRejected
+from sitl_sim.setpoint_batch import FastTarget, SetpointFields, read_setpoints
 from sitl_sim.shared_port import PortVoice, SharedPort
+from sitl_sim.streams import DUE_TOLERANCE_S
 from sitl_sim.sim import MIN_STEPS_PER_FASTEST_TIME_CONSTANT, QuadrotorFleet, hover_state
-from sitl_sim.telemetry import FleetTelemetry
+from sitl_sim.telemetry import FleetTelemetry, PhysicalState
 from sitl_sim.traffic import ScriptedSender, TrafficError
 from sitl_sim.world import FleetWorld
 
@@ -140,9 +154,12 @@ class FleetConfig:
     world: tuple[ScriptedSender, ...] = ()  # the live world's scripted senders, see sitl_sim.world
     world_start_s: float | None = 0.0  # sim time the world's clock starts; None: at world_start_altitude_m
     world_start_altitude_m: float | None = None  # start when every vehicle is armed at this height, m
+    codec: str = DEFAULT_CODEC  # how telemetry is packed: CODEC_CHOICES, see the module
 
     def __post_init__(self) -> None:
         n = len(self.initial_positions_m)
+        if self.codec not in CODEC_CHOICES:
+            raise FleetError(f"--codec {self.codec!r}: expected one of {', '.join(CODEC_CHOICES)}")
         if len(self.autopilots) != n:
             raise FleetError(f"--autopilot lists {len(self.autopilots)} autopilots for {n} vehicles")
         if not 1 <= self.sysid_base <= 254:
@@ -276,7 +293,20 @@ class SitlFleet:
         self._holding: set[int] = set()  # the vehicles the waiter waits for
         self._rows: list[ReferenceRow | None] = [None] * len(self.autopilots)  # what sim.reference holds
         self.consumed_mah = np.zeros(len(self.autopilots))  # each battery's charge drawn, mAh
+        self._stream_due_s = np.zeros(len(self.autopilots))  # each vehicle's StreamSchedule.next_due_s, s
         self.world: FleetWorld | None = None  # set by open() when the config has a live world
+        # A signing fleet packs message by message: a batch would change the order of the signatures' timestamps.
+        self._batching = config.codec == "batch" and config.signing_key is None
+        # --codec batch: the raw setpoint frames of each datagram since they were last read, with their link
+        # and the delivery they are owed (see _take_setpoints_raw).
+        self._pending_setpoints: list[tuple[list[bytes], Link, Callable[[SetpointFields | mavlink.MAVLink_message],
+                                                                         None], int]] = []
+        # --codec batch: per link taking setpoints raw, target_system -> the one vehicle a setpoint reaches by it
+        # (-1: a broadcast on a shared port, or nobody), see sitl_sim.setpoint_batch.read_setpoints.
+        self._route_tables: list[np.ndarray] = []
+        self._route_array: np.ndarray | None = None  # the tables stacked, made at the first setpoint
+        self._takes_local_ned = np.array([mavlink.MAV_FRAME_LOCAL_NED in ap.facts.local_frames
+                                          for ap in self.autopilots], bool)
         self._refresh_states()
 
     @property
@@ -300,7 +330,8 @@ class SitlFleet:
             endpoint = VehicleEndpoint(autopilot=ap, link=link, fleet_origin=cfg.origin,
                                        clock=lambda: self.sim.t_s, read_state=lambda i=i: self._telemetry.row(i),
                                        default_intervals_s=self._unasked_intervals_s(ap),
-                                       read_consumed_mah=lambda i=i: float(self.consumed_mah[i]))
+                                       read_consumed_mah=lambda i=i: float(self.consumed_mah[i]), fleet_index=i)
+            endpoint.streams.bind_next_due(self._stream_due_s, i)
             endpoint.param_server.validate = self._param_validator(i)
             if signing is not None:
                 counted = links or [voices[i].port.link]
@@ -334,6 +365,8 @@ class SitlFleet:
                 await self.close()
                 raise FleetError(f"cannot bind {url} for vehicle {ap.system_id}: {exc}") from exc
         self._serve_outs_and_impair(links[0], seed_id=ap.system_id)
+        self._take_setpoints_raw(links[0], lambda msg, i=index: self._on_message(i, msg),
+                                 {0: index, ap.system_id: index})
         for other in links[1:]:
             share_replay_window(links[0].mav, other.mav)  # a frame heard on UDP is a replay on TCP
         self.links.extend(links)
@@ -356,6 +389,8 @@ class SitlFleet:
                 await self.close()
                 raise FleetError(f"cannot bind {url} for network {k}: {exc}") from exc
             self._serve_outs_and_impair(port.link, seed_id=k)
+            self._take_setpoints_raw(port.link, port.on_message,
+                                     {self.autopilots[i].system_id: i for i in members})  # target 0: to all
             self.ports.append(port)
             self.links.append(port.link)
             voices += port.voices
@@ -372,6 +407,65 @@ class SitlFleet:
             link.impair(cfg.impairment, seed=cfg.impairment.seed * 256 + seed_id,
                         time_scale=1.0 / cfg.speedup if math.isfinite(cfg.speedup) else 1.0)
 
+    def _take_setpoints_raw(self, link: Link, on_message: Callable[[mavlink.MAVLink_message | SetpointFields], None],
+                            reaches: Mapping[int, int]) -> None:
+        """``--codec batch``: ``link`` hands its SET_POSITION_TARGET_LOCAL_NED over undecoded; they wait for the
+        next tick, or for the next decoded message, and are then read all at once (:mod:`sitl_sim.setpoint_batch`)
+        and given to ``on_message`` in the order they came, as the decoded ones are.
+
+        Sim time stands still between ticks, so a setpoint handled at the tick is handled at the sim time it
+        arrived at; a decoded message (a mode change, say) first has the setpoints before it handled. In
+        lock-step each datagram's are read at once: the fleet waits for them.
+
+        ``reaches``: target_system -> the fleet index of the one vehicle ``on_message`` hands such a setpoint to
+        (the rest, broadcasts on a shared port say, are handed to ``on_message`` one by one)."""
+        if self.config.codec != "batch":
+            return
+        table = np.full(256, -1, np.int64)
+        for system_id, index in reaches.items():
+            table[system_id] = index
+        route = len(self._route_tables)
+        self._route_tables.append(table)
+        self._route_array = None
+
+        def receive(frames: list[bytes], _origin: object) -> None:
+            self._pending_setpoints.append((frames, link, on_message, route))
+            if self.gate is not None:
+                self._handle_pending_setpoints()
+
+        link.take_raw((mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,), receive)
+
+    def _handle_pending_setpoints(self) -> None:
+        """Read the setpoints taken raw since the last call in one pass and hand each to its vehicle, in order."""
+        pending, self._pending_setpoints = self._pending_setpoints, []
+        frames = [frame for datagram, _, _, _ in pending for frame in datagram]
+        owners = [(link, on_message) for datagram, link, on_message, _ in pending for _ in datagram]
+        route_of = np.fromiter((route for datagram, _, _, route in pending for _ in datagram), np.int64, len(frames))
+        if self._route_array is None:
+            self._route_array = np.stack(self._route_tables)
+        # A frame the batch decoder does not take is decoded by its own link.
+        items = read_setpoints(frames, lambda k: owners[k][0].decode_raw(frames[k]), route_tables=self._route_array,
+                               route_of=route_of, home_enu_m=self._home_enu_m, takes_local_ned=self._takes_local_ned)
+        radio_up, endpoints = self.radio_up, self.endpoints
+        for item, (link, on_message) in zip(items, owners):
+            if item is None:  # the link counted it received; neither decoder can read it
+                link.stats.parse_errors += 1
+                continue
+            try:
+                if item.__class__ is FastTarget:
+                    # What _on_message and the endpoint's handler do with it, the frame and values checked.
+                    index = item.index
+                    if not radio_up[index]:
+                        self.dropped_in_outage += 1
+                        continue
+                    self._note_setpoint(index)
+                    endpoints[index].offer_local_target(item.target)
+                else:
+                    on_message(item)
+            except Exception:  # as the link's own dispatch: one bad handler does not lose the rest
+                link.stats.callback_errors += 1
+                logger.exception("link %s: on_message failed on a setpoint", link.name)
+
     def _unasked_intervals_s(self, ap: Autopilot) -> Mapping[int, float] | None:
         """What ``ap`` streams before a ground station asks: ``--stream``, the firmware's rates, or (None) its own."""
         cfg = self.config
@@ -379,21 +473,27 @@ class SitlFleet:
             return {msg_id: 1.0 / hz for msg_id, hz in cfg.streams_hz.items()}
         return ap.facts.firmware_intervals_s if cfg.firmware_streams else None
 
-    def _on_message(self, index: int, msg: mavlink.MAVLink_message) -> None:
+    def _on_message(self, index: int, msg: mavlink.MAVLink_message | SetpointFields) -> None:
+        if self._pending_setpoints and msg.__class__ is not SetpointFields:
+            self._handle_pending_setpoints()  # the setpoints that came before it first
         if not self.radio_up[index]:
             self.dropped_in_outage += 1
             return
         if msg.get_msgId() in SETPOINT_MESSAGE_IDS:
-            self.setpoints[index].add(self.sim.t_s)
-            if self.gate is not None:
-                self.gate.note_setpoint(index, self._answered_s(index))
-                waiter = self._setpoint_waiter
-                holding = self._holding
-                holding.discard(index)
-                # Wake the fleet only when the last vehicle holding it has its setpoint, not on each.
-                if waiter is not None and not holding and not waiter.done():
-                    waiter.set_result(None)
+            self._note_setpoint(index)
         self.endpoints[index].on_message(msg)
+
+    def _note_setpoint(self, index: int) -> None:
+        """Vehicle ``index`` received a SET_POSITION_TARGET_* now: its setpoint stream, and in lock-step the gate."""
+        self.setpoints[index].add(self.sim.t_s)
+        if self.gate is not None:
+            self.gate.note_setpoint(index, self._answered_s(index))
+            waiter = self._setpoint_waiter
+            holding = self._holding
+            holding.discard(index)
+            # Wake the fleet only when the last vehicle holding it has its setpoint, not on each.
+            if waiter is not None and not holding and not waiter.done():
+                waiter.set_result(None)
 
     def _answered_s(self, index: int) -> float:
         """Lock-step: the sim time a setpoint arriving now counts for, see :mod:`sitl_sim.lockstep`: the
@@ -433,25 +533,33 @@ class SitlFleet:
 
     def tick(self) -> None:
         """One loop period of sim time: autopilots, physics, telemetry."""
+        if self._pending_setpoints:
+            self._handle_pending_setpoints()
         now = self.sim.t_s
         snapshot = self._telemetry
-        pos, vel = snapshot.state[:, 0:3], snapshot.state[:, 6:9]
+        # Each vehicle's rows as views made in one call each (the snapshot is never written): indexing
+        # the arrays vehicle by vehicle costs more than the autopilots' own tests.
+        pos, vel = list(snapshot.state[:, 0:3]), list(snapshot.state[:, 6:9])
         yaw = snapshot.state[:, 5].tolist()
-        ref = self.sim.reference
+        on_ground = snapshot.on_ground
         rows = self._rows
+        faults, killed, endpoints = self._faults, self._killed, self.endpoints
+        ref = self.sim.reference
         armed = []
+        motors_on = []
         for i, ap in enumerate(self.autopilots):
-            if self._faults[i]:
+            if faults[i]:
                 self._apply_faults(i, now)
             row, motors = ap.update(now, VehicleView(pos_m=pos[i], vel_mps=vel[i], yaw_rad=yaw[i],
-                                                     on_ground=snapshot.on_ground[i]))
-            self.sim.motors_on[i] = motors and not self._killed[i]
+                                                     on_ground=on_ground[i]))
+            motors_on.append(motors and not killed[i])
             armed.append(ap.armed)
             if row is not rows[i]:  # in OFFBOARD/GUIDED, once per setpoint
-                rows[i] = self.endpoints[i].telemetry.reference = row
+                rows[i] = endpoints[i].telemetry.reference = row
                 ref.pos_m[i], ref.vel_mps[i], ref.acc_mps2[i] = row.pos_m, row.vel_mps, row.acc_mps2
                 ref.track_pos[i], ref.track_yaw[i] = row.track_pos, row.track_yaw
                 ref.yaw_rad[i], ref.yaw_rate_radps[i] = row.yaw_rad, row.yaw_rate_radps
+        self.sim.motors_on[:] = motors_on  # one assignment, not one numpy item write per vehicle
         self.sim.advance(self.dt_s)
         self._refresh_states()
         # The batteries drain on the thrust and the arming after the tick, all in one array operation.
@@ -459,25 +567,44 @@ class SitlFleet:
         now = self.sim.t_s
         snapshot = self._telemetry
         radio_up = self.radio_up
-        states = [snapshot.row(i) for i in range(len(self.endpoints))]
+        states: list[PhysicalState | None] = [None] * len(self.endpoints)  # made for the vehicles that send
         # Every vehicle's position report before anyone's other streams: the ground station's
         # control tick waits for the reports, and the rest is sent while it computes.
         ports = self.ports
         for port in ports:
             port.link.cork()
-        for endpoint, state, up in zip(self.endpoints, states, radio_up):
-            if up:
-                endpoint.send_due(now, state, reports_only=True)
+        self._send_phase(now, states, reports_only=True)
         for port in ports:  # the reports leave packed, before the rest is built
             port.link.uncork()
             port.link.cork()
         if self.world is not None:  # after the reports; before the other streams, which forward its ADS-B
             self.world.tick(now, heights_m=snapshot.state[:, 2].tolist(), armed=armed, radio_up=radio_up)
-        for endpoint, state, up in zip(self.endpoints, states, radio_up):
-            if up:
-                endpoint.send_due(now, state)
+        self._send_phase(now, states, reports_only=False)
         for port in ports:
             port.link.uncork()
+
+    def _send_phase(self, now_s: float, states: list[PhysicalState | None], *, reports_only: bool) -> None:
+        """Every vehicle whose radio is up sends what is due (``reports_only``: its reports): message by
+        message (``--codec pymavlink``), or through one :class:`FrameBatch` for the fleet.
+
+        Only the vehicles with something to send are called: a stream due (one array comparison over the
+        fleet's due times), an autopilot event to say, a mission poll due; a signing fleet calls every vehicle
+        (its reports of rejected packets have their own clock). ``states``: each vehicle's row of the snapshot,
+        filled in here as needed."""
+        endpoints = self.endpoints
+        due = (now_s >= self._stream_due_s - DUE_TOLERANCE_S).tolist()
+        every = self.config.signing_key is not None
+        batch = FrameBatch(self._telemetry, now_s) if self._batching else None
+        snapshot = self._telemetry
+        for i, (endpoint, up, stream_due) in enumerate(zip(endpoints, self.radio_up, due)):
+            # The endpoint's own tests of send_due, made here for the fleet: most vehicles on most ticks have nothing.
+            if up and (stream_due or every or endpoint.autopilot.events or now_s >= endpoint.mission.next_poll_s):
+                state = states[i]
+                if state is None:
+                    state = states[i] = snapshot.row(i)
+                endpoint.send_due(now_s, state, reports_only=reports_only, batch=batch)
+        if batch is not None:
+            batch.flush()
 
     def _apply_faults(self, index: int, now_s: float) -> None:
         """Bring vehicle ``index``'s scheduled kill or outage into effect at sim time ``now_s``."""

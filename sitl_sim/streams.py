@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 
+import numpy as np
+
 from protocol.ardupilot import MAX_STREAM_RATE_HZ
 from protocol.autopilot_family import StreamGroup
 from protocol.dialect import mavlink as M
@@ -58,11 +60,27 @@ class StreamSchedule:
         self._stream_groups = stream_groups
         self.intervals_s: dict[int, float] = dict(defaults_s)
         self._next_due_s: dict[int, float] = {msg_id: 0.0 for msg_id in self.intervals_s}
-        self.next_due_s = 0.0
-        """When the earliest stream is due, s of sim time (-inf after a rate change: now)."""
+        # Where next_due_s lives: a cell of its own, or the vehicle's cell of the fleet's array (bind_next_due).
+        self._due_cells = np.zeros(1)
+        self._due_cell = 0
         self._stream_order: list[tuple[int, float, int]] | None = None  # (id, interval, rank) in rank order
         self.position_report_s: float | None = None
         """Sim time of the last LOCAL_POSITION_NED/GLOBAL_POSITION_INT sent."""
+
+    @property
+    def next_due_s(self) -> float:
+        """When the earliest stream is due, s of sim time (-inf after a rate change: now)."""
+        return self._due_cells[self._due_cell]
+
+    @next_due_s.setter
+    def next_due_s(self, due_s: float) -> None:
+        self._due_cells[self._due_cell] = due_s
+
+    def bind_next_due(self, cells: np.ndarray, index: int) -> None:
+        """Keep :attr:`next_due_s` in ``cells[index]`` from now on (float64), so that a fleet sees in one array
+        operation which of its vehicles have a stream due (:meth:`sitl_sim.fleet.SitlFleet.tick`)."""
+        cells[index] = self.next_due_s
+        self._due_cells, self._due_cell = cells, index
 
     def set_interval(self, msg_id: int, interval_us: float) -> int:
         """MAV_CMD_SET_MESSAGE_INTERVAL: stream ``msg_id`` every ``interval_us`` µs (< 0: stop,
@@ -115,9 +133,13 @@ class StreamSchedule:
         self._stream_order = None
 
     def send_due(self, now_s: float, state: PhysicalState, send: Callable[[M.MAVLink_message], None],
-                 reports_only: bool = False) -> None:
+                 reports_only: bool = False, defer: Mapping[int, Callable[[float], bool]] | None = None) -> None:
         """Build and ``send`` every stream whose interval has elapsed at ``now_s``; with
-        ``reports_only``, only the HEARTBEAT and the position reports (a later call sends the rest)."""
+        ``reports_only``, only the HEARTBEAT and the position reports (a later call sends the rest).
+
+        ``defer``: message id -> a function that, instead of the builder and ``send``, gives the
+        message its turn to be packed later with the whole fleet's (:class:`sitl_sim.frame_batch.FrameBatch`)
+        and returns whether the vehicle has one (False: none yet, as a builder's None)."""
         # Sim time is a sum of physics steps: a stream due on a tick may read a rounding error late.
         if now_s < self.next_due_s - DUE_TOLERANCE_S:
             return  # nothing due (at 40 Hz and 20 Hz streams, every other tick)
@@ -130,18 +152,27 @@ class StreamSchedule:
                       for msg_id, interval in self.intervals_s.items())
             order = self._stream_order = sorted(ranked, key=lambda stream: stream[2])
         for msg_id, interval, rank in order:
-            if reports_only and rank > REPORT_RANK:
-                return  # the rest is still due, so next_due_s lets the full call through
             due = next_due.get(msg_id, 0.0)
+            if reports_only and rank > REPORT_RANK:
+                if now_s >= due - DUE_TOLERANCE_S:
+                    return  # the rest is still due, so next_due_s lets the full call through
+                # Not due: the full call would only have taken its due time into next_due_s.
+                earliest = min(earliest, due)
+                continue
             if now_s >= due - DUE_TOLERANCE_S:
-                msg = builders[msg_id](now_s, state)
+                reserve = defer.get(msg_id) if defer is not None else None
+                if reserve is not None:
+                    sent = reserve(now_s)
+                else:
+                    msg = builders[msg_id](now_s, state)
+                    sent = msg is not None  # None: the vehicle has none yet (sitl_sim.boot)
+                    if sent:
+                        send(msg)
                 # Next due one interval on, keeping the phase; if that is already past (an interval shorter
                 # than the tick, or a late tick), the next tick, never again in this one.
                 due = next_due[msg_id] = max(due + interval, now_s + DUE_TOLERANCE_S)
-                if msg is not None:  # None: the vehicle has none yet (sitl_sim.boot)
-                    send(msg)
-                    if rank == REPORT_RANK:  # LOCAL_POSITION_NED, GLOBAL_POSITION_INT
-                        self.position_report_s = now_s
+                if sent and rank == REPORT_RANK:  # LOCAL_POSITION_NED, GLOBAL_POSITION_INT
+                    self.position_report_s = now_s
             if due < earliest:
                 earliest = due
         self.next_due_s = earliest
