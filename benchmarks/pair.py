@@ -59,6 +59,7 @@ class PairResult:
     lockstep_stalls: int | None = None  # lock-step: vehicles given up on after the wall-time bound
     formation_wall_s: float | None = None  # wall time of the formation alone, as gcs run reports it
     behind_warnings: int = 0  # times gcs run said it fell behind the vehicles
+    gcs_rss_mb: float = 0.0  # the ground station's peak resident memory
 
     def problems(self) -> list[str]:
         """What went wrong in this flight, each in a few words (empty: it flew as it should): gcs run's exit, a
@@ -96,12 +97,18 @@ class RunningPair:
 
 def wait_cpu(proc: subprocess.Popen, timeout_s: float) -> tuple[int, float]:
     """Reap ``proc`` (killing it after ``timeout_s``); its exit code and CPU seconds."""
+    code, cpu_s, _ = wait_usage(proc, timeout_s)
+    return code, cpu_s
+
+
+def wait_usage(proc: subprocess.Popen, timeout_s: float) -> tuple[int, float, float]:
+    """Reap ``proc`` (killing it after ``timeout_s``); its exit code, CPU seconds and peak resident memory (MB)."""
     deadline = time.monotonic() + timeout_s
     while True:
         pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
         if pid:
             proc.returncode = os.waitstatus_to_exitcode(status)
-            return proc.returncode, usage.ru_utime + usage.ru_stime
+            return proc.returncode, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024  # ru_maxrss: KiB
         if time.monotonic() > deadline:
             proc.kill()
         time.sleep(0.1)
@@ -166,7 +173,7 @@ def _last_words(gcs_text: str) -> str:
 
 def finish(pair: RunningPair, *, timeout_s: float, gcs_startup_cpu_s: float = 0.0) -> PairResult:
     """Wait for the flight to end, stop the fleet, and collect the figures."""
-    gcs_exit, gcs_cpu = wait_cpu(pair.gcs, timeout_s)
+    gcs_exit, gcs_cpu, gcs_rss = wait_usage(pair.gcs, timeout_s)
     gcs_wall = time.monotonic() - pair.gcs_start
     fleet_cpu = cpu_seconds(pair.fleet.pid) - pair.fleet_cpu0
     rss = peak_rss_mb(pair.fleet.pid)
@@ -187,6 +194,7 @@ def finish(pair: RunningPair, *, timeout_s: float, gcs_startup_cpu_s: float = 0.
                       setpoint_hz=float(fed["lo"]) if fed else None,
                       longest_gap_s=float(fed["gap"]) if fed else None, fed=int(fed["fed"]) if fed else 0,
                       fleet_cpu_s=fleet_cpu, gcs_cpu_s=max(0.0, gcs_cpu - gcs_startup_cpu_s), fleet_rss_mb=rss,
+                      gcs_rss_mb=gcs_rss,
                       gcs_wall_s=gcs_wall, gcs_exit=gcs_exit,
                       gcs_tail=_last_words(gcs_text), metrics=metrics,
                       formation_wall_s=float(formation[1]) if (formation := _FORMATION.search(gcs_text)) else None,

@@ -40,7 +40,7 @@ SETPOINT_HZ = 19.0
 LOCKSTEP_SCENARIO = "paper-seven-continuous"
 
 
-def _networks(count: int) -> int:
+def network_count(count: int) -> int:
     """How many networks ``sitl-fleet`` makes of ``count`` vehicles (system ids from 1: 254 a network)."""
     return math.ceil(count / 254)
 
@@ -48,7 +48,7 @@ def _networks(count: int) -> int:
 def gcs_links(layout: str, count: int, port: int) -> list[str]:
     """The ``gcs run`` options that reach ``count`` vehicles in ``layout``: ``port`` is the fleet's
     --base-port (per-vehicle) or --shared-port (shared); several networks as ``--network``."""
-    networks = _networks(count)
+    networks = network_count(count)
     if layout == "shared":
         groups = [[f"udpout:127.0.0.1:{port + k}"] for k in range(networks)]
     else:
@@ -62,14 +62,15 @@ def gcs_links(layout: str, count: int, port: int) -> list[str]:
 
 def fly(layout: str, count: int, *, scenario: Path, workdir: Path, speedup: float | None = 1.0,
         extra_fleet: Sequence[str] = (), extra_gcs: Sequence[str] = (), duration_s: float,
-        streams: Sequence[str] = TARGET_STREAMS, startup_cpu_s: float = 0.0) -> pair.PairResult:
-    """One flight of ``scenario`` (``count`` vehicles) in ``layout``."""
-    shared_port = free_udp_base(_networks(count)) if layout == "shared" else None
-    started = pair.start_fleet(workdir, f"{layout}-{count}", scenario, count, speedup=speedup, streams=streams,
+        streams: Sequence[str] = TARGET_STREAMS, startup_cpu_s: float = 0.0, tag: str | None = None) -> pair.PairResult:
+    """One flight of ``scenario`` (``count`` vehicles) in ``layout``; ``tag`` names its files in ``workdir``."""
+    tag = tag or f"{layout}-{count}"
+    shared_port = free_udp_base(network_count(count)) if layout == "shared" else None
+    started = pair.start_fleet(workdir, tag, scenario, count, speedup=speedup, streams=streams,
                                fleet_args=[*(() if shared_port is None else ("--shared-port", str(shared_port))),
                                            *extra_fleet])
     links = gcs_links(layout, count, shared_port if shared_port is not None else started.base_port)
-    running = pair.start_gcs(workdir, f"{layout}-{count}", scenario, started, gcs_args=[*links, *extra_gcs])
+    running = pair.start_gcs(workdir, tag, scenario, started, gcs_args=[*links, *extra_gcs])
     try:
         return pair.finish(running, timeout_s=3 * (duration_s + 200.0), gcs_startup_cpu_s=startup_cpu_s)
     finally:
@@ -88,7 +89,8 @@ def holds_real_time(result: pair.PairResult) -> bool:
             and not metrics.get("released"))
 
 
-def _grid(workdir: Path, count: int, duration_s: float) -> Path:
+def grid_file(workdir: Path, count: int, duration_s: float) -> Path:
+    """``gcs scenario grid --count count`` with ``duration_s`` s of formation, written to ``workdir``."""
     path = workdir / f"grid-{count}.toml"
     path.write_text(grid_scenario_toml(count=count, duration_s=duration_s), encoding="utf-8")
     return path
@@ -106,7 +108,7 @@ def measure_cost(count: int, duration_s: float, startup_cpu_s: float) -> Table:
     costs = {}
     load = load_average()
     with tempfile.TemporaryDirectory(prefix="shared-link-") as tmp:
-        scenario = _grid(Path(tmp), count, duration_s)
+        scenario = grid_file(Path(tmp), count, duration_s)
         for layout in LAYOUTS:
             result = fly(layout, count, scenario=scenario, workdir=Path(tmp), duration_s=duration_s,
                          startup_cpu_s=startup_cpu_s)
@@ -132,10 +134,10 @@ def measure_largest(counts: Sequence[int], duration_s: float, startup_cpu_s: flo
     with tempfile.TemporaryDirectory(prefix="shared-link-") as tmp:
         for layout in LAYOUTS:
             for count in sorted(counts):
-                result = fly(layout, count, scenario=_grid(Path(tmp), count, duration_s), workdir=Path(tmp),
+                result = fly(layout, count, scenario=grid_file(Path(tmp), count, duration_s), workdir=Path(tmp),
                              duration_s=duration_s, startup_cpu_s=startup_cpu_s)
                 held = holds_real_time(result)
-                networks = _networks(count)
+                networks = network_count(count)
                 table.rows.append([layout, str(count), "one network" if networks == 1 else f"{networks} networks",
                                    "yes" if held else "no: " + "; ".join(result.problems() or ["below real time"]),
                                    f"{result.rtf:.3f}",
