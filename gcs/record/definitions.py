@@ -43,7 +43,7 @@ def holds_from(t_s: np.ndarray, mask: np.ndarray) -> float | None:
     return float(t_s[misses[-1] + 1]) if misses.size else float(t_s[0])
 
 
-def _within(pairs_m: np.ndarray, reference_m: np.ndarray, band_m: float) -> np.ndarray:
+def within_band(pairs_m: np.ndarray, reference_m: np.ndarray, band_m: float) -> np.ndarray:
     """(T,) bool: every pair tracked (finite in ``reference_m``) is within ``band_m`` of it; False without one."""
     tracked = np.isfinite(reference_m)
     if not tracked.any():
@@ -58,7 +58,13 @@ def settled_time_s(t_s: np.ndarray, pairs_m: np.ndarray, *, band_m: float = DEFA
     or when it did not settle within the run."""
     if pairs_m.shape[0] == 0 or pairs_m.shape[1] == 0:
         return None
-    settled_at = holds_from(t_s, _within(pairs_m, pairs_m[-1], band_m))
+    return settled_from(t_s, within_band(pairs_m, pairs_m[-1], band_m), hold_s=hold_s)
+
+
+def settled_from(t_s: np.ndarray, within_final: np.ndarray, *, hold_s: float = DEFAULT_SETTLE_HOLD_S) -> float | None:
+    """:func:`settled_time_s` from its (T,) mask, every pair within the band of its final value at
+    each sample (:func:`within_band` against the last sample): for a history kept in blocks."""
+    settled_at = holds_from(t_s, within_final)
     if settled_at is None or t_s[-1] - settled_at < hold_s - 1e-9:
         return None
     return settled_at
@@ -67,7 +73,7 @@ def settled_time_s(t_s: np.ndarray, pairs_m: np.ndarray, *, band_m: float = DEFA
 def steady(pairs_m: np.ndarray, *, band_m: float = DEFAULT_SETTLE_BAND_M) -> bool:
     """**Steady** over the samples given (a window): every pair distance tracked at the window's
     start stays within ``band_m`` of its value there (False without such a pair)."""
-    return bool(pairs_m.shape[0] and _within(pairs_m, pairs_m[0], band_m).all())
+    return bool(pairs_m.shape[0] and within_band(pairs_m, pairs_m[0], band_m).all())
 
 
 def first_steady_time_s(t_s: np.ndarray, pairs_m: np.ndarray, *, band_m: float = DEFAULT_SETTLE_BAND_M,

@@ -9,26 +9,29 @@ Settling: ``formation_settled_time_s`` is when the formation **settled**, as
 :mod:`gcs.record.definitions` defines the word (every pair, the leader's included, within
 ``settle_band_m`` of its final distance from then on, for at least ``settle_hold_s`` before the
 end; null otherwise), on every sample. The pair distances of every sample are kept for this,
-which costs N(N−1)/2 float32 per sample (in one array that doubles when full, so that the
-history is a slice, not a copy).
+which costs N(N−1)/2 float32 per sample, in blocks of :data:`HISTORY_BLOCK_ROWS` samples: a
+new block is allocated when the last one is full and nothing kept is ever copied (one array
+that doubled when full copied its whole history at each doubling, 0.5 GB at a time at 250
+vehicles, and stalled the flight), and the settled time and "steady" are judged block by block.
 """
 from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.spatial.distance import pdist
 
 from gcs.record.definitions import (DEFAULT_ALTITUDE_CAPTURE_M, DEFAULT_SETTLE_BAND_M, DEFAULT_SETTLE_HOLD_S,
-                                    settled_time_s, steady)
+                                    settled_from, within_band)
 
 if TYPE_CHECKING:
     from gcs.scenarios.scenario import Scenario
 
 DEFAULT_TRAJECTORY_INTERVAL_S = 1.0
-INITIAL_HISTORY_ROWS = 1024
+HISTORY_BLOCK_ROWS = 256  # samples a block of the pair history holds (12.8 s at 20 Hz; 128 MB at 1000 vehicles)
 
 
 _EMPTY = np.empty((0, 3))
@@ -88,7 +91,7 @@ class MetricsRecorder:
         self.telemetry_received = 0
         self._pair_i, self._pair_j = np.triu_indices(vehicles, 1)
         self._times: list[float] = []
-        self._pairs = np.empty((INITIAL_HISTORY_ROWS, self._pair_i.size), dtype=np.float32)
+        self._pair_blocks: list[np.ndarray] = []
         self._min_pair = math.inf
         self._min_obstacle = math.inf
         self._captured = np.zeros(vehicles, dtype=bool)
@@ -178,16 +181,20 @@ class MetricsRecorder:
             self._next_trajectory_t = start + steps * self.trajectory_interval_s
 
     def _append_pairs(self, pair: np.ndarray) -> None:
-        row = len(self._times)
-        if row == self._pairs.shape[0]:
-            grown = np.empty((2 * row, self._pairs.shape[1]), dtype=np.float32)
-            grown[:row] = self._pairs
-            self._pairs = grown
-        self._pairs[row] = pair
+        block, row = divmod(len(self._times), HISTORY_BLOCK_ROWS)
+        if block == len(self._pair_blocks):
+            self._pair_blocks.append(np.empty((HISTORY_BLOCK_ROWS, self._pair_i.size), dtype=np.float32))
+        self._pair_blocks[block][row] = pair
 
-    def _pair_history(self, start: int = 0) -> np.ndarray:
-        """Pair distances (samples, pairs) of the samples from ``start`` on."""
-        return self._pairs[start:len(self._times)]
+    def _pair_history(self, start: int = 0) -> Iterator[np.ndarray]:
+        """Pair distances (samples, pairs) of the samples from ``start`` on, block by block (views)."""
+        end = len(self._times)
+        for first in range(start - start % HISTORY_BLOCK_ROWS, end, HISTORY_BLOCK_ROWS):
+            block = self._pair_blocks[first // HISTORY_BLOCK_ROWS]
+            yield block[max(start - first, 0):min(end - first, HISTORY_BLOCK_ROWS)]
+
+    def _pair_row(self, index: int) -> np.ndarray:
+        return self._pair_blocks[index // HISTORY_BLOCK_ROWS][index % HISTORY_BLOCK_ROWS]
 
     @property
     def min_pair_distance_m(self) -> float | None:
@@ -207,14 +214,17 @@ class MetricsRecorder:
         times = self._times
         if times[-1] - times[0] < window_s:
             return False
-        return steady(self._pair_history(bisect.bisect_left(times, times[-1] - window_s)), band_m=self.settle_band_m)
+        start = bisect.bisect_left(times, times[-1] - window_s)
+        first = self._pair_row(start)  # "steady" (definitions.steady): every sample within the band of the first
+        return all(bool(within_band(block, first, self.settle_band_m).all()) for block in self._pair_history(start))
 
     def settled_time_s(self) -> float | None:
         """``formation_settled_time_s``, see the module docstring."""
-        if not self._times:
+        if not self._times or self._pair_i.size == 0:
             return None
-        return settled_time_s(np.asarray(self._times), self._pair_history(), band_m=self.settle_band_m,
-                              hold_s=self.settle_hold_s)
+        final = self._pair_row(len(self._times) - 1)
+        within_final = np.concatenate([within_band(block, final, self.settle_band_m) for block in self._pair_history()])
+        return settled_from(np.asarray(self._times), within_final, hold_s=self.settle_hold_s)
 
     def result(self) -> dict[str, Any]:
         """The metrics as a JSON-able dict."""

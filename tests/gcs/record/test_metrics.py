@@ -6,8 +6,10 @@ import math
 
 import numpy as np
 import pytest
+from scipy.spatial.distance import pdist
 
-from gcs.record.metrics import MetricsRecorder
+from gcs.record.definitions import settled_time_s, steady
+from gcs.record.metrics import HISTORY_BLOCK_ROWS, MetricsRecorder
 
 TIMES = np.arange(0.0, 10.01, 0.5)
 
@@ -126,3 +128,26 @@ def test_samples_must_be_in_time_order_and_shaped():
         recorder.record(2.0, np.zeros((3, 3)), target_pos_m=np.zeros(3), leader=0)
     with pytest.raises(ValueError, match="no samples"):
         MetricsRecorder(scenario="x", vehicles=2, z_d_m=10.0).result()
+
+
+def test_a_history_longer_than_its_blocks_is_judged_as_one_matrix():
+    # Settled and steady from the blocks equal the definitions over the whole (samples, pairs)
+    # matrix, wherever the last excursion falls: inside a block, on a boundary, in the last one.
+    rng = np.random.default_rng(7)
+    samples = 3 * HISTORY_BLOCK_ROWS + 17
+    t = np.arange(samples) * 0.05
+    for last_excursion in (5, HISTORY_BLOCK_ROWS - 1, HISTORY_BLOCK_ROWS, 2 * HISTORY_BLOCK_ROWS + 3, samples - 2):
+        recorder = MetricsRecorder(scenario="blocks", vehicles=4, z_d_m=10.0, settle_hold_s=1.0)
+        base = rng.uniform(-30.0, 30.0, (4, 3))
+        history = []
+        for k, t_s in enumerate(t):
+            pos = base + rng.uniform(-0.05, 0.05, (4, 3))
+            if k == last_excursion:
+                pos[2] += 5.0
+            recorder.record(float(t_s), pos, target_pos_m=np.zeros(3), leader=0)
+            history.append(pdist(pos))
+        pairs = np.asarray(history, dtype=np.float32)
+        assert recorder.settled_time_s() == settled_time_s(t, pairs, band_m=recorder.settle_band_m, hold_s=1.0)
+        window_s = 10.0
+        start = int(np.searchsorted(t, t[-1] - window_s))
+        assert recorder.steady_over(window_s) == steady(pairs[start:], band_m=recorder.settle_band_m)
