@@ -18,7 +18,10 @@ def test_real_time_is_held_only_by_a_clean_flight_at_full_rate():
     assert not scale.held(_result(rtf=0.97))
     assert not scale.held(_result(setpoint_hz=18.9))
     assert not scale.held(_result(behind_warnings=1))
-    assert not scale.held(_result(metrics={"verdict": {"passed": False, "failed": ["lag"]}}))
+    # A broken property is the verdict's to say, not real time's.
+    assert scale.held(_result(gcs_exit=3, metrics={"verdict": {"passed": False, "failed": ["safety_distance"]}}))
+    assert not scale.held(_result(gcs_exit=1, metrics=None))
+    assert scale.verdict({"verdict": {"passed": False, "failed": ["safety_distance"]}}) == "failed: safety_distance"
     assert not scale.held(_result(metrics={"released": {"v3": "disarmed"}, "verdict": {"passed": True, "failed": []}}))
 
 
@@ -28,7 +31,8 @@ def test_both_codecs_fly_the_same_small_fleet_and_their_ratio_is_noted():
     rows = [dict(zip(table.columns, row)) for row in table.rows]
     assert [row["codec"] for row in rows] == ["batch", "pymavlink"]
     for row in rows:
-        assert row["holds real time"] == "yes", table.notes
+        assert row["held real time"] == "yes", table.notes
+        assert row["verdict"] == row["offline verdict"] == "passed"
         assert float(row["fleet CPU-s/vehicle/sim-s"]) > 0 and float(row["gcs CPU-s/vehicle/sim-s"]) > 0
         assert float(row["gcs peak RSS"].removesuffix(" MB")) > 20
     assert any(note.startswith("N = 3, batch / pymavlink: the fleet's cost") for note in table.notes)
