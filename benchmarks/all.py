@@ -46,7 +46,7 @@ SUITES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "rotorpy_compare": ((), ("--sim-seconds", "0.1")),
     "fleet_scale": ((), ("--counts", "10", "--duration", "10")),
     "shared_link": ((), ("--count", "10", "--counts", "10", "--duration", "10", "--lockstep-duration", "20")),
-    "scale": (("--counts", "250", "1000"), ("--counts", "10", "--duration", "10")),
+    "scale": ((), ("--counts", "10", "--duration", "10")),
     # The README's target flight (lock-step, lead 50 ms, busy poll), the same without busy polling, a paced
     # flight too fast for the law and the paced reference, each flown twice.
     "speedup": (("--runs", "lockstep:0.05+poll", "lockstep:0.05", "40", "20", "--repeat", "2"),
