@@ -118,6 +118,8 @@ def measure(counts: Sequence[int] = COUNTS, codecs: Sequence[str] = CODECS, dura
                     verdict(result.metrics), offline,
                     f"{costs[count, codec][0]:.5f}", f"{costs[count, codec][1]:.5f}",
                     f"{result.fleet_rss_mb:.0f} MB", f"{result.gcs_rss_mb:.0f} MB"])
+                if result.gcs_exit not in (0, VERDICT_FAILED_EXIT):
+                    table.notes.append(f"N = {count} {codec}: gcs run's last words: {result.gcs_tail}")
                 print(f"N = {count} {codec}: " + " | ".join(table.rows[-1][3:]), file=sys.stderr, flush=True)
     for count in counts:
         if (count, "batch") in costs and (count, "pymavlink") in costs:
