@@ -31,7 +31,7 @@ if TYPE_CHECKING:
     from gcs.scenarios.scenario import Scenario
 
 DEFAULT_TRAJECTORY_INTERVAL_S = 1.0
-HISTORY_BLOCK_ROWS = 256  # samples a block of the pair history holds (12.8 s at 20 Hz; 128 MB at 1000 vehicles)
+HISTORY_BLOCK_ROWS = 256  # samples a block of the pair history holds (12.8 s at 20 Hz; 32 MB at 250 vehicles, 511 MB at 1000)
 
 
 _EMPTY = np.empty((0, 3))
