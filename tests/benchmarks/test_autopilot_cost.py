@@ -47,9 +47,11 @@ def _assert_sane(cost: RunCost, *, cores_per_vehicle_at_most: float) -> None:
         assert 0 < w.cores <= os.cpu_count()
         assert 0 < w.slowest_speed < 2 * run.speedup  # loose: a short window, timed by a process that may wait
         assert math.isfinite(w.client_cpu_per_vehicle_sim_s) and w.client_cpu_per_vehicle_sim_s >= 0
-        # The machine was busy at least as long as the vehicles and the ground station were: the kernel
-        # samples the machine's time by ticks, each process's more finely, hence the margin.
-        assert w.machine_cpu_s >= 0.9 * (w.cpu_s + w.client_cpu_s) - 5 / CLOCK_TICKS_PER_S
+        # The machine's busy time is read from /proc/stat, which the kernel samples by ticks, while each
+        # process's is accounted exactly: a process that wakes on a timer in step with the tick can be
+        # missed by most samples (seen: ArduCopter SITL, 0.03 s counted of 0.099 s run in a 2 s window),
+        # so it bounds the machine's time only from above.
+        assert 0 <= w.machine_cpu_s <= w.wall_s * os.cpu_count() + 5 / CLOCK_TICKS_PER_S
         assert 0 <= w.other_cores <= os.cpu_count()
 
 

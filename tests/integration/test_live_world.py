@@ -209,6 +209,7 @@ def test_the_live_target_process_reports_on_its_own_clock_and_goes_silent_when_k
             await listener.until(lambda: heard and report_from_message(heard[-1][1]).sample_time_s >= 150.0)
             os.kill(process.pid, signal.SIGKILL)
             process.wait(10)
+            await asyncio.sleep(0.1)  # what it sent before it died may still sit in this socket's queue (seen: one)
             count = len(heard)
             await asyncio.sleep(0.5)  # 10 s of its clock
             assert len(heard) == count

@@ -48,10 +48,11 @@ def run(coro: Coroutine[Any, Any, None]) -> None:
 
 
 @contextlib.asynccontextmanager
-async def sitl(autopilots: tuple[str, ...], positions_m: list[list[float]]) -> AsyncIterator[SitlFleet]:
-    """A sped-up SITL fleet in this event loop, on free loopback ports."""
+async def sitl(autopilots: tuple[str, ...], positions_m: list[list[float]], *,
+               codec: str = FleetConfig.codec) -> AsyncIterator[SitlFleet]:
+    """A sped-up SITL fleet in this event loop, on free loopback ports (``codec``: see FleetConfig)."""
     config = FleetConfig(initial_positions_m=np.array(positions_m, float), origin=ORIGIN, autopilots=autopilots,
-                         base_port=free_udp_base(len(autopilots)), speedup=SPEEDUP)
+                         base_port=free_udp_base(len(autopilots)), speedup=SPEEDUP, codec=codec)
     fleet = SitlFleet(config)
     await fleet.open()
     stop = asyncio.Event()
@@ -336,7 +337,10 @@ def test_px4_offboard_rejection_is_retried_while_streaming():
 
 
 class _Rewriting:
-    """Stands in for a simulated vehicle's link and lets ``rewrite`` change or drop what it sends."""
+    """Stands in for a simulated vehicle's link and lets ``rewrite`` change or drop what it sends.
+
+    Message by message: the fleet must run with ``codec="pymavlink"``, or its batch path packs the
+    high-rate telemetry itself and hands the link bytes (``send_bytes``), past the rewrite."""
 
     def __init__(self, sim: SitlFleet, index: int, rewrite: Callable[[Any], Any]) -> None:
         endpoint = sim.endpoints[index]
@@ -389,7 +393,7 @@ def _version(flight_sw_version: int | None = None, capabilities: int | None = No
 
 def test_an_ardupilot_older_than_4_gets_its_data_streams_requested():
     async def body() -> None:
-        async with sitl(("ardupilot",), [[0.0, 0.0, 0.0]]) as sim:
+        async with sitl(("ardupilot",), [[0.0, 0.0, 0.0]], codec="pymavlink") as sim:
             _Rewriting(sim, 0, _version(flight_sw_version=(3 << 24) | (6 << 16) | (12 << 8)))
             intervals = []
             handle = sim.endpoints[0].on_message
@@ -406,7 +410,7 @@ def test_an_ardupilot_older_than_4_gets_its_data_streams_requested():
 
 def test_a_vehicle_that_takes_no_local_setpoints_is_refused():
     async def body() -> None:
-        async with sitl(("px4",), [[0.0, 0.0, 0.0]]) as sim:
+        async with sitl(("px4",), [[0.0, 0.0, 0.0]], codec="pymavlink") as sim:
             _Rewriting(sim, 0, _version(capabilities=M.MAV_PROTOCOL_CAPABILITY_MAVLINK2))
             async with await connect(sim) as fleet:
                 with pytest.raises(UnsupportedAutopilot, match="takes no SET_POSITION_TARGET_LOCAL_NED"):
@@ -416,7 +420,7 @@ def test_a_vehicle_that_takes_no_local_setpoints_is_refused():
 
 def test_ardupilot_waits_for_the_ekf_origin_and_a_3d_fix_before_arming(caplog):
     async def body() -> None:
-        async with sitl(("ardupilot",), [[0.0, 0.0, 0.0]]) as sim:
+        async with sitl(("ardupilot",), [[0.0, 0.0, 0.0]], codec="pymavlink") as sim:
             no_fix = _VehicleWithoutFix(sim, 0, fix_at_s=sim.now_s + 8.0)
             armed_at = []
             real_arm = sim.autopilots[0].arm
@@ -435,7 +439,7 @@ def test_ardupilot_waits_for_the_ekf_origin_and_a_3d_fix_before_arming(caplog):
 
 def test_ardupilot_without_a_fix_names_its_pre_arm_checks():
     async def body() -> None:
-        async with sitl(("ardupilot",), [[0.0, 0.0, 0.0]]) as sim:
+        async with sitl(("ardupilot",), [[0.0, 0.0, 0.0]], codec="pymavlink") as sim:
             _VehicleWithoutFix(sim, 0, fix_at_s=math.inf)
             async with await connect(sim) as fleet:
                 adapter = adapter_for(fleet[0])
@@ -449,7 +453,7 @@ def test_ardupilot_without_a_fix_names_its_pre_arm_checks():
 
 def test_a_run_whose_vehicle_never_gets_an_origin_fails_at_the_start_up_limit_naming_it():
     async def body() -> None:
-        async with sitl(("ardupilot",) * 3, [[0.0, 0.0, 0.0], [20.0, 0.0, 0.0], [0.0, 20.0, 0.0]]) as sim:
+        async with sitl(("ardupilot",) * 3, [[0.0, 0.0, 0.0], [20.0, 0.0, 0.0], [0.0, 20.0, 0.0]], codec="pymavlink") as sim:
             _VehicleWithoutFix(sim, 2, fix_at_s=math.inf)
             flight = FormationFlight(load_scenario("paper-three-continuous"),
                                      RunConfig(urls=tuple(urls(sim)), duration_s=1.0, heartbeat_timeout_s=4.0))
