@@ -122,9 +122,11 @@ def test_a_vehicle_taken_over_mid_flight_is_reported_and_left_alone(caplog, monk
     async def body() -> tuple[dict[str, Any], float, SitlFleet]:
         positions = scenario.initial_positions_m.copy()
         positions[:, 2] = 0.0
+        # Setpoints counted at each endpoint's on_message: message by message (the batch path reads them
+        # raw off the link, past it).
         config = FleetConfig(initial_positions_m=positions, origin=_scenario_origin(),
                              autopilots=("px4", "ardupilot", "px4"), base_port=free_udp_base(3),
-                             speedup=float(SPEEDUP))
+                             speedup=float(SPEEDUP), codec="pymavlink")
         sim = SitlFleet(config)
         await sim.open()
         for i, endpoint in enumerate(sim.endpoints):
